@@ -1,0 +1,27 @@
+# Every target sets up .venv itself on a fresh machine.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip >/dev/null
+	$(BIN)/python -m pip install torch==2.13.0
+	$(BIN)/python -m pip install -e ".[test,ray,tensorboard]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python -m ilqg_envs.cli reproduce all --quick
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --durations=15
+
+bench: $(STAMP)
+	$(BIN)/python scripts/bench_core.py
+	$(BIN)/python scripts/bench_envs.py
+
+clean:
+	rm -rf $(VENV) results

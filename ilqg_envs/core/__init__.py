@@ -1,0 +1,1 @@
+"""The math core: pure numpy/scipy/cvxpy, no RL library imported here."""

@@ -1,0 +1,175 @@
+"""Exact evaluation (means, covariances, expected costs), Monte Carlo, and the Nash gap.
+
+For a strategy u_t^i = -K_t^i x_t - alpha_t^i the closed loop is x_{t+1} = F_t x_t - beta_t + w_t
+with F_t = A_t - sum_i B_t^i K_t^i and beta_t = sum_i B_t^i alpha_t^i, so
+
+    mean:        mu_{t+1} = F_t mu_t - beta_t
+    covariance:  Sigma_{t+1} = F_t Sigma_t F_t' + W_t
+    cost (2):    J^i = sum_t [ mu_{t+1}'Q mu_{t+1} + tr(Q Sigma_{t+1}) + l'mu_{t+1}
+                               + ubar_t'R ubar_t + tr(R K_t Sigma_t K_t') ],  ubar_t = -K mu_t - alpha.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import GameDimensionError
+from .game import AffineStrategy, LinearGaussianDynamics, LQGame
+from .lqr import lqr_affine
+
+__all__ = ["Propagation", "Rollouts", "closed_loop", "propagate", "expected_costs", "simulate", "nash_gap"]
+
+
+class Propagation(NamedTuple):
+    """mean_states (T+1, n); mean_inputs: list of N arrays (T, m_i); covariances (T+1, n, n)."""
+
+    mean_states: np.ndarray
+    mean_inputs: list
+    covariances: np.ndarray
+
+
+class Rollouts(NamedTuple):
+    """states (R, T+1, n); inputs: list of N arrays (R, T, m_i); costs (R, N) realised cost of eq. (2)."""
+
+    states: np.ndarray
+    inputs: list
+    costs: np.ndarray
+
+
+def _check(game, strategy, need_game=True):
+    if need_game and not isinstance(game, LQGame):
+        raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
+    if not isinstance(strategy, AffineStrategy):
+        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+    strategy.check_compatible(game)
+
+
+def closed_loop(dynamics: LinearGaussianDynamics, strategy: AffineStrategy):
+    """(F (T, n, n), beta (T, n)) of the closed loop x_{t+1} = F_t x_t - beta_t + w_t."""
+    F = dynamics.A - dynamics.B_all @ strategy.K_all
+    beta = np.einsum("tnm,tm->tn", dynamics.B_all, strategy.alpha_all)
+    return F, beta
+
+
+def _propagate(dyn: LinearGaussianDynamics, strategy: AffineStrategy) -> Propagation:
+    F, beta = closed_loop(dyn, strategy)
+    T, n = dyn.T, dyn.n_states
+    mu = np.empty((T + 1, n))
+    S = np.empty((T + 1, n, n))
+    mu[0], S[0] = dyn.mu0, dyn.Sigma0
+    for t in range(T):
+        mu[t + 1] = F[t] @ mu[t] - beta[t]
+        s = F[t] @ S[t] @ F[t].T + dyn.W[t]
+        S[t + 1] = 0.5 * (s + s.T)
+    u = -np.einsum("tmn,tn->tm", strategy.K_all, mu[:T]) - strategy.alpha_all
+    return Propagation(mu, [u[:, s] for s in strategy.input_slices], S)
+
+
+def propagate(game: LQGame | LinearGaussianDynamics, strategy: AffineStrategy) -> Propagation:
+    """Exact mean states, mean inputs and state covariances under ``strategy``.
+
+    Returns :class:`Propagation` (mean_states (T+1, n), mean_inputs list of (T, m_i),
+    covariances (T+1, n, n)).
+    """
+    dyn = game.dynamics if isinstance(game, LQGame) else game
+    if not isinstance(dyn, LinearGaussianDynamics):
+        raise GameDimensionError(f"game: expected an LQGame or LinearGaussianDynamics, found {type(game).__name__}")
+    _check(dyn, strategy, need_game=False)
+    return _propagate(dyn, strategy)
+
+
+def _expected_costs_from(game: LQGame, strategy: AffineStrategy, prop: Propagation) -> np.ndarray:
+    mu, _, S = prop
+    costs = game.costs
+    out = np.empty(game.n_players)
+    for i in range(game.n_players):
+        Q, l, R, K = costs.Q[i], costs.l[i], costs.R[i], strategy.K[i]
+        ubar = prop.mean_inputs[i]
+        state = np.einsum("tn,tnk,tk->", mu[1:], Q, mu[1:]) + np.einsum("tnk,tkn->", Q, S[1:]) + np.einsum("tn,tn->", l, mu[1:])
+        KSK = K @ S[:-1] @ np.swapaxes(K, -1, -2)
+        inp = np.einsum("tm,tmk,tk->", ubar, R, ubar) + np.einsum("tmk,tkm->", R, KSK)
+        out[i] = state + inp
+    return out
+
+
+def expected_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
+    """Exact expected cost of eq. (2) for every player, (N,): mean part plus covariance traces."""
+    _check(game, strategy)
+    return _expected_costs_from(game, strategy, _propagate(game.dynamics, strategy))
+
+
+def _psd_sqrt(S: np.ndarray) -> np.ndarray:
+    """A factor L with L L' = S for a stack of PSD matrices (eigh, so singular S is fine)."""
+    w, V = np.linalg.eigh(S)
+    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+
+
+def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) -> Rollouts:
+    """Monte-Carlo rollouts, vectorised over rollouts (the loop is over time only).
+
+    Args:
+        game, strategy: the game and the strategy every player follows.
+        n_rollouts: number of independent rollouts R >= 1.
+        seed: an int or a ``numpy.random.Generator``; every draw comes from it.
+
+    Returns:
+        :class:`Rollouts` with states (R, T+1, n), inputs (list of (R, T, m_i)) and the realised
+        per-player cost of eq. (2), costs (R, N).
+    """
+    _check(game, strategy)
+    if not isinstance(n_rollouts, (int, np.integer)) or n_rollouts < 1:
+        raise GameDimensionError(f"n_rollouts: expected an integer >= 1, found {n_rollouts!r}")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    dyn, T, n = game.dynamics, game.T, game.n_states
+    F, beta = closed_loop(dyn, strategy)
+    Lw = _psd_sqrt(dyn.W)
+    X = np.empty((n_rollouts, T + 1, n))
+    X[:, 0] = dyn.mu0 + rng.standard_normal((n_rollouts, n)) @ _psd_sqrt(dyn.Sigma0).T
+    noise = rng.standard_normal((T, n_rollouts, n))
+    for t in range(T):
+        X[:, t + 1] = X[:, t] @ F[t].T - beta[t] + noise[t] @ Lw[t].T
+    U = -np.einsum("tmn,rtn->rtm", strategy.K_all, X[:, :T]) - strategy.alpha_all
+    inputs = [U[..., s] for s in strategy.input_slices]
+    X1 = X[:, 1:]
+    costs = np.empty((n_rollouts, game.n_players))
+    for i in range(game.n_players):
+        Q, l, R = game.costs.Q[i], game.costs.l[i], game.costs.R[i]
+        QX = np.einsum("tnk,rtk->rtn", Q, X1)
+        RU = np.einsum("tmk,rtk->rtm", R, inputs[i])
+        costs[:, i] = (np.einsum("rtn,rtn->r", X1, QX) + X1.reshape(n_rollouts, -1) @ l.reshape(-1)
+                       + np.einsum("rtm,rtm->r", inputs[i], RU))
+    return Rollouts(X, inputs, costs)
+
+
+def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
+    """(N,) each player's least expected cost over its own affine feedback, the others fixed.
+
+    Unconstrained games only; an independent single-player LQ solve (:func:`lqr_affine`).
+    """
+    dyn, costs = game.dynamics, game.costs
+    out = np.empty(game.n_players)
+    for i, s in enumerate(strategy.input_slices):
+        others = np.ones(dyn.B_all.shape[-1], dtype=bool)
+        others[s] = False
+        Bo = dyn.B_all[..., others]
+        A_i = dyn.A - Bo @ strategy.K_all[:, others]
+        drift = -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+        out[i] = lqr_affine(A_i, dyn.B[i], costs.Q[i], costs.l[i], costs.R[i], dyn.W, dyn.mu0, dyn.Sigma0, drift)[2]
+    return out
+
+
+def nash_gap(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
+    """(N,) each player's expected cost minus its best unilateral-deviation cost (others fixed).
+
+    Non-negative up to round-off, and about zero exactly at an equilibrium.  For games with
+    shared constraints the best response must keep the expected state feasible (a convex QP in
+    the player's offsets, see :mod:`ilqg_envs.core.gne`).
+    """
+    _check(game, strategy)
+    if game.is_constrained:
+        from .gne import constrained_best_response_costs
+
+        return expected_costs(game, strategy) - constrained_best_response_costs(game, strategy)
+    return expected_costs(game, strategy) - best_response_costs(game, strategy)

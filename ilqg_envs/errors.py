@@ -1,0 +1,65 @@
+"""Typed errors of ilqg-envs, all in one place.
+
+Every error raised on bad input is a subclass of ``ValueError`` (so generic
+``except ValueError`` still works) and of :class:`IlqgError` (so users can catch
+everything the library raises on purpose).  Numerical failures of a solver are
+:class:`SolverError` (a ``RuntimeError``).
+"""
+
+from __future__ import annotations
+
+
+class IlqgError(Exception):
+    """Base class of every error raised deliberately by ilqg-envs."""
+
+
+class GameDimensionError(IlqgError, ValueError):
+    """An array has the wrong shape, or sizes (T, n, N, m_i) disagree between objects."""
+
+
+class InvalidGameError(IlqgError, ValueError):
+    """Values are not admissible: non-finite, non-symmetric, indefinite, ..."""
+
+
+class ConstrainedGameError(IlqgError, ValueError):
+    """A solver for unconstrained games was given a game with shared constraints."""
+
+
+class InfeasibleConstraintsError(IlqgError, ValueError):
+    """The shared constraints cannot be met by any dual lambda >= 0."""
+
+    def __init__(self, message: str, rows=None):
+        super().__init__(message)
+        self.rows = rows
+
+
+class InsufficientDataError(IlqgError, ValueError):
+    """Too few demonstrations for a well-posed estimate."""
+
+
+class InvalidActionError(IlqgError, ValueError):
+    """An environment was stepped with a missing, unknown, mis-shaped or non-finite action."""
+
+
+class ConfigError(IlqgError, ValueError):
+    """A configuration has an unknown key or a value of the wrong kind."""
+
+
+class FileFormatError(IlqgError, ValueError):
+    """A saved game or strategy file is truncated, malformed or of the wrong kind."""
+
+
+class SolverError(IlqgError, RuntimeError):
+    """A numerical solver failed (singular system, solver status not optimal, ...)."""
+
+
+class SingularSystemError(SolverError):
+    """The stacked linear system of the coupled Riccati recursion is singular or badly conditioned.
+
+    Attributes ``t`` (time step) and ``condition_number`` say where and how badly.
+    """
+
+    def __init__(self, message: str, t: int, condition_number: float):
+        super().__init__(message)
+        self.t = t
+        self.condition_number = condition_number
