@@ -124,23 +124,38 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     dyn, T, n = game.dynamics, game.T, game.n_states
     F, beta = closed_loop(dyn, strategy)
-    Lw = _psd_sqrt(dyn.W)
-    X = np.empty((n_rollouts, T + 1, n))
-    X[:, 0] = dyn.mu0 + rng.standard_normal((n_rollouts, n)) @ _psd_sqrt(dyn.Sigma0).T
+    # time-major work arrays (T+1, R, n), and plain 2-D matmuls per t: numpy's stacked matmul
+    # does not reach BLAS for tiny inner sizes and is ~10x slower here.
+    X = np.empty((T + 1, n_rollouts, n))
+    X[0] = rng.standard_normal((n_rollouts, n)) @ _psd_sqrt(dyn.Sigma0).T + dyn.mu0
     noise = rng.standard_normal((T, n_rollouts, n))
+    Lw = _psd_sqrt(dyn.W)
+    M = strategy.K_all.shape[1]
+    U = np.empty((T, n_rollouts, M))
+    # stage costs of all players at once: Qcat_t = [Q^1_t ... Q^N_t] (n, N n), R block diagonal
+    N = game.n_players
+    Qcat = np.concatenate(game.costs.Q, axis=-1)  # (T, n, N n)
+    Lt = np.stack(game.costs.l, axis=-1)  # (T, n, N)
+    Rbd = np.zeros((T, M, M))
+    for i, s in enumerate(strategy.input_slices):
+        Rbd[:, s, s] = game.costs.R[i]
+    owner = np.zeros((M, N))  # owner[j, i] = 1 when input row j is player i's
+    for i, s in enumerate(strategy.input_slices):
+        owner[s, i] = 1.0
+    costs = np.zeros((n_rollouts, N))
     for t in range(T):
-        X[:, t + 1] = X[:, t] @ F[t].T - beta[t] + noise[t] @ Lw[t].T
-    U = -np.einsum("tmn,rtn->rtm", strategy.K_all, X[:, :T]) - strategy.alpha_all
-    inputs = [U[..., s] for s in strategy.input_slices]
-    X1 = X[:, 1:]
-    costs = np.empty((n_rollouts, game.n_players))
-    for i in range(game.n_players):
-        Q, l, R = game.costs.Q[i], game.costs.l[i], game.costs.R[i]
-        QX = np.einsum("tnk,rtk->rtn", Q, X1)
-        RU = np.einsum("tmk,rtk->rtm", R, inputs[i])
-        costs[:, i] = (np.einsum("rtn,rtn->r", X1, QX) + X1.reshape(n_rollouts, -1) @ l.reshape(-1)
-                       + np.einsum("rtm,rtm->r", inputs[i], RU))
-    return Rollouts(X, inputs, costs)
+        np.matmul(X[t], -strategy.K_all[t].T, out=U[t])
+        U[t] -= strategy.alpha_all[t]
+        np.matmul(X[t], F[t].T, out=X[t + 1])
+        X[t + 1] += noise[t] @ Lw[t].T
+        X[t + 1] -= beta[t]
+        x1, u = X[t + 1], U[t]
+        costs += np.einsum("rin,rn->ri", (x1 @ Qcat[t]).reshape(n_rollouts, N, n), x1)
+        costs += x1 @ Lt[t]
+        costs += ((u @ Rbd[t]) * u) @ owner
+    states = X.transpose(1, 0, 2)
+    inputs = [U[..., s].transpose(1, 0, 2) for s in strategy.input_slices]
+    return Rollouts(states, inputs, costs)
 
 
 def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:

@@ -86,7 +86,8 @@ def _time_array(value, name: str, inner: tuple, horizon: int | None) -> tuple[np
                 f"{name}: expected shape {(horizon,) + inner} or {inner}, found {arr.shape}"
             )
         return arr, True
-    want = f"{('T',) + inner} or {inner}" if horizon is None else f"{(horizon,) + inner} or {inner}"
+    lead = "T" if horizon is None else str(horizon)
+    want = f"({', '.join([lead] + [str(v) for v in inner])}) or {inner}"
     raise GameDimensionError(f"{name}: expected shape {want}, found {arr.shape}")
 
 

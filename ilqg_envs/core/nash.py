@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from ..errors import ConstrainedGameError, GameDimensionError, SingularSystemError
 from .game import AffineStrategy, LQGame
@@ -51,6 +52,23 @@ def _blockdiag_R(R_list: Sequence[np.ndarray], slices) -> np.ndarray:
     for r, s in zip(R_list, slices):
         out[..., s, s] = r
     return out
+
+
+def _solve(Phi, rhs, t):
+    """Solve the stacked systems Phi X = rhs (batched); a batch of one goes straight to LAPACK."""
+    try:
+        if Phi.shape[0] == 1:
+            lu, piv, X, info = _dgesv(Phi[0], rhs[0])
+            if info > 0:
+                raise np.linalg.LinAlgError
+            return X[None]
+        return np.linalg.solve(Phi, rhs)
+    except np.linalg.LinAlgError:
+        cond = float(np.max(np.linalg.cond(Phi)))
+        raise SingularSystemError(
+            f"solve_nash: the stacked matrix Phi_t is singular at t = {t} (condition number {cond:.3g})",
+            t=t, condition_number=cond,
+        ) from None
 
 
 def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float = MAX_CONDITION):
@@ -72,8 +90,13 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     b, T, n, _ = A.shape
     M = B_all.shape[-1]
     N = len(input_dims)
-    owner = np.repeat(np.arange(N), input_dims)
     starts = np.concatenate([[0], np.cumsum(input_dims)[:-1]]).astype(int)
+    # Bd[:, t] = blockdiag(B_t^1', ..., B_t^N') (M, N n): one matmul with the stacked
+    # [P^1; ...; P^N] then gives every player's B^i' P^i (.) rows at once.
+    Bd = np.zeros((b, T, M, N * n))
+    for i, (s0, m) in enumerate(zip(starts, input_dims)):
+        Bd[:, :, s0 : s0 + m, i * n : (i + 1) * n] = np.swapaxes(B_all[..., s0 : s0 + m], -1, -2)
+    BA = np.concatenate([B_all, A], axis=-1)  # (b, T, n, M + n)
 
     P = np.empty((b, N, T + 1, n, n))
     zeta = np.empty((b, N, T + 1, n))
@@ -87,43 +110,36 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     for t in range(T - 1, -1, -1):
         Pn, zn = P[:, :, t + 1], zeta[:, :, t + 1]
         Bt, At = B_all[:, t], A[:, t]
-        BtT = np.swapaxes(Bt, -1, -2)  # (b, M, n)
-        # row j of BP = B_j' P^{owner(j)}_{t+1}
-        BP = np.einsum("bmn,bmnk->bmk", BtT, Pn[:, owner])
-        Phi = BP @ Bt + R_all[:, t]
-        rhs = np.concatenate([BP @ At, 0.5 * np.einsum("bmn,bmn->bm", BtT, zn[:, owner])[..., None]], axis=-1)
+        Z = np.concatenate([Pn.reshape(b, N * n, n) @ BA[:, t], 0.5 * zn.reshape(b, N * n, 1)], axis=-1)
+        H = Bd[:, t] @ Z  # (b, M, M + n + 1): [B'P B | B'P A | 1/2 B' zeta], rows by owner
+        Phi = H[..., :M] + R_all[:, t]
         Phi_all[:, t] = Phi
-        try:
-            X = np.linalg.solve(Phi, rhs)
-        except np.linalg.LinAlgError:
-            cond = float(np.max(np.linalg.cond(Phi)))
-            raise SingularSystemError(
-                f"solve_nash: the stacked matrix Phi_t is singular at t = {t} (condition number {cond:.3g})",
-                t=t, condition_number=cond,
-            ) from None
+        X = _solve(Phi, H[..., M:], t)
         Kt, at = X[..., :n], X[..., n]
         K[:, t], alpha[:, t] = Kt, at
 
         F = At - Bt @ Kt  # (b, n, n)
-        beta = np.einsum("bnm,bm->bn", Bt, at)
-        RK = R_all[:, t] @ Kt
-        Ra = np.einsum("bmk,bk->bm", R_all[:, t], at)
-        KRK = np.add.reduceat(Kt[:, :, :, None] * RK[:, :, None, :], starts, axis=1)  # (b, N, n, n)
-        KRa = np.add.reduceat(Kt * Ra[..., None], starts, axis=1)  # (b, N, n)
-        aRa = np.add.reduceat(at * Ra, starts, axis=1)  # (b, N)
-        FT = np.swapaxes(F, -1, -2)[:, None]
-        Pt = FT @ Pn @ F[:, None] + KRK
-        Pbeta = np.einsum("bink,bk->bin", Pn, beta)
-        zt = np.einsum("bkn,bik->bin", F, zn) - 2.0 * np.einsum("bkn,bik->bin", F, Pbeta) + 2.0 * KRa
-        c[:, :, t] = (
-            c[:, :, t + 1] + aRa + np.einsum("bin,bn->bi", Pbeta, beta) - np.einsum("bin,bn->bi", zn, beta)
-            + np.einsum("bikk->bi", Pn @ W[:, t][:, None])
-        )
+        beta = (Bt @ at[..., None])[..., 0]  # (b, n)
+        RX = R_all[:, t] @ X  # (b, M, n + 1): [R K | R alpha]
+        # per-player sums over own input rows: K^i'R^iK^i and K^i'R^i alpha^i
+        KRX = np.add.reduceat(Kt[..., :, None] * RX[..., None, :], starts, axis=1)  # (b, N, n, n + 1)
+        v = zn - 2.0 * (Pn @ beta[:, None, :, None])[..., 0]  # zeta - 2 P beta, (b, N, n)
+        Pt = np.swapaxes(F, -1, -2)[:, None] @ Pn @ F[:, None] + KRX[..., :n]
+        zt = (v[:, :, None, :] @ F[:, None])[:, :, 0] + 2.0 * KRX[..., n]
         if t >= 1:
             Pt = Pt + Q[:, :, t - 1]
             zt = zt + l[:, :, t - 1]
         P[:, :, t] = 0.5 * (Pt + np.swapaxes(Pt, -1, -2))
         zeta[:, :, t] = zt
+
+    # constants c_t = c_{t+1} + alpha'R alpha + beta'P beta - zeta'beta + tr(P W), all t at once
+    beta = (B_all @ alpha[..., None])[..., 0]  # (b, T, n)
+    Pn, zn = P[:, :, 1:], zeta[:, :, 1:]  # (b, N, T, n, n), (b, N, T, n)
+    aRa = np.add.reduceat(alpha * (R_all @ alpha[..., None])[..., 0], starts, axis=2)  # (b, T, N)
+    Pbeta = (Pn @ beta[:, None, :, :, None])[..., 0]
+    step = (np.swapaxes(aRa, 1, 2) + np.einsum("bitn,btn->bit", Pbeta - zn, beta)
+            + np.einsum("bitnk,btkn->bit", Pn, W))
+    c[:, :, :T] = np.cumsum(step[:, :, ::-1], axis=2)[:, :, ::-1]
 
     cond = np.linalg.cond(Phi_all.reshape(-1, M, M)).reshape(b, T)
     if not np.all(cond <= max_condition):
