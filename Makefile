@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m ilqg_envs.cli reproduce all --quick
+	$(BIN)/python -m ilqg_envs.cli demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 --durations=15
