@@ -461,3 +461,13 @@ def test_bound_errors():
         transfer_bound_log10([1e-3, -1.0], 5, 2, 2.0)
     with pytest.raises(ConstrainedGameError, match=r"game: has 10 shared constraints"):
         transfer_bound(paper_linear_game(horizon=5), None, 1e-3)
+
+
+def test_bench_script_quick(capsys):
+    import runpy
+    from pathlib import Path
+
+    mod = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench_transfer.py"), run_name="bench")
+    mod["main"](["--quick"])
+    out = capsys.readouterr().out
+    assert "cost value pert. (ms)" in out and "paper linear" in out
