@@ -91,6 +91,7 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     M = B_all.shape[-1]
     N = len(input_dims)
     starts = np.concatenate([[0], np.cumsum(input_dims)[:-1]]).astype(int)
+    own = np.repeat(np.eye(N), input_dims, axis=1)  # (N, M): own[i, j] = 1 if input row j is player i's
     # Bd[:, t] = blockdiag(B_t^1', ..., B_t^N') (M, N n): one matmul with the stacked
     # [P^1; ...; P^N] then gives every player's B^i' P^i (.) rows at once.
     Bd = np.zeros((b, T, M, N * n))
@@ -121,8 +122,8 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
         F = At - Bt @ Kt  # (b, n, n)
         beta = (Bt @ at[..., None])[..., 0]  # (b, n)
         RX = R_all[:, t] @ X  # (b, M, n + 1): [R K | R alpha]
-        # per-player sums over own input rows: K^i'R^iK^i and K^i'R^i alpha^i
-        KRX = np.add.reduceat(Kt[..., :, None] * RX[..., None, :], starts, axis=1)  # (b, N, n, n + 1)
+        # per-player sums over own input rows: [K^i'R^iK^i | K^i'R^i alpha^i], (b, N, n, n + 1)
+        KRX = (np.swapaxes(Kt, -1, -2)[:, None] * own[:, None, :]) @ RX[:, None]
         v = zn - 2.0 * (Pn @ beta[:, None, :, None])[..., 0]  # zeta - 2 P beta, (b, N, n)
         Pt = np.swapaxes(F, -1, -2)[:, None] @ Pn @ F[:, None] + KRX[..., :n]
         zt = (v[:, :, None, :] @ F[:, None])[:, :, 0] + 2.0 * KRX[..., n]
