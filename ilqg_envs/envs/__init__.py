@@ -2,8 +2,11 @@
 
 from .registry import ENV_SPECS, list_envs, make, register_all
 from .lq_env import OBSERVATION_LAYOUTS, LQGameParallelEnv, make_paper_linear_env, make_random_game_env
+from .batched import BatchedLQGameEnv
+from .unicycle_env import UnicycleRobotsEnv
 
 __all__ = [
     "ENV_SPECS", "list_envs", "make", "register_all",
     "LQGameParallelEnv", "OBSERVATION_LAYOUTS", "make_paper_linear_env", "make_random_game_env",
+    "BatchedLQGameEnv", "UnicycleRobotsEnv",
 ]

@@ -1,0 +1,247 @@
+"""A vectorised linear-Gaussian game env: B copies stepped at once in numpy, with automatic reset."""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from ..core.evaluate import _psd_sqrt
+from ..core.game import LQGame
+from ..errors import ConfigError, GameDimensionError, InvalidActionError
+from .lq_env import OBSERVATION_LAYOUTS, _parse_bounds
+
+__all__ = ["BatchedLQGameEnv"]
+
+
+class BatchedLQGameEnv:
+    """``num_envs`` copies of :class:`~ilqg_envs.envs.LQGameParallelEnv`'s dynamics, stepped together.
+
+    Every copy follows x_{t+1} = A_t x_t + sum_i B_t^i u_t^i + w_t (eq. (1)) with x_0 ~ N(mu0,
+    Sigma0), w_t ~ N(0, W_t).  All copies share the clock t (every episode lasts T steps), so
+    they reset together.
+
+    Seeding: ``SeedSequence(seed).spawn(num_envs)`` gives copy b its own PCG64 generator; at each
+    (automatic) reset copy b draws z (T+1, n) standard normals from it, x_0 = mu0 + S0^{1/2} z_0 and
+    w_t = W_t^{1/2} z_{t+1} (the same layout as :class:`LQGameParallelEnv`, so copy b's episodes
+    equal that env's with ``np_random = Generator(PCG64(child_b))``).  Copy b's episodes do not
+    depend on ``num_envs``.
+
+    Args:
+        game: the :class:`~ilqg_envs.LQGame`.
+        num_envs: B >= 1.
+        seed: int (or ``numpy.random.SeedSequence``) for the copies' generators.
+        action_low, action_high, clip_actions: as in :class:`LQGameParallelEnv` (bounds per agent).
+        observation: one of ``OBSERVATION_LAYOUTS``; every agent observes the same vector.
+        dtype: observation dtype (float32 or float64; default float64, the state's own precision).
+
+    Interface:
+        ``reset(seed=None) -> (obs (B, d), info)``.
+        ``step(actions) -> (obs (B, d), rewards (B, N), terminated (B,), truncated (B,), info)``
+        with ``actions`` a sequence of N arrays (B, m_i) (or a dict {agent: (B, m_i)}).  Rewards
+        are minus the stage costs of eq. (2) (see :class:`LQGameParallelEnv`).  ``terminated`` is
+        always False; ``truncated`` is True for every copy on the T-th step, whose returned ``obs``
+        is already the first observation of the next episode (automatic reset); the last
+        observation and state of the finished episode are ``info["final_observation"]`` and
+        ``info["final_state"]``, and ``info["episode_return"]`` (B, N) is its return.
+        ``info`` always has ``t`` (time of the state reached, before the automatic reset),
+        ``state_cost``, ``linear_cost``, ``input_cost`` (B, N), ``clipped`` (B, N) bool and, for
+        constrained games, ``constraint_rows`` (r,) and ``constraint_values`` (B, r) of the rows
+        whose last time is this step, on the realised states.
+        ``states`` (B, n) float64 is the current state of every copy.
+    Bad actions raise :class:`~ilqg_envs.errors.InvalidActionError` before any state changes.
+    """
+
+    def __init__(self, game: LQGame, num_envs: int, seed=0, *, action_low=None, action_high=None,
+                 clip_actions: bool = True, observation: str = "full_state_time", dtype=np.float64):
+        if not isinstance(game, LQGame):
+            raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
+        if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ConfigError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
+        if observation not in OBSERVATION_LAYOUTS:
+            raise ConfigError(f"observation: expected one of {list(OBSERVATION_LAYOUTS)}, found {observation!r}")
+        if np.dtype(dtype) not in (np.dtype(np.float32), np.dtype(np.float64)):
+            raise ConfigError(f"dtype: expected float32 or float64, found {np.dtype(dtype)}")
+        self.game = game
+        self.num_envs = B = int(num_envs)
+        self.T = T = game.T
+        self.n_agents = N = game.n_players
+        self.possible_agents = [f"agent_{i}" for i in range(N)]
+        self.observation_layout = observation
+        self.dtype = np.dtype(dtype)
+        self.clip_actions = bool(clip_actions)
+        n, dims = game.n_states, game.input_dims
+        self._n, self._dims = n, dims
+        dyn, costs = game.dynamics, game.costs
+        self._slices = dyn.input_slices
+        M = sum(dims)
+
+        low = _parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
+        high = _parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
+        for a, lo, hi in zip(self.possible_agents, low, high):
+            if np.any(lo > hi):
+                raise ConfigError(f"action_low[{a!r}]: expected <= action_high, found {lo} > {hi}")
+        self._low, self._high = np.concatenate(low), np.concatenate(high)
+        self._bounded = bool(np.isfinite(np.concatenate([self._low, self._high])).any())
+
+        # per-t matrices for right-multiplying row-stacked states: X_{t+1} = [X | U] @ AB_T[t] + W[t]
+        self._ABt = np.ascontiguousarray(np.swapaxes(np.concatenate([dyn.A, dyn.B_all], axis=-1), 1, 2))
+        self._Qcat = np.ascontiguousarray(np.concatenate(costs.Q, axis=-1))  # (T, n, N n): x'[Q_1 .. Q_N]
+        self._Lt = np.ascontiguousarray(np.swapaxes(np.stack(costs.l, axis=1), 1, 2))  # (T, n, N)
+        Rbd = np.zeros((T, M, M))
+        for r, s in zip(costs.R, self._slices):
+            Rbd[:, s, s] = r
+        self._Rbd = Rbd
+        S = np.zeros((M, N))
+        for i, s in enumerate(self._slices):
+            S[s, i] = 1.0
+        self._Sel = S
+        self._L0t = _psd_sqrt(dyn.Sigma0).T.copy()
+        self._Lwt = np.ascontiguousarray(np.swapaxes(_psd_sqrt(dyn.W), 1, 2))
+        self._mu0 = np.array(dyn.mu0)
+        self._constrained = game.is_constrained
+        if self._constrained:
+            C, d = game.constraints.C, game.constraints.d
+            nz = np.abs(C).sum(axis=2) > 0
+            last = np.where(nz.any(axis=1), T - 1 - np.argmax(nz[:, ::-1], axis=1), 0)
+            self._c_active = [np.flatnonzero(nz[:, t]) for t in range(T)]
+            self._c_CactT = [np.ascontiguousarray(C[rows, t].T) for t, rows in enumerate(self._c_active)]
+            self._c_done = [np.flatnonzero(last == t) for t in range(T)]
+            self._c_d = np.array(d)
+            self._g_run = np.zeros((B, len(d)))
+
+        self._X = np.zeros((B, n))
+        self._XU = np.zeros((B, n + M))
+        self._t = 0
+        self._ret = np.zeros((B, N))
+        self._seed_generators(seed)
+
+    # --- seeding ---------------------------------------------------------------------------------
+    def _seed_generators(self, seed) -> None:
+        if isinstance(seed, np.random.SeedSequence):
+            ss = seed
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            ss = np.random.SeedSequence(int(seed))
+        else:
+            raise ConfigError(f"seed: expected an int or a numpy.random.SeedSequence, found {seed!r}")
+        self.seed_sequences = ss.spawn(self.num_envs)
+        self.generators = [np.random.Generator(np.random.PCG64(c)) for c in self.seed_sequences]
+
+    # --- helpers ---------------------------------------------------------------------------------
+    @property
+    def t(self) -> int:
+        return self._t
+
+    @property
+    def states(self) -> np.ndarray:
+        """(B, n) float64 copy of every copy's current state."""
+        return self._X.copy()
+
+    @property
+    def obs_dim(self) -> int:
+        lay = self.observation_layout
+        return self._n + (1 if lay == "full_state_time" else 0 if lay == "full_state" else self.T + 1)
+
+    def _observe(self) -> np.ndarray:
+        B, n, t, lay = self.num_envs, self._n, self._t, self.observation_layout
+        obs = np.zeros((B, self.obs_dim), dtype=self.dtype)
+        obs[:, :n] = self._X
+        if lay == "full_state_time":
+            obs[:, n] = t
+        elif lay == "full_state_onehot_time":
+            obs[:, n + t] = 1.0
+        return obs
+
+    def _new_episode(self) -> None:
+        T, n = self.T, self._n
+        z = np.empty((self.num_envs, T + 1, n))
+        for b, g in enumerate(self.generators):
+            z[b] = g.standard_normal((T + 1, n))
+        self._X = self._mu0 + z[:, 0] @ self._L0t
+        self._W = np.einsum("btj,tji->tbi", z[:, 1:], self._Lwt)  # (T, B, n)
+        self._t = 0
+        self._ret[:] = 0.0
+        if self._constrained:
+            self._g_run[:] = 0.0
+
+    def reset(self, seed=None):
+        """Start a new episode in every copy; ``seed`` (optional) re-seeds all copies first."""
+        if seed is not None:
+            self._seed_generators(seed)
+        self._new_episode()
+        return self._observe(), {"t": 0}
+
+    def _gather(self, actions) -> np.ndarray:
+        B, N = self.num_envs, self.n_agents
+        if isinstance(actions, Mapping):
+            unknown = [a for a in actions if a not in self.possible_agents]
+            if unknown:
+                raise InvalidActionError(f"actions: unknown agent {unknown[0]!r}; expected keys {self.possible_agents}")
+            missing = [a for a in self.possible_agents if a not in actions]
+            if missing:
+                raise InvalidActionError(f"actions: missing action for agent {missing[0]!r}")
+            actions = [actions[a] for a in self.possible_agents]
+        elif not isinstance(actions, Sequence) and not (isinstance(actions, np.ndarray) and actions.ndim == 3):
+            raise InvalidActionError(f"actions: expected a sequence of {N} arrays (num_envs, m_i), found "
+                                     f"{type(actions).__name__}")
+        if len(actions) != N:
+            raise InvalidActionError(f"actions: expected {N} arrays (one per agent), found {len(actions)}")
+        U = self._XU[:, self._n:]
+        for i, (a, s, m) in enumerate(zip(actions, self._slices, self._dims)):
+            try:
+                arr = np.asarray(a, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InvalidActionError(f"actions[{i}]: expected an array of real numbers of shape ({B}, {m}), "
+                                         f"found {type(a).__name__}") from None
+            if arr.shape != (B, m):
+                raise InvalidActionError(f"actions[{i}]: expected shape ({B}, {m}), found {arr.shape}")
+            if not np.isfinite(arr).all():
+                b, k = np.argwhere(~np.isfinite(arr))[0]
+                raise InvalidActionError(f"actions[{i}]: expected finite values, found {arr[b, k]} at copy {b}")
+        # validated: only now write into the scratch buffer
+        for a, s in zip(actions, self._slices):
+            U[:, s] = a
+        return U
+
+    def step(self, actions):
+        U = self._gather(actions)  # a view of the scratch buffer _XU; the state is _X, _t, _W
+        B, N, t = self.num_envs, self.n_agents, self._t
+        clipped = np.zeros((B, N), dtype=bool)
+        if self._bounded:
+            Uc = np.minimum(np.maximum(U, self._low), self._high)
+            out = Uc != U
+            if out.any():
+                if not self.clip_actions:
+                    b, k = np.argwhere(out)[0]
+                    i = next(j for j, s in enumerate(self._slices) if s.start <= k < s.stop)
+                    raise InvalidActionError(f"actions[{i}]: expected values in [{self._low[k]}, {self._high[k]}], "
+                                             f"found {U[b, k]} at copy {b}")
+                clipped = (out.astype(np.float64) @ self._Sel) > 0
+                U[:] = Uc
+        self._XU[:, : self._n] = self._X
+        X1 = self._XU @ self._ABt[t]
+        X1 += self._W[t]
+        sc = ((X1 @ self._Qcat[t]).reshape(B, N, self._n) * X1[:, None, :]).sum(axis=2)
+        lc = X1 @ self._Lt[t]
+        ic = (U * (U @ self._Rbd[t])) @ self._Sel
+        rewards = -(sc + lc + ic)
+        self._ret += rewards
+        self._X = X1
+        self._t = t + 1
+        info = {"t": t + 1, "state_cost": sc, "linear_cost": lc, "input_cost": ic, "clipped": clipped}
+        if self._constrained:
+            rows = self._c_active[t]
+            if rows.size:
+                self._g_run[:, rows] += X1 @ self._c_CactT[t]
+            done_rows = self._c_done[t]
+            info["constraint_rows"] = done_rows
+            info["constraint_values"] = self._g_run[:, done_rows] + self._c_d[done_rows]
+        terminated = np.zeros(B, dtype=bool)
+        done = self._t >= self.T
+        truncated = np.full(B, done)
+        if done:
+            info["final_observation"] = self._observe()
+            info["final_state"] = X1
+            info["episode_return"] = self._ret.copy()
+            self._new_episode()
+        return self._observe(), rewards, terminated, truncated, info
