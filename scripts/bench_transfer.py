@@ -50,7 +50,9 @@ def main(argv=None):
     for name, g in games.items():
         d = perturb_dynamics(g.dynamics, 1e-2, seed=0)
         c = perturb_costs(g.costs, 1e-2, seed=1).costs
-        t_pert = median_time(lambda: (perturb_dynamics(g.dynamics, 1e-2, seed=0), perturb_costs(g.costs, 1e-2, seed=1)), repeats)
+        t_pert = median_time(
+            lambda: (perturb_dynamics(g.dynamics, 1e-2, seed=0), perturb_costs(g.costs, 1e-2, seed=1)), repeats
+        )
         t_cvp = median_time(lambda: cost_value_perturbation(g, c, d), repeats)
         t_bound = median_time(lambda: transfer_bound(g, None, 1e-2), repeats)
         eps = np.geomspace(1e-3, 0.2, n_eps)

@@ -471,3 +471,26 @@ def test_bench_script_quick(capsys):
     mod["main"](["--quick"])
     out = capsys.readouterr().out
     assert "cost value pert. (ms)" in out and "paper linear" in out
+
+
+def test_identify_then_transfer_on_the_paper_game():
+    inverse = pytest.importorskip("ilqg_envs.core.inverse")
+    g = paper_linear_game(constrained=False)
+    ident = inverse.identify(g.dynamics, il.solve_nash(g).strategy)
+    assert ident.success, ident.message
+    # the identified costs reproduce the expert's policy on the expert's dynamics: zero at epsilon = 0
+    scale = np.abs(il.expected_costs(g, il.solve_nash(g).strategy)).max()
+    r0 = cost_value_perturbation(g, ident.costs)
+    np.testing.assert_allclose(r0.per_player, 0.0, atol=1e-8 * scale)
+    eps = np.array([1e-4, 1e-3, 1e-2, 1e-1])
+    res = []
+    for e in eps:
+        d = perturb_dynamics(g.dynamics, e, seed=1)
+        c = perturb_costs(ident.costs, e, seed=2)
+        res.append((cost_value_perturbation(g, c.costs, d), max(dynamics_epsilon(d, g.dynamics), c.theta_epsilon)))
+    mag = np.array([r.abs_total for r, _ in res])
+    assert np.all(np.diff(mag) > 0)
+    ratio = mag / eps
+    assert abs(ratio[1] / ratio[0] - 1) < 0.05  # linear for small epsilon
+    for r, e_bound in res:
+        assert np.log10(r.abs_per_player.max()) < transfer_bound(g, None, e_bound).log10_nu

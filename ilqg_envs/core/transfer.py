@@ -134,7 +134,9 @@ def _direction_parts(direction, dynamics: LinearGaussianDynamics, parts: str):
             raise ConfigError(f"direction: parts={parts!r} perturbs A, so dA must be given, found None")
         arr = np.asarray(dA, dtype=float)
         if arr.shape not in ((n, n), (T_eff, n, n)):
-            raise GameDimensionError(f"direction[0] (dA): expected shape ({T_eff}, {n}, {n}) or ({n}, {n}), found {arr.shape}")
+            raise GameDimensionError(
+                f"direction[0] (dA): expected shape ({T_eff}, {n}, {n}) or ({n}, {n}), found {arr.shape}"
+            )
         out_A = np.broadcast_to(arr, (T_eff, n, n))
     if "B" in parts:
         if dB is None:
@@ -314,7 +316,8 @@ def perturb_costs(costs: QuadraticCosts, epsilon: float, seed=0, kind: str = "un
         kind: ``"uniform"`` or ``"gaussian"``.
         parts: which of Q, l, R to perturb: any non-empty combination of the letters ``"Q"``,
             ``"l"``, ``"R"`` (default all).
-        r_min: the floor > 0 of R's eigenvalues after the correction.
+        r_min: the floor > 0 of R's eigenvalues after the correction (it must exceed
+            1e-9 max(1, ||R||) to pass the game model's positive-definiteness check).
         per_step: True draws independently at every time index; False draws once for all t.
 
     Returns:
@@ -374,7 +377,9 @@ def _same_dynamics_shape(a, b):
     if a.n_states != b.n_states:
         raise GameDimensionError(f"dynamics_b: expected n = {a.n_states} states (as dynamics_a), found {b.n_states}")
     if a.input_dims != b.input_dims:
-        raise GameDimensionError(f"dynamics_b: expected input sizes {a.input_dims} (as dynamics_a), found {b.input_dims}")
+        raise GameDimensionError(
+            f"dynamics_b: expected input sizes {a.input_dims} (as dynamics_a), found {b.input_dims}"
+        )
     if a.T is not None and b.T is not None and a.T != b.T:
         raise GameDimensionError(f"dynamics_b: expected horizon T = {a.T} (as dynamics_a), found {b.T}")
 
@@ -501,7 +506,9 @@ def cost_value_perturbation(expert_game: LQGame, identified_costs: QuadraticCost
         raise GameDimensionError(f"identified_costs: expected QuadraticCosts, found {type(identified_costs).__name__}")
     dyn = expert_game.dynamics if perturbed_dynamics is None else perturbed_dynamics
     if not isinstance(dyn, LinearGaussianDynamics):
-        raise GameDimensionError(f"perturbed_dynamics: expected LinearGaussianDynamics or None, found {type(dyn).__name__}")
+        raise GameDimensionError(
+            f"perturbed_dynamics: expected LinearGaussianDynamics or None, found {type(dyn).__name__}"
+        )
     N, n, dims, T = expert_game.n_players, expert_game.n_states, expert_game.input_dims, expert_game.T
     _check_costs_like(identified_costs, N, n, dims, T, "identified_costs")
     if dyn.n_players != N or dyn.n_states != n or dyn.input_dims != dims or (dyn.T is not None and dyn.T != T):
@@ -582,7 +589,9 @@ def cost_value_perturbation_mc(expert_samples, identified_samples, paired: bool 
     E = _cost_samples(expert_samples, "expert_samples")
     I = _cost_samples(identified_samples, "identified_samples")
     if E.shape[1] != I.shape[1]:
-        raise GameDimensionError(f"identified_samples: expected {E.shape[1]} players (as expert_samples), found {I.shape[1]}")
+        raise GameDimensionError(
+            f"identified_samples: expected {E.shape[1]} players (as expert_samples), found {I.shape[1]}"
+        )
     if paired:
         if E.shape[0] != I.shape[0]:
             raise GameDimensionError(
