@@ -461,6 +461,8 @@ def test_bound_errors():
         transfer_bound_log10([1e-3, -1.0], 5, 2, 2.0)
     with pytest.raises(ConstrainedGameError, match=r"game: has 10 shared constraints"):
         transfer_bound(paper_linear_game(horizon=5), None, 1e-3)
+    with pytest.raises(GameDimensionError, match=r"strategy: expected an AffineStrategy, found int"):
+        uniform_norm_bound(paper_linear_game(constrained=False, horizon=5), 3)
 
 
 def test_bench_script_quick(capsys):

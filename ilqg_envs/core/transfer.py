@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, ConstrainedGameError, GameDimensionError, InsufficientDataError, InvalidGameError
+from .evaluate import _check as _check_game_strategy
 from .evaluate import expected_costs
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from .nash import solve_nash
@@ -636,11 +637,7 @@ def uniform_norm_bound(game: LQGame, strategy: AffineStrategy) -> NormBound:
     ||K_t||, ||alpha_t||, ||mu0||, ||Sigma0||, then forced strictly above 1.  The paper's xi must
     also bound the perturbed games' quantities; this evaluates it at the nominal pair given.
     """
-    if not isinstance(game, LQGame):
-        raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
-    if not isinstance(strategy, AffineStrategy):
-        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
-    strategy.check_compatible(game)
+    _check_game_strategy(game, strategy)
     d, c = game.dynamics, game.costs
     terms = {
         "A": float(_spectral(d.A).max()),
