@@ -1,0 +1,11 @@
+"""Wrappers of the suite's envs: SB3 bridges, perturbations, identified rewards, LQ policies."""
+
+from .perturbation import DynamicsPerturbation, IdentifiedReward, SurfaceSwitch
+from .policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
+from .sb3 import MultiAgentVecEnv, SingleAgentEnv
+
+__all__ = [
+    "SingleAgentEnv", "MultiAgentVecEnv",
+    "DynamicsPerturbation", "SurfaceSwitch", "IdentifiedReward",
+    "GameView", "game_view", "StrategyPolicy", "equilibrium_strategy",
+]
