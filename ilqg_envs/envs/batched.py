@@ -13,6 +13,10 @@ from .lq_env import OBSERVATION_LAYOUTS, _parse_bounds
 
 __all__ = ["BatchedLQGameEnv"]
 
+#: Episodes of noise drawn per generator call, and the cap on that buffer's size (bytes).
+EPISODES_PER_DRAW = 16
+NOISE_BUFFER_BYTES = 32 * 2 ** 20
+
 
 class BatchedLQGameEnv:
     """``num_envs`` copies of :class:`~ilqg_envs.envs.LQGameParallelEnv`'s dynamics, stepped together.
@@ -96,6 +100,7 @@ class BatchedLQGameEnv:
         for i, s in enumerate(self._slices):
             S[s, i] = 1.0
         self._Sel = S
+        self._Sel_n = np.kron(np.eye(N), np.ones((n, 1)))  # (N n, N): sums each player's n columns
         self._L0t = _psd_sqrt(dyn.Sigma0).T.copy()
         self._Lwt = np.ascontiguousarray(np.swapaxes(_psd_sqrt(dyn.W), 1, 2))
         self._mu0 = np.array(dyn.mu0)
@@ -126,6 +131,10 @@ class BatchedLQGameEnv:
             raise ConfigError(f"seed: expected an int or a numpy.random.SeedSequence, found {seed!r}")
         self.seed_sequences = ss.spawn(self.num_envs)
         self.generators = [np.random.Generator(np.random.PCG64(c)) for c in self.seed_sequences]
+        per_episode = self.num_envs * (self.T + 1) * self._n * 8
+        K = int(max(1, min(EPISODES_PER_DRAW, NOISE_BUFFER_BYTES // per_episode)))
+        self._z_buf = np.empty((self.num_envs, K, self.T + 1, self._n))
+        self._z_next = K
 
     # --- helpers ---------------------------------------------------------------------------------
     @property
@@ -153,10 +162,15 @@ class BatchedLQGameEnv:
         return obs
 
     def _new_episode(self) -> None:
-        T, n = self.T, self._n
-        z = np.empty((self.num_envs, T + 1, n))
-        for b, g in enumerate(self.generators):
-            z[b] = g.standard_normal((T + 1, n))
+        T, n, B = self.T, self._n, self.num_envs
+        if self._z_next >= self._z_buf.shape[1]:
+            # refill K episodes per copy in one call per generator: a Generator's normals drawn
+            # in one call equal those drawn in K consecutive calls, so copy b's stream is unchanged
+            for b, g in enumerate(self.generators):
+                self._z_buf[b] = g.standard_normal(self._z_buf.shape[1:])
+            self._z_next = 0
+        z = self._z_buf[:, self._z_next]
+        self._z_next += 1
         self._X = self._mu0 + z[:, 0] @ self._L0t
         self._W = np.einsum("btj,tji->tbi", z[:, 1:], self._Lwt)  # (T, B, n)
         self._t = 0
@@ -221,7 +235,7 @@ class BatchedLQGameEnv:
         self._XU[:, : self._n] = self._X
         X1 = self._XU @ self._ABt[t]
         X1 += self._W[t]
-        sc = ((X1 @ self._Qcat[t]).reshape(B, N, self._n) * X1[:, None, :]).sum(axis=2)
+        sc = ((X1 @ self._Qcat[t]) * np.tile(X1, N)) @ self._Sel_n
         lc = X1 @ self._Lt[t]
         ic = (U * (U @ self._Rbd[t])) @ self._Sel
         rewards = -(sc + lc + ic)

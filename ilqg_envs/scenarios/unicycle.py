@@ -67,6 +67,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
+from ..core.transfer import dynamics_epsilon as _dynamics_epsilon
 from ..errors import ConfigError, GameDimensionError
 
 __all__ = [
@@ -257,23 +258,12 @@ def surface_gains(surface, n_robots: int = N_ROBOTS) -> np.ndarray:
 
 
 def dynamics_epsilon(a, b) -> float:
-    """Eq. (dynamicNeighbour): max over t and i of ||A'_t - A_t||_2 and ||B'^i_t - B^i_t||_2.
+    """Eq. (dynamicNeighbour) between two games or dynamics (:func:`ilqg_envs.core.transfer.dynamics_epsilon`).
 
-    ``a`` and ``b`` are :class:`~ilqg_envs.LQGame` or :class:`~ilqg_envs.LinearGaussianDynamics`
-    of equal sizes.
+    max over t and i of ||A^a_t - A^b_t||_2 and ||B^{a,i}_t - B^{b,i}_t||_2; ``a`` and ``b`` are
+    :class:`~ilqg_envs.LQGame` or :class:`~ilqg_envs.LinearGaussianDynamics` of equal sizes.
     """
-    da = a.dynamics if isinstance(a, LQGame) else a
-    db = b.dynamics if isinstance(b, LQGame) else b
-    for name, d in (("a", da), ("b", db)):
-        if not isinstance(d, LinearGaussianDynamics):
-            raise GameDimensionError(f"{name}: expected an LQGame or LinearGaussianDynamics, found {type(d).__name__}")
-    if da.T != db.T or da.n_states != db.n_states or da.input_dims != db.input_dims:
-        raise GameDimensionError(f"b: expected T = {da.T}, n = {da.n_states}, inputs {da.input_dims}; found "
-                                 f"T = {db.T}, n = {db.n_states}, inputs {db.input_dims}")
-    eps = float(np.linalg.norm(da.A - db.A, ord=2, axis=(1, 2)).max())
-    for Ba, Bb in zip(da.B, db.B):
-        eps = max(eps, float(np.linalg.norm(Ba - Bb, ord=2, axis=(1, 2)).max()))
-    return eps
+    return _dynamics_epsilon(a.dynamics if isinstance(a, LQGame) else a, b.dynamics if isinstance(b, LQGame) else b)
 
 
 # ----------------------------------------------------------------------------------------------
