@@ -194,3 +194,34 @@ def test_onehot_and_state_only_observations():
     np.testing.assert_array_equal(obs[:, 3:].argmax(1), [1, 1])
     env2 = BatchedLQGameEnv(game, 2, observation="full_state")
     assert env2.reset()[0].shape == (2, 3)
+
+
+def test_bench_envs_quick_smoke():
+    import runpy
+    from pathlib import Path
+
+    mod = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench_envs.py"), run_name="bench")
+    res = mod["main"](["--quick", "--only", "ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "batched",
+                       "--batch", "16"])
+    assert set(res) == {"ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "BatchedLQGameEnv(paper, num_envs=16)"}
+    assert all(isinstance(v, float) and v > 0 for v in res.values())
+
+
+def test_rows_coupling_several_times_match_the_realised_states():
+    from ilqg_envs.core.game import SharedConstraints
+
+    base = paper_linear_game(constrained=False, horizon=6)
+    C = np.zeros((2, 6, 3))
+    C[0, 1], C[0, 4] = (1.0, 0.0, 0.0), (0.0, 2.0, 0.0)  # x^1_2 + 2 x^2_5 - 1 <= 0, complete at step 4
+    C[1, 0] = (0.0, 0.0, -1.0)
+    env = BatchedLQGameEnv(base.replace(constraints=SharedConstraints(C, np.array([-1.0, 0.25]))), 3, seed=0)
+    env.reset()
+    X = [env.states]
+    infos = []
+    for _ in range(6):
+        *_, info = env.step([np.full((3, 1), 0.2)] * 3)
+        infos.append(info)
+        X.append(info.get("final_state", env.states))
+    assert [list(i["constraint_rows"]) for i in infos] == [[1], [], [], [], [0], []]
+    np.testing.assert_allclose(infos[0]["constraint_values"][:, 0], 0.25 - X[1][:, 2], rtol=1e-12)
+    np.testing.assert_allclose(infos[4]["constraint_values"][:, 0], X[2][:, 0] + 2 * X[5][:, 1] - 1.0, rtol=1e-12)

@@ -9,7 +9,7 @@ import numpy as np
 from ..core.evaluate import _psd_sqrt
 from ..core.game import LQGame
 from ..errors import ConfigError, GameDimensionError, InvalidActionError
-from .lq_env import OBSERVATION_LAYOUTS, _parse_bounds
+from .lq_env import OBSERVATION_LAYOUTS, _check_agent_keys, _constraint_schedule, _parse_bounds
 
 __all__ = ["BatchedLQGameEnv"]
 
@@ -106,14 +106,10 @@ class BatchedLQGameEnv:
         self._mu0 = np.array(dyn.mu0)
         self._constrained = game.is_constrained
         if self._constrained:
-            C, d = game.constraints.C, game.constraints.d
-            nz = np.abs(C).sum(axis=2) > 0
-            last = np.where(nz.any(axis=1), T - 1 - np.argmax(nz[:, ::-1], axis=1), 0)
-            self._c_active = [np.flatnonzero(nz[:, t]) for t in range(T)]
-            self._c_CactT = [np.ascontiguousarray(C[rows, t].T) for t, rows in enumerate(self._c_active)]
-            self._c_done = [np.flatnonzero(last == t) for t in range(T)]
-            self._c_d = np.array(d)
-            self._g_run = np.zeros((B, len(d)))
+            self._c_active, Cact, self._c_done = _constraint_schedule(game)
+            self._c_CactT = [np.ascontiguousarray(c.T) for c in Cact]
+            self._c_d = np.array(game.constraints.d)
+            self._g_run = np.zeros((B, len(self._c_d)))
 
         self._X = np.zeros((B, n))
         self._XU = np.zeros((B, n + M))
@@ -188,12 +184,7 @@ class BatchedLQGameEnv:
     def _gather(self, actions) -> np.ndarray:
         B, N = self.num_envs, self.n_agents
         if isinstance(actions, Mapping):
-            unknown = [a for a in actions if a not in self.possible_agents]
-            if unknown:
-                raise InvalidActionError(f"actions: unknown agent {unknown[0]!r}; expected keys {self.possible_agents}")
-            missing = [a for a in self.possible_agents if a not in actions]
-            if missing:
-                raise InvalidActionError(f"actions: missing action for agent {missing[0]!r}")
+            _check_agent_keys(actions, self.possible_agents, self.possible_agents)
             actions = [actions[a] for a in self.possible_agents]
         elif not isinstance(actions, Sequence) and not (isinstance(actions, np.ndarray) and actions.ndim == 3):
             raise InvalidActionError(f"actions: expected a sequence of {N} arrays (num_envs, m_i), found "

@@ -55,6 +55,30 @@ def _parse_bounds(value, name: str, agents, dims, default: float) -> list[np.nda
     return out
 
 
+def _constraint_schedule(game: LQGame):
+    """Per step t: rows o with C[o, t] != 0, those rows' C[o, t] (r, n), and the rows whose last time is t.
+
+    A row's value sum_k C[o, k] x_{k+1} + d[o] is complete once its last time is reached (an
+    all-zero row counts as complete at t = 0).
+    """
+    C, T = game.constraints.C, game.T
+    nz = np.abs(C).sum(axis=2) > 0  # (O, T)
+    last = np.where(nz.any(axis=1), T - 1 - np.argmax(nz[:, ::-1], axis=1), 0)
+    active = [np.flatnonzero(nz[:, t]) for t in range(T)]
+    return active, [np.ascontiguousarray(C[rows, t]) for t, rows in enumerate(active)], \
+        [np.flatnonzero(last == t) for t in range(T)]
+
+
+def _check_agent_keys(actions: Mapping, possible_agents, live_agents) -> None:
+    """Raise InvalidActionError on the first unknown key of ``actions`` or missing live agent."""
+    unknown = [a for a in actions if a not in possible_agents]
+    if unknown:
+        raise InvalidActionError(f"actions: unknown agent {unknown[0]!r}; expected keys {list(possible_agents)}")
+    missing = [a for a in live_agents if a not in actions]
+    if missing:
+        raise InvalidActionError(f"actions: missing action for agent {missing[0]!r}")
+
+
 class LQGameParallelEnv(ParallelEnv):
     """The linear-Gaussian dynamics of an LQ game, one agent per player, rewards = minus eq. (2)'s stage costs.
 
@@ -239,14 +263,9 @@ class LQGameParallelEnv(ParallelEnv):
         # shared constraints: rows completed at step t (their last non-zero time index is t)
         self._constrained = g.is_constrained
         if self._constrained:
-            C, d = g.constraints.C, g.constraints.d
-            nz = np.abs(C).sum(axis=2) > 0  # (O, T)
-            last = np.where(nz.any(axis=1), g.T - 1 - np.argmax(nz[:, ::-1], axis=1), 0)
-            self._c_active = [np.flatnonzero(nz[:, t]) for t in range(g.T)]
-            self._c_Cact = [np.ascontiguousarray(C[rows, t]) for t, rows in enumerate(self._c_active)]
-            self._c_done = [np.flatnonzero(last == t) for t in range(g.T)]
-            self._c_d = np.array(d)
-            self._g_run = np.zeros(len(d))
+            self._c_active, self._c_Cact, self._c_done = _constraint_schedule(g)
+            self._c_d = np.array(g.constraints.d)
+            self._g_run = np.zeros(len(self._c_d))
 
     # --- seeding ------------------------------------------------------------------------------
     @property
@@ -329,12 +348,7 @@ class LQGameParallelEnv(ParallelEnv):
         """Raise the InvalidActionError that describes what is wrong with ``actions`` (slow path)."""
         if not isinstance(actions, Mapping):
             raise InvalidActionError(f"actions: expected a dict {{agent: action}}, found {type(actions).__name__}")
-        unknown = [a for a in actions if a not in self.possible_agents]
-        if unknown:
-            raise InvalidActionError(f"actions: unknown agent {unknown[0]!r}; expected keys {self.possible_agents}")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise InvalidActionError(f"actions: missing action for agent {missing[0]!r}")
+        _check_agent_keys(actions, self.possible_agents, self.agents)
         for a, m in zip(self.possible_agents, self._dims):
             try:
                 arr = np.asarray(actions[a], dtype=np.float64)
