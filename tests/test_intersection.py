@@ -369,6 +369,17 @@ def test_lq_policy_in_both_envs_follows_the_reference_without_noise(sc):
     assert np.abs(quiet.rollout_strategy().reshape(51, 12) - xs_nl).max() < 1e-4
 
 
+def test_initial_state_is_drawn_around_the_starts_for_any_reference(sc):
+    shifted = sc.reference_states + np.array([0.3, -0.2, 0.05, 0.1])
+    other = intersection_scenario(reference=(shifted, sc.reference_inputs), noise_std=0.0)
+    assert np.allclose(other.game.dynamics.mu0, -np.tile([0.3, -0.2, 0.05, 0.1], 3))
+    starts = np.array(other.config.starts).reshape(-1)
+    env = IntersectionNonlinearEnv(scenario=other)
+    x0 = np.array([env.reset(seed=s)[0]["agent_0"][:12] for s in range(400)])
+    assert np.abs(x0.mean(axis=0) - starts).max() < 4 * 0.1 / np.sqrt(400)
+    assert np.allclose(x0.std(axis=0), 0.1, rtol=0.15)
+
+
 def test_nash_policy_in_the_noisy_nonlinear_env_never_collides(sc):
     env = IntersectionNonlinearEnv(scenario=sc)
     act = lq_action_fn(env)

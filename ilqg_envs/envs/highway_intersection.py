@@ -222,8 +222,6 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
     * v0: initial version.
     """
 
-    metadata = dict(IntersectionWorldEnv.metadata)
-
     def __init__(self, scenario: IntersectionScenario | None = None, reward: str = "lq", scale: float = 2.0,
                  simulation_frequency: int = 15, process_noise: bool = True, render_size: int = 600, **kwargs):
         if not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):

@@ -229,7 +229,6 @@ class IntersectionWorldEnv(LQGameParallelEnv):
         cfg = sc.config
         self._cfg = cfg
         self._N_cars = cfg.n_cars
-        self._start = np.asarray(cfg.starts, dtype=float).reshape(-1)
         self._goals = np.asarray(cfg.goals, dtype=float)
         self._goal_w = np.asarray(cfg.goal_weights, dtype=float)
         self._ref_x = np.ascontiguousarray(sc.reference_states.reshape(cfg.horizon + 1, -1))
@@ -242,8 +241,8 @@ class IntersectionWorldEnv(LQGameParallelEnv):
         super().__init__(sc.game, renderer=renderer, name=name, **env_kw)
 
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
-        # the game's mu0 and Sigma0 describe the deviation from the reference, which starts at the starts
-        return self._start + self._mu0 + self._L0 @ z0
+        # the game's mu0 and Sigma0 are those of the deviation from the reference: x_0 = x_bar_0 + dx_0
+        return self._ref_x[0] + self._mu0 + self._L0 @ z0
 
     def _true_terms(self, t: int, x1: np.ndarray, u: np.ndarray):
         """(goal, input, speed, wall, proximity, distance to the nearest car), each (N,); cf. stage_costs."""

@@ -207,7 +207,8 @@ class IntersectionConfig:
 def unicycle_rhs(s: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Continuous-time unicycle: s (..., 4) = (p_x, p_y, theta, v), u (..., 2) -> ds/dt (..., 4)."""
     v, th = s[..., 3], s[..., 2]
-    return np.stack([v * np.cos(th), v * np.sin(th), u[..., 0] + 0.0 * v, u[..., 1] + 0.0 * v], axis=-1)
+    w, a, v = np.broadcast_arrays(u[..., 0], u[..., 1], v)
+    return np.stack([v * np.cos(th), v * np.sin(th), w, a], axis=-1)
 
 
 def rk4_step(s: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
