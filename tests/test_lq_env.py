@@ -396,7 +396,8 @@ def test_scenario_renderer_is_used_and_render_without_mode_returns_none():
     assert (env.render() == 1).all()
     plain = LQGameParallelEnv(paper_linear_game())
     plain.reset(seed=0)
-    assert plain.render() is None
+    with pytest.warns(UserWarning, match=r"without specifying any render mode"):
+        assert plain.render() is None
 
 
 def test_diverging_states_still_render():
