@@ -73,7 +73,6 @@ from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
-import scipy.linalg
 
 from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..core.nash import solve_nash
@@ -253,13 +252,15 @@ def expm_jacobians(s: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray,
     """Zero-order-hold discretisation of the continuous Jacobians frozen at (s, u).
 
     exp([[J, B_c], [0, 0]] dt) = [[A, B], [0, I]] with J = d f/ds (s), B_c = d f/du; exact for the
-    linear time-invariant system ds/dt = J s + B_c u over one step.  Returns (A (..., 4, 4), B (..., 4, 2)).
+    linear time-invariant system ds/dt = J s + B_c u over one step.  For the unicycle the augmented
+    matrix M is nilpotent (J maps (theta, v) into (p_x, p_y), B_c maps u into (theta, v): M^3 = 0),
+    so the exponential is exactly I + M + M^2 / 2: A = I + dt J, B = dt B_c + dt^2 / 2 J B_c.
+    Returns (A (..., 4, 4), B (..., 4, 2)).
     """
     J = _state_jacobian(s)
-    M = np.zeros(J.shape[:-2] + (NX + NU, NX + NU))
-    M[..., :NX, :NX], M[..., :NX, NX:] = J * dt, _BU * dt
-    E = scipy.linalg.expm(M)
-    return E[..., :NX, :NX], E[..., :NX, NX:]
+    A = np.eye(NX) + dt * J
+    B = dt * _BU + (0.5 * dt * dt) * (J @ _BU)
+    return A, B
 
 
 def rollout(s0: np.ndarray, inputs: np.ndarray, dt: float) -> np.ndarray:
