@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.game import AffineStrategy
 from ..errors import ConfigError, GameDimensionError
-from ..scenarios.intersection import IntersectionScenario, intersection_scenario, pair_distances
+from ..scenarios.intersection import IntersectionScenario, intersection_scenario, pair_distances, stage_costs
 from .lq_env import LQGameParallelEnv
 from .rendering import Canvas, Viewport, color, lighten
 
@@ -229,12 +229,9 @@ class IntersectionWorldEnv(LQGameParallelEnv):
         cfg = sc.config
         self._cfg = cfg
         self._N_cars = cfg.n_cars
-        self._goals = np.asarray(cfg.goals, dtype=float)
-        self._goal_w = np.asarray(cfg.goal_weights, dtype=float)
         self._ref_x = np.ascontiguousarray(sc.reference_states.reshape(cfg.horizon + 1, -1))
         self._ref_u = np.ascontiguousarray(sc.reference_inputs.reshape(cfg.horizon, -1))
-        self._offdiag = 1.0 - np.eye(cfg.n_cars)
-        self._no_goal = np.zeros(cfg.n_cars)
+        self._zeros = np.zeros(cfg.n_cars)
         self._last_terms = None
         if renderer is None:
             renderer = IntersectionRenderer(sc, "absolute", render_size)
@@ -244,33 +241,18 @@ class IntersectionWorldEnv(LQGameParallelEnv):
         # the game's mu0 and Sigma0 are those of the deviation from the reference: x_0 = x_bar_0 + dx_0
         return self._ref_x[0] + self._mu0 + self._L0 @ z0
 
-    def _true_terms(self, t: int, x1: np.ndarray, u: np.ndarray):
-        """(goal, input, speed, wall, proximity, distance to the nearest car), each (N,); cf. stage_costs."""
-        cfg = self._cfg
-        s = x1.reshape(self._N_cars, 4)
-        goal = ((s - self._goals) ** 2 @ self._goal_w) if t + 1 > cfg.goal_cost_start else self._no_goal
-        uu = u.reshape(self._N_cars, 2)
-        inp = cfg.input_weight * (uu * uu).sum(axis=1)
-        speed = cfg.speed_weight * s[:, 3] ** 2
-        out = np.maximum(np.abs(s[:, :2]) - cfg.wall_half_size, 0.0)
-        wall = cfg.wall_weight * (out * out).sum(axis=1)
-        dp = s[:, None, :2] - s[None, :, :2]
-        r = np.sqrt((dp * dp).sum(axis=-1))
-        prox = cfg.proximity_weight * ((np.maximum(cfg.proximity_distance - r, 0.0) ** 2) * self._offdiag).sum(axis=1)
-        dmin = (r + np.diag(np.full(self._N_cars, np.inf))).min(axis=1)
-        return goal, inp, speed, wall, prox, dmin
-
     def _cost_terms(self, t: int, x1: np.ndarray, u: np.ndarray):
-        terms = self._true_terms(t, x1, u)
-        self._last_terms = terms
+        c = stage_costs(self._cfg, t + 1, x1.reshape(self._N_cars, 4), u.reshape(self._N_cars, 2))
+        self._last_terms = c
         if self.reward_type == "lq":
             return self._lq_cost_terms(t, x1 - self._ref_x[t + 1], u - self._ref_u[t])
-        goal, inp, speed, wall, prox, _ = terms
-        return goal + speed + wall + prox, np.zeros(self._N_cars), inp
+        return c["total"] - c["input"], self._zeros, c["input"]
 
     def step(self, actions):
         observations, rewards, terminations, truncations, infos = super().step(actions)
-        goal, inp, speed, wall, prox, dmin = (a.tolist() for a in self._last_terms)
+        c = self._last_terms
+        goal, inp, speed, wall, prox, dmin = (c[k].tolist() for k in ("goal", "input", "speed", "wall", "proximity",
+                                                                       "min_distance"))
         cd = self._cfg.collision_distance
         for i, a in enumerate(self.possible_agents):
             infos[a].update(goal_cost=goal[i], speed_cost=speed[i], wall_cost=wall[i], proximity_cost=prox[i],

@@ -288,7 +288,8 @@ def stage_costs(config: IntersectionConfig, k: int, s_next: np.ndarray, u: np.nd
         s_next: (..., N, 4) absolute car states.  u: (..., N, 2) absolute inputs.
 
     Returns:
-        dict of (..., N) arrays: ``goal``, ``input``, ``speed``, ``wall``, ``proximity``, ``total``.
+        dict of (..., N) arrays: ``goal``, ``input``, ``speed``, ``wall``, ``proximity``, ``total``,
+        and ``min_distance`` (from each car to the nearest other car; inf for a single car).
     """
     goals = np.asarray(config.goals)
     gw = np.asarray(config.goal_weights)
@@ -300,12 +301,12 @@ def stage_costs(config: IntersectionConfig, k: int, s_next: np.ndarray, u: np.nd
     wall = config.wall_weight * np.sum(out**2, axis=-1)
     dp = s_next[..., :, None, :2] - s_next[..., None, :, :2]
     r = np.sqrt(np.sum(dp**2, axis=-1))  # (..., N, N), zero diagonal
-    pen = np.maximum(config.proximity_distance - r, 0.0) ** 2
     N = s_next.shape[-2]
-    pen = pen * (1.0 - np.eye(N))
+    pen = np.maximum(config.proximity_distance - r, 0.0) ** 2 * (1.0 - np.eye(N))
     prox = config.proximity_weight * np.sum(pen, axis=-1)
     total = goal + inp + speed + wall + prox
-    return dict(goal=goal, input=inp, speed=speed, wall=wall, proximity=prox, total=total)
+    dmin = np.min(r + np.diag(np.full(N, np.inf)), axis=-1)
+    return dict(goal=goal, input=inp, speed=speed, wall=wall, proximity=prox, total=total, min_distance=dmin)
 
 
 # ----------------------------------------------------------------------------------------------
