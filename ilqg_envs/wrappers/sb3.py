@@ -370,7 +370,7 @@ class MultiAgentVecEnv(VecEnv):
         self._views = [_try_view(e) for e in self.envs]
         self._others = [resolve_others(e, learners, others, v) for e, v in zip(self.envs, self._views)]
         ref = others if isinstance(others, AffineStrategy) else None
-        self._maps = [make_action_map(e0.action_space(a), action_scale, self._views[0], possible.index(a), ref)
+        self.action_maps = [make_action_map(e0.action_space(a), action_scale, self._views[0], possible.index(a), ref)
                       for a in learners]
         self._act_dtypes = [e0.action_space(a).dtype for a in learners]
         self._obs_dtype = obs0.dtype
@@ -382,7 +382,7 @@ class MultiAgentVecEnv(VecEnv):
             self._onehot = np.eye(L, dtype=obs0.dtype)
         else:
             obs_space = obs0
-        if self._maps[0].normalised:
+        if self.action_maps[0].normalised:
             act_space = spaces.Box(-1.0, 1.0, act0.shape, np.float32)
         else:
             act_space = act0
@@ -454,7 +454,7 @@ class MultiAgentVecEnv(VecEnv):
             actions = {}
             for k, a in enumerate(self.learners):
                 if a in live:
-                    actions[a] = self._maps[k].to_env(acts[self._slot(c, k)]).astype(self._act_dtypes[k])
+                    actions[a] = self.action_maps[k].to_env(acts[self._slot(c, k)]).astype(self._act_dtypes[k])
             for a in live:
                 if a not in actions:
                     actions[a] = self._others[c][a](a, raw[a], int(self._t[c]))

@@ -1,0 +1,1 @@
+"""Baselines on the ilqg-envs suite: the inverse-LQG expert, stable-baselines3 agents, metrics."""

@@ -1,0 +1,296 @@
+"""Metrics every baseline reports: per-agent return (mean, standard error), the gap to the Nash
+equilibrium's return, and for linear games the exact Nash gap of the behaviour fitted as an
+affine policy.
+
+Policies are evaluated by running the env itself (:func:`run_episodes`): episode e is reset with
+``seed + e``, so two policies evaluated with the same seed see the same initial states and the
+same process noise (the envs draw an episode's noise at reset, independently of the actions):
+common random numbers, which make return *differences* much more precise than either return.
+
+A policy is ``policy(agent, obs, t) -> action`` (env coordinates; ``ilqg_envs.wrappers`` makes
+them from strategies and :mod:`baselines.sb3_agents` from trained models), or a dict
+{agent: policy}.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ilqg_envs.core.evaluate import expected_costs, nash_gap
+from ilqg_envs.core.game import AffineStrategy
+from ilqg_envs.errors import ConfigError, GameDimensionError, InsufficientDataError, SolverError
+from ilqg_envs.wrappers.policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
+
+__all__ = ["Episodes", "run_episodes", "mean_se", "fit_affine_strategy", "AffineFit", "BaselineReport",
+           "evaluate_policy", "nash_reference", "NashReference", "is_linear_env"]
+
+
+def mean_se(x: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error (sample std with ddof=1 over sqrt(count)) along ``axis``."""
+    x = np.asarray(x, dtype=np.float64)
+    k = x.shape[axis]
+    if k < 2:
+        raise InsufficientDataError(f"x: expected at least 2 samples along axis {axis} for a standard error, found {k}")
+    return x.mean(axis=axis), x.std(axis=axis, ddof=1) / np.sqrt(k)
+
+
+@dataclass(frozen=True, eq=False)
+class Episodes:
+    """Rollouts of a policy profile in an env.
+
+    Attributes:
+        agents: the env's agents (column order of ``returns``).
+        returns: (E, N) undiscounted episode returns (sums of the env's rewards).
+        states: (E, T+1, n_env) env states x_0..x_T (``env.trajectory()``), float64.
+        inputs: (E, T, M) applied env inputs (after clipping), float64.
+        seeds: (E,) reset seeds.
+        infos: the last step's infos of every episode (a list of dicts).
+    """
+
+    agents: tuple
+    returns: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    seeds: np.ndarray
+    infos: list = field(repr=False)
+
+    def game_data(self, view: GameView) -> tuple[np.ndarray, np.ndarray]:
+        """(game states (E, T+1, n), game inputs (E, T, M)) in the game's coordinates of ``view``."""
+        E, T1 = self.states.shape[:2]
+        xs = np.stack([[view.state_to_game(t, self.states[e, t]) for t in range(T1)] for e in range(E)])
+        us = np.stack([[view.inputs_to_game(t, self.inputs[e, t]) for t in range(T1 - 1)] for e in range(E)])
+        return xs, us
+
+
+def _policies(policy, agents) -> dict:
+    if isinstance(policy, Mapping):
+        missing = [a for a in agents if a not in policy]
+        if missing:
+            raise ConfigError(f"policy: expected a policy for every agent {list(agents)}, missing {missing}")
+        out = dict(policy)
+    elif callable(policy):
+        out = dict.fromkeys(agents, policy)
+    else:
+        raise ConfigError(f"policy: expected a callable(agent, obs, t) or a dict of them, found {type(policy).__name__}")
+    for a in agents:
+        if not callable(out[a]):
+            raise ConfigError(f"policy[{a!r}]: expected a callable(agent, obs, t), found {type(out[a]).__name__}")
+    return out
+
+
+def run_episodes(env, policy, n_episodes: int, seed: int = 0, progress: Callable | None = None) -> Episodes:
+    """Run ``n_episodes`` episodes of ``policy`` in ``env`` (a ParallelEnv of the suite).
+
+    Episode e is reset with ``seed + e``.  The env must offer ``trajectory()`` (every env of the
+    suite does) and end all its agents together.
+    """
+    if not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
+        raise ConfigError(f"n_episodes: expected an integer >= 1, found {n_episodes!r}")
+    if not isinstance(seed, (int, np.integer)):
+        raise ConfigError(f"seed: expected an int, found {seed!r}")
+    agents = tuple(env.possible_agents)
+    pols = _policies(policy, agents)
+    base = env.unwrapped
+    returns = np.zeros((n_episodes, len(agents)))
+    states, inputs, infos = [], [], []
+    for e in range(int(n_episodes)):
+        obs, _ = env.reset(seed=int(seed) + e)
+        t = 0
+        last = {}
+        while env.agents:
+            actions = {a: pols[a](a, obs[a], t) for a in env.agents}
+            obs, rew, term, trunc, last = env.step(actions)
+            for k, a in enumerate(agents):
+                returns[e, k] += float(rew.get(a, 0.0))
+            t += 1
+        x, u = base.trajectory()
+        states.append(x)
+        inputs.append(u)
+        infos.append(last)
+        if progress is not None:
+            progress(1)
+    lens = {x.shape[0] for x in states}
+    if len(lens) != 1:
+        raise GameDimensionError(f"env: episodes of different lengths {sorted(lens)}; Episodes needs equal lengths")
+    return Episodes(agents, returns, np.stack(states), np.stack(inputs),
+                    np.arange(int(seed), int(seed) + int(n_episodes)), infos)
+
+
+# ----------------------------------------------------------------------------------------------
+# affine fit
+
+
+@dataclass(frozen=True, eq=False)
+class AffineFit:
+    """Least-squares affine policy fitted to behaviour, u_t = -K_t x_t - alpha_t per t.
+
+    Attributes:
+        strategy: the fitted :class:`AffineStrategy` (game coordinates).
+        relative_residual: (T,) ||U_t - fit||_F / ||U_t - mean U_t||_F (0: the behaviour is affine;
+            1: the fit explains nothing beyond the mean).
+    """
+
+    strategy: AffineStrategy
+    relative_residual: np.ndarray
+
+
+def fit_affine_strategy(states: np.ndarray, inputs: np.ndarray, input_dims) -> AffineFit:
+    """Fit u_t = -K_t x_t - alpha_t by least squares separately at every t.
+
+    Args:
+        states: (E, T+1, n) game states of E episodes.
+        inputs: (E, T, M) the stacked inputs of all players.
+        input_dims: the players' input sizes (sum M).
+
+    Raises:
+        InsufficientDataError: fewer than n + 2 episodes (the regression at each t has n + 1
+            unknowns per input and needs a residual degree of freedom).
+    """
+    X = np.asarray(states, dtype=np.float64)
+    U = np.asarray(inputs, dtype=np.float64)
+    if X.ndim != 3 or U.ndim != 3 or U.shape[:2] != (X.shape[0], X.shape[1] - 1):
+        raise GameDimensionError(f"states, inputs: expected (E, T+1, n) and (E, T, M), found {X.shape} and {U.shape}")
+    dims = tuple(int(m) for m in input_dims)
+    if sum(dims) != U.shape[2]:
+        raise GameDimensionError(f"input_dims: expected sizes summing to M = {U.shape[2]}, found {dims}")
+    E, T1, n = X.shape
+    if E < n + 2:
+        raise InsufficientDataError(f"states: expected at least n + 2 = {n + 2} episodes for the affine fit, found {E}")
+    K = np.empty((T1 - 1, U.shape[2], n))
+    a = np.empty((T1 - 1, U.shape[2]))
+    rel = np.empty(T1 - 1)
+    for t in range(T1 - 1):
+        Z = np.hstack([X[:, t], np.ones((E, 1))])
+        coef, *_ = np.linalg.lstsq(Z, U[:, t], rcond=None)  # (n + 1, M): U ~ Z coef
+        K[t], a[t] = -coef[:n].T, -coef[n]
+        r = U[:, t] - Z @ coef
+        spread = np.linalg.norm(U[:, t] - U[:, t].mean(axis=0))
+        rel[t] = np.linalg.norm(r) / spread if spread > 0 else 0.0
+    offs = np.concatenate([[0], np.cumsum(dims)])
+    strategy = AffineStrategy([K[:, offs[i]:offs[i + 1]] for i in range(len(dims))],
+                              [a[:, offs[i]:offs[i + 1]] for i in range(len(dims))])
+    return AffineFit(strategy, rel)
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+def is_linear_env(env) -> bool:
+    """True when the env steps its game's linear dynamics in the game's coordinates (exact formulas apply)."""
+    from ilqg_envs.envs.lq_env import LQGameParallelEnv
+
+    base = env.unwrapped
+    cls = type(base)
+    return isinstance(base, LQGameParallelEnv) and cls._transition is LQGameParallelEnv._transition \
+        and cls._cost_terms is LQGameParallelEnv._cost_terms and cls._initial_state is LQGameParallelEnv._initial_state
+
+
+@dataclass(frozen=True)
+class NashReference:
+    """The equilibrium's per-agent return: ``exact`` (minus the expected costs; linear envs) or Monte Carlo."""
+
+    mean: np.ndarray
+    se: np.ndarray
+    exact: bool
+
+
+def nash_reference(env, n_episodes: int = 200, seed: int = 0, strategy: AffineStrategy | None = None) -> NashReference:
+    """Return of the equilibrium strategy of the env's game (or of ``strategy``) in ``env``.
+
+    Linear envs: exactly -expected_costs(game, strategy) (se = 0; the env's rewards are the
+    game's stage costs).  Other envs: Monte Carlo with ``n_episodes`` episodes from ``seed``.
+    """
+    view = game_view(env)
+    strategy = equilibrium_strategy(view.game) if strategy is None else strategy
+    if is_linear_env(env):
+        ec = -expected_costs(view.game, strategy)
+        return NashReference(ec, np.zeros_like(ec), True)
+    ep = run_episodes(env, StrategyPolicy(view, strategy), n_episodes, seed)
+    m, s = mean_se(ep.returns)
+    return NashReference(m, s, False)
+
+
+@dataclass(frozen=True, eq=False)
+class BaselineReport:
+    """What a baseline reports, per agent (arrays of length N in ``agents`` order).
+
+    Attributes:
+        name: the baseline's name.  agents: the env's agents.
+        return_mean, return_se: episode return mean and standard error.
+        nash_return, nash_return_se: the equilibrium's return (se 0 when exact).
+        gap_to_nash: return_mean - nash_return (negative: worse than the equilibrium).
+        gap_se: standard error of the gap (paired over common seeds when the reference is a
+            Monte Carlo estimate on the same seeds, else return_se).
+        nash_gap: (N,) exact Nash gap of the fitted affine policy in the game (linear envs only),
+            else None.  fit_relative_residual: mean over t of the fit's relative residual.
+        n_episodes, seed: the evaluation's size and seeds.
+    """
+
+    name: str
+    agents: tuple
+    return_mean: np.ndarray
+    return_se: np.ndarray
+    nash_return: np.ndarray
+    nash_return_se: np.ndarray
+    gap_to_nash: np.ndarray
+    gap_se: np.ndarray
+    nash_gap: np.ndarray | None
+    fit_relative_residual: float | None
+    n_episodes: int
+    seed: int
+    extra: dict = field(default_factory=dict)
+
+    def rows(self) -> list[dict]:
+        """One flat dict per agent (for CSV)."""
+        out = []
+        for i, a in enumerate(self.agents):
+            out.append({"baseline": self.name, "agent": a, "return_mean": float(self.return_mean[i]),
+                        "return_se": float(self.return_se[i]), "nash_return": float(self.nash_return[i]),
+                        "nash_return_se": float(self.nash_return_se[i]), "gap_to_nash": float(self.gap_to_nash[i]),
+                        "gap_se": float(self.gap_se[i]),
+                        "nash_gap": None if self.nash_gap is None else float(self.nash_gap[i]),
+                        "fit_relative_residual": self.fit_relative_residual, "n_episodes": self.n_episodes,
+                        "seed": self.seed, **self.extra})
+        return out
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def evaluate_policy(env, policy, name: str = "policy", n_episodes: int = 100, seed: int = 0,
+                    fit_affine: bool = True, reference: NashReference | None = None) -> BaselineReport:
+    """Evaluate a policy profile in ``env``: returns, gap to the equilibrium, and the exact Nash gap
+    of its affine fit (linear envs, at least n + 2 episodes).
+
+    The equilibrium reference is exact for linear envs; otherwise it is run on the same seeds and
+    the gap's standard error is the paired one.
+    """
+    ep = run_episodes(env, policy, n_episodes, seed)
+    m, s = mean_se(ep.returns)
+    view = game_view(env)
+    linear = is_linear_env(env)
+    if reference is None and not linear:
+        nash_ep = run_episodes(env, StrategyPolicy(view), n_episodes, seed)
+        nm, ns = mean_se(nash_ep.returns)
+        reference = NashReference(nm, ns, False)
+        _, gap_se = mean_se(ep.returns - nash_ep.returns)
+    else:
+        reference = nash_reference(env) if reference is None else reference
+        gap_se = np.sqrt(s ** 2 + reference.se ** 2)
+    gap = m - reference.mean
+    ng, fit_res, extra = None, None, {}
+    n = view.game.n_states
+    if fit_affine and ep.states.shape[0] >= n + 2:
+        xs, us = ep.game_data(view)
+        fit = fit_affine_strategy(xs, us, view.game.input_dims)
+        fit_res = float(fit.relative_residual.mean())
+        if linear:
+            try:
+                ng = nash_gap(view.game, fit.strategy)
+            except SolverError as e:  # the constrained best-response QP can end inaccurate: report, not guess
+                extra["nash_gap_error"] = str(e)
+    return BaselineReport(name, ep.agents, m, s, reference.mean, reference.se, gap, gap_se, ng, fit_res,
+                          int(n_episodes), int(seed), extra)

@@ -1,0 +1,283 @@
+"""stable-baselines3 agents on the suite: PPO and SAC, per agent or parameter-shared, with saved
+models, logs and evaluation.
+
+* :func:`train_single_agent` -- one agent on :class:`~ilqg_envs.wrappers.SingleAgentEnv` (the
+  others on fixed policies, the equilibrium by default: the agent learns a best response, whose
+  optimum is known exactly for linear games), ``n_envs`` env copies in SB3's ``DummyVecEnv``.
+* :func:`train_per_agent` -- :func:`train_single_agent` for every agent.
+* :func:`train_shared` -- one model for all agents on
+  :class:`~ilqg_envs.wrappers.MultiAgentVecEnv` (parameter sharing; the agent's one-hot index is
+  appended to its observation).
+
+Defaults: ``gamma = 1`` (the games' objective is the undiscounted finite-horizon sum of eq. (2);
+the bridges report the game's horizon as a termination, so nothing is bootstrapped past T),
+``MlpPolicy`` with SB3's default network, CPU.  Logs: SB3's CSV logger (``progress.csv``: the
+training curve ``rollout/ep_rew_mean`` against ``time/total_timesteps``) and, when
+``tensorboard`` is importable, TensorBoard event files in the same folder.  A
+:class:`TrainedModel` saves the SB3 zip plus a JSON sidecar (algorithm, agents, action maps) and
+loads back with :meth:`TrainedModel.load`; :meth:`TrainedModel.policy` is a policy
+``(agent, obs, t) -> env action`` for :func:`baselines.metrics.evaluate_policy`.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ilqg_envs.errors import ConfigError, FileFormatError
+from ilqg_envs.wrappers.sb3 import ActionMap, MultiAgentVecEnv, SingleAgentEnv
+
+__all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "TrainedModel", "train_single_agent", "train_per_agent",
+           "train_shared", "joint_policy", "make_logger", "tensorboard_available", "read_training_curve"]
+
+ALGORITHMS = ("PPO", "SAC")
+
+#: Our defaults per algorithm (SB3's otherwise); ``algo_kwargs`` override them.
+DEFAULT_HYPERPARAMETERS = {
+    "PPO": dict(n_steps=64, batch_size=128, n_epochs=10, learning_rate=1e-3, gamma=1.0, gae_lambda=0.95),
+    "SAC": dict(learning_rate=1e-3, gamma=1.0, buffer_size=100_000, learning_starts=500, batch_size=256),
+}
+
+
+def tensorboard_available() -> bool:
+    return importlib.util.find_spec("tensorboard") is not None
+
+
+def make_logger(folder, verbose: bool = False):
+    """An SB3 logger writing ``progress.csv`` (and TensorBoard events when available) to ``folder``."""
+    from stable_baselines3.common.logger import configure
+
+    formats = ["csv"] + (["tensorboard"] if tensorboard_available() else []) + (["stdout"] if verbose else [])
+    return configure(str(folder), formats)
+
+
+def read_training_curve(log_dir) -> tuple[np.ndarray, np.ndarray]:
+    """(timesteps, rollout/ep_rew_mean) from an SB3 ``progress.csv`` in ``log_dir`` (rows without it skipped)."""
+    path = Path(log_dir) / "progress.csv"
+    if not path.is_file():
+        raise FileFormatError(f"log_dir: expected {path} (an SB3 CSV log), found no such file")
+    ts, rew = [], []
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            r, t = row.get("rollout/ep_rew_mean", ""), row.get("time/total_timesteps", "")
+            if r not in ("", None) and t not in ("", None):
+                ts.append(float(t))
+                rew.append(float(r))
+    return np.asarray(ts), np.asarray(rew)
+
+
+def _algo_class(algo: str):
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"algo: expected one of {list(ALGORITHMS)}, found {algo!r}")
+    import stable_baselines3 as sb3
+
+    return getattr(sb3, algo)
+
+
+@dataclass(eq=False)
+class TrainedModel:
+    """An SB3 model and what is needed to act with it in the env.
+
+    Attributes:
+        model: the SB3 algorithm object.  algo: ``"PPO"`` or ``"SAC"``.
+        agents: the learning agents, in slot order (one for a per-agent model).
+        action_maps: one :class:`~ilqg_envs.wrappers.sb3.ActionMap` per learning agent.
+        agent_index: whether the model's observations carry the agent's one-hot index.
+        log_dir, model_path: where its logs and its saved files are (or None).
+    """
+
+    model: object
+    algo: str
+    agents: tuple
+    action_maps: list
+    agent_index: bool = False
+    log_dir: Path | None = None
+    model_path: Path | None = None
+    info: dict = field(default_factory=dict)
+
+    def _model_obs(self, agent, obs) -> np.ndarray:
+        o = np.asarray(obs).reshape(-1)
+        if self.agent_index:
+            onehot = np.zeros(len(self.agents), dtype=o.dtype)
+            onehot[self.agents.index(agent)] = 1
+            o = np.concatenate((o, onehot))
+        return o
+
+    def act(self, agent, obs, t=None, deterministic: bool = True) -> np.ndarray:
+        """The env action of ``agent`` for its observation (float32)."""
+        if agent not in self.agents:
+            raise ConfigError(f"agent: this model controls {list(self.agents)}, found {agent!r}")
+        a, _ = self.model.predict(self._model_obs(agent, obs), deterministic=deterministic)
+        return self.action_maps[self.agents.index(agent)].to_env(a).astype(np.float32)
+
+    def policy(self, deterministic: bool = True) -> Callable:
+        """A policy ``(agent, obs, t) -> env action`` for the agents this model controls."""
+        return lambda agent, obs, t=None: self.act(agent, obs, t, deterministic)
+
+    def save(self, path) -> Path:
+        """Save ``path``.zip (SB3) and ``path``.json (our sidecar); returns the zip's path."""
+        path = Path(path).with_suffix("")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.model.save(str(path))
+        side = {"algo": self.algo, "agents": list(self.agents), "agent_index": self.agent_index,
+                "action_maps": [{"center": m.center.tolist(), "half_range": m.half_range.tolist(),
+                                 "normalised": m.normalised} for m in self.action_maps],
+                "info": self.info}
+        from ilqg_envs.core.io import atomic_write_bytes
+
+        atomic_write_bytes(path.with_suffix(".json"), json.dumps(side, indent=2).encode())
+        self.model_path = path.with_suffix(".zip")
+        return self.model_path
+
+    @classmethod
+    def load(cls, path) -> "TrainedModel":
+        """Load a model saved by :meth:`save` (``path`` with or without ``.zip``)."""
+        path = Path(path).with_suffix("")
+        side_path = path.with_suffix(".json")
+        try:
+            side = json.loads(side_path.read_text())
+            algo = side["algo"]
+            maps = [ActionMap(np.asarray(m["center"], dtype=np.float64), np.asarray(m["half_range"], dtype=np.float64),
+                              bool(m["normalised"])) for m in side["action_maps"]]
+            agents = tuple(side["agents"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise FileFormatError(f"path: expected the sidecar {side_path} written by TrainedModel.save, "
+                                  f"found an unreadable file ({e})") from None
+        model = _algo_class(algo).load(str(path.with_suffix(".zip")), device="cpu")
+        return cls(model, algo, agents, maps, bool(side.get("agent_index", False)), None, path.with_suffix(".zip"),
+                   dict(side.get("info", {})))
+
+
+def _hyper(algo, algo_kwargs):
+    kw = dict(DEFAULT_HYPERPARAMETERS[algo])
+    kw.update(algo_kwargs or {})
+    return kw
+
+
+def _check_budget(total_timesteps, seed):
+    if not isinstance(total_timesteps, (int, np.integer)) or total_timesteps < 1:
+        raise ConfigError(f"total_timesteps: expected an integer >= 1, found {total_timesteps!r}")
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+        raise ConfigError(f"seed: expected an int, found {seed!r}")
+
+
+def _learn(model, total_timesteps, log_dir, progress_bar, callback=None):
+    if log_dir is not None:
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        model.set_logger(make_logger(log_dir))
+    model.learn(int(total_timesteps), progress_bar=progress_bar, callback=callback)
+
+
+def train_single_agent(env_fn: Callable, agent, others=None, algo: str = "PPO", total_timesteps: int = 20_000,
+                       seed: int = 0, n_envs: int = 4, log_dir=None, save_path=None, action_scale="auto",
+                       env_wrapper: Callable | None = None, algo_kwargs: dict | None = None,
+                       progress_bar: bool = False, callback=None) -> TrainedModel:
+    """Train ``agent`` with PPO or SAC on :class:`SingleAgentEnv` views of ``n_envs`` env copies.
+
+    Args:
+        env_fn: zero-argument callable returning a fresh ParallelEnv.
+        agent: the learning agent (id or index).
+        others: the other agents' policies (default: the equilibrium of the env's game).
+        algo: ``"PPO"`` or ``"SAC"``.  total_timesteps: environment steps of the learner.
+        seed: ``PPO(seed=seed)``: torch, the action noise and env copy k's first reset
+            (``seed + k``).
+        log_dir: folder for ``progress.csv`` (and TensorBoard events); None: no logs.
+        save_path: where to save the model (``.zip`` + ``.json``); None: not saved.
+        action_scale: as :class:`SingleAgentEnv`.
+        env_wrapper: optional callable applied to each fresh ParallelEnv before the view (e.g.
+            ``lambda e: IdentifiedReward(e, costs)``).
+        algo_kwargs: overrides of :data:`DEFAULT_HYPERPARAMETERS`.
+    """
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    cls = _algo_class(algo)
+    _check_budget(total_timesteps, seed)
+    if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise ConfigError(f"n_envs: expected an integer >= 1, found {n_envs!r}")
+    wrap = env_wrapper or (lambda e: e)
+    views = []
+
+    def make():
+        v = SingleAgentEnv(wrap(env_fn()), agent, others, action_scale=action_scale)
+        views.append(v)
+        return Monitor(v)
+
+    venv = DummyVecEnv([make for _ in range(int(n_envs))])
+    model = cls("MlpPolicy", venv, seed=int(seed), device="cpu", verbose=0, **_hyper(algo, algo_kwargs))
+    _learn(model, total_timesteps, log_dir, progress_bar, callback)
+    v0 = views[0]
+    tm = TrainedModel(model, algo, (v0.agent,), [v0.action_map], False, None if log_dir is None else Path(log_dir),
+                      info={"mode": "single_agent", "total_timesteps": int(total_timesteps), "seed": int(seed),
+                            "n_envs": int(n_envs)})
+    if save_path is not None:
+        tm.save(save_path)
+    return tm
+
+
+def train_per_agent(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 20_000, seed: int = 0,
+                    log_dir=None, save_dir=None, **kwargs) -> dict:
+    """:func:`train_single_agent` for every agent (agent k with seed ``seed + 1000 k``), the others on
+    their equilibrium strategy (or ``others=``); returns {agent: TrainedModel}."""
+    agents = list(env_fn().possible_agents)
+    out = {}
+    for k, a in enumerate(agents):
+        ld = None if log_dir is None else Path(log_dir) / a
+        sp = None if save_dir is None else Path(save_dir) / f"{algo.lower()}_{a}"
+        out[a] = train_single_agent(env_fn, a, algo=algo, total_timesteps=total_timesteps, seed=seed + 1000 * k,
+                                    log_dir=ld, save_path=sp, **kwargs)
+    return out
+
+
+def train_shared(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 20_000, seed: int = 0,
+                 n_copies: int = 4, agents=None, others=None, log_dir=None, save_path=None, action_scale="auto",
+                 env_wrapper: Callable | None = None, algo_kwargs: dict | None = None,
+                 progress_bar: bool = False, callback=None) -> TrainedModel:
+    """One model for all (or the given) agents on :class:`MultiAgentVecEnv` (parameter sharing).
+
+    ``total_timesteps`` counts VecEnv slot-steps (n_copies x agents per env step).  With several
+    learning agents their observations carry the agent's one-hot index.  Other arguments as
+    :func:`train_single_agent`.
+    """
+    cls = _algo_class(algo)
+    _check_budget(total_timesteps, seed)
+    wrap = env_wrapper or (lambda e: e)
+    venv = MultiAgentVecEnv(lambda: wrap(env_fn()), n_copies, seed=int(seed), agents=agents, others=others,
+                            action_scale=action_scale)
+    model = cls("MlpPolicy", venv, seed=int(seed), device="cpu", verbose=0, **_hyper(algo, algo_kwargs))
+    _learn(model, total_timesteps, log_dir, progress_bar, callback)
+    tm = TrainedModel(model, algo, tuple(venv.learners), list(venv.action_maps), venv.agent_index,
+                      None if log_dir is None else Path(log_dir),
+                      info={"mode": "shared", "total_timesteps": int(total_timesteps), "seed": int(seed),
+                            "n_copies": int(n_copies)})
+    if save_path is not None:
+        tm.save(save_path)
+    return tm
+
+
+def joint_policy(models, fallback=None, agents=None) -> dict:
+    """{agent: policy} from a TrainedModel (shared) or a dict {agent: TrainedModel}.
+
+    With ``fallback`` (a policy, e.g. an equilibrium
+    :class:`~ilqg_envs.wrappers.StrategyPolicy`) and ``agents`` (all the env's agents), the
+    agents no model controls get ``fallback``.
+    """
+    if isinstance(models, TrainedModel):
+        models = {a: models for a in models.agents}
+    out = {}
+    for a, m in models.items():
+        if not isinstance(m, TrainedModel):
+            raise ConfigError(f"models[{a!r}]: expected a TrainedModel, found {type(m).__name__}")
+        out[a] = m.policy()
+    if fallback is not None:
+        if agents is None:
+            raise ConfigError("agents: expected the env's agents together with fallback=, found None")
+        for a in agents:
+            out.setdefault(a, fallback)
+    return out
