@@ -1,0 +1,418 @@
+"""Generalized Nash equilibrium of an LQG game with shared affine constraints on the mean.
+
+Section II of the paper.  A game with shared constraints g(E x) = sum_k C[:, k] E[x_{k+1}] + d <= 0
+and one shared dual lambda >= 0 has, by the KKT conditions (eq. KKTconditions), the equilibria
+
+    (K, alpha) = feedback Nash of the *unconstrained* game with lbar^i_k = l^i_k + C[:, k]' lambda,
+    lambda >= 0,   g <= 0,   lambda' g = 0
+
+(eq. (2) has the cost l'x with no factor 2, so the multiplier enters lbar unhalved).
+
+**C~ and d~ exactly (eq. linearInLambda).**  The gains K and the value matrices P do not depend on
+the linear cost terms (nash.py); with K fixed, the offsets alpha and the linear value terms zeta are
+*linear* in the linear terms, and the mean trajectory is affine in alpha.  So one backward pass
+with a matrix of right-hand sides -- column 0 the game's own l (with mu0 driving the mean), column
+1 + o the row C[o] given to every player (with zero initial mean) -- yields
+
+    g(lambda) = C~ lambda + d~,   d~ = g at lambda = 0 (uses the game's l and mu0; compare D5),
+    C~[:, o]  = the change in g per unit lambda_o.
+
+The recursion on those columns (our full zeta, see nash.py's docstring) is, for t = T-1..0,
+
+    a_t = Phi_t^{-1} [1/2 B^i' Z^i_{t+1}]_i,        beta_t = sum_j B^j a^j_t,
+    Z^i_t = F_t' (Z^i_{t+1} - 2 P^i_{t+1} beta_t) + 2 K^i' R^i a^i_t + L^i_{t-1}   (t >= 1),
+
+with Z^i_T = L^i_{T-1}, and the mean columns mu_{t+1} = F_t mu_t - B_t a_t.  (The paper's printed
+C~ = c'ZHG is twice this one and has the slips D2-D4 of PAPER_NOTES.md.)
+
+The LCP  lambda >= 0, -(C~ lambda + d~) >= 0, complementarity  is LCP(M = -C~, q = -d~); C~ is
+in general neither symmetric nor definite (Remark 1), so it is solved exactly by Lemke's method
+(:mod:`ilqg_envs.core.lcp`), with the MILP formulation as fallback.  The returned strategy is the
+feedback Nash of the augmented game, and the residuals are measured on its exactly propagated mean
+trajectory, independently of C~.
+
+:func:`constrained_best_response_costs` is the independent certificate used by ``nash_gap``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
+from .evaluate import closed_loop, expected_costs, propagate
+from .game import AffineStrategy, LQGame, QuadraticCosts
+from .lcp import LCPResult, solve_lcp
+from .lqr import lqr_affine
+from .nash import NashSolution, solve_nash
+
+__all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "constrained_best_response_costs",
+           "augmented_linear_terms", "ACTIVE_TOL"]
+
+#: A constraint row counts as active when g_o >= -ACTIVE_TOL * (1 + |d_o| + |C_o| |E x|_inf).
+ACTIVE_TOL = 1e-8
+
+
+def augmented_linear_terms(costs: QuadraticCosts, constraints, lam: np.ndarray) -> tuple:
+    """lbar^i_k = l^i_k + C[:, k]' lambda for every player: tuple of N arrays (T, n)."""
+    shift = np.einsum("o,otn->tn", lam, constraints.C)
+    return tuple(l + shift for l in costs.l)
+
+
+def _phi_t(B_t, Pn, R_all_t, slices):
+    """Phi_t (M, M): block rows B^i' P^i_{t+1} B_t plus blkdiag(R_t)."""
+    BtP = np.concatenate([B_t[:, s].T @ Pn[i] for i, s in enumerate(slices)])
+    return BtP @ B_t + R_all_t
+
+
+def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarray, mu0_cols: np.ndarray):
+    """Offsets and mean trajectories for r sets of linear terms with the gains fixed.
+
+    Args:
+        K_all: (T, M, n) the gains (independent of linear terms).  P: (N, T+1, n, n) value matrices.
+        L: (N, T, n, r) linear terms, column j one set (index k weights x_{k+1}).
+        mu0_cols: (n, r) initial mean of each column.
+
+    Returns:
+        (a (T, M, r) offsets, mu (T+1, n, r) mean states) of each column.
+    """
+    dyn, costs = game.dynamics, game.costs
+    T, n, sl = dyn.T, dyn.n_states, dyn.input_slices
+    B, M = dyn.B_all, dyn.B_all.shape[-1]
+    F = dyn.A - B @ K_all
+    R_all = np.zeros((T, M, M))
+    for i, s in enumerate(sl):
+        R_all[:, s, s] = costs.R[i]
+    r = L.shape[-1]
+    Z = L[:, T - 1].copy()
+    a = np.empty((T, M, r))
+    for t in range(T - 1, -1, -1):
+        Pn = P[:, t + 1]
+        Phi = _phi_t(B[t], Pn, R_all[t], sl)
+        rhs = 0.5 * np.concatenate([B[t][:, s].T @ Z[i] for i, s in enumerate(sl)])
+        at = np.linalg.solve(Phi, rhs)
+        a[t] = at
+        beta = B[t] @ at
+        RA = R_all[t] @ at
+        Zn = np.empty_like(Z)
+        for i, s in enumerate(sl):
+            Zn[i] = F[t].T @ (Z[i] - 2.0 * Pn[i] @ beta) + 2.0 * K_all[t][s].T @ RA[s]
+            if t >= 1:
+                Zn[i] += L[i, t - 1]
+        Z = Zn
+    mu = np.empty((T + 1, n, r))
+    mu[0] = mu0_cols
+    for t in range(T):
+        mu[t + 1] = F[t] @ mu[t] - B[t] @ a[t]
+    return a, mu
+
+
+@dataclass(frozen=True, eq=False)
+class GNELinearization:
+    """g(lambda) = C_tilde @ lambda + d_tilde (eq. linearInLambda), exactly, for a constrained game.
+
+    Attributes: C_tilde (O, O), d_tilde (O,), nash (the unconstrained equilibrium, lambda = 0),
+    alpha_response (T, M, O) d alpha_t / d lambda, mean_response (T+1, n, O) d E[x_t] / d lambda.
+    """
+
+    C_tilde: np.ndarray
+    d_tilde: np.ndarray
+    nash: NashSolution
+    alpha_response: np.ndarray
+    mean_response: np.ndarray
+
+
+def _check_constrained(game, name="game"):
+    if not isinstance(game, LQGame):
+        raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
+    if not game.is_constrained:
+        raise ConfigError(f"{name}: has no shared constraints; use solve_nash or solve_gne")
+
+
+def gne_linearization(game: LQGame) -> GNELinearization:
+    """Exact C~ and d~ of a constrained game by one backward pass with 1 + O right-hand sides."""
+    _check_constrained(game)
+    dyn, costs, cons = game.dynamics, game.costs, game.constraints
+    base = solve_nash(game.replace(constraints=None))
+    N, T, n, O = game.n_players, game.T, game.n_states, cons.n_constraints
+    L = np.zeros((N, T, n, 1 + O))
+    for i in range(N):
+        L[i, :, :, 0] = costs.l[i]
+    L[:, :, :, 1:] = np.moveaxis(cons.C, 0, -1)[None]
+    mu0 = np.zeros((n, 1 + O))
+    mu0[:, 0] = dyn.mu0
+    a, mu = _offset_response(game, base.strategy.K_all, np.stack(base.P), L, mu0)
+    g = np.einsum("otn,tnr->or", cons.C, mu[1:])
+    return GNELinearization(g[:, 1:], g[:, 0] + cons.d, base, a[:, :, 1:], mu[:, :, 1:])
+
+
+def _infeasible_rows(A: np.ndarray, b: np.ndarray, nonneg: bool, tol: float = 1e-9) -> list[int]:
+    """Rows of A x <= b that cannot hold together, from a Farkas certificate (empty if feasible).
+
+    The system (with x >= 0 if ``nonneg``, x free otherwise) is infeasible iff some y >= 0 has
+    A'y >= 0 (A'y = 0 for free x) and b'y < 0.  The simplex vertex of
+    min b'y s.t. those conditions, sum y = 1 (HiGHS) has a small support: the rows returned.
+    """
+    from scipy.optimize import linprog
+
+    O, k = A.shape
+    ones = np.ones((1, O))
+    kw = dict(A_ub=-A.T, b_ub=np.zeros(k)) if nonneg else dict(A_eq=np.vstack([A.T, ones]),
+                                                              b_eq=np.concatenate([np.zeros(k), [1.0]]))
+    if nonneg:
+        kw.update(A_eq=ones, b_eq=[1.0])
+    res = linprog(b, bounds=[(0, None)] * O, method="highs-ds", **kw)
+    if res.status != 0 or res.fun >= -tol * (1.0 + np.abs(b).max()):
+        return []
+    return [int(o) for o in np.flatnonzero(res.x > tol)]
+
+
+@dataclass(frozen=True, eq=False)
+class GNESolution:
+    """A generalized Nash equilibrium with one shared dual lambda (Section II).
+
+    Attributes:
+        strategy: the equilibrium :class:`AffineStrategy` (feedback Nash of the augmented game).
+        lam: (O,) the shared dual lambda >= 0 (empty for an unconstrained game).
+        constraint_values: (O,) g = sum_k C[:, k] E[x_{k+1}] + d at the equilibrium, from an exact
+            propagation of ``strategy`` (not from C~).
+        complementarity_residual: max_o |lambda_o g_o|.
+        feasibility_residual: max(0, max_o g_o).
+        active: (O,) bool, g_o >= -ACTIVE_TOL * scale_o.
+        lbar: tuple of N arrays (T, n), the augmented linear terms l + C'lambda.
+        C_tilde, d_tilde: the exact LCP data (eq. linearInLambda), (O, O) and (O,).
+        nash: :class:`NashSolution` of the augmented game (values P, zeta, c of lbar).
+        expected_costs: (N,) each player's expected cost of eq. (2) with its true l.
+        lcp: the :class:`~ilqg_envs.core.lcp.LCPResult` (method, status, pivots), or None.
+    """
+
+    strategy: AffineStrategy
+    lam: np.ndarray
+    constraint_values: np.ndarray
+    complementarity_residual: float
+    feasibility_residual: float
+    active: np.ndarray
+    lbar: tuple
+    C_tilde: np.ndarray
+    d_tilde: np.ndarray
+    nash: NashSolution
+    expected_costs: np.ndarray
+    lcp: LCPResult | None
+
+
+def _row_scale(constraints, mean_states) -> np.ndarray:
+    """(O,) the size of each row's terms, 1 + |d_o| + sum|C_o| max|E x|: the scale of its tolerances."""
+    return 1.0 + np.abs(constraints.d) + np.abs(constraints.C).sum(axis=(1, 2)) * np.abs(mean_states).max()
+
+
+def _active_mask(constraints, mean_states, g, tol):
+    return g >= -tol * _row_scale(constraints, mean_states)
+
+
+def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL,
+              milp_time_limit: float = 10.0) -> GNESolution:
+    """Generalized Nash equilibrium of a game with shared constraints (exact LCP on C~, d~).
+
+    Args:
+        game: an :class:`LQGame`; without constraints the result is its Nash equilibrium with an
+            empty lambda.
+        method: LCP method: ``"auto"`` (default: Lemke, then the MILP if Lemke ends on a ray),
+            ``"lemke"`` or ``"milp"`` (see :mod:`ilqg_envs.core.lcp`).
+        active_tol: relative tolerance of the ``active`` mask.
+        milp_time_limit: seconds given to the MILP (fallback or ``method="milp"``).
+
+    Returns:
+        :class:`GNESolution`.
+
+    Raises:
+        InfeasibleConstraintsError: no lambda >= 0 meets the constraints; ``.rows`` lists the rows
+            that cannot be met together.
+        SolverError: the constraints can be met but no complementary lambda was found.
+        SingularSystemError: from the Nash solve.
+    """
+    if not isinstance(game, LQGame):
+        raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
+    if method not in ("auto", "lemke", "milp"):
+        raise ConfigError(f"method: expected 'auto', 'lemke' or 'milp', found {method!r}")
+    if not game.is_constrained:
+        sol = solve_nash(game.replace(constraints=None))
+        e = np.zeros(0)
+        return GNESolution(sol.strategy, e, e, 0.0, 0.0, np.zeros(0, bool), tuple(game.costs.l),
+                           np.zeros((0, 0)), e, sol, sol.expected_costs, None)
+    lin = gne_linearization(game)
+    Ct, dt = lin.C_tilde, lin.d_tilde
+    milp_opts = dict(time_limit=milp_time_limit)
+    if method == "milp":
+        lcp = solve_lcp(-Ct, -dt, method="milp", **milp_opts)
+    else:
+        lcp = solve_lcp(-Ct, -dt, method="lemke")
+    if not lcp.success:
+        rows = _infeasible_rows(Ct, -dt, nonneg=True)
+        if rows:
+            raise InfeasibleConstraintsError(
+                f"solve_gne: the shared constraints cannot be met by any lambda >= 0; rows {rows} "
+                f"cannot hold together (LCP {lcp.method} ended with status {lcp.status!r})", rows)
+        if method == "auto":
+            lcp = solve_lcp(-Ct, -dt, method="milp", **milp_opts)
+        if not lcp.success:
+            raise SolverError(
+                f"solve_gne: the constraints are feasible but no complementary lambda was found "
+                f"(LCP {lcp.method} status {lcp.status!r}, complementarity {lcp.complementarity:.3g})")
+    lam = lcp.z
+    lbar = augmented_linear_terms(game.costs, game.constraints, lam)
+    aug = game.replace(costs=game.costs.replace(l=lbar), constraints=None)
+    nash = solve_nash(aug)
+    mean = propagate(game, nash.strategy).mean_states
+    g = game.constraints.values(mean)
+    comp = float(np.max(np.abs(lam * g)))
+    feas = float(max(0.0, g.max()))
+    return GNESolution(
+        strategy=nash.strategy, lam=lam, constraint_values=g, complementarity_residual=comp,
+        feasibility_residual=feas, active=_active_mask(game.constraints, mean, g, active_tol), lbar=lbar,
+        C_tilde=Ct, d_tilde=dt, nash=nash, expected_costs=expected_costs(game, nash.strategy), lcp=lcp,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# the independent certificate: each player's best response under the shared constraints
+
+
+def _condensed_mean(A, drift, B, mu0):
+    """Mean states mu_{k+1} = h_k + G_k v for x_{t+1} = A_t x_t + drift_t + B_t v_t, x_0 = mu0.
+
+    Returns h (T, n) and G (T, n, T*m) (G_k's columns for v_j, j > k, are zero).
+    """
+    T, n, m = B.shape
+    h = np.empty((T, n))
+    G = np.zeros((T, n, T * m))
+    prev_h, prev_G = mu0, np.zeros((n, T * m))
+    for k in range(T):
+        h[k] = A[k] @ prev_h + drift[k]
+        G[k] = A[k] @ prev_G
+        G[k][:, k * m : (k + 1) * m] = B[k]
+        prev_h, prev_G = h[k], G[k]
+    return h, G
+
+
+#: Clarabel settings of the best-response QPs: tight, because the Nash gap is a small difference
+#: of two costs (with Clarabel's defaults the gap at an exact GNE is off by ~1e-7 relative).
+BEST_RESPONSE_CLARABEL = dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10)
+
+
+def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solver: str = "CLARABEL",
+                                    **solver_options) -> np.ndarray:
+    """(N,) each player's least expected cost over its own affine policy, the others fixed,
+    subject to the shared constraints on the expected state.
+
+    For fixed gains the cost splits into a mean part (the mean states and mean inputs) and a
+    covariance part (the gains only), and the constraints act on the mean only.  Any mean input
+    sequence is reachable through the offsets whatever the gains, so the best response is
+
+        min over K^i of the covariance part   -- single-player LQR (:func:`lqr_affine`, zero mean)
+      + min over mean inputs v of the mean part s.t. the constraints  -- a convex QP (cvxpy).
+
+    Args:
+        game, strategy: the game (constrained or not) and the strategy every player follows.
+        solver: a cvxpy solver name (default Clarabel, run with :data:`BEST_RESPONSE_CLARABEL`).
+        **solver_options: passed to ``Problem.solve``.
+
+    Raises:
+        InfeasibleConstraintsError: some player cannot meet the constraints with the others' strategy
+            fixed (names the player and the rows).
+        SolverError: the QP solver did not reach an optimal status.
+    """
+    import cvxpy as cp
+
+    if not isinstance(game, LQGame):
+        raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
+    if not isinstance(strategy, AffineStrategy):
+        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+    strategy.check_compatible(game)
+    dyn, costs = game.dynamics, game.costs
+    T, n = game.T, game.n_states
+    cons = game.constraints if game.is_constrained else None
+    out = np.empty(game.n_players)
+    for i, s in enumerate(strategy.input_slices):
+        others = np.ones(dyn.B_all.shape[-1], dtype=bool)
+        others[s] = False
+        Bo = dyn.B_all[..., others]
+        A_i = dyn.A - Bo @ strategy.K_all[:, others]
+        drift = -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+        Q, l, R = costs.Q[i], costs.l[i], costs.R[i]
+        cov = lqr_affine(A_i, dyn.B[i], Q, np.zeros_like(l), R, dyn.W, np.zeros(n), dyn.Sigma0)[2]
+        m = dyn.B[i].shape[-1]
+        h, G = _condensed_mean(A_i, drift, dyn.B[i], dyn.mu0)
+        H = np.einsum("tna,tnk,tkb->ab", G, Q, G)
+        for k in range(T):
+            H[k * m : (k + 1) * m, k * m : (k + 1) * m] += R[k]
+        H = 0.5 * (H + H.T)
+        f = np.einsum("tna,tn->a", G, 2.0 * np.einsum("tnk,tk->tn", Q, h) + l)
+        c0 = float(np.einsum("tn,tnk,tk->", h, Q, h) + np.einsum("tn,tn->", l, h))
+        Lh = np.linalg.cholesky(H)  # H is positive definite (R_k > 0)
+        v = cp.Variable(T * m)
+        Acon = bcon = None
+        constraints = []
+        if cons is not None:
+            Acon = np.einsum("otn,tna->oa", cons.C, G)
+            bcon = -(np.einsum("otn,tn->o", cons.C, h) + cons.d)
+            constraints = [Acon @ v <= bcon]
+        prob = cp.Problem(cp.Minimize(cp.sum_squares(Lh.T @ v) + f @ v), constraints)
+        status = _solve_with_fallback(prob, solver, solver_options)
+        if status in ("infeasible", "infeasible_inaccurate"):
+            rows = _infeasible_rows(Acon, bcon, nonneg=False)
+            raise InfeasibleConstraintsError(
+                f"constrained_best_response_costs: player {i} cannot meet the shared constraints with "
+                f"the other players' strategies fixed; rows {rows} cannot hold together", rows)
+        if status not in ("optimal", "optimal_inaccurate"):
+            raise SolverError(f"constrained_best_response_costs: player {i}: QP status {status!r} "
+                              f"(solver {solver})")
+        out[i] = _polished_value(H, f, Acon, bcon, np.asarray(v.value)) + c0 + cov
+    return out
+
+
+def _solve_with_fallback(prob, solver, solver_options) -> str:
+    """Solve with tight Clarabel settings (unless options are given), then with its defaults.
+
+    The retry uses a fresh ``cp.Problem`` over the same expressions: after a failed solve cvxpy's
+    cached solver state makes every later solve of the same object fail as well.
+    """
+    import cvxpy as cp
+
+    attempts = [dict(solver_options)] if solver_options or solver != "CLARABEL" else [dict(BEST_RESPONSE_CLARABEL), {}]
+    status = "solver_error"
+    for opts in attempts:
+        try:
+            prob.solve(solver=solver, **opts)
+        except cp.SolverError:
+            prob = cp.Problem(prob.objective, prob.constraints)
+            continue
+        status = prob.status
+        if status == "optimal" or status.startswith("infeasible"):
+            break
+        prob = cp.Problem(prob.objective, prob.constraints)
+    return status
+
+
+def _polished_value(H, f, A, b, v) -> float:
+    """min v'Hv + f'v s.t. A v <= b, refined on the active set of the interior-point solution ``v``.
+
+    Solves the KKT system [2H A_a'; A_a 0] [v; mu] = [-f; b_a] of the rows active at ``v``; the
+    refined point is used when it is feasible with mu >= 0 (then it is the exact optimum).
+    """
+    def obj(x):
+        return float(x @ H @ x + f @ x)
+
+    k = H.shape[0]
+    if A is None:
+        return obj(np.linalg.solve(2.0 * H, -f))
+    tol = 1e-7 * (1.0 + np.abs(b))
+    act = (b - A @ v) <= tol
+    Aa = A[act]
+    KKT = np.block([[2.0 * H, Aa.T], [Aa, np.zeros((Aa.shape[0], Aa.shape[0]))]])
+    sol = np.linalg.lstsq(KKT, np.concatenate([-f, b[act]]), rcond=None)[0]
+    v1, mu = sol[:k], sol[k:]
+    feasible = np.all(A @ v1 <= b + 1e-10 * (1.0 + np.abs(b)))
+    if feasible and (mu.size == 0 or mu.min() >= -1e-9 * (1.0 + np.abs(mu).max())):
+        return obj(v1)
+    return obj(v)
