@@ -1,0 +1,217 @@
+"""Algorithm 1 (identify): success is what the identified costs REPRODUCE after re-solving.
+
+Oracles: the expert's own costs satisfy M_t^i theta = 0 (an independent check of the derived
+M); re-solving the identified game (solve_nash / solve_gne) must give back the observed policy,
+mean states and inputs; the identified game's equilibrium must satisfy the constraints.
+"""
+
+import numpy as np
+import pytest
+
+from ilqg_envs.core.evaluate import closed_loop, propagate
+from ilqg_envs.core.game import AffineStrategy, QuadraticCosts, SharedConstraints
+from ilqg_envs.core.gne import solve_gne
+from ilqg_envs.core.inverse import _stage_problem, identify, reproduction_errors, stage_matrix
+from ilqg_envs.core.nash import solve_nash
+from ilqg_envs.errors import ConfigError, GameDimensionError
+from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
+
+TOL = 1e-6
+
+
+def cases(n_cases, seed):
+    """(N, n, m_i, T, seed) with several N, n, m_i, T."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_cases):
+        N = int(rng.integers(1, 4))
+        n = int(rng.integers(2, 6))
+        m = [int(rng.integers(1, min(3, n) + 1)) for _ in range(N)]
+        T = int(rng.integers(2, 11))
+        out.append((N, n, m, T, 1000 * seed + k))
+    return out
+
+
+UNCONSTRAINED = cases(30, 1)
+CONSTRAINED = cases(30, 2)
+
+
+def assert_reproduces(ident, tol=TOL):
+    rep = reproduction_errors(ident)
+    assert rep["policy"] <= tol and rep["mean_states"] <= tol and rep["inputs"] <= tol, rep
+    return rep
+
+
+def test_expert_costs_lie_in_the_null_space_of_the_derived_M():
+    for N, n, m, T, seed in UNCONSTRAINED[:10]:
+        game = random_game(N, n, m, T, seed=seed)
+        sol = solve_nash(game)
+        st, dyn, c = sol.strategy, game.dynamics, game.costs
+        F, beta = closed_loop(dyn, st)
+        for i in range(N):
+            P, z = sol.P[i], sol.zeta[i]
+            for t in range(T, 0, -1):
+                if t == T:
+                    Delta, Omega = np.zeros((n, n)), np.zeros(n)
+                else:
+                    K, a, R = st.K[i][t], st.alpha[i][t], c.R[i][t]
+                    Delta = F[t].T @ P[t + 1] @ F[t] + K.T @ R @ K
+                    Omega = F[t].T @ z[t + 1] - 2 * F[t].T @ P[t + 1] @ beta[t] + 2 * K.T @ R @ a
+                M = stage_matrix(F[t - 1], beta[t - 1], st.K[i][t - 1], st.alpha[i][t - 1], dyn.B[i][t - 1],
+                                 Delta, Omega)
+                theta = np.concatenate([c.Q[i][t - 1].ravel("F"), c.l[i][t - 1], c.R[i][t - 1].ravel("F"), [1.0]])
+                assert np.linalg.norm(M @ theta) <= 1e-12 * np.linalg.norm(M) * np.linalg.norm(theta)
+                # and a wrong cost (doubled R only) is not in it
+                bad = theta.copy()
+                bad[n * n + n : -1] *= 2
+                assert np.linalg.norm(M @ bad) > 1e-6 * np.linalg.norm(M) * np.linalg.norm(bad)
+
+
+@pytest.mark.parametrize("N,n,m,T,seed", UNCONSTRAINED)
+def test_unconstrained_identification_reproduces_the_equilibrium(N, n, m, T, seed):
+    game = random_game(N, n, m, T, seed=seed)
+    ident = identify(game.dynamics, solve_nash(game).strategy)
+    assert ident.success, ident.message
+    assert ident.qp_residuals.max() <= 1e-8 and np.all(ident.qp_status == "optimal")
+    assert ident.lam.shape == (0,) and ident.dual_method == "none"
+    assert_reproduces(ident)
+
+
+@pytest.mark.parametrize("N,n,m,T,seed", CONSTRAINED)
+def test_constrained_identification_reproduces_the_gne(N, n, m, T, seed):
+    game = random_game(N, n, m, T, seed=seed, constrained=True, n_constraints=int(1 + seed % min(T, 4)))
+    gne = solve_gne(game)
+    ident = identify(game.dynamics, gne.strategy, game.constraints)
+    assert ident.success, ident.message
+    assert ident.qp_residuals.max() <= 1e-8
+    assert ident.lcp_residual <= 1e-8
+    assert np.all(ident.lam >= 0) and np.all(ident.lam[~ident.active] == 0)
+    np.testing.assert_array_equal(ident.active, gne.active)
+    rep = assert_reproduces(ident)
+    resolved = rep["solution"]
+    assert resolved.feasibility_residual <= 1e-8 and resolved.complementarity_residual <= 1e-8
+    # the identified l and lambda recombine to the identified lbar
+    shift = np.einsum("o,otn->tn", ident.lam, game.constraints.C)
+    for i in range(N):
+        np.testing.assert_allclose(ident.costs.l[i] + shift, ident.lbar[i], atol=1e-12)
+
+
+def test_paper_example_box_set_and_both_dual_steps_reproduce():
+    game = paper_linear_game(seed=3)
+    gne = solve_gne(game)
+    ident = identify(game.dynamics, gne.strategy, game.constraints)
+    assert ident.success and ident.constraint_set == "box"  # the paper's set suffices for diagonal costs
+    assert_reproduces(ident)
+    paper = ident.with_dual("paper")
+    assert paper.dual_method == "paper" and paper.dual_status == "lcp_solved" and paper.lcp_residual <= 1e-10
+    assert_reproduces(paper)  # l = 0 and every constraint active: the paper's assumption holds
+    np.testing.assert_allclose(identify(game.dynamics, gne.strategy, game.constraints, dual="paper").lam,
+                               paper.lam, atol=1e-12)
+
+
+def singular_q_game(seed):
+    """A coupled game in which player 0 weighs only the first two states (Q PSD, singular)."""
+    game = random_game(3, 4, [1, 2, 1], 8, seed=seed)
+    Q = [np.array(q) for q in game.costs.Q]
+    rng = np.random.default_rng(seed)
+    V = rng.standard_normal((2, 2))
+    Q[0] = np.zeros_like(Q[0])
+    Q[0][:, :2, :2] = V @ V.T + 0.1 * np.eye(2)
+    return game.replace(costs=game.costs.replace(Q=Q))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_psd_singular_q_is_reproduced_by_the_default_and_fails_with_the_box(seed):
+    game = singular_q_game(seed)
+    strategy = solve_nash(game).strategy
+    ident = identify(game.dynamics, strategy)
+    assert ident.success and ident.constraint_set == "psd"
+    assert_reproduces(ident)
+    box = identify(game.dynamics, strategy, constraint_set="box")
+    assert not box.success and box.constraint_set == "box"
+    assert box.qp_relative_residuals.max() > 1e-4
+    assert "not explained" in box.message
+
+
+def test_a_random_policy_is_reported_as_unexplained():
+    game = random_game(2, 3, 1, 6, seed=7)
+    rng = np.random.default_rng(0)
+    fake = AffineStrategy([rng.standard_normal((6, 1, 3)) for _ in range(2)],
+                          [rng.standard_normal((6, 1)) for _ in range(2)])
+    ident = identify(game.dynamics, fake)
+    assert not ident.success
+    assert ident.qp_relative_residuals.max() > 1e-3
+    assert "stage QP(s) not explained" in ident.message
+    # the costs are still valid (Q >= 0, R > 0) and say honestly that they do not reproduce the policy
+    assert reproduction_errors(ident)["policy"] > 1e-2
+
+
+def test_infeasible_observation_is_reported():
+    game = paper_linear_game(0)
+    free = solve_nash(game.replace(constraints=None)).strategy  # violates the ordering constraints
+    ident = identify(game.dynamics, free, game.constraints)
+    assert not ident.success and "violates constraint rows" in ident.message
+
+
+def test_dual_step_ours_always_reproduces_the_papers_not_always():
+    """Random constrained games with nonzero true l and some inactive constraints."""
+    total, ours, paper = 0, 0, 0
+    for k in range(12):
+        game = random_game(2 + k % 2, 3, 1, 6, seed=500 + k, constrained=True, n_constraints=4)
+        gne = solve_gne(game)
+        if gne.active.all():
+            continue  # want some inactive rows
+        total += 1
+        ident = identify(game.dynamics, gne.strategy, game.constraints)
+        ours += max(v for key, v in reproduction_errors(ident).items() if key != "solution") <= TOL
+        try:
+            rep = reproduction_errors(ident.with_dual("paper"))
+            paper += max(v for key, v in rep.items() if key != "solution") <= TOL
+        except Exception:
+            pass
+    assert total >= 8
+    assert ours == total
+    assert paper < total  # the paper's LCP (implicit l = 0) misses some
+
+
+def test_stage_problems_are_dpp_and_built_once():
+    a = _stage_problem(3, (1, 1, 1), "box")
+    assert a is _stage_problem(3, (1, 1, 1), "box")
+    assert a.problem.is_dcp(dpp=True) and _stage_problem(3, (1, 2), "psd").problem.is_dcp(dpp=True)
+
+
+def test_options_tau_and_solver_selection():
+    game = paper_linear_game(1, constrained=False)
+    strategy = solve_nash(game).strategy
+    ident = identify(game.dynamics, strategy, tau=2.0, constraint_set="psd")
+    assert ident.options.tau == 2.0 and ident.constraint_set == "psd" and ident.success
+    assert ident.game().constraints is None
+    assert min(np.linalg.eigvalsh(r).min() for r in ident.costs.R) >= 2.0 - 1e-6  # R >= tau I
+    assert_reproduces(ident)
+    # a first-order solver is selectable; whatever it reaches, the result says so honestly
+    scs = identify(game.dynamics, strategy, constraint_set="psd", solver="SCS", solver_options=dict(max_iters=2000))
+    assert set(scs.qp_status.ravel()) <= {"optimal", "optimal_inaccurate"}
+    assert scs.success == (scs.qp_relative_residuals.max() <= scs.options.residual_tol)
+    assert scs.success or reproduction_errors(scs)["policy"] > TOL
+
+
+def test_input_validation():
+    game = paper_linear_game(0)
+    st = solve_gne(game).strategy
+    short = AffineStrategy([k[:5] for k in st.K], [a[:5] for a in st.alpha])
+    with pytest.raises(GameDimensionError, match="strategy: expected horizon T = 20, found 5"):
+        identify(game.dynamics, short)
+    with pytest.raises(GameDimensionError, match="dynamics: expected LinearGaussianDynamics, found LQGame"):
+        identify(game, st)
+    with pytest.raises(GameDimensionError, match="constraints.C: expected n = 3 states, found 2"):
+        identify(game.dynamics, st, SharedConstraints(np.zeros((1, 20, 2)), np.zeros(1)))
+    with pytest.raises(ConfigError, match=r"identify: unknown option\(s\) \['taus'\]"):
+        identify(game.dynamics, st, taus=1.0)
+    with pytest.raises(ConfigError, match="tau: expected a finite number > 0, found -1"):
+        identify(game.dynamics, st, tau=-1)
+    with pytest.raises(ConfigError, match="constraint_set: expected one of"):
+        identify(game.dynamics, st, constraint_set="sdp")
+    with pytest.raises(ConfigError, match="dual: expected one of"):
+        identify(game.dynamics, st, dual="lcp")
+    with pytest.raises(ConfigError, match="solver: expected one of the installed cvxpy solvers"):
+        identify(game.dynamics, st, solver="NOPE")
