@@ -29,7 +29,7 @@ from ilqg_envs.core.game import AffineStrategy, LinearGaussianDynamics, LQGame, 
 from ilqg_envs.errors import ConfigError, GameDimensionError, SolverError
 from ilqg_envs.wrappers.policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 
-from .metrics import fit_affine_strategy, run_episodes
+from .metrics import AffineFit, affine_residuals, run_episodes
 
 __all__ = ["InverseLQGExpert"]
 
@@ -80,12 +80,9 @@ class InverseLQGExpert:
 
     # --- construction -----------------------------------------------------------------------------
     @staticmethod
-    def _identify(dynamics, strategy, constraints, require_success, options):
-        from ilqg_envs.core.inverse import identify
-
-        ident = identify(dynamics, strategy, constraints, **options)
+    def _checked(ident, what: str, require_success: bool):
         if require_success and not ident.success:
-            raise SolverError(f"identify: the observed behaviour was not explained ({ident.message}; "
+            raise SolverError(f"{what}: the observed behaviour was not explained ({ident.message}; "
                               f"max QP residual {ident.max_qp_residual:.3g}); pass require_success=False to keep it")
         return ident
 
@@ -104,7 +101,10 @@ class InverseLQGExpert:
         view = env if isinstance(env, GameView) else game_view(env)
         game = view.game
         strategy = equilibrium_strategy(game) if strategy is None else strategy
-        ident = cls._identify(game.dynamics, strategy, game.constraints, require_success, identify_options)
+        from ilqg_envs.core.inverse import identify
+
+        ident = cls._checked(identify(game.dynamics, strategy, game.constraints, **identify_options), "identify",
+                             require_success)
         return cls(ident.costs, view, identification=ident, source="strategy")
 
     @classmethod
@@ -114,20 +114,28 @@ class InverseLQGExpert:
 
         Runs ``n_episodes`` episodes of ``demonstrator`` (default: the equilibrium strategy of the
         env's game; any policy ``(agent, obs, t) -> action`` or a dict of them) reset with
-        ``seed + e``, maps the states and applied inputs to the game's coordinates, estimates the
-        affine policy by least squares at every t (:func:`baselines.metrics.fit_affine_strategy`;
-        needs n_episodes >= n + 2) and identifies costs from it with the env's dynamics.
-        The estimate and its fit residuals are kept in ``expert.estimate``.
+        ``seed + e``, maps the states and applied inputs to the game's coordinates, and calls
+        :func:`~ilqg_envs.core.estimate.identify_from_demonstrations` with the env's dynamics
+        (least-squares affine policy at every t, then Algorithm 1; needs n_episodes >= n + 1).
+        The estimated policy and how affine the demonstrations were (relative residual per t)
+        are kept in ``expert.estimate`` (:class:`baselines.metrics.AffineFit`).  With shared
+        constraints, pass an ``active_tol`` matching the estimation error (see
+        ``identify_from_demonstrations``).
         """
+        from ilqg_envs.core.estimate import identify_from_demonstrations
+
         view = game_view(env)
         demonstrator = StrategyPolicy(view) if demonstrator is None else demonstrator
         ep = run_episodes(env, demonstrator, n_episodes, seed)
         xs, us = ep.game_data(view)
-        fit = fit_affine_strategy(xs, us, view.game.input_dims)
         game = view.game
-        ident = cls._identify(game.dynamics, fit.strategy, game.constraints, require_success, identify_options)
+        offs = np.concatenate([[0], np.cumsum(game.input_dims)])
+        per_player = [us[..., offs[i]:offs[i + 1]] for i in range(len(offs) - 1)]
+        ident = cls._checked(identify_from_demonstrations(game.dynamics, xs, per_player, game.constraints,
+                                                          **identify_options),
+                             "identify_from_demonstrations", require_success)
         expert = cls(ident.costs, view, identification=ident, source=f"demonstrations ({n_episodes} episodes)")
-        expert.estimate = fit
+        expert.estimate = AffineFit(ident.strategy, affine_residuals(xs, us, ident.strategy))
         return expert
 
     def transfer(self, env_or_dynamics) -> "InverseLQGExpert":

@@ -19,12 +19,13 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ilqg_envs.core.estimate import estimate_strategy
 from ilqg_envs.core.evaluate import expected_costs, nash_gap
 from ilqg_envs.core.game import AffineStrategy
 from ilqg_envs.errors import ConfigError, GameDimensionError, InsufficientDataError, SolverError
 from ilqg_envs.wrappers.policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 
-__all__ = ["Episodes", "run_episodes", "mean_se", "fit_affine_strategy", "AffineFit", "BaselineReport",
+__all__ = ["Episodes", "run_episodes", "mean_se", "fit_affine_strategy", "affine_residuals", "AffineFit", "BaselineReport",
            "evaluate_policy", "nash_reference", "NashReference", "is_linear_env"]
 
 
@@ -137,8 +138,19 @@ class AffineFit:
     relative_residual: np.ndarray
 
 
+def affine_residuals(states: np.ndarray, inputs: np.ndarray, strategy: AffineStrategy) -> np.ndarray:
+    """(T,) ||U_t - (-K_t X_t - alpha_t)||_F / ||U_t - mean U_t||_F over the episodes (0 where U_t is constant)."""
+    X = np.asarray(states, dtype=np.float64)
+    U = np.asarray(inputs, dtype=np.float64)
+    pred = -np.einsum("tmn,etn->etm", strategy.K_all, X[:, :-1]) - strategy.alpha_all
+    num = np.linalg.norm(U - pred, axis=(0, 2))
+    spread = np.linalg.norm(U - U.mean(axis=0), axis=(0, 2))
+    return np.divide(num, spread, out=np.zeros_like(num), where=spread > 0)
+
+
 def fit_affine_strategy(states: np.ndarray, inputs: np.ndarray, input_dims) -> AffineFit:
-    """Fit u_t = -K_t x_t - alpha_t by least squares separately at every t.
+    """Fit u_t = -K_t x_t - alpha_t by least squares at every t
+    (:func:`ilqg_envs.core.estimate.estimate_strategy`) and report how affine the behaviour is.
 
     Args:
         states: (E, T+1, n) game states of E episodes.
@@ -146,8 +158,9 @@ def fit_affine_strategy(states: np.ndarray, inputs: np.ndarray, input_dims) -> A
         input_dims: the players' input sizes (sum M).
 
     Raises:
-        InsufficientDataError: fewer than n + 2 episodes (the regression at each t has n + 1
-            unknowns per input and needs a residual degree of freedom).
+        InsufficientDataError: fewer than n + 2 episodes (n + 1 unknowns per input at each t,
+            and one residual degree of freedom for the reported residual), or states that do not
+            spread (named by ``estimate_strategy``).
     """
     X = np.asarray(states, dtype=np.float64)
     U = np.asarray(inputs, dtype=np.float64)
@@ -156,23 +169,12 @@ def fit_affine_strategy(states: np.ndarray, inputs: np.ndarray, input_dims) -> A
     dims = tuple(int(m) for m in input_dims)
     if sum(dims) != U.shape[2]:
         raise GameDimensionError(f"input_dims: expected sizes summing to M = {U.shape[2]}, found {dims}")
-    E, T1, n = X.shape
+    E, _, n = X.shape
     if E < n + 2:
         raise InsufficientDataError(f"states: expected at least n + 2 = {n + 2} episodes for the affine fit, found {E}")
-    K = np.empty((T1 - 1, U.shape[2], n))
-    a = np.empty((T1 - 1, U.shape[2]))
-    rel = np.empty(T1 - 1)
-    for t in range(T1 - 1):
-        Z = np.hstack([X[:, t], np.ones((E, 1))])
-        coef, *_ = np.linalg.lstsq(Z, U[:, t], rcond=None)  # (n + 1, M): U ~ Z coef
-        K[t], a[t] = -coef[:n].T, -coef[n]
-        r = U[:, t] - Z @ coef
-        spread = np.linalg.norm(U[:, t] - U[:, t].mean(axis=0))
-        rel[t] = np.linalg.norm(r) / spread if spread > 0 else 0.0
     offs = np.concatenate([[0], np.cumsum(dims)])
-    strategy = AffineStrategy([K[:, offs[i]:offs[i + 1]] for i in range(len(dims))],
-                              [a[:, offs[i]:offs[i + 1]] for i in range(len(dims))])
-    return AffineFit(strategy, rel)
+    strategy = estimate_strategy(X, [U[..., offs[i]:offs[i + 1]] for i in range(len(dims))])
+    return AffineFit(strategy, affine_residuals(X, U, strategy))
 
 
 # ----------------------------------------------------------------------------------------------

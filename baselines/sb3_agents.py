@@ -9,9 +9,11 @@ models, logs and evaluation.
   :class:`~ilqg_envs.wrappers.MultiAgentVecEnv` (parameter sharing; the agent's one-hot index is
   appended to its observation).
 
-Defaults: ``gamma = 1`` (the games' objective is the undiscounted finite-horizon sum of eq. (2);
-the bridges report the game's horizon as a termination, so nothing is bootstrapped past T),
-``MlpPolicy`` with SB3's default network, CPU.  Logs: SB3's CSV logger (``progress.csv``: the
+Defaults (:data:`DEFAULT_HYPERPARAMETERS`): ``gamma = 1`` (the games' objective is the
+undiscounted finite-horizon sum of eq. (2); the bridges report the game's horizon as a
+termination, so nothing is bootstrapped past T), ``MlpPolicy`` with SB3's default network, CPU;
+for PPO an initial action noise of std e^-1 ~ 0.37 of the normalised range (SB3's default 1.0
+makes early rollouts of an LQ game diverge) and rollouts of 256 steps per env copy.  Logs: SB3's CSV logger (``progress.csv``: the
 training curve ``rollout/ep_rew_mean`` against ``time/total_timesteps``) and, when
 ``tensorboard`` is importable, TensorBoard event files in the same folder.  A
 :class:`TrainedModel` saves the SB3 zip plus a JSON sidecar (algorithm, agents, action maps) and
@@ -29,18 +31,21 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from ilqg_envs.errors import ConfigError, FileFormatError
 from ilqg_envs.wrappers.sb3 import ActionMap, MultiAgentVecEnv, SingleAgentEnv
 
 __all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "TrainedModel", "train_single_agent", "train_per_agent",
-           "train_shared", "joint_policy", "make_logger", "tensorboard_available", "read_training_curve"]
+           "train_shared", "joint_policy", "make_logger", "tensorboard_available", "read_training_curve",
+           "PeriodicEvaluation"]
 
 ALGORITHMS = ("PPO", "SAC")
 
 #: Our defaults per algorithm (SB3's otherwise); ``algo_kwargs`` override them.
 DEFAULT_HYPERPARAMETERS = {
-    "PPO": dict(n_steps=64, batch_size=128, n_epochs=10, learning_rate=1e-3, gamma=1.0, gae_lambda=0.95),
+    "PPO": dict(n_steps=256, batch_size=256, n_epochs=10, learning_rate=1e-3, gamma=1.0, gae_lambda=0.95,
+                policy_kwargs=dict(log_std_init=-1.0)),
     "SAC": dict(learning_rate=1e-3, gamma=1.0, buffer_size=100_000, learning_starts=500, batch_size=256),
 }
 
@@ -281,3 +286,27 @@ def joint_policy(models, fallback=None, agents=None) -> dict:
         for a in agents:
             out.setdefault(a, fallback)
     return out
+
+
+class PeriodicEvaluation(BaseCallback):
+    """An SB3 callback calling ``evaluate(model) -> float`` every ``every`` environment steps (and at
+    the end), recording ``(timesteps, value)`` in :attr:`curve` -- e.g. the return on the *true*
+    reward of a model trained on another one."""
+
+    def __init__(self, evaluate: Callable, every: int):
+        super().__init__()
+        if not isinstance(every, (int, np.integer)) or every < 1:
+            raise ConfigError(f"every: expected an integer >= 1, found {every!r}")
+        self.evaluate, self.every = evaluate, int(every)
+        self.curve: list[tuple[int, float]] = []
+        self._next = 0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self.curve.append((int(self.num_timesteps), float(self.evaluate(self.model))))
+            self._next = self.num_timesteps + self.every
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.curve or self.curve[-1][0] != self.num_timesteps:
+            self.curve.append((int(self.num_timesteps), float(self.evaluate(self.model))))
