@@ -50,3 +50,25 @@ def test_save_load_round_trip(tmp_path_factory, game, suffix):
     g2 = il.load_game(p)
     for a, b in zip(game.costs.Q + game.costs.l + game.dynamics.B, g2.costs.Q + g2.costs.l + g2.dynamics.B):
         assert np.array_equal(a, b)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(N=st.integers(1, 3), n=st.integers(2, 4), T=st.integers(2, 8), seed=st.integers(0, 10_000))
+def test_solve_identify_resolve_reproduces_the_policy(N, n, T, seed):
+    game = random_game(N, n, 1, T, seed=seed)
+    expert = il.solve_nash(game).strategy
+    ident = il.identify(game.dynamics, expert)
+    assert ident.success, ident.message
+    again = il.solve_nash(ident.game()).strategy
+    for a, b in zip(expert.K + expert.alpha, again.K + again.alpha):
+        np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * (1 + np.abs(a).max()))
+
+
+@settings(max_examples=20, deadline=None)
+@given(game=games, seed=st.integers(0, 1000))
+def test_zero_perturbation_is_the_identity(game, seed):
+    d = il.perturb_dynamics(game.dynamics, 0.0, seed=seed)
+    c = il.perturb_costs(game.costs, 0.0, seed=seed).costs
+    for a, b in zip((game.dynamics.A, *game.dynamics.B, *game.costs.Q, *game.costs.l, *game.costs.R),
+                    (d.A, *d.B, *c.Q, *c.l, *c.R)):
+        assert np.array_equal(a, b)
