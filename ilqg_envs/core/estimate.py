@@ -18,31 +18,20 @@ import numpy as np
 
 from ..errors import GameDimensionError, InsufficientDataError, InvalidGameError
 from .evaluate import simulate
-from .game import AffineStrategy, LinearGaussianDynamics, LQGame, SharedConstraints
+from .game import AffineStrategy, LinearGaussianDynamics, LQGame, SharedConstraints, _as_float
 
 __all__ = ["estimate_strategy", "identify_from_demonstrations", "sample_demonstrations"]
 
 
-def _as_finite(value, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidGameError(f"{name}: expected an array of real numbers ({exc})") from None
-    if not np.all(np.isfinite(arr)):
-        bad = tuple(int(v) for v in np.argwhere(~np.isfinite(arr))[0])
-        raise InvalidGameError(f"{name}: expected finite values, found {arr[bad]} at index {bad}")
-    return arr
-
-
 def _check_demos(states, inputs):
-    X = _as_finite(states, "states")
+    X = _as_float(states, "states")
     if X.ndim != 3 or X.shape[1] < 2:
         raise GameDimensionError(f"states: expected shape (n_traj, T+1, n) with T >= 1, found {X.shape}")
     n_traj, T1, n = X.shape
     if isinstance(inputs, np.ndarray) and inputs.ndim == 3:
         inputs = [inputs]
     try:
-        U = [_as_finite(u, f"inputs[{i}]") for i, u in enumerate(inputs)]
+        U = [_as_float(u, f"inputs[{i}]") for i, u in enumerate(inputs)]
     except TypeError:
         raise GameDimensionError(f"inputs: expected a sequence of (n_traj, T, m_i) arrays, found "
                                  f"{type(inputs).__name__}") from None

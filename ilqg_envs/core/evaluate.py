@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import GameDimensionError
+from ..errors import GameDimensionError, SolverError
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame
 from .lqr import lqr_affine
 
@@ -64,7 +64,14 @@ def _propagate(dyn: LinearGaussianDynamics, strategy: AffineStrategy) -> Propaga
         s = F[t] @ S[t] @ F[t].T + dyn.W[t]
         S[t + 1] = 0.5 * (s + s.T)
     u = -np.einsum("tmn,tn->tm", strategy.K_all, mu[:T]) - strategy.alpha_all
+    _require_finite("propagate", mean_states=mu, covariances=S, mean_inputs=u)
     return Propagation(mu, [u[:, s] for s in strategy.input_slices], S)
+
+
+def _require_finite(where: str, **arrays) -> None:
+    for name, arr in arrays.items():
+        if not np.all(np.isfinite(arr)):
+            raise SolverError(f"{where}: {name} overflowed (not finite); the closed loop is too unstable for this horizon")
 
 
 def propagate(game: LQGame | LinearGaussianDynamics, strategy: AffineStrategy) -> Propagation:
@@ -91,6 +98,7 @@ def _expected_costs_from(game: LQGame, strategy: AffineStrategy, prop: Propagati
         KSK = K @ S[:-1] @ np.swapaxes(K, -1, -2)
         inp = np.einsum("tm,tmk,tk->", ubar, R, ubar) + np.einsum("tmk,tkm->", R, KSK)
         out[i] = state + inp
+    _require_finite("expected_costs", costs=out)
     return out
 
 
@@ -153,6 +161,7 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
         costs += np.einsum("rin,rn->ri", (x1 @ Qcat[t]).reshape(n_rollouts, N, n), x1)
         costs += x1 @ Lt[t]
         costs += ((u @ Rbd[t]) * u) @ owner
+    _require_finite("simulate", costs=costs)
     states = X.transpose(1, 0, 2)
     inputs = [U[..., s].transpose(1, 0, 2) for s in strategy.input_slices]
     return Rollouts(states, inputs, costs)

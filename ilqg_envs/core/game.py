@@ -38,6 +38,9 @@ from ..errors import GameDimensionError, InvalidGameError
 
 SYMMETRY_RTOL = 1e-8
 PSD_RTOL = 1e-9
+#: Largest number of float64 entries one broadcast array may have (1.6 GB): a guard against
+#: absurd horizons (``horizon=10**9``) turning into a MemoryError deep inside numpy.
+MAX_ARRAY_ENTRIES = 200_000_000
 
 __all__ = [
     "LinearGaussianDynamics",
@@ -92,6 +95,11 @@ def _time_array(value, name: str, inner: tuple, horizon: int | None) -> tuple[np
 
 
 def _broadcast_time(arr: np.ndarray, T: int) -> np.ndarray:
+    if T * int(np.prod(arr.shape[1:])) > MAX_ARRAY_ENTRIES:
+        raise GameDimensionError(
+            f"horizon: expected T * (entries per step) <= {MAX_ARRAY_ENTRIES:.0e}, found T = {T} "
+            f"with per-step shape {arr.shape[1:]}"
+        )
     return _readonly(np.broadcast_to(arr, (T,) + arr.shape[1:])) if arr.shape[0] != T else _readonly(arr)
 
 

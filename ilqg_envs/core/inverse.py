@@ -87,6 +87,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field, fields, replace
+from functools import lru_cache
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
@@ -124,6 +125,9 @@ class IdentifyOptions:
             when the policy is explainable), and among them the smallest costs are chosen.  Without it
             the set of minimisers is unbounded (one can add c (P_t, zeta_t, R_{t-1}) for any c > 0) and
             the interior-point solver drifts to huge costs.  0 switches it off.
+        joint_fallback: when the backward pass leaves a stage unexplained with every constraint set
+            tried, identify all stages of each player at once (a convex problem, see
+            :func:`_solve_joint`); the result's ``stage_method`` says which was used.  Default on.
         verify: for ``dual="nnls"``, re-solve the identified constrained game and keep the fitted
             lambda only if the LCP returns the observed equilibrium (the identified game can have
             several generalized equilibria); otherwise use lambda = 0 (l = lbar), which always
@@ -141,6 +145,7 @@ class IdentifyOptions:
     polish: bool = True
     regularization: float = 1e-6
     verify: bool = True
+    joint_fallback: bool = True
     solver: str = "CLARABEL"
     solver_options: dict | None = None
 
@@ -194,6 +199,7 @@ def stage_matrix(F, beta, K, alpha, B, Delta, Omega) -> np.ndarray:
     return np.vstack([top, bot])
 
 
+@lru_cache(maxsize=None)
 def _sym_basis(k: int):
     """Duplication matrix D (k^2, k(k+1)/2) with vec(X) = D s for the upper-triangle coordinates s."""
     pairs = [(i, j) for j in range(k) for i in range(j + 1)]
@@ -201,7 +207,8 @@ def _sym_basis(k: int):
     for c, (i, j) in enumerate(pairs):
         D[i + j * k, c] = 1.0
         D[j + i * k, c] = 1.0
-    return D, pairs
+    D.flags.writeable = False
+    return D, tuple(pairs)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -211,7 +218,15 @@ _PROBLEMS: dict = {}
 
 
 class _StageProblem:
-    """All N players' QPs at one stage as one separable cvxpy problem with Parameter data."""
+    """All N players' stage problems at one t as separable cvxpy problems with Parameter data.
+
+    Two problems share the variables and parameters:
+
+    * ``exact``: min sum_i ||theta_i|| s.t. M_i theta_i = 0 and the constraint set -- the smallest
+      cost that explains the stage exactly (a bounded, well-posed conic problem);
+    * ``penalty``: the paper's QP, min sum_i ||M_i theta_i|| + eps ||theta_i|| s.t. the constraint set,
+      used when no exact solution exists (noisy or unexplainable policies).
+    """
 
     def __init__(self, n: int, dims: tuple, kind: str):
         import cvxpy as cp
@@ -221,16 +236,18 @@ class _StageProblem:
         self.tau_bar = cp.Parameter(nonneg=True)
         self.reg = cp.Parameter(nonneg=True)
         self.vars, self.params = [], []
-        objective, cons = 0, []
+        norms, residuals, cons, equalities = 0, 0, [], []
         for m in dims:
             rows = m * (n + 1)
             Q = cp.Variable((n, n), symmetric=True)
             lb = cp.Variable(n)
             R = cp.Variable((m, m), symmetric=True)
-            Mq, Ml = cp.Parameter((rows, n * n)), cp.Parameter((rows, n))
-            Mr, mc = cp.Parameter((rows, m * m)), cp.Parameter(rows)
-            vq, vr = cp.vec(Q, order="F"), cp.vec(R, order="F")
-            objective = objective + cp.norm(Mq @ vq + Ml @ lb + Mr @ vr + mc, 2) + self.reg * cp.norm(cp.hstack([vq, lb, vr]), 2)
+            Mh, mc = cp.Parameter((rows, n * n + n + m * m)), cp.Parameter(rows)
+            theta = cp.hstack([cp.vec(Q, order="F"), lb, cp.vec(R, order="F")])
+            e = Mh @ theta + mc
+            residuals = residuals + cp.norm(e, 2)
+            norms = norms + cp.norm(theta, 2)
+            equalities.append(e == 0)
             if kind == "box":
                 cons += [cp.diag(Q) >= self.tau, cp.diag(R) >= self.tau]
                 for X, k in ((Q, n), (R, m)):
@@ -240,26 +257,27 @@ class _StageProblem:
             else:
                 cons += [Q >> 0, R - self.tau * np.eye(m) >> 0]
             self.vars.append((Q, lb, R))
-            self.params.append((Mq, Ml, Mr, mc))
-        self.problem = cp.Problem(cp.Minimize(objective), cons)
-        assert self.problem.is_dcp(dpp=True), "stage QP must be DPP"
+            self.params.append((Mh, mc))
+        self.exact = cp.Problem(cp.Minimize(norms), cons + equalities)
+        self.penalty = cp.Problem(cp.Minimize(residuals + self.reg * norms), cons)
+        self.problem = self.penalty
+        assert self.exact.is_dcp(dpp=True) and self.penalty.is_dcp(dpp=True), "stage problems must be DPP"
 
-    def solve(self, Ms, tau, tau_bar, reg, solver, solver_options):
+    def solve(self, Ms, tau, tau_bar, reg, solver, solver_options, exact: bool):
         import cvxpy as cp
 
-        n = self.vars[0][0].shape[0]
         self.tau.value, self.tau_bar.value, self.reg.value = tau, tau_bar, reg
-        for (Mq, Ml, Mr, mc), M in zip(self.params, Ms):
+        for (Mh, mc), M in zip(self.params, Ms):
             M = M / max(np.linalg.norm(M), 1e-300)
-            Mq.value, Ml.value = M[:, : n * n], M[:, n * n : n * n + n]
-            Mr.value, mc.value = M[:, n * n + n : -1], M[:, -1]
+            Mh.value, mc.value = M[:, :-1], M[:, -1]
+        problem = self.exact if exact else self.penalty
         try:
             with warnings.catch_warnings():  # "solution may be inaccurate": the status says it, we report it
                 warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=solver, **(solver_options or {}))
+                problem.solve(solver=solver, **(solver_options or {}))
         except cp.SolverError as exc:
             return None, f"solver_error: {exc}"
-        status = self.problem.status
+        status = problem.status
         if status not in ("optimal", "optimal_inaccurate"):
             return None, status
         return [(Q.value, lb.value, R.value) for Q, lb, R in self.vars], status
@@ -270,6 +288,20 @@ def _stage_problem(n, dims, kind) -> _StageProblem:
     if key not in _PROBLEMS:
         _PROBLEMS[key] = _StageProblem(n, tuple(dims), kind)
     return _PROBLEMS[key]
+
+
+@lru_cache(maxsize=None)
+def _theta_basis(n: int, m: int):
+    """D with [vec Q, lbar, vec R] = D [upper Q, lbar, upper R], and the two index pair lists."""
+    Dn, pn = _sym_basis(n)
+    Dm, pm = _sym_basis(m)
+    sq, sr = len(pn), len(pm)
+    D = np.zeros((n * n + n + m * m, sq + n + sr))
+    D[: n * n, :sq] = Dn
+    D[n * n : n * n + n, sq : sq + n] = np.eye(n)
+    D[n * n + n :, sq + n :] = Dm
+    D.flags.writeable = False
+    return D, pn, pm
 
 
 def _theta(Q, lb, R):
@@ -291,15 +323,12 @@ def _valid(Q, R) -> bool:
 def _polish(M, Q, lb, R, kind, tau, tau_bar):
     """One least-squares step onto {M theta = 0} on the coordinates not held at a bound."""
     n, m = Q.shape[0], R.shape[0]
-    Dn, pn = _sym_basis(n)
-    Dm, pm = _sym_basis(m)
-    sq, sr = len(pn), len(pm)
-    D = np.zeros((n * n + n + m * m, sq + n + sr))
-    D[: n * n, :sq] = Dn
-    D[n * n : n * n + n, sq : sq + n] = np.eye(n)
-    D[n * n + n :, sq + n :] = Dm
+    D, pn, pm = _theta_basis(n, m)
+    sq = len(pn)
     Mred = M[:, :-1] @ D
-    s = np.concatenate([[Q[i, j] for i, j in pn], lb, [R[i, j] for i, j in pm]])
+    iq, jq = np.array(pn).T
+    ir, jr = np.array(pm).T
+    s = np.concatenate([Q[iq, jq], lb, R[ir, jr]])
     r0 = Mred @ s + M[:, -1]
     free = np.ones(s.size, dtype=bool)
     if kind == "box":
@@ -362,6 +391,7 @@ class Identification:
         qp_relative_residuals: (T, N) ||M theta|| / (||M||_F ||theta||).
         qp_status: (T, N) solver statuses (``"optimal"``, ``"optimal_inaccurate"``).
         constraint_set: ``"box"`` or ``"psd"``, the constraint set used (``"auto"`` resolves to one).
+        stage_method: ``"backward"`` (Algorithm 1, stage by stage) or ``"joint"`` (the fallback).
         dual_method: ``"nnls"``, ``"paper"`` or ``"none"`` (no constraints).
         dual_status: ``"optimal"``, ``"trivial"`` (no active rows), ``"zero_fallback"`` (see
             ``IdentifyOptions.verify``), ``"lcp_<status>"`` (paper), or an error.
@@ -386,6 +416,7 @@ class Identification:
     qp_relative_residuals: np.ndarray
     qp_status: np.ndarray
     constraint_set: str
+    stage_method: str
     dual_method: str
     dual_status: str
     active: np.ndarray
@@ -416,7 +447,7 @@ class Identification:
         """The QP part, so that with_dual does not redo it."""
         return dict(Q=tuple(self.costs.Q), lbar=self.lbar, R=tuple(self.costs.R), P=self.P, zeta=self.zeta,
                     res=self.qp_residuals, rel=self.qp_relative_residuals, status=self.qp_status,
-                    kind=self.constraint_set)
+                    kind=self.constraint_set, method=self.stage_method)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -462,12 +493,15 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
     """
     opts = IdentifyOptions.from_kwargs(options)
     _check_inputs(dynamics, strategy, constraints)
-    if opts.constraint_set == "auto":
-        stages = _solve_stages(dynamics, strategy, opts, "box", fail_fast=True)
-        if stages is None:
-            stages = _solve_stages(dynamics, strategy, opts, "psd")
-    else:
-        stages = _solve_stages(dynamics, strategy, opts, opts.constraint_set)
+    kinds = ["box", "psd"] if opts.constraint_set == "auto" else [opts.constraint_set]
+    stages = None
+    for j, kind in enumerate(kinds):
+        last = j == len(kinds) - 1
+        stages = _solve_stages(dynamics, strategy, opts, kind, fail_fast=not last or opts.joint_fallback)
+        if stages is not None:
+            break
+    if stages is None:
+        stages = _solve_joint(dynamics, strategy, opts, kinds[-1])
     return _finish(dynamics, strategy, constraints, opts, stages)
 
 
@@ -494,30 +528,34 @@ def _solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identif
         k = t - 1
         Ms, parts = [], []
         for i in range(N):
-            if t == T:
-                Delta, Omega = np.zeros((n, n)), np.zeros(n)
-            else:
-                Kt, at, Rt = st.K[i][t], st.alpha[i][t], R[i][t]
-                Delta = F[t].T @ P[i, t + 1] @ F[t] + Kt.T @ Rt @ Kt
-                Omega = F[t].T @ (zeta[i, t + 1] - 2.0 * P[i, t + 1] @ beta[t]) + 2.0 * Kt.T @ Rt @ at
-            Ms.append(stage_matrix(F[k], beta[k], st.K[i][k], st.alpha[i][k], dyn.B[i][k], Delta, Omega))
+            M, Delta, Omega = _stage_matrices(dyn, st, F, beta, R[i], P[i], zeta[i], i, t)
+            Ms.append(M)
             parts.append((Delta, Omega))
-        sol, stat = problem.solve(Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options)
-        if sol is None:
-            if fail_fast:
-                return None
-            raise SolverError(f"identify: the stage QP at t = {t} ({kind} constraints) ended with status "
-                              f"{stat!r} (solver {opts.solver})")
+        best = [None] * N  # per player: (rel, res, Q, lbar, R, status)
+        # first the smallest exact explanation; if there is none, the paper's QP with the tie-break
+        for exact in (True, False):
+            sol, stat = problem.solve(Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options, exact)
+            if sol is None:
+                if exact:
+                    continue
+                if fail_fast:
+                    return None
+                raise SolverError(f"identify: the stage QP at t = {t} ({kind} constraints) ended with status "
+                                  f"{stat!r} (solver {opts.solver})")
+            for i in range(N):
+                Qi, li, Ri = sol[i]
+                Qi, Ri = _clean(Qi, Ri)
+                if opts.polish:
+                    Qi, li, Ri = _polish(Ms[i], Qi, li, Ri, kind, tau, tau_bar)
+                th = _theta(Qi, li, Ri)
+                r_rel = _rel_residual(Ms[i], th)
+                if best[i] is None or r_rel < best[i][0]:
+                    best[i] = (r_rel, float(np.sum((Ms[i] @ th) ** 2)), Qi, li, Ri, stat)
+            if max(b[0] for b in best) <= opts.residual_tol:
+                break
         for i in range(N):
-            Qi, li, Ri = sol[i]
-            Qi, Ri = _clean(Qi, Ri)
-            if opts.polish:
-                Qi, li, Ri = _polish(Ms[i], Qi, li, Ri, kind, tau, tau_bar)
-            th = _theta(Qi, li, Ri)
+            rel[k, i], res[k, i], Qi, li, Ri, status[k, i] = best[i]
             Q[i][k], lbar[i][k], R[i][k] = Qi, li, Ri
-            res[k, i] = float(np.sum((Ms[i] @ th) ** 2))
-            rel[k, i] = _rel_residual(Ms[i], th)
-            status[k, i] = stat
             Delta, Omega = parts[i]
             P[i, t] = Qi + Delta
             zeta[i, t] = li + Omega
@@ -528,7 +566,119 @@ def _solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identif
         P[i, 0] = F[0].T @ P[i, 1] @ F[0] + K0.T @ R[i][0] @ K0
         zeta[i, 0] = F[0].T @ (zeta[i, 1] - 2.0 * P[i, 1] @ beta[0]) + 2.0 * K0.T @ R[i][0] @ a0
     return dict(Q=tuple(Q), lbar=tuple(lbar), R=tuple(R), P=P, zeta=zeta, res=res, rel=rel, status=status,
-                kind=kind)
+                kind=kind, method="backward")
+
+
+def _stage_matrices(dyn, st, F, beta, R, P, zeta, i, t):
+    """(M_t^i, Delta_t, Omega_t) from the later stages' values P[t+1], zeta[t+1] and R[t] of player i."""
+    n = dyn.n_states
+    if t == dyn.T:
+        Delta, Omega = np.zeros((n, n)), np.zeros(n)
+    else:
+        Kt, at, Rt = st.K[i][t], st.alpha[i][t], R[t]
+        Delta = F[t].T @ P[t + 1] @ F[t] + Kt.T @ Rt @ Kt
+        Omega = F[t].T @ (zeta[t + 1] - 2.0 * P[t + 1] @ beta[t]) + 2.0 * Kt.T @ Rt @ at
+    k = t - 1
+    return stage_matrix(F[k], beta[k], st.K[i][k], st.alpha[i][k], dyn.B[i][k], Delta, Omega), Delta, Omega
+
+
+def _solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str) -> dict:
+    """All stages of each player at once: the fallback when the backward pass gets stuck.
+
+    The backward pass fixes stage t+1 before it looks at stage t, and a choice that is fine at
+    t+1 can leave no admissible cost at t.  But P_t = Q_t + F_t'P_{t+1}F_t + K_t'R_tK_t and the zeta
+    recursion are *linear* in the unknowns, so the first-order conditions of all stages together
+    are linear equalities in (Q_t, lbar_t, R_{t-1}, P_t, zeta_t)_t: one convex problem per player,
+    feasible whenever any admissible cost explains the policy.  Solved as min sum ||theta_t||
+    subject to the equalities (or, if that fails, min sum ||FOC residual_t|| + eps ||theta_t||),
+    then polished stage by stage like the backward pass.  Its data enter bilinearly (F'PF), so it
+    is built per call rather than as a DPP problem.
+    """
+    import cvxpy as cp
+
+    F, beta = closed_loop(dyn, st)
+    T, n, N, dims = dyn.T, dyn.n_states, dyn.n_players, dyn.input_dims
+    tau = float(opts.tau)
+    tau_bar = float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
+    Qs, ls, Rs, statuses = [], [], [], []
+    for i, m in enumerate(dims):
+        Q = [cp.Variable((n, n), symmetric=True) for _ in range(T)]
+        lb = [cp.Variable(n) for _ in range(T)]
+        R = [cp.Variable((m, m), symmetric=True) for _ in range(T)]
+        cons, resid, norms = [], [], []
+        P_next = Z_next = None
+        for t in range(T, 0, -1):
+            k = t - 1
+            if t == T:
+                P_t, Z_t = Q[k], lb[k]
+            else:
+                Kt, at = st.K[i][t], st.alpha[i][t]
+                P_t = Q[k] + F[t].T @ P_next @ F[t] + Kt.T @ R[t] @ Kt
+                Z_t = lb[k] + F[t].T @ (Z_next - 2.0 * P_next @ beta[t]) + 2.0 * Kt.T @ R[t] @ at
+            B, K, a = dyn.B[i][k], st.K[i][k], st.alpha[i][k]
+            scale = 1.0 / max(1.0, np.linalg.norm(B) * max(1.0, np.linalg.norm(F[k]), np.linalg.norm(beta[k])))
+            e = cp.hstack([cp.vec(B.T @ P_t @ F[k] - R[k] @ K, order="F"),
+                           R[k] @ a - B.T @ (0.5 * Z_t - P_t @ beta[k])]) * scale
+            resid.append(cp.norm(e, 2))
+            norms.append(cp.norm(cp.hstack([cp.vec(Q[k], order="F"), lb[k], cp.vec(R[k], order="F")]), 2))
+            cons_e = e == 0
+            cons.append(cons_e)
+            P_next, Z_next = P_t, Z_t
+        sets = []
+        for k in range(T):
+            if kind == "box":
+                sets += [cp.diag(Q[k]) >= tau, cp.diag(R[k]) >= tau]
+                for X, d in ((Q[k], n), (R[k], m)):
+                    if d > 1:
+                        off = X - cp.diag(cp.diag(X))
+                        sets += [off <= tau_bar, off >= -tau_bar]
+            else:
+                sets += [Q[k] >> 0, R[k] - tau * np.eye(m) >> 0]
+        status = None
+        for prob in (cp.Problem(cp.Minimize(sum(norms)), cons + sets),
+                     cp.Problem(cp.Minimize(sum(resid) + opts.regularization * sum(norms)), sets)):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)
+                    prob.solve(solver=opts.solver, **(opts.solver_options or {}))
+            except cp.SolverError:
+                continue
+            if prob.status in ("optimal", "optimal_inaccurate"):
+                status = prob.status
+                break
+        if status is None:
+            raise SolverError(f"identify: the joint problem of player {i} ({kind} constraints) has no solution "
+                              f"(solver {opts.solver})")
+        Qs.append([q.value for q in Q])
+        ls.append([v.value for v in lb])
+        Rs.append([r.value for r in R])
+        statuses.append(status)
+    # polish and measure stage by stage, exactly as the backward pass does
+    Qo = [np.zeros((T, n, n)) for _ in range(N)]
+    lo = [np.zeros((T, n)) for _ in range(N)]
+    Ro = [np.zeros((T, m, m)) for m in dims]
+    P = np.zeros((N, T + 1, n, n))
+    zeta = np.zeros((N, T + 1, n))
+    res, rel = np.zeros((T, N)), np.zeros((T, N))
+    status = np.empty((T, N), dtype=object)
+    for i in range(N):
+        for t in range(T, 0, -1):
+            k = t - 1
+            M, Delta, Omega = _stage_matrices(dyn, st, F, beta, Ro[i], P[i], zeta[i], i, t)
+            Qi, Ri = _clean(Qs[i][k], Rs[i][k])
+            li = ls[i][k]
+            if opts.polish:
+                Qi, li, Ri = _polish(M, Qi, li, Ri, kind, tau, tau_bar)
+            th = _theta(Qi, li, Ri)
+            Qo[i][k], lo[i][k], Ro[i][k] = Qi, li, Ri
+            res[k, i], rel[k, i] = float(np.sum((M @ th) ** 2)), _rel_residual(M, th)
+            status[k, i] = statuses[i]
+            P[i, t], zeta[i, t] = Qi + Delta, li + Omega
+        K0, a0 = st.K[i][0], st.alpha[i][0]
+        P[i, 0] = F[0].T @ P[i, 1] @ F[0] + K0.T @ Ro[i][0] @ K0
+        zeta[i, 0] = F[0].T @ (zeta[i, 1] - 2.0 * P[i, 1] @ beta[0]) + 2.0 * K0.T @ Ro[i][0] @ a0
+    return dict(Q=tuple(Qo), lbar=tuple(lo), R=tuple(Ro), P=P, zeta=zeta, res=res, rel=rel, status=status,
+                kind=kind, method="joint")
 
 
 def _nnls_dual(A: np.ndarray, b: np.ndarray, solver: str) -> tuple[np.ndarray, str]:
@@ -633,7 +783,7 @@ def _finish(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identificat
     return Identification(
         costs=costs, lbar=tuple(lbar), lam=lam, dynamics=dyn, constraints=constraints, strategy=st,
         P=S["P"], zeta=S["zeta"], qp_residuals=S["res"], qp_relative_residuals=S["rel"], qp_status=S["status"],
-        constraint_set=S["kind"], dual_method=dual_method, dual_status=dual_status, active=active,
+        constraint_set=S["kind"], stage_method=S["method"], dual_method=dual_method, dual_status=dual_status, active=active,
         active_tol=opts.active_tol, observed_constraint_values=gobs, lcp_residual=lcp_res,
         success=not messages, message="; ".join(messages), options=opts,
     )

@@ -35,7 +35,7 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from ..errors import ConstrainedGameError, GameDimensionError, SingularSystemError
+from ..errors import ConstrainedGameError, GameDimensionError, SingularSystemError, SolverError
 from .game import AffineStrategy, LQGame
 
 #: Largest condition number of a stacked matrix Phi_t that the solver accepts.
@@ -108,30 +108,31 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     P[:, :, T] = Q[:, :, T - 1]
     zeta[:, :, T] = l[:, :, T - 1]
 
-    for t in range(T - 1, -1, -1):
-        Pn, zn = P[:, :, t + 1], zeta[:, :, t + 1]
-        Bt, At = B_all[:, t], A[:, t]
-        Z = np.concatenate([Pn.reshape(b, N * n, n) @ BA[:, t], 0.5 * zn.reshape(b, N * n, 1)], axis=-1)
-        H = Bd[:, t] @ Z  # (b, M, M + n + 1): [B'P B | B'P A | 1/2 B' zeta], rows by owner
-        Phi = H[..., :M] + R_all[:, t]
-        Phi_all[:, t] = Phi
-        X = _solve(Phi, H[..., M:], t)
-        Kt, at = X[..., :n], X[..., n]
-        K[:, t], alpha[:, t] = Kt, at
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below, as an error
+        for t in range(T - 1, -1, -1):
+            Pn, zn = P[:, :, t + 1], zeta[:, :, t + 1]
+            Bt, At = B_all[:, t], A[:, t]
+            Z = np.concatenate([Pn.reshape(b, N * n, n) @ BA[:, t], 0.5 * zn.reshape(b, N * n, 1)], axis=-1)
+            H = Bd[:, t] @ Z  # (b, M, M + n + 1): [B'P B | B'P A | 1/2 B' zeta], rows by owner
+            Phi = H[..., :M] + R_all[:, t]
+            Phi_all[:, t] = Phi
+            X = _solve(Phi, H[..., M:], t)
+            Kt, at = X[..., :n], X[..., n]
+            K[:, t], alpha[:, t] = Kt, at
 
-        F = At - Bt @ Kt  # (b, n, n)
-        beta = (Bt @ at[..., None])[..., 0]  # (b, n)
-        RX = R_all[:, t] @ X  # (b, M, n + 1): [R K | R alpha]
-        # per-player sums over own input rows: [K^i'R^iK^i | K^i'R^i alpha^i], (b, N, n, n + 1)
-        KRX = (np.swapaxes(Kt, -1, -2)[:, None] * own[:, None, :]) @ RX[:, None]
-        v = zn - 2.0 * (Pn @ beta[:, None, :, None])[..., 0]  # zeta - 2 P beta, (b, N, n)
-        Pt = np.swapaxes(F, -1, -2)[:, None] @ Pn @ F[:, None] + KRX[..., :n]
-        zt = (v[:, :, None, :] @ F[:, None])[:, :, 0] + 2.0 * KRX[..., n]
-        if t >= 1:
-            Pt = Pt + Q[:, :, t - 1]
-            zt = zt + l[:, :, t - 1]
-        P[:, :, t] = 0.5 * (Pt + np.swapaxes(Pt, -1, -2))
-        zeta[:, :, t] = zt
+            F = At - Bt @ Kt  # (b, n, n)
+            beta = (Bt @ at[..., None])[..., 0]  # (b, n)
+            RX = R_all[:, t] @ X  # (b, M, n + 1): [R K | R alpha]
+            # per-player sums over own input rows: [K^i'R^iK^i | K^i'R^i alpha^i], (b, N, n, n + 1)
+            KRX = (np.swapaxes(Kt, -1, -2)[:, None] * own[:, None, :]) @ RX[:, None]
+            v = zn - 2.0 * (Pn @ beta[:, None, :, None])[..., 0]  # zeta - 2 P beta, (b, N, n)
+            Pt = np.swapaxes(F, -1, -2)[:, None] @ Pn @ F[:, None] + KRX[..., :n]
+            zt = (v[:, :, None, :] @ F[:, None])[:, :, 0] + 2.0 * KRX[..., n]
+            if t >= 1:
+                Pt = Pt + Q[:, :, t - 1]
+                zt = zt + l[:, :, t - 1]
+            P[:, :, t] = 0.5 * (Pt + np.swapaxes(Pt, -1, -2))
+            zeta[:, :, t] = zt
 
     # constants c_t = c_{t+1} + alpha'R alpha + beta'P beta - zeta'beta + tr(P W), all t at once
     beta = (B_all @ alpha[..., None])[..., 0]  # (b, T, n)
@@ -142,6 +143,14 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
             + np.einsum("bitnk,btkn->bit", Pn, W))
     c[:, :, :T] = np.cumsum(step[:, :, ::-1], axis=2)[:, :, ::-1]
 
+    for name, arr, t_axis in (("P", P, 2), ("zeta", zeta, 2), ("c", c, 2), ("K", K, 1), ("alpha", alpha, 1)):
+        if not np.all(np.isfinite(arr)):
+            bad = np.argwhere(~np.isfinite(arr))
+            t_bad = int(bad[:, t_axis].max())  # the recursion runs backward: the first failure is the latest t
+            raise SolverError(
+                f"solve_nash: the Riccati recursion overflowed ({name} is not finite at t = {t_bad}); "
+                "the game is too unstable for this horizon or badly scaled"
+            )
     cond = np.linalg.cond(Phi_all.reshape(-1, M, M)).reshape(b, T)
     if not np.all(cond <= max_condition):
         bad = np.argwhere(~(cond <= max_condition))[0]
