@@ -8,8 +8,8 @@ mean states and inputs; the identified game's equilibrium must satisfy the const
 import numpy as np
 import pytest
 
-from ilqg_envs.core.evaluate import closed_loop, propagate
-from ilqg_envs.core.game import AffineStrategy, QuadraticCosts, SharedConstraints
+from ilqg_envs.core.evaluate import closed_loop
+from ilqg_envs.core.game import AffineStrategy, SharedConstraints
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import _stage_problem, identify, reproduction_errors, stage_matrix
 from ilqg_envs.core.nash import solve_nash
@@ -215,3 +215,16 @@ def test_input_validation():
         identify(game.dynamics, st, dual="lcp")
     with pytest.raises(ConfigError, match="solver: expected one of the installed cvxpy solvers"):
         identify(game.dynamics, st, solver="NOPE")
+
+
+def test_joint_fallback_when_the_backward_pass_gets_stuck():
+    """An ill-conditioned coupled game (gains up to ~150) where the backward pass's choice at t = 7
+    leaves no admissible cost at t = 6; identifying all stages at once does."""
+    game = random_game(2, 3, [1, 1], 8, seed=10077, constrained=True, n_constraints=4)
+    gne = solve_gne(game)
+    stuck = identify(game.dynamics, gne.strategy, game.constraints, joint_fallback=False)
+    assert not stuck.success and stuck.stage_method == "backward"
+    ident = identify(game.dynamics, gne.strategy, game.constraints)
+    assert ident.success and ident.stage_method == "joint" and ident.constraint_set == "psd"
+    assert ident.qp_relative_residuals.max() <= 1e-8
+    assert_reproduces(ident)

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
-from .evaluate import closed_loop, expected_costs, propagate
+from .evaluate import expected_costs, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
 from .lcp import LCPResult, solve_lcp
 from .lqr import lqr_affine

@@ -27,16 +27,31 @@ The first block row is the paper's; the second is PAPER_NOTES D6's inverse-free 
 one needs F_{t-1} invertible) with D1's factor 1/2 on lbar (the printed B' is the recursion of a
 2 l'x cost).  Symmetry of Q and R is imposed by the variables (D7).
 
-**The QPs (eq. QP).**  Backward over t, and for each player: minimise ||M_t^i theta|| over the
-constraint set, then fold the result into Delta_{t-1}, Omega_{t-1}.  We minimise the norm rather
-than its square (same minimisers; an interior-point solver then delivers the residual itself, not
-its square, to its tolerance), then *polish*: one least-squares step onto {M theta = 0} on the
-coordinates not held at a bound, kept only if it lowers the residual and keeps Q >= 0, R > 0.
-The reported r_t^i = ||M_t^i theta||^2 is the paper's residual of the final theta.
-The N players' QPs at one t are separable, so they are solved as one cvxpy problem (same
-minimisers, one solver call per t); each (t, i) still gets its own residual.  Every problem is
-built once per (n, input sizes, constraint set) with ``cp.Parameter`` data (DPP, asserted with
-``is_dcp(dpp=True)``) and re-solved.
+**The QPs (eq. QP).**  Backward over t, and for each player: minimise the residual of
+M_t^i theta over the constraint set, then fold the result into Delta_{t-1}, Omega_{t-1}.  The
+minimisers are not unique (below), and the set of minimisers is unbounded: adding
+c (P_t, zeta_t, R_{t-1}) for any c > 0 keeps M theta = 0, and an interior-point solver left alone
+drifts to huge costs, which the earlier stages then inherit.  So each stage picks one minimiser:
+
+1. first the *smallest exact explanation*, min ||theta|| s.t. M_t^i theta = 0 and the constraint
+   set (a bounded, well-posed conic problem);
+2. if there is none (noisy or unexplainable policies), the paper's QP with a tie-break,
+   min ||M theta|| + eps ||theta|| on M scaled to unit norm (``regularization`` = eps, 1e-6).
+   We minimise the norm rather than its square: the minimisers are the same, the solver then
+   delivers the residual itself (not its square) to its tolerance, and a norm is an exact penalty.
+
+Then *polish*: one least-squares step onto {M theta = 0} on the coordinates not held at a bound,
+kept only if it lowers the residual and keeps Q >= 0, R > 0.  The reported r_t^i = ||M_t^i theta||^2
+is the paper's residual of the final theta.  The N players' problems at one t are separable, so they
+are solved as one cvxpy problem (same minimisers, one solver call per t); each (t, i) still gets its
+own residual.  Every problem is built once per (n, input sizes, constraint set) with
+``cp.Parameter`` data (DPP, asserted with ``is_dcp(dpp=True)``) and re-solved.
+
+**Joint fallback.**  The backward pass commits to stage t+1 before it sees stage t, and a choice
+that is fine at t+1 can leave no admissible cost at t (seen on ill-conditioned coupled games).
+Since P_t and zeta_t are *linear* in the unknowns, all stages of a player together form one convex
+problem, feasible whenever any admissible cost explains the policy; ``identify`` falls back to it
+(``joint_fallback``, default on) and says so in ``stage_method``.
 
 Constraint sets (``constraint_set=``):
 
@@ -88,6 +103,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
+
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
@@ -116,15 +132,14 @@ class IdentifyOptions:
         active_tol: relative tolerance for "active" constraints along the observed mean, default
             1e-6 (observations from :func:`solve_gne` are active to ~1e-15; estimated policies
             need a looser value).
-        residual_tol: a stage counts as explained when ||M theta|| <= residual_tol ||M||_F ||theta||;
-            the ``"auto"`` fallback and ``success`` use it.  Default 1e-8.
+        residual_tol: a stage counts as explained when its relative residual
+            ||M theta|| / sum_j |theta_j| ||M[:, j]|| (the residual against the size of its terms) is at
+            most this; the fallbacks and ``success`` use it.  Default 1e-8.
         polish: the least-squares polishing step (default on).
         regularization: weight eps of the tie-break term eps ||theta|| added to each stage's
-            ||M theta|| (on M scaled to unit norm); default 1e-6.  The norm is an exact penalty: for
-            eps below a threshold the minimisers are still those of ||M theta|| (residual exactly zero
-            when the policy is explainable), and among them the smallest costs are chosen.  Without it
-            the set of minimisers is unbounded (one can add c (P_t, zeta_t, R_{t-1}) for any c > 0) and
-            the interior-point solver drifts to huge costs.  0 switches it off.
+            ||M theta|| (on M scaled to unit norm) when no exact explanation exists; default 1e-6.
+            Without it the set of minimisers is unbounded (one can add c (P_t, zeta_t, R_{t-1}) for any
+            c > 0) and the interior-point solver drifts to huge costs.  0 switches it off.
         joint_fallback: when the backward pass leaves a stage unexplained with every constraint set
             tried, identify all stages of each player at once (a convex problem, see
             :func:`_solve_joint`); the result's ``stage_method`` says which was used.  Default on.
@@ -156,11 +171,15 @@ class IdentifyOptions:
             raise ConfigError(f"dual: expected one of {DUAL_METHODS}, found {self.dual!r}")
         for name in ("tau", "active_tol", "residual_tol", "regularization"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0 or (v == 0 and name != "regularization"):
-                raise ConfigError(f"{name}: expected a finite number > 0, found {v!r}")
+            floor_ok = name == "regularization"
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0 or (v == 0 and not floor_ok):
+                raise ConfigError(f"{name}: expected a finite number {'>= 0' if floor_ok else '> 0'}, found {v!r}")
         if self.tau_bar is not None and (not isinstance(self.tau_bar, (int, float)) or not np.isfinite(self.tau_bar)
                                          or self.tau_bar <= 0):
             raise ConfigError(f"tau_bar: expected None or a finite number > 0, found {self.tau_bar!r}")
+        for name in ("polish", "verify", "joint_fallback"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: expected True or False, found {getattr(self, name)!r}")
         if not isinstance(self.solver, str):
             raise ConfigError(f"solver: expected a cvxpy solver name, found {self.solver!r}")
         import cvxpy as cp
@@ -388,7 +407,8 @@ class Identification:
         P: (N, T+1, n, n) and zeta: (N, T+1, n), the identified value terms along the observed
             policy (index 0: no stage cost).
         qp_residuals: (T, N) r_t^i = ||M_t^i theta||^2 (the paper's residual).
-        qp_relative_residuals: (T, N) ||M theta|| / (||M||_F ||theta||).
+        qp_relative_residuals: (T, N) ||M theta|| / sum_j |theta_j| ||M[:, j]|| (at most 1; about 1e-16
+            when the stage is explained exactly).
         qp_status: (T, N) solver statuses (``"optimal"``, ``"optimal_inaccurate"``).
         constraint_set: ``"box"`` or ``"psd"``, the constraint set used (``"auto"`` resolves to one).
         stage_method: ``"backward"`` (Algorithm 1, stage by stage) or ``"joint"`` (the fallback).
@@ -733,7 +753,7 @@ def _finish(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identificat
         messages.append(
             f"{len(bad)} stage QP(s) not explained: largest relative residual {S['rel'][k, i]:.3g} > residual_tol "
             f"{opts.residual_tol:g} at t = {k + 1}, player {i} (no cost with Q >= 0, R > 0 in the "
-            f"'{opts.constraint_set}' set explains the observed policy there)")
+            f"'{S['kind']}' set explains the observed policy there; {S['method']} pass)")
     if constraints is None or constraints.n_constraints == 0:
         lam = np.zeros(0)
         dual_method, dual_status, active, gobs, lcp_res = "none", "trivial", np.zeros(0, bool), np.zeros(0), 0.0
@@ -783,8 +803,8 @@ def _finish(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identificat
     return Identification(
         costs=costs, lbar=tuple(lbar), lam=lam, dynamics=dyn, constraints=constraints, strategy=st,
         P=S["P"], zeta=S["zeta"], qp_residuals=S["res"], qp_relative_residuals=S["rel"], qp_status=S["status"],
-        constraint_set=S["kind"], stage_method=S["method"], dual_method=dual_method, dual_status=dual_status, active=active,
-        active_tol=opts.active_tol, observed_constraint_values=gobs, lcp_residual=lcp_res,
+        constraint_set=S["kind"], stage_method=S["method"], dual_method=dual_method, dual_status=dual_status,
+        active=active, active_tol=opts.active_tol, observed_constraint_values=gobs, lcp_residual=lcp_res,
         success=not messages, message="; ".join(messages), options=opts,
     )
 

@@ -1,0 +1,53 @@
+"""Smoke test of scripts/reproduce_constrained.py --quick: files, per-game numbers, honest counts."""
+
+import csv
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_constrained.py"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("reproduce_constrained", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.slow
+def test_quick_run_writes_every_output(tmp_path):
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--no-progress", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "our dual step reproduces 5" in proc.stdout
+    for name in ("fig2_residuals_deviations.png", "fig3_episodes.png", "sample_complexity.png", "paper_games.csv",
+                 "random_games.csv", "sample_complexity.csv", "constrained.json"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    data = json.loads((tmp_path / "constrained.json").read_text())
+    assert data["metadata"]["config"]["quick"] is True
+    summary = data["summary"]
+    rows = [r for r in csv.DictReader(line for line in open(tmp_path / "paper_games.csv") if not line.startswith("#"))]
+    assert len(rows) == len(data["paper_games"]) == 5
+    pg = summary["paper_games"]
+    assert pg["ours_reproduces"] == pg["n"] == 5  # ours reproduces every game
+    assert pg["qp_relative_residual_max"]["max"] <= 1e-8 and pg["ours_policy"]["max"] <= 1e-6
+    rg = summary["random_games"]
+    assert rg["ours_reproduces"] == rg["n"] == 6 and 0 <= rg["paper_reproduces"] <= rg["n"]
+    sc = summary["sample_complexity"]
+    assert sc["runs"] == 6 and -0.8 <= sc["fitted_slope"] <= -0.3
+
+
+def test_config_is_validated():
+    mod = load_script()
+    from ilqg_envs.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="n_games: expected an int >= 1, found 0"):
+        mod.parse_args(["--n-games", "0"])
+    with pytest.raises(ConfigError, match="episodes: expected at most n_games = 2, found 5"):
+        mod.parse_args(["--n-games", "2"])
