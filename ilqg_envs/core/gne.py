@@ -214,6 +214,10 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
               milp_time_limit: float = 10.0) -> GNESolution:
     """Generalized Nash equilibrium of a game with shared constraints (exact LCP on C~, d~).
 
+    When -C~ is not a P-matrix the LCP, hence the generalized equilibrium with a shared dual, need
+    not be unique; the one Lemke's method reaches is returned.  In degenerate games a row can be
+    active with lambda_o = 0 (a tie); ``active`` marks it active all the same.
+
     Args:
         game: an :class:`LQGame`; without constraints the result is its Nash equilibrium with an
             empty lambda.

@@ -818,6 +818,9 @@ def reproduction_errors(identification: Identification, reference: AffineStrateg
 
         policy: the stacked [K_all, alpha_all];  mean_states: E[x_0..x_T];  inputs: the mean
         inputs E[u_0..u_{T-1}];  also K and alpha separately, and the re-solved ``solution``.
+
+    Raises what :func:`solve_gne` raises when the identified game has no equilibrium (e.g. after
+    an identification that did not succeed).
     """
     from .gne import solve_gne
 
