@@ -10,25 +10,11 @@ solve_nash_batch on 100 copies of the paper's example against a Python loop over
 from __future__ import annotations
 
 import argparse
-import json
-import platform
-import time
-
 import numpy as np
 
 import ilqg_envs as il
+from ilqg_envs.bench import median_time, report
 from ilqg_envs.scenarios import paper_linear_game, random_game
-
-
-def median_time(fn, repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main(argv=None) -> dict:
@@ -55,13 +41,7 @@ def main(argv=None) -> dict:
     res["100 x solve_nash loop [ms]"] = 1e3 * loop
     res["solve_nash_batch of 100 [ms]"] = 1e3 * batch
     res["batch speed-up per game [x]"] = loop / batch
-    print(f"ilqg-envs {il.__version__} core benchmark, median of {r} runs, Python {platform.python_version()}, numpy {np.__version__}")
-    for k, v in res.items():
-        print(f"  {k:<48s} {v:10.3f}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=2)
-    return res
+    return report("core benchmark", res, r, args.json)
 
 
 if __name__ == "__main__":

@@ -14,13 +14,11 @@ identify < 150 ms.
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
 
 import numpy as np
 
-from bench_core import median_time  # the same timing rule as the core benchmark (scripts/ is on sys.path)
+from ilqg_envs.bench import median_time, report
 from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import identify
@@ -49,14 +47,7 @@ def main(argv=None) -> dict:
         "identify paper, first call incl. cvxpy compilation [ms]": 1e3 * first,
         "estimate_strategy, 1000 demonstrations [ms]": 1e3 * median_time(lambda: estimate_strategy(X, U), r),
     }
-    width = max(map(len, res))
-    print(f"python {platform.python_version()}, numpy {np.__version__}; median of {r} runs")
-    for k, v in res.items():
-        print(f"{k:<{width}}  {v:9.2f}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(res, fh, indent=2)
-    return res
+    return report("constrained-solver and identifier benchmark", res, r, args.json)
 
 
 if __name__ == "__main__":

@@ -167,6 +167,18 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
     return Rollouts(states, inputs, costs)
 
 
+def others_fixed(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, i: int):
+    """Player i's dynamics with the other players on ``strategy``: x' = A_i x + B^i u^i + drift + w.
+
+    Returns (A_i (T, n, n), drift (T, n)) with A_i = A - sum_{j != i} B^j K^j and
+    drift = -sum_{j != i} B^j alpha^j.
+    """
+    others = np.ones(dynamics.B_all.shape[-1], dtype=bool)
+    others[strategy.input_slices[i]] = False
+    Bo = dynamics.B_all[..., others]
+    return dynamics.A - Bo @ strategy.K_all[:, others], -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+
+
 def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
     """(N,) each player's least expected cost over its own affine feedback, the others fixed.
 
@@ -174,12 +186,8 @@ def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
     """
     dyn, costs = game.dynamics, game.costs
     out = np.empty(game.n_players)
-    for i, s in enumerate(strategy.input_slices):
-        others = np.ones(dyn.B_all.shape[-1], dtype=bool)
-        others[s] = False
-        Bo = dyn.B_all[..., others]
-        A_i = dyn.A - Bo @ strategy.K_all[:, others]
-        drift = -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+    for i in range(game.n_players):
+        A_i, drift = others_fixed(dyn, strategy, i)
         out[i] = lqr_affine(A_i, dyn.B[i], costs.Q[i], costs.l[i], costs.R[i], dyn.W, dyn.mu0, dyn.Sigma0, drift)[2]
     return out
 

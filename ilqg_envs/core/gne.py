@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
-from .evaluate import expected_costs, propagate
+from .evaluate import expected_costs, others_fixed, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
 from .lcp import LCPResult, solve_lcp
 from .lqr import lqr_affine
@@ -337,12 +337,8 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
     T, n = game.T, game.n_states
     cons = game.constraints if game.is_constrained else None
     out = np.empty(game.n_players)
-    for i, s in enumerate(strategy.input_slices):
-        others = np.ones(dyn.B_all.shape[-1], dtype=bool)
-        others[s] = False
-        Bo = dyn.B_all[..., others]
-        A_i = dyn.A - Bo @ strategy.K_all[:, others]
-        drift = -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+    for i in range(game.n_players):
+        A_i, drift = others_fixed(dyn, strategy, i)
         Q, l, R = costs.Q[i], costs.l[i], costs.R[i]
         cov = lqr_affine(A_i, dyn.B[i], Q, np.zeros_like(l), R, dyn.W, np.zeros(n), dyn.Sigma0)[2]
         m = dyn.B[i].shape[-1]
