@@ -51,6 +51,9 @@ def _script(name: str):
         raise ConfigError(f"script: expected {path} (the experiment scripts of a source checkout), found nothing")
     spec = importlib.util.spec_from_file_location(f"ilqg_scripts_{path.stem}", path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses (and pickling) look the module up by name
+    if str(SCRIPTS) not in sys.path:
+        sys.path.insert(0, str(SCRIPTS))
     spec.loader.exec_module(mod)
     return mod
 
