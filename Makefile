@@ -15,13 +15,13 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/python -m ilqg_envs.cli demo
+	$(BIN)/python -m ilqg_envs.cli reproduce all
 
 test: $(STAMP)
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --durations=15
 
 bench: $(STAMP)
-	$(BIN)/python scripts/bench_core.py
-	$(BIN)/python scripts/bench_envs.py
+	$(BIN)/python -m ilqg_envs.cli bench
 
 clean:
 	rm -rf $(VENV) results
