@@ -295,6 +295,11 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
             self._write_state(x1)
         return x1
 
+    def _perturb_transition(self, t, x, u, x1):
+        x1 = super()._perturb_transition(t, x, u, x1)
+        self._write_state(x1)  # the simulator carries on from the perturbed state
+        return x1
+
     def step(self, actions):
         observations, rewards, terminations, truncations, infos = super().step(actions)
         acc, steer, sat = self._applied

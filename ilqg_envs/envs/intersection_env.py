@@ -237,6 +237,9 @@ class IntersectionWorldEnv(LQGameParallelEnv):
             renderer = IntersectionRenderer(sc, "absolute", render_size)
         super().__init__(sc.game, renderer=renderer, name=name, **env_kw)
 
+    def _linear_coords(self, t: int, x: np.ndarray, u: np.ndarray):
+        return x - self._ref_x[t], u - self._ref_u[t]
+
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
         # the game's mu0 and Sigma0 are those of the deviation from the reference: x_0 = x_bar_0 + dx_0
         return self._ref_x[0] + self._mu0 + self._L0 @ z0

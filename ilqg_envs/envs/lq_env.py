@@ -300,6 +300,48 @@ class LQGameParallelEnv(ParallelEnv):
     def _transition(self, t: int, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
         return self._AB[t] @ np.concatenate((x, u)) + w
 
+    # --- a perturbation of the transition in the game's coordinates (DynamicsPerturbation) -------
+    _dyn_delta = None
+
+    def set_dynamics_perturbation(self, delta_A, delta_B) -> None:
+        """From now on add delta_A_t dx_t + sum_i delta_B^i_t du^i_t to every transition.
+
+        ``delta_A`` (T, n, n) and ``delta_B`` (a list of N arrays (T, n, m_i)) are in the game's
+        coordinates (dx, du = :meth:`_linear_coords`; deviations from the reference in the
+        nonlinear envs); either may be None.  ``set_dynamics_perturbation(None, None)`` removes it.
+        This is the hook :class:`~ilqg_envs.wrappers.DynamicsPerturbation` uses for envs whose
+        transition is not their game's linear one.
+        """
+        T, n = self.game.T, self.game.n_states
+        dA = None if delta_A is None else np.asarray(delta_A, dtype=np.float64)
+        if dA is not None and (dA.shape != (T, n, n) or not np.isfinite(dA).all()):
+            raise GameDimensionError(f"delta_A: expected finite values of shape {(T, n, n)}, found {dA.shape}")
+        dB = None
+        if delta_B is not None:
+            parts = list(delta_B)
+            dims = self.game.input_dims
+            if len(parts) != len(dims):
+                raise GameDimensionError(f"delta_B: expected {len(dims)} arrays (one per player), found {len(parts)}")
+            for i, (b, m) in enumerate(zip(parts, dims)):
+                b = np.asarray(b, dtype=np.float64)
+                if b.shape != (T, n, m) or not np.isfinite(b).all():
+                    raise GameDimensionError(f"delta_B[{i}]: expected finite values of shape {(T, n, m)}, found {b.shape}")
+            dB = np.concatenate([np.asarray(b, dtype=np.float64) for b in parts], axis=-1)
+        self._dyn_delta = None if dA is None and dB is None else (dA, dB)
+
+    def _linear_coords(self, t: int, x: np.ndarray, u: np.ndarray):
+        """The game's coordinates (dx_t, du_t) of a state and input (identity for a linear env)."""
+        return x, u
+
+    def _perturb_transition(self, t: int, x: np.ndarray, u: np.ndarray, x1: np.ndarray) -> np.ndarray:
+        dA, dB = self._dyn_delta
+        dx, du = self._linear_coords(t, x, u)
+        if dA is not None:
+            x1 = x1 + dA[t] @ dx
+        if dB is not None:
+            x1 = x1 + dB[t] @ du
+        return x1
+
     def _lq_cost_terms(self, t: int, x1: np.ndarray, u: np.ndarray):
         """(state (N,), linear (N,), input (N,)) parts of every player's stage cost at x_{t+1}, u_t."""
         sc = (self._Qs[t] @ x1) @ x1
@@ -401,6 +443,8 @@ class LQGameParallelEnv(ParallelEnv):
             u = uc
         t = self._t
         x1 = self._transition(t, self._x, u, self._w[t])
+        if self._dyn_delta is not None:
+            x1 = self._perturb_transition(t, self._x, u, x1)
         sc, lc, ic = self._cost_terms(t, x1, u)
         cost = sc + lc + ic
         self._x = x1

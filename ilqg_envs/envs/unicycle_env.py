@@ -110,6 +110,9 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
     def _transition(self, t, x, u, w):
         return self.scenario.step(x, u, self.integrator) + w
 
+    def _linear_coords(self, t, x, u):
+        return self._deviation(t, x), u - self._ubar[t]
+
     def _deviation(self, t, x):
         d = x - self._xbar[t]
         d[2::3] = (d[2::3] + np.pi) % (2 * np.pi) - np.pi
