@@ -22,7 +22,8 @@ import numpy as np
 from ilqg_envs.core.estimate import estimate_strategy
 from ilqg_envs.core.evaluate import expected_costs, nash_gap
 from ilqg_envs.core.game import AffineStrategy
-from ilqg_envs.errors import ConfigError, GameDimensionError, InsufficientDataError, SolverError
+from ilqg_envs.errors import (ConfigError, GameDimensionError, InfeasibleConstraintsError, InsufficientDataError,
+                              SolverError)
 from ilqg_envs.wrappers.policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 
 __all__ = ["Episodes", "run_episodes", "mean_se", "fit_affine_strategy", "affine_residuals", "AffineFit", "BaselineReport",
@@ -292,7 +293,13 @@ def evaluate_policy(env, policy, name: str = "policy", n_episodes: int = 100, se
         if linear:
             try:
                 ng = nash_gap(view.game, fit.strategy)
-            except SolverError as e:  # the constrained best-response QP can end inaccurate: report, not guess
-                extra["nash_gap_error"] = str(e)
+                own = np.abs(expected_costs(view.game, fit.strategy))
+                if np.any(ng < -1e-6 * np.maximum(1.0, own)):  # a best response cannot cost more than the policy
+                    extra["nash_gap_error"] = f"negative Nash gap {ng.tolist()}: the best-response solve failed"
+                    ng = None
+            except (SolverError, InfeasibleConstraintsError) as e:
+                # constrained games: a fitted profile slightly off the GNE can leave a player no feasible
+                # best response (both of its constraints active), or end the QP inaccurate: report, not guess
+                extra["nash_gap_error"] = f"{type(e).__name__}: {e}"
     return BaselineReport(name, ep.agents, m, s, reference.mean, reference.se, gap, gap_se, ng, fit_res,
                           int(n_episodes), int(seed), extra)

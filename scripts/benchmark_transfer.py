@@ -1,7 +1,7 @@
 """Transfer: the inverse-LQG expert vs PPO agents, all built on the nominal world, evaluated on
 perturbed worlds.
 
-    .venv/bin/python scripts/benchmark_transfer.py            # default (~25 min on 2 cores)
+    .venv/bin/python scripts/benchmark_transfer.py            # default (~15 min on 2 cores)
     .venv/bin/python scripts/benchmark_transfer.py --quick    # smoke test (~1-2 min)
 
 On the nominal world the expert identifies costs theta_hat from demonstrations of the
@@ -66,20 +66,20 @@ def parse(argv=None):
     p.add_argument("--out", type=Path, default=Path("results/baselines"), help="output folder")
     p.add_argument("--parts", nargs="*", choices=PARTS, default=list(PARTS), help="which worlds")
     p.add_argument("--seed", type=int, default=0, help="training seed")
-    p.add_argument("--timesteps", type=int, default=None, help="PPO steps per agent (default 40000, quick 1024)")
+    p.add_argument("--timesteps", type=int, default=None, help="PPO steps per agent (default 100000, quick 1024)")
     p.add_argument("--epsilons", type=float, nargs="*", default=None,
                    help="epsilon grid (default 0 0.01 0.02 0.05 0.1 0.2; quick 0 0.1)")
-    p.add_argument("--realisations", type=int, default=None, help="perturbation seeds per epsilon (default 8, quick 1)")
-    p.add_argument("--episodes", type=int, default=None, help="Monte-Carlo episodes per evaluation (default 60, quick 4)")
+    p.add_argument("--realisations", type=int, default=None, help="perturbation seeds per epsilon (default 10, quick 1)")
+    p.add_argument("--episodes", type=int, default=None, help="Monte-Carlo episodes per evaluation (default 100, quick 4)")
     p.add_argument("--demo-episodes", type=int, default=None, help="demonstration episodes (default 60, quick 16)")
     a = p.parse_args(argv)
     q = a.quick
-    a.timesteps = a.timesteps or (1024 if q else 40_000)
+    a.timesteps = a.timesteps or (1024 if q else 100_000)
     a.epsilons = a.epsilons if a.epsilons is not None else ([0.0, 0.1] if q else [0.0, 0.01, 0.02, 0.05, 0.1, 0.2])
     if 0.0 not in a.epsilons:
         a.epsilons = [0.0] + list(a.epsilons)
-    a.realisations = a.realisations or (1 if q else 8)
-    a.episodes = a.episodes or (4 if q else 60)
+    a.realisations = a.realisations or (1 if q else 10)
+    a.episodes = a.episodes or (4 if q else 100)
     a.demo_episodes = a.demo_episodes or (16 if q else 60)
     return a
 
@@ -270,6 +270,7 @@ def plot(out, rows, parts, args):
                 s = [np.std([r["degradation"] for r in rs if r["epsilon"] == e]) for e in eps]
                 ax.errorbar(eps, m, yerr=s, marker="o", ms=3, capsize=2, label=method)
             ax.set_xscale("symlog", linthresh=min(e for e in args.epsilons if e > 0) if len(args.epsilons) > 1 else 1)
+            ax.set_yscale("symlog", linthresh=1.0)
             ax.set_xlabel("epsilon (uniform entrywise perturbation of A, B)")
             ax.set_ylabel("summed return - nominal (mean +- sd)")
             ax.set_title(f"{part}: degradation vs epsilon")
@@ -277,24 +278,31 @@ def plot(out, rows, parts, args):
         axes[0][0].legend(fontsize=8)
         save_figure(fig, out / "transfer_degradation.png")
 
-    world_rows = [r for r in rows if r["epsilon"] is None]
-    if world_rows:
-        worlds = list(dict.fromkeys(r["world"] for r in world_rows))
-        fig, ax = plt.subplots(figsize=(max(6.4, 1.3 * len(worlds)), 3.8))
+    panels = []
+    if "intersection" in parts:
+        nominal = [dict(r, world="intersection_linear") for r in rows
+                   if r["part"] == "intersection" and r["epsilon"] == 0.0]
+        panels.append(("intersection: linear game vs nonlinear worlds (LQ reward)",
+                       nominal + [r for r in rows if r["part"] == "intersection" and r["epsilon"] is None]))
+    if "robots" in parts:
+        panels.append(("robots: trained on the lab floor, run on each surface", [r for r in rows if r["part"] == "robots"]))
+    if panels:
+        fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 3.8), squeeze=False)
         width = 0.8 / len(METHODS)
-        x = np.arange(len(worlds))
-        for j, method in enumerate(METHODS):
-            vals = [next((r["return_mean"] for r in world_rows if r["world"] == w and r["method"] == method), np.nan)
-                    for w in worlds]
-            errs = [next((2 * r["return_se"] for r in world_rows if r["world"] == w and r["method"] == method), 0)
-                    for w in worlds]
-            ax.bar(x + j * width, vals, width, yerr=errs, label=method, capsize=2)
-        ax.set_xticks(x + 0.4 - width / 2)
-        ax.set_xticklabels(worlds, rotation=20, fontsize=8)
-        ax.set_ylabel("summed return (+-2 se)")
-        ax.set_title("Robots surfaces and intersection worlds")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3, axis="y")
+        for ax, (title, prow) in zip(axes[0], panels):
+            worlds = list(dict.fromkeys(r["world"] for r in prow))
+            x = np.arange(len(worlds))
+            for j, method in enumerate(METHODS):
+                pick = [next((r for r in prow if r["world"] == w and r["method"] == method), None) for w in worlds]
+                ax.bar(x + j * width, [np.nan if r is None else r["return_mean"] for r in pick], width,
+                       yerr=[0 if r is None else 2 * r["return_se"] for r in pick], label=method, capsize=2)
+            ax.set_xticks(x + 0.4 - width / 2)
+            ax.set_xticklabels(worlds, rotation=15, fontsize=8)
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set_ylabel("summed return (+-2 se)")
+            ax.set_title(title, fontsize=9)
+            ax.grid(alpha=0.3, axis="y")
+        axes[0][0].legend(fontsize=8)
         save_figure(fig, out / "transfer_worlds.png")
 
     fig, axes = plt.subplots(1, max(1, len(parts)), figsize=(4.6 * max(1, len(parts)), 3.4), squeeze=False)

@@ -175,6 +175,16 @@ def test_evaluate_policy_reports_gap_and_exact_nash_gap():
     assert len(rows) == 3 and rows[0]["baseline"] == "worse" and rows[0]["agent"] == "agent_0"
 
 
+def test_evaluate_policy_never_reports_a_negative_nash_gap_on_a_constrained_game():
+    """A best response cannot cost more than the policy: a solver failure must surface as an error note."""
+    env = make_paper_linear_env(constrained=True)
+    rep = evaluate_policy(env, StrategyPolicy(env), "gne", n_episodes=50, seed=0)
+    if rep.nash_gap is None:
+        assert rep.extra["nash_gap_error"]
+    else:
+        assert np.all(rep.nash_gap > -1e-6 * np.maximum(1.0, np.abs(rep.return_mean)))
+
+
 def test_nash_reference_monte_carlo_on_a_nonlinear_env():
     from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
 

@@ -241,8 +241,10 @@ class SingleAgentEnv(gymnasium.Env):
         self.agent_index = agents.index(agent)
         self.horizon_end = _check_horizon_end(horizon_end)
         self.view = _try_view(parallel_env)
-        self.others = resolve_others(parallel_env, [agent], others, self.view)
         ref = others if isinstance(others, AffineStrategy) else None
+        if others is None and self.view is not None and len(agents) > 1:
+            ref = equilibrium_strategy(self.view.game)  # solved once: the opponents and the action scale
+        self.others = resolve_others(parallel_env, [agent], ref if others is None else others, self.view)
         self.observation_space = parallel_env.observation_space(agent)
         env_space = parallel_env.action_space(agent)
         self.action_map = make_action_map(env_space, action_scale, self.view, self.agent_index, ref)
