@@ -25,8 +25,10 @@ Pipeline (the paper's, in our conventions):
 5. Nonlinear and highway-env worlds: the same two policies NE(A', B', theta_E) and
    NE(A', B', theta_hat) (computed on the perturbed linear model, the planner's model of the
    world) drive the cars in ``IntersectionNonlinearEnv`` (RK4 unicycles) and
-   ``HighwayIntersectionEnv`` (highway-env's kinematic bicycles).  The world itself is *not*
-   perturbed: its mismatch with the linearisation is the transfer target.  Each policy runs the
+   ``HighwayIntersectionEnv`` (highway-env's kinematic bicycles).  By default the world itself is
+   *not* perturbed: its mismatch with the linearisation is the transfer target; with
+   ``--perturb-world`` each draw's (A' - A, B' - B) is also added to the world's transition in the
+   game's deviation coordinates (the envs' ``set_dynamics_perturbation`` hook).  Each policy runs the
    same seeded rollouts (common random numbers: rollout k resets the env with seed
    ``10**6 (seed + 1) + k`` for both policies), theta_E is the env's reward ``"lq"`` (minus the
    expert's LQ stage cost of the realised deviations from the reference; its constant offset fixed
@@ -102,6 +104,7 @@ class Config:
     highway_realisations: int = 5
     highway_rollouts: int = 4
     worlds: tuple = WORLDS
+    perturb_world: bool = False  # also add the draw's (A' - A, B' - B) to the world's transition
     quick: bool = False
     progress: bool = True
 
@@ -124,10 +127,13 @@ def parse_args(argv=None) -> Config:
     p.add_argument("--worlds", type=str, default=None,
                    help="comma-separated subset of nonlinear,highway ('' for none; default both)")
     p.add_argument("--tau", type=float, default=None, help="identify(tau=...): scale of the identified costs (1)")
+    p.add_argument("--perturb-world", action="store_true",
+                   help="also perturb the nonlinear/highway worlds by each draw's (A' - A, B' - B), added to their "
+                        "transition in the game's deviation coordinates (set_dynamics_perturbation)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
     kw = dict(QUICK) if a.quick else {}
-    kw.update(quick=a.quick, seed=a.seed, progress=not a.no_progress)
+    kw.update(quick=a.quick, seed=a.seed, progress=not a.no_progress, perturb_world=a.perturb_world)
     if a.out is not None:
         kw["out"] = a.out
     if a.realisations is not None:
@@ -306,9 +312,14 @@ def run_world(world: str, cfg: Config, sc, draws: Draws, bar) -> list[dict]:
         for eps in eps_grid:
             for r in range(1 if eps == 0 else n_real):  # epsilon 0 has no randomness
                 d = draws.get(eps, r)
+                if cfg.perturb_world:
+                    nominal = draws.game.dynamics
+                    env.set_dynamics_perturbation(d.dynamics.A - nominal.A,
+                                                  [b - b0 for b, b0 in zip(d.dynamics.B, nominal.B)])
                 E = world_costs(env, d.cvp.expert_strategy, seeds)
                 I = world_costs(env, d.cvp.identified_strategy, seeds)
-                row = {"world": world, "epsilon_nominal": float(eps), "realisation": r, "epsilon_used": d.eps_used,
+                row = {"world": world, "world_perturbed": bool(cfg.perturb_world),
+                       "epsilon_nominal": float(eps), "realisation": r, "epsilon_used": d.eps_used,
                        "rollouts": n_roll, "linear_exact_total": d.cvp.total}
                 for kind in ("lq", "true"):
                     finite = np.isfinite(E[kind]).all() and np.isfinite(I[kind]).all()

@@ -130,6 +130,18 @@ def test_intersection_monte_carlo_pipeline_matches_exact_formula_in_linear_env(i
     assert np.allclose(E["lq"].mean(axis=0), d.cvp.expert_costs, atol=4 * E["lq"].std(axis=0).max() / np.sqrt(300))
 
 
+def test_intersection_perturbed_world_matches_the_linear_formula_at_small_epsilon(intersection, tmp_path):
+    """--perturb-world: the RK4 world perturbed by the draw's (A' - A, B' - B) should agree with the
+    exact linear value at small epsilon up to Monte-Carlo error and the (second-order) model mismatch."""
+    mod = intersection[0]
+    mod["main"](["--quick", "--perturb-world", "--worlds", "nonlinear", "--out", str(tmp_path), "--no-progress"])
+    rows = [r for r in _csv_rows(tmp_path / "transfer_worlds.csv") if float(r["epsilon_nominal"]) == 0.01]
+    assert rows and all(r["world_perturbed"] == "True" for r in rows)
+    for r in rows:
+        mc, se, exact = float(r["mc_total"]), float(r["mc_se"]), float(r["linear_exact_total"])
+        assert abs(mc - exact) < 4 * se + 0.25 * abs(exact), (mc, se, exact)
+
+
 def test_intersection_rejects_bad_arguments(intersection):
     mod = intersection[0]
     with pytest.raises(ConfigError, match=r"worlds: expected a subset of \['nonlinear', 'highway'\], found \['moon'\]"):
