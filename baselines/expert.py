@@ -138,15 +138,22 @@ class InverseLQGExpert:
         expert.estimate = AffineFit(ident.strategy, affine_residuals(xs, us, ident.strategy))
         return expert
 
-    def transfer(self, env_or_dynamics) -> "InverseLQGExpert":
-        """The same identified costs, re-solved on other dynamics (an env, a GameView or dynamics).
+    def transfer(self, env_or_dynamics, dynamics: LinearGaussianDynamics | None = None) -> "InverseLQGExpert":
+        """The same identified costs, re-solved on other dynamics (the paper's transfer, Section III).
 
-        Given an env, the new expert acts in that env (its coordinates and its game's dynamics).
+        Args:
+            env_or_dynamics: an env (or GameView) the new expert acts in, or just dynamics (then it
+                acts in this expert's env).
+            dynamics: the dynamics to re-solve on; default the env's game's, or for an env wrapped
+                in :class:`~ilqg_envs.wrappers.DynamicsPerturbation` its ``perturbed_dynamics``
+                (which a nonlinear world does not put into its ``game``).
         """
         if isinstance(env_or_dynamics, LinearGaussianDynamics):
             return InverseLQGExpert(self.game.costs, self.view, env_or_dynamics, self.identification, self.source)
         view = env_or_dynamics if isinstance(env_or_dynamics, GameView) else game_view(env_or_dynamics)
-        return InverseLQGExpert(self.game.costs, view, None, self.identification, self.source)
+        if dynamics is None and not isinstance(env_or_dynamics, GameView):
+            dynamics = getattr(env_or_dynamics, "perturbed_dynamics", None)
+        return InverseLQGExpert(self.game.costs, view, dynamics, self.identification, self.source)
 
     # --- acting -----------------------------------------------------------------------------------
     def __call__(self, agent, obs, t=None) -> np.ndarray:

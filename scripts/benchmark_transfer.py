@@ -52,7 +52,6 @@ from baselines.metrics import mean_se, run_episodes
 from baselines.sb3_agents import joint_policy, read_training_curve, train_per_agent
 from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.core.transfer import cost_value_perturbation
-from ilqg_envs.errors import ConfigError
 from ilqg_envs.results import run_metadata, write_csv, write_json
 from ilqg_envs.wrappers import DynamicsPerturbation, StrategyPolicy, SurfaceSwitch, equilibrium_strategy, game_view
 
@@ -70,6 +69,8 @@ def parse(argv=None):
     p.add_argument("--epsilons", type=float, nargs="*", default=None,
                    help="epsilon grid (default 0 0.01 0.02 0.05 0.1 0.2; quick 0 0.1)")
     p.add_argument("--realisations", type=int, default=None, help="perturbation seeds per epsilon (default 10, quick 1)")
+    p.add_argument("--nonlinear-realisations", type=int, default=None,
+                   help="perturbation seeds per epsilon on the nonlinear intersection (default 4, quick 1)")
     p.add_argument("--episodes", type=int, default=None, help="Monte-Carlo episodes per evaluation (default 100, quick 4)")
     p.add_argument("--demo-episodes", type=int, default=None, help="demonstration episodes (default 60, quick 16)")
     a = p.parse_args(argv)
@@ -79,6 +80,7 @@ def parse(argv=None):
     if 0.0 not in a.epsilons:
         a.epsilons = [0.0] + list(a.epsilons)
     a.realisations = a.realisations or (1 if q else 10)
+    a.nonlinear_realisations = a.nonlinear_realisations or (1 if q else 4)
     a.episodes = a.episodes or (4 if q else 100)
     a.demo_episodes = a.demo_episodes or (16 if q else 60)
     return a
@@ -125,7 +127,9 @@ class Part:
     def evaluate(self, env, exact: bool, extra: dict) -> list[dict]:
         """One row per method on ``env`` (a perturbed or other world of this part)."""
         view = game_view(env)
-        truth = env.unwrapped.game  # the world's game: its true costs on its (perturbed) dynamics
+        # the world's game: its true costs on its (perturbed) dynamics (a perturbed nonlinear world keeps its
+        # nominal env.game; its perturbed linearisation is the wrapper's perturbed_game)
+        truth = getattr(env, "perturbed_game", None) or env.unwrapped.game
         strategies = {"equilibrium": equilibrium_strategy(truth), "expert_transfer": self.expert.transfer(env).strategy,
                       "expert_fixed": self.expert.strategy}
         rows = []
@@ -144,28 +148,36 @@ class Part:
         return rows
 
 
-def epsilon_grid(part: Part, args, bar) -> list[dict]:
+def epsilon_grid(part: Part, args, bar, world: str, make_env=None, realisations=None) -> list[dict]:
+    """The methods on DynamicsPerturbation(world, eps, seed=r); exact on linear worlds, else Monte Carlo."""
     rows = []
+    make_env = make_env or part.env_fn
+    exact = make_env is part.env_fn
     nominal_game = part.env_fn().game
     for eps in args.epsilons:
-        seeds = [0] if eps == 0 else range(args.realisations)
+        seeds = [0] if eps == 0 else range(realisations or args.realisations)
         for r in seeds:
-            env = DynamicsPerturbation(part.env_fn(), eps, seed=int(r))
-            cvp = cost_value_perturbation(nominal_game, part.expert.game.costs, env.game.dynamics)
-            extra = dict(world="linear" if part.name == "linear" else "intersection_linear", epsilon=eps,
-                         realisation=int(r), dynamics_epsilon=env.perturbation["dynamics_epsilon"],
-                         cost_value_perturbation=cvp.total)
-            rows += part.evaluate(env, exact=True, extra=extra)
+            env = DynamicsPerturbation(make_env(), eps, seed=int(r))
+            cvp = cost_value_perturbation(nominal_game, part.expert.game.costs, env.perturbed_dynamics)
+            extra = dict(world=world, epsilon=eps, realisation=int(r),
+                         dynamics_epsilon=env.perturbation["dynamics_epsilon"], cost_value_perturbation=cvp.total)
+            rows += part.evaluate(env, exact=exact, extra=extra)
             bar.update(1)
     return rows
 
 
+#: worlds without an epsilon grid, and the nominal world their degradation is measured against
+REFERENCE_WORLD = {"intersection_highway": "intersection_linear", "lab_floor": "lab_floor", "paper": "lab_floor",
+                   "fabric": "lab_floor", "wet_floor": "lab_floor"}
+
+
 def add_degradation(rows: list[dict]) -> None:
-    """degradation = return - the same method's return on the nominal world of its part."""
-    nominal = {(r["part"], r["method"]): r["return_mean"] for r in rows
-               if r.get("epsilon", None) == 0.0 or r.get("world") in ("lab_floor",)}
+    """degradation = return - the same method's return on the nominal world (eps = 0, or REFERENCE_WORLD)."""
+    nominal = {(r["part"], r["world"], r["method"]): r["return_mean"] for r in rows
+               if r["epsilon"] == 0.0 or r["world"] == "lab_floor"}
     for r in rows:
-        key = (r["part"], r["method"])
+        world = r["world"] if r["epsilon"] is not None else REFERENCE_WORLD.get(r["world"], r["world"])
+        key = (r["part"], world, r["method"])
         if key in nominal:
             r["degradation"] = r["return_mean"] - nominal[key]
 
@@ -178,7 +190,8 @@ def run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n_grid = 1 + (len(args.epsilons) - 1) * args.realisations
-    total = sum({"linear": n_grid, "intersection": n_grid + 2, "robots": 4}[p] for p in args.parts)
+    n_nl = 1 + (len(args.epsilons) - 1) * args.nonlinear_realisations
+    total = sum({"linear": n_grid, "intersection": n_grid + n_nl + 1, "robots": 4}[p] for p in args.parts)
     bar = tqdm(total=total, desc="transfer", unit="world")
     rows, parts, skipped = [], {}, {}
 
@@ -187,29 +200,24 @@ def run(args):
 
         part = Part("linear", lambda: make_paper_linear_env(constrained=False), args, out, bar)
         parts["linear"] = part
-        rows += epsilon_grid(part, args, bar)
+        rows += epsilon_grid(part, args, bar, "linear")
 
     if "intersection" in args.parts:
         from ilqg_envs.envs.intersection_env import IntersectionNonlinearEnv, make_intersection_linear_env
 
         part = Part("intersection", make_intersection_linear_env, args, out, bar)
         parts["intersection"] = part
-        rows += epsilon_grid(part, args, bar)
-        worlds = [("intersection_nonlinear", lambda: IntersectionNonlinearEnv(reward="lq"))]
+        rows += epsilon_grid(part, args, bar, "intersection_linear")
+        rows += epsilon_grid(part, args, bar, "intersection_nonlinear", lambda: IntersectionNonlinearEnv(reward="lq"),
+                             args.nonlinear_realisations)
         try:
             from ilqg_envs.envs.highway_intersection import HighwayIntersectionEnv
 
-            worlds.append(("intersection_highway", lambda: HighwayIntersectionEnv(reward="lq")))
+            rows += part.evaluate(HighwayIntersectionEnv(reward="lq"), exact=False,
+                                  extra=dict(world="intersection_highway", epsilon=None))
         except ImportError as e:
             skipped["intersection_highway"] = f"{type(e).__name__}: {e}"
-            bar.update(1)
-        for world, make in worlds:
-            rows += part.evaluate(make(), exact=False, extra=dict(world=world, epsilon=None))
-            bar.update(1)
-        try:
-            DynamicsPerturbation(IntersectionNonlinearEnv(), 0.01)
-        except ConfigError as e:
-            skipped["intersection_nonlinear_epsilon_grid"] = str(e)
+        bar.update(1)
 
     if "robots" in args.parts:
         from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
@@ -258,11 +266,11 @@ def plot(out, rows, parts, args):
     from ilqg_envs.plotting import _plt, save_figure
 
     plt = _plt()
-    grid_parts = [p for p in ("linear", "intersection") if p in parts]
-    if grid_parts:
-        fig, axes = plt.subplots(1, len(grid_parts), figsize=(5.2 * len(grid_parts), 3.8), squeeze=False)
-        for ax, part in zip(axes[0], grid_parts):
-            world = "linear" if part == "linear" else "intersection_linear"
+    grid = [(p, w) for p, w in (("linear", "linear"), ("intersection", "intersection_linear"),
+                                 ("intersection", "intersection_nonlinear")) if p in parts]
+    if grid:
+        fig, axes = plt.subplots(1, len(grid), figsize=(5.2 * len(grid), 3.8), squeeze=False)
+        for ax, (part, world) in zip(axes[0], grid):
             for method in METHODS:
                 rs = [r for r in rows if r["part"] == part and r["world"] == world and r["method"] == method]
                 eps = sorted({r["epsilon"] for r in rs})
@@ -273,17 +281,15 @@ def plot(out, rows, parts, args):
             ax.set_yscale("symlog", linthresh=1.0)
             ax.set_xlabel("epsilon (uniform entrywise perturbation of A, B)")
             ax.set_ylabel("summed return - nominal (mean +- sd)")
-            ax.set_title(f"{part}: degradation vs epsilon")
+            ax.set_title(f"{world}: degradation vs epsilon", fontsize=9)
             ax.grid(alpha=0.3)
         axes[0][0].legend(fontsize=8)
         save_figure(fig, out / "transfer_degradation.png")
 
     panels = []
     if "intersection" in parts:
-        nominal = [dict(r, world="intersection_linear") for r in rows
-                   if r["part"] == "intersection" and r["epsilon"] == 0.0]
-        panels.append(("intersection: linear game vs nonlinear worlds (LQ reward)",
-                       nominal + [r for r in rows if r["part"] == "intersection" and r["epsilon"] is None]))
+        prow = [r for r in rows if r["part"] == "intersection" and (r["epsilon"] == 0.0 or r["epsilon"] is None)]
+        panels.append(("intersection: linear game vs nonlinear worlds (LQ reward)", prow))
     if "robots" in parts:
         panels.append(("robots: trained on the lab floor, run on each surface", [r for r in rows if r["part"] == "robots"]))
     if panels:

@@ -128,6 +128,12 @@ def test_expert_acts_in_game_coordinates_on_the_nonlinear_robots():
     assert np.all(np.abs(nash_gap(moved.game, moved.strategy)) < 1e-7 * np.abs(expected_costs(moved.game, moved.strategy)))
     # and it differs from the equilibrium on the lab floor (the surface matters)
     assert np.abs(moved.strategy.K_all - expert.strategy.K_all).max() > 1e-3
+    # a perturbed nonlinear world keeps its nominal game: the transfer takes the wrapper's perturbed dynamics
+    from ilqg_envs.wrappers import DynamicsPerturbation
+
+    pert = DynamicsPerturbation(UnicycleRobotsEnv(), 0.05, seed=1)
+    np.testing.assert_array_equal(expert.transfer(pert).game.dynamics.B_all, pert.perturbed_dynamics.B_all)
+    assert expert.transfer(pert).view.coordinates == "deviation"
 
 
 # ---------------------------------------------------------------------------------------------

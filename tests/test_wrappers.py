@@ -138,13 +138,29 @@ def test_perturbation_is_recorded_in_info_and_attributes():
     infos["agent_0"]["perturbation"]["epsilon"] = -1.0  # a copy: the record stays intact
     assert env.perturbation["epsilon"] == eps
     np.testing.assert_array_equal(env.game.dynamics.A, dyn.A)
+    assert env.perturbed_game is env.game
     assert env.nominal_game.dynamics.A is not None and np.array_equal(env.nominal_game.dynamics.A, g0.A)
 
 
+class NoHookRobots(UnicycleRobotsEnv):
+    """A nonlinear env without the set_dynamics_perturbation hook."""
+
+    set_dynamics_perturbation = None
+
+
+def test_nonlinear_perturbation_uses_the_hook_and_keeps_the_nominal_game():
+    eps, seed = 0.05, 2
+    env = DynamicsPerturbation(UnicycleRobotsEnv(), eps, seed=seed)
+    dyn = perturb_dynamics(UnicycleRobotsEnv().game.dynamics, eps, seed=seed)
+    np.testing.assert_array_equal(env.perturbed_game.dynamics.B_all, dyn.B_all)
+    np.testing.assert_array_equal(env.game.dynamics.A, UnicycleRobotsEnv().game.dynamics.A)  # nominal kept
+    assert env.perturbation["dynamics_epsilon"] > 0
+
+
 def test_dynamics_perturbation_errors():
-    with pytest.raises(ConfigError, match=r"UnicycleRobotsEnv steps a nonlinear model and has no "
+    with pytest.raises(ConfigError, match=r"NoHookRobots steps a nonlinear model and has no "
                                           r"set_dynamics_perturbation\(delta_A, delta_B\) method"):
-        DynamicsPerturbation(UnicycleRobotsEnv(), 0.1)
+        DynamicsPerturbation(NoHookRobots(), 0.1)
     with pytest.raises(ConfigError, match=r"seed: expected an int, found 1.5"):
         DynamicsPerturbation(linear_env(), 0.1, seed=1.5)
     with pytest.raises(ConfigError, match=r"epsilon: expected a finite real number >= 0"):

@@ -105,14 +105,16 @@ class DynamicsPerturbation(_RecordingWrapper):
             (``parts``: ``"A"``, ``"B"`` or ``"AB"``; ``seed`` an int: the only randomness).
 
     Envs whose transition is the linear one of their game get the perturbed game
-    (``env.game.dynamics`` is then the perturbed dynamics); the others need the
-    ``set_dynamics_perturbation`` hook (module docstring).  With ``epsilon = 0`` the env steps
-    exactly like the unwrapped one.
+    (``env.game`` is then ``perturbed_game``); the others (the nonlinear worlds) get the deltas
+    through their ``set_dynamics_perturbation`` hook (module docstring) and keep their nominal
+    ``env.game``, whose perturbed linearisation is ``perturbed_game``.  With ``epsilon = 0`` the
+    env steps exactly like the unwrapped one.
 
     Attributes:
         perturbation: {"type": "dynamics", "epsilon", "kind", "seed", "parts", "per_step",
             "dynamics_epsilon" (eq. (dynamicNeighbour) of the drawn perturbation), "env"}.
-        nominal_game, perturbed_dynamics: the game before and the dynamics after.
+        nominal_game, perturbed_dynamics, perturbed_game: the game before, the dynamics after, and
+            the game with those dynamics (the true costs).
     """
 
     def __init__(self, env, epsilon: float, kind: str = "uniform", seed: int = 0, parts: str = "AB",
@@ -124,8 +126,9 @@ class DynamicsPerturbation(_RecordingWrapper):
         nominal = base.game
         dyn = perturb_dynamics(nominal.dynamics, epsilon, kind=kind, seed=int(seed), parts=parts,
                                direction=direction, per_step=per_step)
+        self.perturbed_game = nominal.replace(dynamics=dyn)
         if _is_linear(base):
-            _set_game(base, nominal.replace(dynamics=dyn))
+            _set_game(base, self.perturbed_game)
         else:
             hook = getattr(base, "set_dynamics_perturbation", None)
             if not callable(hook):
