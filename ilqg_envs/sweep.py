@@ -30,6 +30,8 @@ EXECUTORS = ("serial", "process", "ray")
 
 __all__ = ["run_sweep", "cell_key", "load_rows", "EXECUTORS"]
 
+# example cells live in ilqg_envs.cells (importable, so every executor can pickle them)
+
 
 def cell_key(cell: dict) -> str:
     """A stable identifier of a cell: sha1 of its canonical JSON (sorted keys)."""
@@ -171,15 +173,3 @@ def _ray(fn, todo, max_workers, address):
 
 _EXECUTE = {"serial": _serial, "process": _process, "ray": _ray}
 
-
-def nash_cost_cell(cell: dict) -> dict:
-    """An example cell (used by the tests and ``ilqg bench``): solve ``random_game(**cell["game"])`` and
-    return its exact expected costs and a Monte-Carlo estimate seeded by ``cell["seed"]``."""
-    from .core.evaluate import expected_costs, simulate
-    from .core.nash import solve_nash
-    from .scenarios.linear_gaussian import random_game
-
-    game = random_game(**cell["game"])
-    strategy = solve_nash(game).strategy
-    mc = simulate(game, strategy, int(cell.get("n_rollouts", 200)), seed=int(cell["seed"])).costs.mean(axis=0)
-    return {"expected_costs": expected_costs(game, strategy).tolist(), "mc_costs": mc.tolist()}

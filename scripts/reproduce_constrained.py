@@ -43,13 +43,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ilqg_envs.cells import compare_reproduction, constrained_game_cell, flat_strategy
 from ilqg_envs.core.estimate import identify_from_demonstrations, sample_demonstrations
-from ilqg_envs.core.evaluate import propagate, simulate
+from ilqg_envs.core.evaluate import simulate
 from ilqg_envs.core.gne import solve_gne
-from ilqg_envs.core.inverse import identify, reproduction_errors
-from ilqg_envs.errors import ConfigError, IlqgError
+from ilqg_envs.core.inverse import identify
+from ilqg_envs.errors import ConfigError
 from ilqg_envs.plotting import _plt, save_figure
 from ilqg_envs.results import run_metadata, write_csv, write_json
+from ilqg_envs.sweep import EXECUTORS, run_sweep
 from ilqg_envs.scenarios.linear_gaussian import PAPER_NOISE, paper_linear_game, random_game
 
 
@@ -70,6 +72,9 @@ class Config:
     sample_repeats: int = 5
     input_noise: float = 0.05
     demo_active_tol: float = 1e-2
+    executor: str = "serial"
+    workers: int | None = None
+    address: str | None = None
     quick: bool = False
     progress: bool = True
 
@@ -86,11 +91,15 @@ def parse_args(argv=None) -> Config:
     p.add_argument("--n-games", type=int, default=None, help="randomised paper games (default 100)")
     p.add_argument("--random-games", type=int, default=None, help="random constrained games for the dual comparison (100)")
     p.add_argument("--sample-repeats", type=int, default=None, help="demonstration sets per sample size (5)")
+    p.add_argument("--executor", default=None, choices=list(EXECUTORS),
+                   help="how the paper games run: serial (default), a local process pool, or Ray")
+    p.add_argument("--workers", type=int, default=None, help="pool size for --executor process/ray")
+    p.add_argument("--address", default=None, help="Ray cluster address for --executor ray (default: a local instance)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
     kw = dict(QUICK) if a.quick else {}
     kw.update(quick=a.quick, progress=not a.no_progress)
-    for name in ("out", "seed", "n_games", "random_games", "sample_repeats"):
+    for name in ("out", "seed", "n_games", "random_games", "sample_repeats", "executor", "workers", "address"):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
     return check_config(Config(**kw))
@@ -113,62 +122,19 @@ def check_config(cfg: Config) -> Config:
 # ----------------------------------------------------------------------------------------------
 
 
-def _flat(strategy):
-    return np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()])
-
-
-def compare(game, truth, ident, tol) -> dict:
-    """Re-solve the identified game; relative and absolute deviations from the true equilibrium."""
-    try:
-        rep = reproduction_errors(ident, reference=truth)
-    except IlqgError as exc:
-        nan = float("nan")
-        return dict(policy=nan, mean_states=nan, inputs=nan, policy_abs=nan, states_abs=nan, inputs_abs=nan,
-                    reproduces=False, resolve_error=str(exc)[:200], strategy=None)
-    hat = rep["solution"].strategy
-    pt, ph = propagate(game, truth), propagate(game, hat)
-    out = {k: rep[k] for k in ("policy", "mean_states", "inputs")}
-    out.update(
-        policy_abs=float(np.linalg.norm(_flat(hat) - _flat(truth))),
-        states_abs=float(np.linalg.norm(ph.mean_states - pt.mean_states)),
-        inputs_abs=float(np.linalg.norm(np.concatenate(ph.mean_inputs, 1) - np.concatenate(pt.mean_inputs, 1))),
-        reproduces=bool(max(out.values()) <= tol), resolve_error="", strategy=hat,
-    )
-    return out
-
-
 def run_paper_games(cfg: Config):
-    rows, episodes = [], []
-    it = range(cfg.seed, cfg.seed + cfg.n_games)
-    for seed in tqdm(it, desc="paper games", disable=not cfg.progress):
+    """The randomised paper games through the sweep executor (``--executor``): one cell per game,
+    each finished row appended to ``paper_games.jsonl`` so an interrupted run resumes."""
+    cells = [dict(seed=s, horizon=cfg.horizon, noise=cfg.noise, reproduce_tol=cfg.reproduce_tol)
+             for s in range(cfg.seed, cfg.seed + cfg.n_games)]
+    rows = run_sweep(constrained_game_cell, cells, Path(cfg.out) / "paper_games.jsonl", executor=cfg.executor,
+                     max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="paper games")
+    episodes = []
+    for seed in range(cfg.seed, cfg.seed + cfg.episodes):  # Fig. 3: strategies are not kept in the rows
         game = paper_linear_game(seed=seed, horizon=cfg.horizon, noise=cfg.noise)
-        t0 = time.perf_counter()
         gne = solve_gne(game)
-        t1 = time.perf_counter()
         ident = identify(game.dynamics, gne.strategy, game.constraints)
-        t2 = time.perf_counter()
-        paper = ident.with_dual("paper")
-        ours_cmp = compare(game, gne.strategy, ident, cfg.reproduce_tol)
-        paper_cmp = compare(game, gne.strategy, paper, cfg.reproduce_tol)
-        row = dict(
-            seed=seed, gne_lcp_status=gne.lcp.status, gne_lcp_pivots=gne.lcp.iterations,
-            gne_complementarity=gne.complementarity_residual, gne_feasibility=gne.feasibility_residual,
-            n_active=int(gne.active.sum()), lam_true_sum=float(gne.lam.sum()),
-            identify_success=ident.success, constraint_set=ident.constraint_set,
-            qp_residual_max=ident.max_qp_residual, qp_relative_residual_max=float(ident.qp_relative_residuals.max()),
-            ours_dual_status=ident.dual_status, ours_lcp_residual=ident.lcp_residual,
-            ours_lam_sum=float(ident.lam.sum()), ours_n_active_detected=int(ident.active.sum()),
-            paper_dual_status=paper.dual_status, paper_lcp_residual=paper.lcp_residual,
-            paper_lam_sum=float(paper.lam.sum()),
-            time_solve_gne_s=t1 - t0, time_identify_s=t2 - t1,
-        )
-        for prefix, c in (("ours", ours_cmp), ("paper", paper_cmp)):
-            for k in ("policy", "mean_states", "inputs", "policy_abs", "states_abs", "inputs_abs", "reproduces",
-                      "resolve_error"):
-                row[f"{prefix}_{k}"] = c[k]
-        rows.append(row)
-        if len(episodes) < cfg.episodes:
-            episodes.append((seed, game, gne.strategy, ours_cmp["strategy"]))
+        episodes.append((seed, game, gne.strategy, compare_reproduction(game, gne.strategy, ident, cfg.reproduce_tol)["strategy"]))
     return rows, episodes
 
 
@@ -188,8 +154,8 @@ def run_random_games(cfg: Config):
             continue  # keep games with some inactive constraints
         ident = identify(game.dynamics, gne.strategy, game.constraints)
         paper = ident.with_dual("paper")
-        ours_cmp = compare(game, gne.strategy, ident, cfg.reproduce_tol)
-        paper_cmp = compare(game, gne.strategy, paper, cfg.reproduce_tol)
+        ours_cmp = compare_reproduction(game, gne.strategy, ident, cfg.reproduce_tol)
+        paper_cmp = compare_reproduction(game, gne.strategy, paper, cfg.reproduce_tol)
         rows.append(dict(
             seed=seed, N=N, n=n, m="+".join(map(str, m)), T=T, n_constraints=game.constraints.n_constraints,
             n_active=int(gne.active.sum()), identify_success=ident.success, constraint_set=ident.constraint_set,
@@ -206,17 +172,17 @@ def run_random_games(cfg: Config):
 def run_sample_complexity(cfg: Config):
     game = paper_linear_game(seed=cfg.seed, horizon=cfg.horizon, noise=cfg.noise)
     truth = solve_gne(game).strategy
-    ref = _flat(truth)
+    ref = flat_strategy(truth)
     rows = []
     jobs = [(n, r) for n in cfg.sample_sizes for r in range(cfg.sample_repeats)]
     for n, r in tqdm(jobs, desc="sample complexity", disable=not cfg.progress):
         rng = np.random.default_rng([cfg.seed, n, r])
         X, U = sample_demonstrations(game, truth, n, input_noise=cfg.input_noise, seed=rng)
         ident = identify_from_demonstrations(game.dynamics, X, U, game.constraints, active_tol=cfg.demo_active_tol)
-        c = compare(game, truth, ident, cfg.reproduce_tol)
+        c = compare_reproduction(game, truth, ident, cfg.reproduce_tol)
         rows.append(dict(
             n_demonstrations=n, repeat=r, identify_success=ident.success, constraint_set=ident.constraint_set,
-            estimation_error=float(np.linalg.norm(_flat(ident.strategy) - ref) / np.linalg.norm(ref)),
+            estimation_error=float(np.linalg.norm(flat_strategy(ident.strategy) - ref) / np.linalg.norm(ref)),
             identification_error=c["policy"], mean_state_error=c["mean_states"], input_error=c["inputs"],
             resolve_error=c["resolve_error"], message=ident.message[:200],
         ))
