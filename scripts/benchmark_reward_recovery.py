@@ -250,11 +250,12 @@ def plot(out, rows, curves, agents, methods, optimum, all_agents):
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_title(agent)
         ax.set_xlabel("learner steps")
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("true-reward return - optimum")
     axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
     fig.suptitle("Training curves on the true reward (others at equilibrium)")
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     save_figure(fig, out / "reward_recovery_curves.png")
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))

@@ -21,8 +21,9 @@ Protocol for envs whose transition is not the linear one of their game (the nonl
 with ``delta_A`` (T, n, n) and ``delta_B`` a list of N arrays (T, n, m_i) (None: that part is not
 perturbed), which the env must add to its transition in its linearisation coordinates:
 x_{t+1} = f(x_t, u_t) + w_t + delta_A_t dx_t + sum_i delta_B^i_t du^i_t, with dx, du the game's
-deviation coordinates of x_t, u_t.  Envs without the method raise
-:class:`~ilqg_envs.errors.ConfigError`.  Likewise :class:`SurfaceSwitch` uses
+deviation coordinates of x_t, u_t.  Every env of the suite has it
+(:meth:`~ilqg_envs.envs.lq_env.LQGameParallelEnv.set_dynamics_perturbation`); envs without it
+raise :class:`~ilqg_envs.errors.ConfigError`.  Likewise :class:`SurfaceSwitch` uses
 ``env.unwrapped.set_surface(surface)`` when an env offers it, and knows
 :class:`~ilqg_envs.envs.unicycle_env.UnicycleRobotsEnv`.
 """
