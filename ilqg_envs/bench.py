@@ -21,11 +21,33 @@ def median_time(fn, repeats: int, warmup: int = 3) -> float:
     return float(np.median(times))
 
 
-def report(title: str, results: dict, repeats: int, json_path=None) -> dict:
+def blas_threads(n: int | None):
+    """Context manager limiting BLAS to ``n`` threads (None: leave as is).
+
+    The core's matrices are tiny: BLAS threads buy nothing and, on a busy 2-core machine, their
+    spin-waits cost up to 10x.  The benchmarks run single-threaded by default and say so.
+    """
+    from contextlib import nullcontext
+
+    if n is None:
+        return nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(int(n))
+
+
+def add_blas_argument(parser) -> None:
+    parser.add_argument("--blas-threads", type=int, default=1,
+                        help="BLAS threads during the measurements (default 1; 0 leaves the library default)")
+
+
+def report(title: str, results: dict, repeats: int, json_path=None, blas: int | None = None) -> dict:
     """Print ``results`` ({label: value}) under a header naming the versions; optionally write JSON."""
     from . import __version__
 
-    print(f"ilqg-envs {__version__} {title}, median of {repeats} runs, Python {platform.python_version()}, numpy {np.__version__}")
+    threads = "library default" if not blas else str(blas)
+    print(f"ilqg-envs {__version__} {title}, median of {repeats} runs, Python {platform.python_version()}, "
+          f"numpy {np.__version__}, BLAS threads: {threads}")
     width = max(map(len, results))
     for k, v in results.items():
         print(f"  {k:<{width}}  {v:12.3f}")

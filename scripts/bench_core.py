@@ -13,7 +13,7 @@ import argparse
 import numpy as np
 
 import ilqg_envs as il
-from ilqg_envs.bench import median_time, report
+from ilqg_envs.bench import add_blas_argument, blas_threads, median_time, report
 from ilqg_envs.scenarios import paper_linear_game, random_game
 
 
@@ -21,7 +21,13 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30, help="timed repetitions per measurement")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    add_blas_argument(ap)
     args = ap.parse_args(argv)
+    with blas_threads(args.blas_threads or None):
+        return _measure(args)
+
+
+def _measure(args) -> dict:
 
     paper = paper_linear_game(constrained=False)
     large = random_game(4, 16, 2, 100, seed=0)
@@ -41,7 +47,7 @@ def main(argv=None) -> dict:
     res["100 x solve_nash loop [ms]"] = 1e3 * loop
     res["solve_nash_batch of 100 [ms]"] = 1e3 * batch
     res["batch speed-up per game [x]"] = loop / batch
-    return report("core benchmark", res, r, args.json)
+    return report("core benchmark", res, r, args.json, args.blas_threads)
 
 
 if __name__ == "__main__":

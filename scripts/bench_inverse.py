@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from ilqg_envs.bench import median_time, report
+from ilqg_envs.bench import add_blas_argument, blas_threads, median_time, report
 from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import identify
@@ -29,7 +29,13 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30, help="timed repetitions per measurement")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    add_blas_argument(ap)
     args = ap.parse_args(argv)
+    with blas_threads(args.blas_threads or None):
+        return _measure(args)
+
+
+def _measure(args) -> dict:
     r = args.repeats
 
     game = paper_linear_game(seed=0)
@@ -47,7 +53,7 @@ def main(argv=None) -> dict:
         "identify paper, first call incl. cvxpy compilation [ms]": 1e3 * first,
         "estimate_strategy, 1000 demonstrations [ms]": 1e3 * median_time(lambda: estimate_strategy(X, U), r),
     }
-    return report("constrained-solver and identifier benchmark", res, r, args.json)
+    return report("constrained-solver and identifier benchmark", res, r, args.json, args.blas_threads)
 
 
 if __name__ == "__main__":

@@ -55,16 +55,16 @@ def _blockdiag_R(R_list: Sequence[np.ndarray], slices) -> np.ndarray:
 
 
 def _solve(Phi, rhs, t):
-    """Solve the stacked systems Phi X = rhs (batched); a batch of one goes straight to LAPACK."""
+    """Solve Phi X = rhs: one system (2-D) straight with LAPACK, a batch (3-D) with numpy."""
     try:
-        if Phi.shape[0] == 1:
-            lu, piv, X, info = _dgesv(Phi[0], rhs[0])
+        if Phi.ndim == 2:
+            lu, piv, X, info = _dgesv(Phi, rhs)
             if info > 0:
                 raise np.linalg.LinAlgError
-            return X[None]
+            return X
         return np.linalg.solve(Phi, rhs)
     except np.linalg.LinAlgError:
-        cond = float(np.max(np.linalg.cond(Phi)))
+        cond = float(np.max(np.linalg.cond(Phi, 1)))
         raise SingularSystemError(
             f"solve_nash: the stacked matrix Phi_t is singular at t = {t} (condition number {cond:.3g})",
             t=t, condition_number=cond,
@@ -82,7 +82,8 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
 
     Returns:
         dict with K (b, T, M, n), alpha (b, T, M), P (b, N, T+1, n, n), zeta (b, N, T+1, n),
-        c (b, N, T+1), cond (b, T) condition numbers of Phi_t.
+        c (b, N, T+1), cond (b, T) condition numbers of Phi_t in the 1-norm
+        (||Phi||_1 ||Phi^-1||_1, from the same LU factorisation as the solve).
 
     Raises:
         SingularSystemError: Phi_t singular or with condition number above ``max_condition``.
@@ -90,58 +91,68 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     b, T, n, _ = A.shape
     M = B_all.shape[-1]
     N = len(input_dims)
+    n1 = n + 1
     starts = np.concatenate([[0], np.cumsum(input_dims)[:-1]]).astype(int)
     own = np.repeat(np.eye(N), input_dims, axis=1)  # (N, M): own[i, j] = 1 if input row j is player i's
-    # Bd[:, t] = blockdiag(B_t^1', ..., B_t^N') (M, N n): one matmul with the stacked
-    # [P^1; ...; P^N] then gives every player's B^i' P^i (.) rows at once.
-    Bd = np.zeros((b, T, M, N * n))
+    # Augmented form (the same recursion, fewer operations): with z = [x; 1] each player's value is
+    # z' V z, V = [[P, zeta/2], [zeta'/2, c]]; the closed loop is z' = Ft z with
+    # Ft = [[A - B K, -B alpha], [0, 1]] = At - Bt X, X = [K | alpha]; so
+    #     V_t = Qt_t + Ft' V_{t+1} Ft + X^i' R^i X^i,   Qt = [[Q, l/2], [l'/2, 0]]
+    # (plus tr(P_{t+1} W_t) in c, added after the loop), and the stacked first-order conditions
+    # Phi X = [B^i' P^i A | 1/2 B^i' zeta^i]_i are blockdiag(B^i') [V^i_{1:n, :}]_i [B A 0; 0 0 1].
+    Bd = np.zeros((b, T, M, N * n))  # blockdiag(B_t^1', ..., B_t^N'), (M, N n)
     for i, (s0, m) in enumerate(zip(starts, input_dims)):
         Bd[:, :, s0 : s0 + m, i * n : (i + 1) * n] = np.swapaxes(B_all[..., s0 : s0 + m], -1, -2)
-    BA = np.concatenate([B_all, A], axis=-1)  # (b, T, n, M + n)
+    BAe = np.zeros((b, T, n1, M + n1))  # [[B, A, 0], [0, 0, 1]]
+    BAe[..., :n, :M], BAe[..., :n, M : M + n], BAe[..., n, M + n] = B_all, A, 1.0
+    At = np.zeros((b, T, n1, n1))
+    At[..., :n, :n], At[..., n, n] = A, 1.0
+    Bt_ = np.zeros((b, T, n1, M))
+    Bt_[..., :n, :] = B_all
+    Qt = np.zeros((b, N, T, n1, n1))
+    Qt[..., :n, :n] = Q
+    Qt[..., :n, n] = Qt[..., n, :n] = 0.5 * l
 
-    P = np.empty((b, N, T + 1, n, n))
-    zeta = np.empty((b, N, T + 1, n))
-    c = np.zeros((b, N, T + 1))
-    K = np.empty((b, T, M, n))
-    alpha = np.empty((b, T, M))
+    V = np.empty((b, N, T + 1, n1, n1))
+    X_all = np.empty((b, T, M, n1))
     Phi_all = np.empty((b, T, M, M))
-    P[:, :, T] = Q[:, :, T - 1]
-    zeta[:, :, T] = l[:, :, T - 1]
+    Phi_inv = np.empty((b, T, M, M))  # for the 1-norm condition numbers, solved with the same LU
+    eye = np.broadcast_to(np.eye(M), (b, M, M)) if b > 1 else np.eye(M)
+    V[:, :, T] = Qt[:, :, T - 1]
+    # A batch of one runs on 2-D arrays (faster numpy paths); per-t views are taken once, up front.
+    sq = (lambda x: x[0]) if b == 1 else (lambda x: x)
+    lead = () if b == 1 else (b,)
+    per_t = lambda x, axis=1: list(np.moveaxis(sq(x), axis - (b == 1), 0))  # noqa: E731
+    Bd_l, BAe_l, R_l, At_l, Bt_l = (per_t(x) for x in (Bd, BAe, R_all, At, Bt_))
+    Qt_l, V_l = per_t(Qt, 2), per_t(V, 2)
+    X_l, Phi_l, Inv_l = per_t(X_all), per_t(Phi_all), per_t(Phi_inv)
+    ownT = own[:, None, :]  # (N, 1, M)
+    sw = lambda x: np.swapaxes(x, -1, -2)  # noqa: E731
 
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below, as an error
         for t in range(T - 1, -1, -1):
-            Pn, zn = P[:, :, t + 1], zeta[:, :, t + 1]
-            Bt, At = B_all[:, t], A[:, t]
-            Z = np.concatenate([Pn.reshape(b, N * n, n) @ BA[:, t], 0.5 * zn.reshape(b, N * n, 1)], axis=-1)
-            H = Bd[:, t] @ Z  # (b, M, M + n + 1): [B'P B | B'P A | 1/2 B' zeta], rows by owner
-            Phi = H[..., :M] + R_all[:, t]
-            Phi_all[:, t] = Phi
-            X = _solve(Phi, H[..., M:], t)
-            Kt, at = X[..., :n], X[..., n]
-            K[:, t], alpha[:, t] = Kt, at
-
-            F = At - Bt @ Kt  # (b, n, n)
-            beta = (Bt @ at[..., None])[..., 0]  # (b, n)
-            RX = R_all[:, t] @ X  # (b, M, n + 1): [R K | R alpha]
-            # per-player sums over own input rows: [K^i'R^iK^i | K^i'R^i alpha^i], (b, N, n, n + 1)
-            KRX = (np.swapaxes(Kt, -1, -2)[:, None] * own[:, None, :]) @ RX[:, None]
-            v = zn - 2.0 * (Pn @ beta[:, None, :, None])[..., 0]  # zeta - 2 P beta, (b, N, n)
-            Pt = np.swapaxes(F, -1, -2)[:, None] @ Pn @ F[:, None] + KRX[..., :n]
-            zt = (v[:, :, None, :] @ F[:, None])[:, :, 0] + 2.0 * KRX[..., n]
+            Vn = V_l[t + 1]  # (..., N, n1, n1)
+            H = Bd_l[t] @ (Vn[..., :n, :].reshape(lead + (N * n, n1)) @ BAe_l[t])  # [B'PB | B'PA | B'zeta/2]
+            Phi = H[..., :M] + R_l[t]
+            Phi_l[t][...] = Phi
+            Y = _solve(Phi, np.concatenate((H[..., M:], eye), axis=-1), t)
+            X = Y[..., :n1]  # (..., M, n + 1) = [K | alpha]
+            X_l[t][...] = X
+            Inv_l[t][...] = Y[..., n1:]
+            Ft = (At_l[t] - Bt_l[t] @ X)[..., None, :, :]
+            XRX = (sw(X)[..., None, :, :] * ownT) @ (R_l[t] @ X)[..., None, :, :]  # (..., N, n1, n1)
+            Vt = sw(Ft) @ Vn @ Ft + XRX
             if t >= 1:
-                Pt = Pt + Q[:, :, t - 1]
-                zt = zt + l[:, :, t - 1]
-            P[:, :, t] = 0.5 * (Pt + np.swapaxes(Pt, -1, -2))
-            zeta[:, :, t] = zt
+                Vt += Qt_l[t - 1]
+            V_l[t][...] = 0.5 * (Vt + sw(Vt))
 
-    # constants c_t = c_{t+1} + alpha'R alpha + beta'P beta - zeta'beta + tr(P W), all t at once
-    beta = (B_all @ alpha[..., None])[..., 0]  # (b, T, n)
-    Pn, zn = P[:, :, 1:], zeta[:, :, 1:]  # (b, N, T, n, n), (b, N, T, n)
-    aRa = np.add.reduceat(alpha * (R_all @ alpha[..., None])[..., 0], starts, axis=2)  # (b, T, N)
-    Pbeta = (Pn @ beta[:, None, :, :, None])[..., 0]
-    step = (np.swapaxes(aRa, 1, 2) + np.einsum("bitn,btn->bit", Pbeta - zn, beta)
-            + np.einsum("bitnk,btkn->bit", Pn, W))
-    c[:, :, :T] = np.cumsum(step[:, :, ::-1], axis=2)[:, :, ::-1]
+    K, alpha = X_all[..., :n], X_all[..., n]
+    P = V[..., :n, :n]
+    zeta = 2.0 * V[..., :n, n]
+    # the noise enters only the constants: c_t += sum_{s >= t} tr(P_{s+1} W_s)
+    noise = np.einsum("bitnk,btkn->bit", P[:, :, 1:], W)
+    c = V[..., n, n].copy()
+    c[:, :, :T] += np.cumsum(noise[:, :, ::-1], axis=2)[:, :, ::-1]
 
     for name, arr, t_axis in (("P", P, 2), ("zeta", zeta, 2), ("c", c, 2), ("K", K, 1), ("alpha", alpha, 1)):
         if not np.all(np.isfinite(arr)):
@@ -151,7 +162,8 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
                 f"solve_nash: the Riccati recursion overflowed ({name} is not finite at t = {t_bad}); "
                 "the game is too unstable for this horizon or badly scaled"
             )
-    cond = np.linalg.cond(Phi_all.reshape(-1, M, M)).reshape(b, T)
+    norm1 = lambda x: np.abs(x).sum(axis=-2).max(axis=-1)  # noqa: E731
+    cond = norm1(Phi_all) * norm1(Phi_inv)  # condition numbers in the 1-norm, (b, T)
     if not np.all(cond <= max_condition):
         bad = np.argwhere(~(cond <= max_condition))[0]
         raise SingularSystemError(
@@ -160,7 +172,8 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
             + (f" in game {int(bad[0])} of the batch" if b > 1 else ""),
             t=int(bad[1]), condition_number=float(cond[tuple(bad)]),
         )
-    return dict(K=K, alpha=alpha, P=P, zeta=zeta, c=c, cond=cond)
+    return dict(K=np.ascontiguousarray(K), alpha=np.ascontiguousarray(alpha), P=np.ascontiguousarray(P),
+                zeta=np.ascontiguousarray(zeta), c=c, cond=cond)
 
 
 def _value_costs(P0, zeta0, c0, mu0, Sigma0):
@@ -184,7 +197,7 @@ class NashSolution:
         zeta: tuple of N arrays (T+1, n), the linear terms (full, not halved as in the paper).
         c: tuple of N arrays (T+1,), the constant terms, without the x_0 uncertainty.
         expected_costs: (N,) expected cost of eq. (2) read off the value at t = 0.
-        condition_numbers: (T,) condition number of the stacked matrix Phi_t at each t.
+        condition_numbers: (T,) condition number (1-norm) of the stacked matrix Phi_t at each t.
     """
 
     strategy: AffineStrategy
@@ -240,16 +253,17 @@ def _to_solution(arrays, costs, cond, input_dims) -> NashSolution:
 
 
 def _stack_games(games: Sequence[LQGame]):
+    """The games' arrays with a leading batch axis (np.array on nested sequences: one call each)."""
     g0 = games[0]
-    slices = g0.dynamics.input_slices
-    A = np.stack([g.dynamics.A for g in games])
-    B_all = np.stack([g.dynamics.B_all for g in games])
-    Q = np.stack([np.stack(g.costs.Q) for g in games])
-    l = np.stack([np.stack(g.costs.l) for g in games])
-    R_all = _blockdiag_R([np.stack([g.costs.R[i] for g in games]) for i in range(g0.n_players)], slices)
-    W = np.stack([g.dynamics.W for g in games])
-    mu0 = np.stack([g.dynamics.mu0 for g in games])
-    S0 = np.stack([g.dynamics.Sigma0 for g in games])
+    N = g0.n_players
+    A = np.array([g.dynamics.A for g in games])
+    B_all = np.concatenate([np.array([g.dynamics.B[i] for g in games]) for i in range(N)], axis=-1)
+    Q = np.array([g.costs.Q for g in games])
+    l = np.array([g.costs.l for g in games])
+    R_all = _blockdiag_R([np.array([g.costs.R[i] for g in games]) for i in range(N)], g0.dynamics.input_slices)
+    W = np.array([g.dynamics.W for g in games])
+    mu0 = np.array([g.dynamics.mu0 for g in games])
+    S0 = np.array([g.dynamics.Sigma0 for g in games])
     return A, B_all, Q, l, R_all, W, mu0, S0
 
 
