@@ -299,6 +299,9 @@ def _condensed_mean(A, drift, B, mu0):
     return h, G
 
 
+#: Relative constraint violation of a profile treated as round-off by the best responses.
+FIT_TOL = 1e-6
+
 #: Clarabel settings of the best-response QPs: tight, because the Nash gap is a small difference
 #: of two costs (with Clarabel's defaults the gap at an exact GNE is off by ~1e-7 relative).
 BEST_RESPONSE_CLARABEL = dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10)
@@ -314,7 +317,11 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
     sequence is reachable through the offsets whatever the gains, so the best response is
 
         min over K^i of the covariance part   -- single-player LQR (:func:`lqr_affine`, zero mean)
-      + min over mean inputs v of the mean part s.t. the constraints  -- a convex QP (cvxpy).
+      + min over mean inputs v of the mean part s.t. the constraints  -- a convex QP,
+
+    solved exactly through its dual LCP by Lemke's method (:func:`_convex_qp_value`; robust where
+    a player's feasible set collapses to a point, which trips interior-point solvers), with a
+    polished cvxpy solve as the fallback.
 
     Args:
         game, strategy: the game (constrained or not) and the strategy every player follows.
@@ -326,8 +333,6 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
             fixed (names the player and the rows).
         SolverError: the QP solver did not reach an optimal status.
     """
-    import cvxpy as cp
-
     if not isinstance(game, LQGame):
         raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
     if not isinstance(strategy, AffineStrategy):
@@ -336,6 +341,7 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
     dyn, costs = game.dynamics, game.costs
     T, n = game.T, game.n_states
     cons = game.constraints if game.is_constrained else None
+    mean_inputs = propagate(game, strategy).mean_inputs
     out = np.empty(game.n_players)
     for i in range(game.n_players):
         A_i, drift = others_fixed(dyn, strategy, i)
@@ -349,26 +355,80 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
         H = 0.5 * (H + H.T)
         f = np.einsum("tna,tn->a", G, 2.0 * np.einsum("tnk,tk->tn", Q, h) + l)
         c0 = float(np.einsum("tn,tnk,tk->", h, Q, h) + np.einsum("tn,tn->", l, h))
-        Lh = np.linalg.cholesky(H)  # H is positive definite (R_k > 0)
-        v = cp.Variable(T * m)
         Acon = bcon = None
-        constraints = []
         if cons is not None:
             Acon = np.einsum("otn,tna->oa", cons.C, G)
             bcon = -(np.einsum("otn,tn->o", cons.C, h) + cons.d)
-            constraints = [Acon @ v <= bcon]
-        prob = cp.Problem(cp.Minimize(cp.sum_squares(Lh.T @ v) + f @ v), constraints)
-        status = _solve_with_fallback(prob, solver, solver_options)
-        if status in ("infeasible", "infeasible_inaccurate"):
+            # A profile that meets the constraints only to round-off (a strategy fitted to data) keeps
+            # its own point feasible: rows it violates by at most FIT_TOL (relative) are relaxed to
+            # its values, so the best response is never worse than staying put.  Larger violations
+            # are real and kept (the best response must repair them, or is infeasible).
+            v0 = mean_inputs[i].reshape(-1)
+            own = Acon @ v0
+            slack = FIT_TOL * (1.0 + np.abs(bcon))
+            bcon = np.where((own > bcon) & (own <= bcon + slack), own, bcon)
+        try:
+            value = _convex_qp_value(H, f, Acon, bcon)
+            if value is None:  # the exact route did not certify a solution: an interior-point solve, polished
+                value = _cvxpy_qp_value(H, f, Acon, bcon, i, solver, solver_options)
+            if Acon is not None and np.all(Acon @ v0 <= bcon):
+                stay = float(v0 @ H @ v0 + f @ v0)
+                if value > stay + 1e-9 * (1.0 + abs(stay)):
+                    raise SolverError(f"constrained_best_response_costs: player {i}: the QP returned {value:.6g}, "
+                                      f"worse than the feasible current inputs ({stay:.6g})")
+        except InfeasibleConstraintsError:
             rows = _infeasible_rows(Acon, bcon, nonneg=False)
             raise InfeasibleConstraintsError(
                 f"constrained_best_response_costs: player {i} cannot meet the shared constraints with "
-                f"the other players' strategies fixed; rows {rows} cannot hold together", rows)
-        if status not in ("optimal", "optimal_inaccurate"):
-            raise SolverError(f"constrained_best_response_costs: player {i}: QP status {status!r} "
-                              f"(solver {solver})")
-        out[i] = _polished_value(H, f, Acon, bcon, np.asarray(v.value)) + c0 + cov
+                f"the other players' strategies fixed; rows {rows} cannot hold together", rows) from None
+        out[i] = value + c0 + cov
     return out
+
+
+def _convex_qp_value(H, f, A, b, feas_tol: float = 1e-9):
+    """min v'Hv + f'v s.t. A v <= b (H positive definite), exactly, through its dual LCP.
+
+    With v = -(2H)^{-1}(f + A'mu) the KKT conditions are the LCP w = M mu + q >= 0, mu >= 0,
+    mu'w = 0 with M = A (2H)^{-1} A' (positive semidefinite) and q = b + A (2H)^{-1} f, which
+    Lemke's method solves exactly, and for a positive semidefinite M a ray proves infeasibility.
+    ``b`` is relaxed by ``feas_tol (1 + |b|)`` so that a profile meeting the constraints only to
+    round-off (a strategy fitted to data) keeps its feasible point.  Returns the optimal value, or
+    None when the LCP route does not certify a solution (the caller then uses a QP solver); raises
+    :class:`InfeasibleConstraintsError` (rows unnamed) on a proven-infeasible problem.
+    """
+    L = np.linalg.cholesky(2.0 * H)
+    solve2H = lambda x: np.linalg.solve(L.T, np.linalg.solve(L, x))  # noqa: E731
+    if A is None or A.shape[0] == 0:
+        v = -solve2H(f)
+        return float(v @ H @ v + f @ v)
+    bt = b + feas_tol * (1.0 + np.abs(b))
+    HiAt = solve2H(A.T)
+    M = A @ HiAt
+    q = bt + A @ solve2H(f)
+    res = solve_lcp(0.5 * (M + M.T), q, method="lemke")
+    if res.status == "ray_termination":
+        raise InfeasibleConstraintsError("ray", None)
+    if not res.success:
+        return None
+    v = -solve2H(f) - HiAt @ res.z
+    if not np.all(A @ v <= bt + 1e-8 * (1.0 + np.abs(bt))):
+        return None
+    return float(v @ H @ v + f @ v)
+
+
+def _cvxpy_qp_value(H, f, A, b, i, solver, solver_options) -> float:
+    import cvxpy as cp
+
+    Lh = np.linalg.cholesky(H)  # H is positive definite (R_k > 0)
+    v = cp.Variable(H.shape[0])
+    constraints = [] if A is None else [A @ v <= b]
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(Lh.T @ v) + f @ v), constraints)
+    status = _solve_with_fallback(prob, solver, solver_options)
+    if status in ("infeasible", "infeasible_inaccurate"):
+        raise InfeasibleConstraintsError("infeasible", None)
+    if status not in ("optimal", "optimal_inaccurate"):
+        raise SolverError(f"constrained_best_response_costs: player {i}: QP status {status!r} (solver {solver})")
+    return _polished_value(H, f, A, b, np.asarray(v.value))
 
 
 def _solve_with_fallback(prob, solver, solver_options) -> str:

@@ -522,7 +522,41 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
             break
     if stages is None:
         stages = _solve_joint(dynamics, strategy, opts, kinds[-1])
-    return _finish(dynamics, strategy, constraints, opts, stages)
+    result = _finish(dynamics, strategy, constraints, opts, stages)
+    if not (opts.verify and result.success):
+        return result
+    # Small stage residuals can still be amplified by ill-conditioned stages (large gains): check that
+    # the identified costs (with lbar, which carries the dual) reproduce the observed policy.
+    dev = _policy_deviation(dynamics, stages, strategy)
+    if dev > REPRODUCE_TOL and opts.joint_fallback and stages["method"] != "joint":
+        try:
+            joint = _solve_joint(dynamics, strategy, opts, stages["kind"] if stages["kind"] in kinds else kinds[-1])
+        except SolverError:
+            joint = None
+        if joint is not None and _policy_deviation(dynamics, joint, strategy) <= REPRODUCE_TOL:
+            return _finish(dynamics, strategy, constraints, opts, joint)
+    if dev > REPRODUCE_TOL:
+        msg = (f"the identified costs do not reproduce the observed policy: relative deviation {dev:.3g} > "
+               f"{REPRODUCE_TOL:g} after re-solving (ill-conditioned stages amplify the stage residuals)")
+        result = replace(result, success=False, message=msg)
+    return result
+
+
+#: Largest relative policy deviation, after re-solving, that ``identify`` accepts as reproduced.
+REPRODUCE_TOL = 1e-6
+
+
+def _policy_deviation(dyn, stages: dict, strategy: AffineStrategy) -> float:
+    """Relative deviation of the Nash policy of (Q, lbar, R) from the observed one (inf if unsolvable)."""
+    from .nash import solve_nash
+
+    try:
+        hat = solve_nash(LQGame(dyn, QuadraticCosts(stages["Q"], stages["lbar"], stages["R"]))).strategy
+    except (SolverError, ValueError):
+        return float("inf")
+    a = np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()])
+    b = np.concatenate([hat.K_all.ravel(), hat.alpha_all.ravel()])
+    return float(np.linalg.norm(b - a) / max(np.linalg.norm(a), 1e-300))
 
 
 def _solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str,
