@@ -174,3 +174,38 @@ def test_input_validation():
         gne_linearization(random_game(2, 2, 1, 3))
     with pytest.raises(GameDimensionError, match="strategy: expected an AffineStrategy, found int"):
         constrained_best_response_costs(paper_linear_game(0), 3)
+
+
+def test_best_response_on_a_profile_fitted_to_data_is_finite_and_near_zero():
+    """Regression: an affine fit of 50 noise-free demonstrations meets the constraints only to ~1e-9;
+    an interior-point solve once returned a Nash gap of -3.8e11 here."""
+    from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
+    from ilqg_envs.core.evaluate import expected_costs, nash_gap
+
+    game = paper_linear_game(0)
+    gne = solve_gne(game)
+    X, U = sample_demonstrations(game, gne.strategy, 50, seed=0)
+    fitted = estimate_strategy(X, U)
+    J = expected_costs(game, fitted)
+    gap = nash_gap(game, fitted)
+    assert np.all(np.isfinite(gap)) and np.all(gap >= -1e-8 * (1 + J)) and np.all(gap <= 1e-5 * (1 + J)), gap
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_best_response_agrees_with_an_interior_point_solve(seed):
+    """The dual-LCP route and cvxpy/Clarabel (independent methods) give the same constrained best
+    response on perturbed (non-equilibrium) profiles of random constrained games."""
+    from ilqg_envs.core import gne as G
+
+    game = random_game(3, 3, [1, 2, 1], 6, seed=seed, constrained=True)
+    rng = np.random.default_rng(seed)
+    s = solve_gne(game).strategy
+    s = AffineStrategy(s.K, [a + 0.05 * rng.standard_normal(a.shape) for a in s.alpha])
+    exact = G.constrained_best_response_costs(game, s)
+    orig = G._convex_qp_value
+    try:
+        G._convex_qp_value = lambda *a, **k: None  # force the interior-point route
+        ipm = G.constrained_best_response_costs(game, s)
+    finally:
+        G._convex_qp_value = orig
+    np.testing.assert_allclose(exact, ipm, rtol=1e-7, atol=1e-9)
