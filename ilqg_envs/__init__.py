@@ -20,9 +20,27 @@ from .core.transfer import (
     transfer_bound,
 )
 from . import errors
-from .envs.registry import list_envs, make, register_all
 
-register_all()
+# The environments and wrappers (PettingZoo, Gymnasium, SB3, torch) load on first use, so that
+# importing the math core stays free of RL libraries.  ``import ilqg_envs.envs`` (or any of these
+# names) registers the envs with PettingZoo's registry.
+_LAZY = {
+    "make": "ilqg_envs.envs.registry", "list_envs": "ilqg_envs.envs.registry",
+    "DynamicsPerturbation": "ilqg_envs.wrappers", "SurfaceSwitch": "ilqg_envs.wrappers",
+    "IdentifiedReward": "ilqg_envs.wrappers", "SingleAgentEnv": "ilqg_envs.wrappers",
+    "MultiAgentVecEnv": "ilqg_envs.wrappers",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        importlib.import_module("ilqg_envs.envs")  # registers the envs
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ilqg_envs' has no attribute {name!r}")
 
 __version__ = "0.1.0"
 
@@ -30,7 +48,8 @@ __all__ = [
     "AffineStrategy", "LinearGaussianDynamics", "LQGame", "QuadraticCosts", "SharedConstraints",
     "NashSolution", "NashBatchSolution", "solve_nash", "solve_nash_batch", "GNESolution", "solve_gne",
     "Identification", "identify", "reproduction_errors", "estimate_strategy", "identify_from_demonstrations",
-    "make", "list_envs",
+    "make", "list_envs", "DynamicsPerturbation", "SurfaceSwitch", "IdentifiedReward", "SingleAgentEnv",
+    "MultiAgentVecEnv",
     "expected_costs", "nash_gap", "propagate", "simulate",
     "save_game", "load_game", "save_strategy", "load_strategy",
     "perturb_dynamics", "perturb_costs", "dynamics_epsilon", "costs_epsilon",

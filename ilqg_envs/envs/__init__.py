@@ -1,6 +1,8 @@
 """PettingZoo environments of the suite (registered on ``import ilqg_envs``)."""
 
 from .registry import ENV_SPECS, list_envs, make, register_all
+
+register_all()
 from .lq_env import OBSERVATION_LAYOUTS, LQGameParallelEnv, make_paper_linear_env, make_random_game_env
 from .batched import BatchedLQGameEnv
 from .unicycle_env import UnicycleRobotsEnv

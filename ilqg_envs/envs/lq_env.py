@@ -241,6 +241,22 @@ class LQGameParallelEnv(ParallelEnv):
     def _make_state_space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, (self._n,), self.dtype)
 
+    def set_game(self, game: LQGame) -> None:
+        """Replace the env's game by one of the same sizes (T, n, N, m_i): perturbed dynamics,
+        identified costs...  Spaces and agents stay; the next step uses the new matrices."""
+        if not isinstance(game, LQGame):
+            raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
+        old = self.game
+        if (game.T, game.n_states, game.input_dims) != (old.T, old.n_states, old.input_dims):
+            raise GameDimensionError(
+                f"game: expected sizes (T, n, m) = {(old.T, old.n_states, old.input_dims)}, "
+                f"found {(game.T, game.n_states, game.input_dims)}")
+        if game.is_constrained != old.is_constrained or (
+                game.is_constrained and game.constraints.n_constraints != old.constraints.n_constraints):
+            raise GameDimensionError("game: expected the same shared constraints layout as the env's game")
+        self.game = game
+        self._precompute()
+
     def _precompute(self) -> None:
         """Per-t matrices of the hot path, contiguous float64."""
         g, n, N = self.game, self._n, self._N

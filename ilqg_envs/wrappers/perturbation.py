@@ -59,12 +59,7 @@ def _is_linear(base) -> bool:
 
 def _set_game(base, game: LQGame) -> None:
     """Replace the env's game (its precomputed matrices follow)."""
-    setter = getattr(base, "set_game", None)
-    if callable(setter):
-        setter(game)
-        return
-    base.game = game
-    base._precompute()
+    base.set_game(game)
 
 
 def _env_name(env) -> str:
