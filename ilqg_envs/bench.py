@@ -41,6 +41,20 @@ def add_blas_argument(parser) -> None:
                         help="BLAS threads during the measurements (default 1; 0 leaves the library default)")
 
 
+def run_benchmark(description: str, measure, argv=None, repeats: int = 30) -> dict:
+    """The common command line of the timing benchmarks (--repeats, --json, --blas-threads), then
+    ``measure(args)`` with BLAS limited as asked."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--repeats", type=int, default=repeats, help="timed repetitions per measurement")
+    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    add_blas_argument(ap)
+    args = ap.parse_args(argv)
+    with blas_threads(args.blas_threads or None):
+        return measure(args)
+
+
 def report(title: str, results: dict, repeats: int, json_path=None, blas: int | None = None) -> dict:
     """Print ``results`` ({label: value}) under a header naming the versions; optionally write JSON."""
     from . import __version__

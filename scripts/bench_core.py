@@ -9,22 +9,15 @@ solve_nash_batch on 100 copies of the paper's example against a Python loop over
 
 from __future__ import annotations
 
-import argparse
 import numpy as np
 
 import ilqg_envs as il
-from ilqg_envs.bench import add_blas_argument, blas_threads, median_time, report
+from ilqg_envs.bench import median_time, report, run_benchmark
 from ilqg_envs.scenarios import paper_linear_game, random_game
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=30, help="timed repetitions per measurement")
-    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
-    add_blas_argument(ap)
-    args = ap.parse_args(argv)
-    with blas_threads(args.blas_threads or None):
-        return _measure(args)
+    return run_benchmark(__doc__.splitlines()[0], _measure, argv)
 
 
 def _measure(args) -> dict:

@@ -13,12 +13,11 @@ identify < 150 ms.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 
-from ilqg_envs.bench import add_blas_argument, blas_threads, median_time, report
+from ilqg_envs.bench import median_time, report, run_benchmark
 from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import identify
@@ -26,13 +25,7 @@ from ilqg_envs.scenarios.linear_gaussian import paper_linear_game
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=30, help="timed repetitions per measurement")
-    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
-    add_blas_argument(ap)
-    args = ap.parse_args(argv)
-    with blas_threads(args.blas_threads or None):
-        return _measure(args)
+    return run_benchmark(__doc__.splitlines()[0], _measure, argv)
 
 
 def _measure(args) -> dict:
