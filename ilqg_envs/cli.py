@@ -32,6 +32,12 @@ REPRODUCTIONS = {
     "baselines": ("benchmark_reward_recovery.py", "baselines: PPO on true vs identified reward"),
     "transfer-baselines": ("benchmark_transfer.py", "baselines: expert vs RL agents on perturbed envs"),
 }
+#: Budgets of the RL baselines in ``ilqg reproduce`` (their scripts' full defaults take ~11 min each):
+#: a few minutes on 2 cores, large enough for PPO to come near the optimum on the linear game.
+DEMO_BUDGETS = {
+    "baselines": ["--timesteps", "30000", "--eval-episodes", "100"],
+    "transfer-baselines": ["--timesteps", "20000", "--realisations", "3", "--episodes", "30"],
+}
 BENCHES = ("bench_core.py", "bench_inverse.py", "bench_envs.py", "bench_transfer.py")
 
 
@@ -138,7 +144,13 @@ def cmd_reproduce(args) -> int:
     summary = []
     for name in names:
         script, what = REPRODUCTIONS[name]
-        argv = ["--out", str(out_root / name)] + (["--quick"] if args.quick or name in args.quick_parts else [])
+        if args.quick:
+            size = ["--quick"]
+        elif args.full:
+            size = []
+        else:
+            size = DEMO_BUDGETS.get(name, [])
+        argv = ["--out", str(out_root / name)] + size
         print(f"== {name}: {what}")
         t0 = time.perf_counter()
         _script(script).main(argv)
@@ -246,9 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures and tables into results/")
     p.add_argument("what", choices=list(REPRODUCTIONS) + ["all"])
     p.add_argument("--quick", action="store_true", help="smoke-test sizes for every part")
-    p.add_argument("--quick-parts", nargs="*", default=["baselines", "transfer-baselines"],
-                   help="parts run at --quick size even without --quick (default: the RL baselines, "
-                        "whose full budgets take ~30 min each)")
+    p.add_argument("--full", action="store_true",
+                   help="the RL baselines at their scripts' full budgets (~11 min each) instead of the "
+                        "demo budgets (a few minutes; the paper reproductions always run at full size)")
     p.add_argument("--out", default="results", help="output root (default results/)")
     p.set_defaults(func=cmd_reproduce)
 
