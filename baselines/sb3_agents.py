@@ -118,7 +118,12 @@ class TrainedModel:
         """The env action of ``agent`` for its observation (float32)."""
         if agent not in self.agents:
             raise ConfigError(f"agent: this model controls {list(self.agents)}, found {agent!r}")
-        a, _ = self.model.predict(self._model_obs(agent, obs), deterministic=deterministic)
+        o = self._model_obs(agent, obs)
+        want = self.model.observation_space.shape
+        if o.shape != want:
+            raise ConfigError(f"obs: this model was trained on observations of shape {want}, found {o.shape} "
+                              "(a model of another env?)")
+        a, _ = self.model.predict(o, deterministic=deterministic)
         return self.action_maps[self.agents.index(agent)].to_env(a).astype(np.float32)
 
     def policy(self, deterministic: bool = True) -> Callable:
