@@ -267,14 +267,13 @@ def _stack_games(games: Sequence[LQGame]):
     return A, B_all, Q, l, R_all, W, mu0, S0
 
 
-def _require_unconstrained(game, name="game"):
+def _require_unconstrained(game, name="game",
+                           why="solve_nash is for unconstrained games, use solve_gne for the generalized Nash equilibrium"):
+    """Raise unless ``game`` is an LQGame without shared constraints; ``why`` ends the message."""
     if not isinstance(game, LQGame):
         raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
     if game.is_constrained:
-        raise ConstrainedGameError(
-            f"{name}: has {game.constraints.n_constraints} shared constraints; solve_nash is for "
-            "unconstrained games, use solve_gne for the generalized Nash equilibrium"
-        )
+        raise ConstrainedGameError(f"{name}: has {game.constraints.n_constraints} shared constraints; {why}")
 
 
 def solve_nash(game: LQGame, max_condition: float = MAX_CONDITION) -> NashSolution:

@@ -26,10 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError, ConstrainedGameError, GameDimensionError, InsufficientDataError, InvalidGameError
+from ..errors import ConfigError, GameDimensionError, InsufficientDataError, InvalidGameError
 from .evaluate import _check as _check_game_strategy
 from .evaluate import expected_costs
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
+from .nash import _require_unconstrained as _require_unconstrained_nash
 from .nash import solve_nash
 
 __all__ = [
@@ -62,13 +63,8 @@ DEFAULT_R_MIN = 1e-6
 
 
 def _require_unconstrained(game, name: str) -> None:
-    if not isinstance(game, LQGame):
-        raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
-    if game.is_constrained:
-        raise ConstrainedGameError(
-            f"{name}: has {game.constraints.n_constraints} shared constraints; the transferability "
-            "analysis (Section III) is for unconstrained games, drop them with game.replace(constraints=None)"
-        )
+    _require_unconstrained_nash(game, name, "the transferability analysis (Section III) is for unconstrained games, "
+                                "drop them with game.replace(constraints=None)")
 
 
 def _check_epsilon(epsilon, name="epsilon") -> float:
