@@ -14,14 +14,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m ilqg_envs.cli demo
-	$(BIN)/python -m ilqg_envs.cli reproduce all
+	$(BIN)/python -m baselines.cli demo
+	$(BIN)/python -m baselines.cli reproduce all
 
 test: $(STAMP)
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --durations=15
 
 bench: $(STAMP)
-	$(BIN)/python -m ilqg_envs.cli bench
+	$(BIN)/python -m baselines.cli bench
 
 clean:
 	rm -rf $(VENV) results

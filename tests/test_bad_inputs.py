@@ -111,7 +111,7 @@ def test_env_rejects_bad_action_and_stays_usable(env_id, kind):
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "ilqg_envs.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    return subprocess.run([sys.executable, "-m", "baselines.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
 @pytest.mark.parametrize("content, match", [

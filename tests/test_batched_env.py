@@ -197,11 +197,9 @@ def test_onehot_and_state_only_observations():
 
 
 def test_bench_envs_quick_smoke():
-    import runpy
-    from pathlib import Path
+    from baselines.experiments import bench_envs
 
-    mod = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench_envs.py"), run_name="bench")
-    res = mod["main"](["--quick", "--only", "ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "batched",
+    res = bench_envs.main(["--quick", "--only", "ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "batched",
                        "--batch", "16"])
     assert set(res) == {"ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "BatchedLQGameEnv(paper, num_envs=16)"}
     assert all(isinstance(v, float) and v > 0 for v in res.values())

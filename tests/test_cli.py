@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import ilqg_envs as il
-from ilqg_envs.cli import main
+from baselines.cli import main
 from ilqg_envs.scenarios import paper_linear_game
 
 

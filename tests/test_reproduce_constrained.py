@@ -13,11 +13,9 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_constraine
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("reproduce_constrained", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
+    from baselines.experiments import reproduce_constrained
+
+    return reproduce_constrained
 
 
 @pytest.mark.slow

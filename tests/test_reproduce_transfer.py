@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
-import runpy
+import importlib
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ PAPER_TABLE_I_EPSILON = {"lab_floor": 0.0, "paper": 0.195, "fabric": 0.618, "wet
 
 def _run(tmp_path_factory, script: str, result: str):
     """Run ``scripts/<script>`` with --quick into a fresh folder: (module dict, folder, headline, JSON)."""
-    mod = runpy.run_path(str(SCRIPTS / script), run_name="reproduce")
+    mod = vars(importlib.import_module(f"baselines.experiments.{Path(script).stem}"))
     out = tmp_path_factory.mktemp(Path(script).stem)
     headline = mod["main"](["--quick", "--out", str(out), "--no-progress"])
     return mod, out, headline, json.loads((out / result).read_text())

@@ -5,8 +5,8 @@ import json
 import pytest
 
 from ilqg_envs.errors import ConfigError
-from ilqg_envs.cells import nash_cost_cell
-from ilqg_envs.sweep import cell_key, load_rows, run_sweep
+from baselines.cells import nash_cost_cell
+from baselines.sweep import cell_key, load_rows, run_sweep
 
 CELLS = [{"game": {"n_players": 2, "n_states": 3, "n_inputs": 1, "horizon": 6, "seed": k}, "seed": 100 + k} for k in range(5)]
 

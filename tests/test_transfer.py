@@ -466,11 +466,9 @@ def test_bound_errors():
 
 
 def test_bench_script_quick(capsys):
-    import runpy
-    from pathlib import Path
+    from baselines.experiments import bench_transfer
 
-    mod = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench_transfer.py"), run_name="bench")
-    mod["main"](["--quick"])
+    bench_transfer.main(["--quick"])
     out = capsys.readouterr().out
     assert "cost value pert. (ms)" in out and "paper linear" in out
 

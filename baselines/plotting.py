@@ -18,7 +18,7 @@ def _plt():
 
 def save_figure(fig, path) -> Path:
     """Save ``fig`` to ``path`` (parent folders created) atomically and close it."""
-    from .core.io import atomic_write_bytes
+    from ilqg_envs.core.io import atomic_write_bytes
     import io
 
     path = Path(path)

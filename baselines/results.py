@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.io import atomic_write_bytes
+from ilqg_envs.core.io import atomic_write_bytes
 
 __all__ = ["run_metadata", "write_json", "write_csv", "git_commit"]
 
@@ -53,7 +53,7 @@ def _plain(obj):
 
 def run_metadata(config, seeds=None, command: str | None = None) -> dict:
     """What a result file must carry to be regenerated: version, commit, seeds, configuration."""
-    from . import __version__
+    from ilqg_envs import __version__
 
     return {
         "package": "ilqg-envs",

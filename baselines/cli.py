@@ -10,8 +10,8 @@
     ilqg bench [--quick]                       the speed benchmarks
     ilqg envs                                  the registered environments
 
-The experiment subcommands (``reproduce``, ``bench``) run the scripts of a source checkout
-(``scripts/`` beside the package), which is how the project is installed (``make demo``).
+The experiment subcommands (``reproduce``, ``bench``) run the modules of ``baselines.experiments``,
+so they work from an installed wheel as from a source checkout.
 Every subcommand ends with a summary table; errors of ilqg-envs end the command with exit code 2
 and a one-line message, without a traceback.
 """
@@ -19,12 +19,10 @@ and a one-line message, without a traceback.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import time
 from pathlib import Path
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 REPRODUCTIONS = {
     "constrained": ("reproduce_constrained.py", "Sec. IV.A: GNE, Algorithm 1 over randomised games (Fig. 2, Fig. 3)"),
     "intersection": ("reproduce_intersection.py", "Sec. IV.B: transfer at the intersection (Fig. 4, Fig. 5)"),
@@ -49,19 +47,10 @@ def _table(rows, header) -> str:
 
 
 def _script(name: str):
-    """Import scripts/<name> of the source checkout as a module."""
-    from .errors import ConfigError
+    """The experiment module ``baselines.experiments.<name>`` (``name`` may end in ``.py``)."""
+    import importlib
 
-    path = SCRIPTS / name
-    if not path.is_file():
-        raise ConfigError(f"script: expected {path} (the experiment scripts of a source checkout), found nothing")
-    spec = importlib.util.spec_from_file_location(f"ilqg_scripts_{path.stem}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses (and pickling) look the module up by name
-    if str(SCRIPTS) not in sys.path:
-        sys.path.insert(0, str(SCRIPTS))
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module(f"baselines.experiments.{Path(name).stem}")
 
 
 def _cost_table(game, strategy) -> str:
@@ -78,7 +67,7 @@ def _cost_table(game, strategy) -> str:
 
 def cmd_demo(args) -> int:
     import ilqg_envs as il
-    from ilqg_envs.plotting import plot_mean_trajectories
+    from baselines.plotting import plot_mean_trajectories
     from ilqg_envs.scenarios import paper_linear_game
 
     game = paper_linear_game(seed=args.seed, constrained=False)
@@ -157,7 +146,7 @@ def cmd_reproduce(args) -> int:
         summary.append([name, what, f"{time.perf_counter() - t0:.1f} s", str(out_root / name)])
     print(_table(summary, ["part", "what", "wall time", "results"]))
     if args.what == "all":
-        from ilqg_envs.report import write_report
+        from baselines.report import write_report
 
         print(f"report: {write_report(out_root, [(n, REPRODUCTIONS[n][1]) for n in names])}")
     return 0

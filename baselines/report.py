@@ -6,7 +6,7 @@ import csv
 import io
 from pathlib import Path
 
-from .core.io import atomic_write_bytes
+from ilqg_envs.core.io import atomic_write_bytes
 from .results import git_commit
 
 MAX_TABLE_ROWS = 25
@@ -50,7 +50,7 @@ def _headline(path: Path) -> str | None:
 
 def write_report(root, parts: list[tuple[str, str]]) -> Path:
     """Write ``root/report.md`` for the result folders ``root/<part>`` (part, description)."""
-    from . import __version__
+    from ilqg_envs import __version__
 
     root = Path(root)
     md = [f"# ilqg-envs results", "", f"ilqg-envs {__version__}, commit {git_commit() or 'unknown'}.", ""]

@@ -57,7 +57,7 @@ def run_benchmark(description: str, measure, argv=None, repeats: int = 30) -> di
 
 def report(title: str, results: dict, repeats: int, json_path=None, blas: int | None = None) -> dict:
     """Print ``results`` ({label: value}) under a header naming the versions; optionally write JSON."""
-    from . import __version__
+    from ilqg_envs import __version__
 
     threads = "library default" if not blas else str(blas)
     print(f"ilqg-envs {__version__} {title}, median of {repeats} runs, Python {platform.python_version()}, "

@@ -11,12 +11,12 @@ import time
 
 import numpy as np
 
-from .core.evaluate import expected_costs, propagate, simulate
-from .core.gne import solve_gne
-from .core.inverse import identify, reproduction_errors
-from .core.nash import solve_nash
-from .errors import IlqgError
-from .scenarios.linear_gaussian import paper_linear_game, random_game
+from ilqg_envs.core.evaluate import expected_costs, propagate, simulate
+from ilqg_envs.core.gne import solve_gne
+from ilqg_envs.core.inverse import identify, reproduction_errors
+from ilqg_envs.core.nash import solve_nash
+from ilqg_envs.errors import IlqgError
+from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
 
 __all__ = ["nash_cost_cell", "constrained_game_cell", "compare_reproduction", "flat_strategy"]
 

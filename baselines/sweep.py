@@ -6,7 +6,7 @@ seeds).  Results are appended to a JSON-lines file as each cell finishes, so an 
 sweep resumes without redoing finished cells: a cell is identified by a hash of its parameters,
 and a half-written last line (the process was killed mid-write) is ignored on resume.
 
-    from ilqg_envs.sweep import run_sweep
+    from baselines.sweep import run_sweep
     rows = run_sweep(my_cell_fn, [{"game": k, "seed": k} for k in range(100)],
                      "results/sweep.jsonl", executor="process", max_workers=2)
 
@@ -24,7 +24,7 @@ import os
 from pathlib import Path
 from typing import Callable, Iterable
 
-from .errors import ConfigError
+from ilqg_envs.errors import ConfigError
 
 EXECUTORS = ("serial", "process", "ray")
 

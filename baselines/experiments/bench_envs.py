@@ -1,0 +1,114 @@
+"""Benchmark of the environments: env-steps per second of every registered env, median of repeats, printed.
+
+    python scripts/bench_envs.py [--repeats 5] [--steps 20000] [--quick] [--json out.json]
+
+Each registered env (``ilqg_envs.envs.ENV_SPECS``) is made with its default kwargs and stepped
+with actions sampled once from its action spaces before timing (a pool of 64 joint actions,
+cycled), so the figure is the env's own cost per ``step``; resets at the episode ends are
+included.  An env whose entry point fails to import or construct is skipped, with the reason.
+Slow envs get fewer steps (each repeat is capped at about ``--budget`` seconds).  The batched
+env (``BatchedLQGameEnv``) on the paper's example counts ``num_envs`` env-steps per call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+from ilqg_envs.envs import BatchedLQGameEnv, ENV_SPECS, make
+from ilqg_envs.scenarios import paper_linear_game
+
+
+def _episode_steps(env, pool, n_steps: int, seed: int) -> float:
+    """Time ``n_steps`` env.step calls (with resets at episode ends); returns seconds."""
+    env.reset(seed=seed)
+    k = 0
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        if not env.agents:
+            env.reset()
+        env.step(pool[k])
+        k = (k + 1) % len(pool)
+    return time.perf_counter() - t0
+
+
+def bench_parallel_env(env_id: str, repeats: int, steps: int, budget: float) -> float:
+    env = make(env_id)
+    env.reset(seed=0)
+    pool = []
+    for k, a in enumerate(env.possible_agents):
+        env.action_space(a).seed(k)
+    for _ in range(64):
+        pool.append({a: env.action_space(a).sample() for a in env.possible_agents})
+    probe = max(5, min(steps // 20, 200))
+    rate = probe / _episode_steps(env, pool, probe, seed=0)  # also the warm-up
+    n = int(max(10, min(steps, rate * budget)))
+    rates = [n / _episode_steps(env, pool, n, seed=r) for r in range(repeats)]
+    env.close()
+    return float(np.median(rates))
+
+
+def bench_batched(num_envs: int, repeats: int, calls: int) -> float:
+    game = paper_linear_game()
+    env = BatchedLQGameEnv(game, num_envs, seed=0)
+    rng = np.random.default_rng(0)
+    pool = [[rng.standard_normal((num_envs, m)) for m in game.input_dims] for _ in range(game.T)]
+    env.reset()
+    for k in range(game.T):
+        env.step(pool[k])
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(calls):
+            env.step(pool[k % game.T])
+        rates.append(num_envs * calls / (time.perf_counter() - t0))
+    return float(np.median(rates))
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5, help="timed repetitions per env (median reported)")
+    ap.add_argument("--steps", type=int, default=20000, help="env steps per repetition (fewer for slow envs)")
+    ap.add_argument("--budget", type=float, default=3.0, help="seconds per repetition at most (approximately)")
+    ap.add_argument("--batch", type=int, nargs="+", default=[1024], help="num_envs of the batched env")
+    ap.add_argument("--batch-calls", type=int, default=2000, help="step calls per repetition of the batched env")
+    ap.add_argument("--only", nargs="*", default=None, help="env ids to run (default: all)")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes, for smoke tests")
+    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.repeats, args.steps, args.budget, args.batch_calls = 2, 200, 0.3, 40
+
+    results: dict[str, float | str] = {}
+    print(f"env-steps/s, median of {args.repeats} repeats ({platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores, numpy {np.__version__})")
+    for env_id in ENV_SPECS:
+        if args.only is not None and env_id not in args.only:
+            continue
+        try:
+            rate = bench_parallel_env(env_id, args.repeats, args.steps, args.budget)
+        except Exception as exc:  # an env that is not there yet, or lacks a dependency
+            results[env_id] = f"skipped: {type(exc).__name__}: {exc}"
+            print(f"  {env_id:34s} skipped ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})")
+            continue
+        results[env_id] = rate
+        print(f"  {env_id:34s} {rate:14,.0f}")
+    if args.only is None or "batched" in args.only:
+        for B in args.batch:
+            rate = bench_batched(B, args.repeats, args.batch_calls)
+            key = f"BatchedLQGameEnv(paper, num_envs={B})"
+            results[key] = rate
+            print(f"  {key:34s} {rate:14,.0f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+    return results
+
+
+if __name__ == "__main__":
+    main()

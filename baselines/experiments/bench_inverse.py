@@ -1,0 +1,53 @@
+"""Benchmark of the constrained solvers and the identifier: median wall time of repeated runs, printed.
+
+    python scripts/bench_inverse.py [--repeats 30] [--json out.json]
+
+Measures, on the paper's example (``paper_linear_game()``: N = 3, n = 3, T = 20, O = 40 shared
+constraints): ``solve_gne`` (exact C~, d~ and Lemke), its MILP variant (``method="milp"``, HiGHS,
+a few repeats only), ``identify`` (Algorithm 1 with the default options: 20 stage QPs, the dual
+step and its verification), the same with ``dual="paper"``, and ``estimate_strategy`` from 1000
+demonstrations.  The cvxpy problems are compiled once (first call, reported separately) and then
+re-solved, which is how ``identify`` is meant to be used.  Targets: solve_gne < 20 ms,
+identify < 150 ms.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from baselines.bench import median_time, report, run_benchmark
+from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
+from ilqg_envs.core.gne import solve_gne
+from ilqg_envs.core.inverse import identify
+from ilqg_envs.scenarios.linear_gaussian import paper_linear_game
+
+
+def main(argv=None) -> dict:
+    return run_benchmark(__doc__.splitlines()[0], _measure, argv)
+
+
+def _measure(args) -> dict:
+    r = args.repeats
+
+    game = paper_linear_game(seed=0)
+    gne = solve_gne(game)
+    dyn, st, cons = game.dynamics, gne.strategy, game.constraints
+    t0 = time.perf_counter()
+    identify(dyn, st, cons)  # compiles the DPP stage problems once per process
+    first = time.perf_counter() - t0
+    X, U = sample_demonstrations(game, st, 1000, input_noise=0.05, seed=0)
+    res = {
+        "solve_gne paper (N=3, n=3, T=20, O=40) [ms]": 1e3 * median_time(lambda: solve_gne(game), r),
+        "solve_gne paper, method='milp' [ms] (5 runs)": 1e3 * median_time(lambda: solve_gne(game, method="milp"), 5, 1),
+        "identify paper, defaults [ms]": 1e3 * median_time(lambda: identify(dyn, st, cons), r),
+        "identify paper, dual='paper' [ms]": 1e3 * median_time(lambda: identify(dyn, st, cons, dual="paper"), r),
+        "identify paper, first call incl. cvxpy compilation [ms]": 1e3 * first,
+        "estimate_strategy, 1000 demonstrations [ms]": 1e3 * median_time(lambda: estimate_strategy(X, U), r),
+    }
+    return report("constrained-solver and identifier benchmark", res, r, args.json, args.blas_threads)
+
+
+if __name__ == "__main__":
+    main()
