@@ -1,7 +1,7 @@
 """The inverse-LQG expert: identify costs from observed equilibrium behaviour, solve the identified
 game's equilibrium, and act with it in the env.
 
-Pipeline (DESIGN.md: demonstrations -> estimated strategy -> identifier -> identified costs ->
+Pipeline (demonstrations -> estimated strategy -> identifier -> identified costs ->
 game -> solver):
 
 1. observed behaviour: an exact equilibrium strategy of the env's game

@@ -182,13 +182,11 @@ def fit_affine_strategy(states: np.ndarray, inputs: np.ndarray, input_dims) -> A
 
 
 def is_linear_env(env) -> bool:
-    """True when the env steps its game's linear dynamics in the game's coordinates (exact formulas apply)."""
-    from ilqg_envs.envs.lq_env import LQGameParallelEnv
+    """True when the env steps its game's linear dynamics in the game's coordinates (exact formulas apply).
 
-    base = env.unwrapped
-    cls = type(base)
-    return isinstance(base, LQGameParallelEnv) and cls._transition is LQGameParallelEnv._transition \
-        and cls._cost_terms is LQGameParallelEnv._cost_terms and cls._initial_state is LQGameParallelEnv._initial_state
+    The env's own declaration, ``env.unwrapped.is_linear_game`` (False when it does not declare).
+    """
+    return getattr(getattr(env, "unwrapped", env), "is_linear_game", False) is True
 
 
 @dataclass(frozen=True)

@@ -145,9 +145,9 @@ def test_game_is_in_a_form_the_core_accepts(sc):
         assert np.allclose(g.costs.R[i], 200 * np.eye(2))
     info = sc.reference_info
     assert info.converged and info.residual < 1e-5
-    assert np.allclose(sc.reference_states[0], np.array(IntersectionConfig().starts))
+    assert np.allclose(sc.reference_car_states[0], np.array(IntersectionConfig().starts))
     # the reference is a rollout of its inputs on the nonlinear model
-    assert np.allclose(rollout(sc.reference_states[0], sc.reference_inputs, DT), sc.reference_states, atol=1e-12)
+    assert np.allclose(rollout(sc.reference_car_states[0], sc.reference_car_inputs, DT), sc.reference_car_states, atol=1e-12)
 
 
 def _lq_cost_gradient(game, i):
@@ -175,7 +175,7 @@ def test_lq_game_is_the_first_order_expansion_of_the_nonlinear_game(sc, player):
     base = sc.reference_inputs.reshape(T, M)
     E = np.eye(T * M).reshape(T * M, T, M) * eps
     U = np.concatenate([base + E, base - E]).reshape(2 * T * M, T, 3, 2)
-    X = rollout(np.broadcast_to(sc.reference_states[0], (2 * T * M, 3, 4)), np.moveaxis(U, 1, 0), cfg.dt)
+    X = rollout(np.broadcast_to(sc.reference_car_states[0], (2 * T * M, 3, 4)), np.moveaxis(U, 1, 0), cfg.dt)
     total = np.zeros(2 * T * M)
     for k in range(T):
         total += stage_costs(cfg, k + 1, X[k + 1], np.moveaxis(U, 1, 0)[k])["total"][:, player]
@@ -190,7 +190,7 @@ def test_quadratic_terms_are_half_the_hessian_and_gauss_newton_for_proximity():
     cfg = IntersectionConfig()
     base = intersection_scenario()
     k = 30  # weights x_31: goal tracking on; find a time where a proximity term is active
-    ref = base.reference_states
+    ref = base.reference_car_states
     X = ref[k + 1]
     no_prox = intersection_scenario(reference=(ref, base.reference_inputs), proximity_weight=0.0)
     f = lambda x: stage_costs(no_prox.config, k + 1, x.reshape(3, 4), np.zeros((3, 2)))["total"]  # noqa: E731
@@ -275,7 +275,7 @@ def test_config_and_reference_validation():
         IntersectionConfig(goals=[[0, 0, 0, 0]] * 2)
     with pytest.raises(ConfigError, match="pass either config= or keyword overrides"):
         intersection_scenario(config=IntersectionConfig(), dt=0.1)
-    with pytest.raises(GameDimensionError, match=r"reference states: expected shape \(51, 3, 4\), found \(50, 3, 4\)"):
+    with pytest.raises(GameDimensionError, match=r"reference states: expected shape \(51, 3, 4\) or \(51, 12\), found \(50, 3, 4\)"):
         intersection_scenario(reference=(np.zeros((50, 3, 4)), np.zeros((50, 3, 2))))
     assert intersection_game() is intersection_scenario().game  # cached per configuration
 
@@ -370,7 +370,7 @@ def test_lq_policy_in_both_envs_follows_the_reference_without_noise(sc):
 
 
 def test_initial_state_is_drawn_around_the_starts_for_any_reference(sc):
-    shifted = sc.reference_states + np.array([0.3, -0.2, 0.05, 0.1])
+    shifted = sc.reference_car_states + np.array([0.3, -0.2, 0.05, 0.1])
     other = intersection_scenario(reference=(shifted, sc.reference_inputs), noise_std=0.0)
     assert np.allclose(other.game.dynamics.mu0, -np.tile([0.3, -0.2, 0.05, 0.1], 3))
     starts = np.array(other.config.starts).reshape(-1)

@@ -76,16 +76,16 @@ def test_linearisation_matches_finite_differences_of_the_euler_model():
 
 def test_games_linearise_the_lab_model_along_its_own_nominal_and_surfaces_change_only_b():
     lab = unicycle_scenario("lab_floor")
-    xbar, ubar = lab.nominal_states, lab.nominal_inputs
+    xbar, ubar = lab.reference_states, lab.reference_inputs
     for t in range(lab.T):  # the nominal is a trajectory of the lab-floor model
-        np.testing.assert_allclose(lab.step(xbar[t], ubar[t]), xbar[t + 1], atol=1e-13)
+        np.testing.assert_allclose(lab.nonlinear_step(t, xbar[t], ubar[t]), xbar[t + 1], atol=1e-13)
     np.testing.assert_allclose(xbar[-1].reshape(3, 3)[:, :2], lab.goals, atol=1e-13)
     for s in SURFACES:
         sc = unicycle_scenario(s)
         np.testing.assert_array_equal(sc.game.dynamics.A, lab.game.dynamics.A)
         for t in (0, 7, lab.T - 1):
-            Jx, _ = fd_jacobians(lambda x, u: lab.step(x, u), xbar[t], ubar[t])
-            _, Ju = fd_jacobians(lambda x, u: sc.step(x, u), xbar[t], ubar[t])
+            Jx, _ = fd_jacobians(lambda x, u: lab.nonlinear_step(t, x, u), xbar[t], ubar[t])
+            _, Ju = fd_jacobians(lambda x, u: sc.nonlinear_step(t, x, u), xbar[t], ubar[t])
             np.testing.assert_allclose(sc.game.dynamics.A[t], Jx, atol=1e-8)
             np.testing.assert_allclose(sc.game.dynamics.B_all[t], Ju, atol=1e-8)
         for a, b in ((sc.game.costs.Q, lab.game.costs.Q), (sc.game.costs.l, lab.game.costs.l)):
@@ -147,7 +147,7 @@ def test_custom_gains_and_on_surface():
     assert sc.surface == "custom" and sc.gains.shape == (3, 2)
     fab = sc.on_surface("fabric")
     np.testing.assert_array_equal(fab.gains, surface_gains("fabric"))
-    np.testing.assert_array_equal(fab.nominal_states, sc.nominal_states)
+    np.testing.assert_array_equal(fab.reference_states, sc.reference_states)
 
 
 # --- the env -----------------------------------------------------------------------------------------
@@ -164,7 +164,7 @@ def nash_episode(env, strategy, seed):
     env.reset(seed=seed)
     total = np.zeros(3)
     while env.agents:
-        u = env.scenario.wheel_commands(strategy, env.t, env.trajectory()[0][-1])
+        u = env.scenario.absolute_inputs(strategy, env.t, env.trajectory()[0][-1])
         _, rew, _, _, info = env.step({a: u[2 * i: 2 * i + 2] for i, a in enumerate(env.possible_agents)})
         total += [rew[a] for a in env.possible_agents]
     return total, info
@@ -180,18 +180,18 @@ def test_returns_are_minus_the_lq_costs_in_deviation_coordinates():
     for i in range(3):
         Q, l, R = game.costs.Q[i], game.costs.l[i], game.costs.R[i]
         for k in range(sc.T):
-            dx = X[k + 1] - sc.nominal_states[k + 1]
+            dx = X[k + 1] - sc.reference_states[k + 1]
             dx[2::3] = np.angle(np.exp(1j * dx[2::3]))
-            du = U[k, 2 * i: 2 * i + 2] - sc.nominal_inputs[k, 2 * i: 2 * i + 2]
+            du = U[k, 2 * i: 2 * i + 2] - sc.reference_inputs[k, 2 * i: 2 * i + 2]
             cost[i] += dx @ Q[k] @ dx + l[k] @ dx + du @ R[k] @ du
     np.testing.assert_allclose(total, -cost, rtol=1e-10)
     # the documented cost on absolute quantities, written out, = the game's cost + the dropped constants
     absolute = np.zeros(3)
     for k in range(sc.T):
         x1 = X[k + 1].reshape(3, 3)
-        dp = (X[k + 1] - sc.nominal_states[k + 1]).reshape(3, 3)[:, :2]
-        dphi = np.angle(np.exp(1j * (x1[:, 2] - sc.nominal_states[k + 1].reshape(3, 3)[:, 2])))
-        du = (U[k] - sc.nominal_inputs[k]).reshape(3, 2)
+        dp = (X[k + 1] - sc.reference_states[k + 1]).reshape(3, 3)[:, :2]
+        dphi = np.angle(np.exp(1j * (x1[:, 2] - sc.reference_states[k + 1].reshape(3, 3)[:, 2])))
+        du = (U[k] - sc.reference_inputs[k]).reshape(3, 2)
         w_goal = TERMINAL_GOAL_WEIGHT if k == sc.T - 1 else GOAL_WEIGHT
         for i in range(3):
             absolute[i] += (w_goal * np.sum((x1[i, :2] - sc.goals[i]) ** 2) + HEADING_WEIGHT * dphi[i] ** 2
@@ -226,9 +226,9 @@ def test_initial_state_is_around_the_nominal_start_and_seeded():
     c = env.reset(seed=4)[0]["agent_0"]
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, c)
-    assert np.abs(a[:9] - env.scenario.nominal_states[0]).max() < 0.3 and a[9] == 0
+    assert np.abs(a[:9] - env.scenario.reference_states[0]).max() < 0.3 and a[9] == 0
     dev = UnicycleRobotsEnv(coordinates="deviation").reset(seed=3)[0]["agent_0"]
-    np.testing.assert_allclose(dev[:9], a[:9] - env.scenario.nominal_states[0], atol=1e-6)
+    np.testing.assert_allclose(dev[:9], a[:9] - env.scenario.reference_states[0], atol=1e-6)
 
 
 def test_wheel_commands_are_clipped_and_bad_actions_raise():

@@ -165,8 +165,8 @@ def test_dynamics_perturbation_errors():
         DynamicsPerturbation(linear_env(), 0.1, seed=1.5)
     with pytest.raises(ConfigError, match=r"epsilon: expected a finite real number >= 0"):
         DynamicsPerturbation(linear_env(), -0.1)
-    with pytest.raises(ConfigError, match=r"DynamicsPerturbation expects an env of the suite over an LQ game, "
-                                          r"found Foreign"):
+    with pytest.raises(ConfigError, match=r"DynamicsPerturbation expects an env of the suite over an LQ game "
+                                          r"\(declaring is_linear_game\), found Foreign"):
         DynamicsPerturbation(Foreign(), 0.1)
 
 
@@ -323,15 +323,15 @@ def test_strategy_policy_matches_the_env_authors_action_functions():
         pol = StrategyPolicy(env, s)
         obs, _ = env.reset(seed=2)
         while env.agents:
-            expect = env.scenario.wheel_commands(s, env.t, env.state())
+            expect = env.scenario.absolute_inputs(s, env.t, env.state())
             u = np.concatenate([pol(a, obs[a]) for a in env.possible_agents])
             np.testing.assert_allclose(u, expect, rtol=1e-5, atol=1e-6)
             obs, *_ = env.step({a: u[2 * i: 2 * i + 2] for i, a in enumerate(env.possible_agents)})
 
 
 def test_game_view_errors():
-    with pytest.raises(ConfigError, match=r"env: expected an env of the suite over an LQ game \(or one with a "
-                                          r"game_view\(\) method\), found Foreign"):
+    with pytest.raises(ConfigError, match=r"env: expected an env over an LQ game declaring is_linear_game \(or one "
+                                          r"with a game_view\(\) method\), found Foreign"):
         game_view(Foreign())
     pol = StrategyPolicy(linear_env())
     with pytest.raises(GameDimensionError, match=r"obs: expected shape \(\.\.\., 4\) for the layout 'full_state_time'"):

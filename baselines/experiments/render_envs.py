@@ -46,7 +46,7 @@ def _robot_policy(env):
     strategy = solve_nash(env.scenario.game).strategy
 
     def policy(e):
-        u = e.scenario.wheel_commands(strategy, e.t, e.trajectory()[0][-1])
+        u = e.scenario.absolute_inputs(strategy, e.t, e.trajectory()[0][-1])
         return {a: u[2 * i: 2 * i + 2] for i, a in enumerate(e.possible_agents)}
     return policy
 

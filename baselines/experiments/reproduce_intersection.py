@@ -264,7 +264,7 @@ def cost_norms(costs) -> dict:
 def mean_trajectory(sc, game, strategy) -> np.ndarray:
     """Absolute mean car states (T+1, N, 4) of a strategy on a game in the scenario's deviation coordinates."""
     mu = propagate(game, strategy).mean_states
-    return mu.reshape(mu.shape[0], sc.n_cars, 4) + sc.reference_states
+    return mu.reshape(mu.shape[0], sc.n_cars, 4) + sc.reference_car_states
 
 
 def world_env(world: str, sc):

@@ -116,7 +116,7 @@ def run_episodes(env: UnicycleRobotsEnv, strategy, seeds) -> dict:
     for k, s in enumerate(seeds):
         env.reset(seed=int(s))
         while env.agents:
-            u = sc.wheel_commands(strategy, env.t, env.state())
+            u = sc.absolute_inputs(strategy, env.t, env.state())
             _, rew, _, _, info = env.step({a: u[2 * i: 2 * i + 2] for i, a in enumerate(agents)})
             for i, a in enumerate(agents):
                 costs[k, i] -= rew[a]
@@ -140,7 +140,7 @@ def measure_surface(cfg: Config, lab, surface: str, identified_costs, seeds, pre
     delta = J_E.sum() - run_id["costs"].sum(axis=1)
     delta_p = J_E.sum() - prec["costs"].sum(axis=1)
     mc = cost_value_perturbation_mc(run_ex["costs"], run_id["costs"], paired=True)
-    mean_x = propagate(game, expert).mean_states + sc.nominal_states
+    mean_x = propagate(game, expert).mean_states + sc.reference_states
     n = len(delta)
     goals = sc.goals
     final = run_id["states"][:, -1].reshape(n, -1, 3)[..., :2]

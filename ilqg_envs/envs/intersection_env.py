@@ -100,7 +100,7 @@ class IntersectionRenderer:
         bx, by = v([-h, h, h, -h, -h], [-h, -h, h, h, -h])
         c.polyline(bx, by, (150, 60, 60), 1)
         # reference paths and goals
-        ref = self.scenario.reference_states
+        ref = self.scenario.reference_car_states
         for i in range(self.scenario.n_cars):
             px, py = v(ref[:, i, 0], ref[:, i, 1])
             c.polyline(px, py, lighten(color(i), 0.65), 1)
@@ -152,7 +152,7 @@ class IntersectionRenderer:
         N = self.scenario.n_cars
         states = states.reshape(states.shape[0], N, 4)
         if self.coordinates == "deviation":
-            states = states + self.scenario.reference_states[: states.shape[0]]
+            states = states + self.scenario.reference_car_states[: states.shape[0]]
         return self.draw(states)
 
 
@@ -217,6 +217,7 @@ class IntersectionWorldEnv(LQGameParallelEnv):
     """
 
     REWARDS = ("lq", "true")
+    is_linear_game = False  # absolute coordinates of the cars; ``scenario`` maps to the game's
 
     def __init__(self, scenario: IntersectionScenario | None = None, reward: str = "lq", render_size: int = 400,
                  name: str = "intersection_world_v0", renderer: Callable | None = None, **kwargs):
@@ -229,8 +230,8 @@ class IntersectionWorldEnv(LQGameParallelEnv):
         cfg = sc.config
         self._cfg = cfg
         self._N_cars = cfg.n_cars
-        self._ref_x = np.ascontiguousarray(sc.reference_states.reshape(cfg.horizon + 1, -1))
-        self._ref_u = np.ascontiguousarray(sc.reference_inputs.reshape(cfg.horizon, -1))
+        self._ref_x = np.ascontiguousarray(sc.reference_states)
+        self._ref_u = np.ascontiguousarray(sc.reference_inputs)
         self._zeros = np.zeros(cfg.n_cars)
         self._last_terms = None
         if renderer is None:
@@ -395,8 +396,8 @@ def lq_action_fn(env, strategy: AffineStrategy | None = None) -> Callable[..., d
     strategy.check_compatible(sc.game)
     K, alpha = strategy.K_all, strategy.alpha_all
     agents = list(env.possible_agents)
-    absolute = isinstance(env, IntersectionWorldEnv)
-    ref_u = sc.reference_inputs.reshape(sc.T, -1)
+    absolute = not env.is_linear_game
+    ref_u = sc.reference_inputs
 
     def act(observations=None) -> dict:
         t = env.t

@@ -164,6 +164,12 @@ class LQGameParallelEnv(ParallelEnv):
     metadata = {"render_modes": ["rgb_array", "human"], "name": "lq_game_v0", "is_parallelizable": True,
                 "render_fps": 5}
 
+    #: What the env is (the declaration the wrappers and metrics read): True when it steps its
+    #: ``game``'s linear dynamics in the game's coordinates; subclasses with another world set False.
+    is_linear_game: bool = True
+    #: The :class:`~ilqg_envs.scenarios.base.Scenario` the env steps (None: the game itself).
+    scenario = None
+
     def __init__(self, game: LQGame, *, action_low=None, action_high=None, clip_actions: bool = True,
                  observation: str = "full_state_time", render_mode: str | None = None,
                  renderer: Callable[["LQGameParallelEnv"], np.ndarray] | None = None, name: str = "lq_game",

@@ -39,7 +39,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
     Robot i's absolute wheel commands (u^l, u^r): ``Box(-1, 1, (2,), float32)`` (normalised motor
     commands, ``WHEEL_COMMAND_LIMIT``); out-of-range commands are clipped and reported in
     ``info["clipped"]`` (or rejected with ``clip_actions=False``).  An LQ strategy of the game
-    acts through ``scenario.wheel_commands(strategy, t, state)`` = ubar_t - K_t dx_t - alpha_t.
+    acts through ``scenario.absolute_inputs(strategy, t, state)`` = ubar_t - K_t dx_t - alpha_t.
 
     ## Observation space
 
@@ -77,6 +77,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
 
     metadata = {"render_modes": ["rgb_array", "human"], "name": "unicycle_robots_v0", "is_parallelizable": True,
                 "render_fps": 5}
+    is_linear_game = False  # the nonlinear robots; ``scenario`` maps to the game's coordinates
 
     def __init__(self, surface="lab_floor", *, scenario: UnicycleScenario | None = None, integrator: str = "euler",
                  coordinates: str = "absolute", observation: str = "full_state_time", clip_actions: bool = True,
@@ -99,24 +100,30 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
                          renderer=_robots_frame, name="unicycle_robots_v0", seed=seed, max_cycles=max_cycles,
                          dtype=dtype)
         sc = self.scenario
-        self._xbar = np.ascontiguousarray(sc.nominal_states)
-        self._ubar = np.ascontiguousarray(sc.nominal_inputs)
+        self._xbar = np.ascontiguousarray(sc.reference_states)
+        self._ubar = np.ascontiguousarray(sc.reference_inputs)
         self._goals = np.asarray(sc.goals)
+
+    def set_surface(self, surface) -> None:
+        """Put the robots on another floor surface: the scenario and game of ``surface`` (only B
+        changes; the nominal, A and the costs stay the lab floor's).  The hook
+        :class:`~ilqg_envs.wrappers.SurfaceSwitch` calls."""
+        sc = self.scenario.on_surface(surface)
+        self.set_game(sc.game)
+        self.scenario = sc
 
     # --- hooks of LQGameParallelEnv ------------------------------------------------------------------
     def _initial_state(self, z0):
         return self._xbar[0] + self._mu0 + self._L0 @ z0
 
     def _transition(self, t, x, u, w):
-        return self.scenario.step(x, u, self.integrator) + w
+        return self.scenario.nonlinear_step(t, x, u, integrator=self.integrator) + w
 
     def _linear_coords(self, t, x, u):
         return self._deviation(t, x), u - self._ubar[t]
 
     def _deviation(self, t, x):
-        d = x - self._xbar[t]
-        d[2::3] = (d[2::3] + np.pi) % (2 * np.pi) - np.pi
-        return d
+        return self.scenario.to_deviation(t, x)
 
     def _cost_terms(self, t, x1, u):
         return self._lq_cost_terms(t, self._deviation(t + 1, x1), u - self._ubar[t])
@@ -139,7 +146,7 @@ def _robots_frame(env: UnicycleRobotsEnv) -> np.ndarray:
     H, W = env.frame_size
     states, _ = env.trajectory()
     N = sc.n_robots
-    pts = np.concatenate([sc.nominal_states.reshape(-1, N, 3)[..., :2].reshape(-1, 2), sc.goals])
+    pts = np.concatenate([sc.reference_states.reshape(-1, N, 3)[..., :2].reshape(-1, 2), sc.goals])
     lo, hi = pts.min(axis=0) - 0.35, pts.max(axis=0) + 0.35
     span = max(hi[0] - lo[0], hi[1] - lo[1])
     mid = 0.5 * (lo + hi)
@@ -159,7 +166,7 @@ def _robots_frame(env: UnicycleRobotsEnv) -> np.ndarray:
     traj = states.reshape(states.shape[0], N, 3)
     for i in range(N):
         c = color(i)
-        nx, ny = view(sc.nominal_states[:, 3 * i], sc.nominal_states[:, 3 * i + 1])
+        nx, ny = view(sc.reference_states[:, 3 * i], sc.reference_states[:, 3 * i + 1])
         canvas.polyline(nx, ny, lighten(c, 0.55), 1)
         gx, gy = view([sc.goals[i, 0]], [sc.goals[i, 1]])
         canvas.cross(gx[0], gy[0], 0.6 * r_px, c, 2)

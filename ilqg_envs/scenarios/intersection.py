@@ -1,6 +1,6 @@
 """Three cars at an unsignalised cross intersection (the paper's Section IV.B), as an LQ game.
 
-The model (SCENARIOS.md section 2, after the authors' public chance-constrained LQG game code):
+The model (documented in docs/scenarios.md; after the authors' public chance-constrained LQG game code):
 
 * **Cars.**  Car i has state s^i = (p_x, p_y, theta, v) and input u^i = (theta_dot, v_dot), with
   unicycle kinematics p_x' = v cos(theta), p_y' = v sin(theta), theta' = u_1, v' = u_2.  The joint
@@ -77,6 +77,7 @@ import numpy as np
 from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..core.nash import solve_nash
 from ..errors import ConfigError, GameDimensionError
+from .base import ReferenceScenario
 
 __all__ = [
     "IntersectionConfig", "IntersectionScenario", "intersection_scenario", "intersection_game",
@@ -314,16 +315,25 @@ def stage_costs(config: IntersectionConfig, k: int, s_next: np.ndarray, u: np.nd
 
 
 def _check_reference(config: IntersectionConfig, states, inputs) -> tuple[np.ndarray, np.ndarray]:
+    """Reference (states, inputs) as car-shaped float arrays (T+1, N, 4), (T, N, 2).
+
+    Accepts the car-shaped arrays or the flat ones of the scenario protocol, (T+1, n) and (T, M).
+    """
     T, N = config.horizon, config.n_cars
     try:
         xs = np.asarray(states, dtype=float)
         us = np.asarray(inputs, dtype=float)
     except (TypeError, ValueError):
         raise GameDimensionError("reference: expected arrays of numbers (states, inputs)") from None
+    if xs.shape == (T + 1, NX * N):
+        xs = xs.reshape(T + 1, N, NX)
+    if us.shape == (T, NU * N):
+        us = us.reshape(T, N, NU)
     if xs.shape != (T + 1, N, NX):
-        raise GameDimensionError(f"reference states: expected shape {(T + 1, N, NX)}, found {xs.shape}")
+        raise GameDimensionError(f"reference states: expected shape {(T + 1, N, NX)} or {(T + 1, NX * N)}, "
+                                 f"found {xs.shape}")
     if us.shape != (T, N, NU):
-        raise GameDimensionError(f"reference inputs: expected shape {(T, N, NU)}, found {us.shape}")
+        raise GameDimensionError(f"reference inputs: expected shape {(T, N, NU)} or {(T, NU * N)}, found {us.shape}")
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
         raise GameDimensionError("reference: expected finite states and inputs, found NaN or inf")
     return xs, us
@@ -475,13 +485,15 @@ def compute_reference(config: IntersectionConfig) -> tuple[np.ndarray, np.ndarra
 
 
 @dataclass(frozen=True, eq=False)
-class IntersectionScenario:
-    """The intersection LQ game with what the envs need beside it.
+class IntersectionScenario(ReferenceScenario):
+    """The intersection LQ game with what the envs need beside it (a :class:`~ilqg_envs.scenarios.base.Scenario`).
 
     Attributes:
         config: the :class:`IntersectionConfig`.
         game: the :class:`~ilqg_envs.core.game.LQGame` in deviation coordinates (n = 4N, m_i = 2).
-        reference_states: (T+1, N, 4) absolute reference x_bar.  reference_inputs: (T, N, 2) u_bar.
+        reference_states: (T+1, n) absolute reference x_bar, car-major (p_x, p_y, theta, v)
+            (``reference_car_states`` is the same as (T+1, N, 4)).
+        reference_inputs: (T, M) absolute reference u_bar, M = 2N (``reference_car_inputs``: (T, N, 2)).
         reference_info: :class:`ReferenceInfo` of the iteration (None for a user-given reference).
     """
 
@@ -491,6 +503,8 @@ class IntersectionScenario:
     reference_inputs: np.ndarray
     reference_info: ReferenceInfo | None = None
     _nash: list = field(default_factory=list, repr=False)
+
+    is_linear = False
 
     @property
     def T(self) -> int:
@@ -504,30 +518,42 @@ class IntersectionScenario:
     def n_cars(self) -> int:
         return self.config.n_cars
 
+    @property
+    def reference_car_states(self) -> np.ndarray:
+        """(T+1, N, 4) view of :attr:`reference_states`."""
+        return self.reference_states.reshape(self.T + 1, self.n_cars, NX)
+
+    @property
+    def reference_car_inputs(self) -> np.ndarray:
+        """(T, N, 2) view of :attr:`reference_inputs`."""
+        return self.reference_inputs.reshape(self.T, self.n_cars, NU)
+
     def nash_strategy(self) -> AffineStrategy:
-        """The feedback Nash strategy of :attr:`game` (deviation coordinates), computed once."""
+        """The equilibrium strategy of :attr:`game` (deviation coordinates), computed once: the
+        feedback Nash strategy, or the generalized Nash strategy when the game is constrained."""
         if not self._nash:
-            self._nash.append(solve_nash(self.game).strategy)
+            if self.game.is_constrained:
+                from ..core.gne import solve_gne
+
+                self._nash.append(solve_gne(self.game).strategy)
+            else:
+                self._nash.append(solve_nash(self.game).strategy)
         return self._nash[0]
 
-    def to_absolute(self, t: int, dx: np.ndarray) -> np.ndarray:
-        """Deviation state(s) dx (..., n) at time t -> absolute car states (..., N, 4)."""
-        return np.asarray(dx).reshape(np.shape(dx)[:-1] + (self.n_cars, NX)) + self.reference_states[t]
-
-    def to_deviation(self, t: int, x: np.ndarray) -> np.ndarray:
+    def to_deviation(self, t: int, x) -> np.ndarray:
         """Absolute car states x (..., N, 4) or (..., n) at time t -> deviation dx (..., n)."""
         x = np.asarray(x, dtype=float)
         flat = x.reshape(x.shape[:-2] + (-1,)) if x.shape[-2:] == (self.n_cars, NX) else x
-        return flat - self.reference_states[t].reshape(-1)
+        return flat - self.reference_states[t]
 
-    def absolute_inputs(self, strategy: AffineStrategy, t: int, x: np.ndarray) -> np.ndarray:
-        """Absolute inputs (..., N, 2) of a deviation-coordinate strategy at time t and absolute state x.
-
-        u_t = u_bar_t + du_t with du_t = -K_t (x_t - x_bar_t) - alpha_t.
-        """
-        dx = self.to_deviation(t, x)
-        du = -(dx @ strategy.K_all[t].T) - strategy.alpha_all[t]
-        return self.reference_inputs[t] + du.reshape(du.shape[:-1] + (self.n_cars, NU))
+    def nonlinear_step(self, t: int, x, u, rng: np.random.Generator | None = None) -> np.ndarray:
+        """One RK4 step of the cars (:func:`rk4_step`): x (..., n), u (..., 2N) absolute -> (..., n);
+        with ``rng`` the process noise N(0, noise_std^2 I) is added."""
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        N = self.n_cars
+        x1 = rk4_step(x.reshape(x.shape[:-1] + (N, NX)), u.reshape(u.shape[:-1] + (N, NU)), self.dt)
+        return self._add_noise(t, x1.reshape(x.shape), rng)
 
     def controller(self, strategy: AffineStrategy | None = None) -> Callable[[int, np.ndarray], np.ndarray]:
         """A function (t, absolute state (..., N, 4) or (..., n)) -> absolute inputs (..., N, 2).
@@ -538,7 +564,12 @@ class IntersectionScenario:
         if not isinstance(strategy, AffineStrategy):
             raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
         strategy.check_compatible(self.game)
-        return functools.partial(self.absolute_inputs, strategy)
+
+        def ctrl(t, x):
+            u = self.absolute_inputs(strategy, t, x)
+            return u.reshape(u.shape[:-1] + (self.n_cars, NU))
+
+        return ctrl
 
     def rollout_strategy(self, strategy: AffineStrategy | None = None, n_rollouts: int = 0, seed=0) -> np.ndarray:
         """Roll a strategy out on the nonlinear model (RK4).
@@ -572,6 +603,8 @@ def _cached_scenario(config: IntersectionConfig) -> IntersectionScenario:
 
 def _make_scenario(config, xs, us, info):
     game = lq_game_along(config, xs, us)
+    T, n = config.horizon, config.n_states
+    xs, us = np.array(xs).reshape(T + 1, n), np.array(us).reshape(T, -1)
     for a in (xs, us):
         a.flags.writeable = False
     return IntersectionScenario(config=config, game=game, reference_states=xs, reference_inputs=us,

@@ -11,7 +11,7 @@ gains k (rad/s of wheel speed per unit command) depend on the surface.  The disc
 is forward Euler with step dt = ``DT`` = 0.2 s, x_{t+1} = x_t + dt f(x_t, u_t) (``integrator=
 "euler"``, the model the paper linearises; ``"rk4"`` integrates the same ODE more accurately).
 
-Linearisation (paper, Section IV.C, with the identity the print omits; PAPER_NOTES.md): along a
+Linearisation (paper, Section IV.C, with the identity term I that the printed A_t omits; docs/scenarios.md): along a
 nominal trajectory (xbar_t, ubar_t) of the lab-floor model, in deviation coordinates
 dx_t = x_t - xbar_t, du_t = u_t - ubar_t,
 
@@ -27,7 +27,7 @@ drift is the model mismatch the transfer experiments measure.
 
 Surfaces and their gains (``SURFACE_GAINS``).  For one robot, B_s - B_lab = dt R_w/2 M(phi)
 diag(dk^l, dk^r) with M(phi) = [[c, c], [s, s], [-2/L_a, 2/L_a]]; its Gram matrix does not depend
-on phi, so the dynamics error of eq. (dynamicNeighbour), epsilon = max_{t,i} ||B_s - B_lab||_2,
+on phi, so the dynamics error of eq. (15), epsilon = max_{t,i} ||B_s - B_lab||_2,
 is a function of (dk^l, dk^r) alone; for dk^l = dk^r = delta it is dt R_w sqrt(2) / L_a * delta
 = 0.0754 delta.  We model a surface as a slip that lowers the lab gains by delta * profile
 (``SURFACE_SLIP_PROFILE``: paper and wet floor slip evenly, fabric drags the right wheel less)
@@ -66,9 +66,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
+from ..core.game import LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..core.transfer import dynamics_epsilon as _dynamics_epsilon
 from ..errors import ConfigError, GameDimensionError
+from .base import ReferenceScenario
 
 __all__ = [
     "WHEEL_RADIUS", "AXLE_LENGTH", "DT", "HORIZON", "N_ROBOTS", "LAB_FLOOR_GAIN", "WHEEL_COMMAND_LIMIT",
@@ -96,7 +97,7 @@ INITIAL_STD = (0.02, 0.02, 0.05)
 PROCESS_STD = (0.005, 0.005, 0.01)
 
 SURFACES = ("lab_floor", "paper", "fabric", "wet_floor")
-#: The paper's Table I, column epsilon (eq. dynamicNeighbour, against the lab floor).
+#: The paper's Table I, column epsilon (eq. (15), against the lab floor).
 TABLE_I_EPSILON = {"lab_floor": 0.0, "paper": 0.195, "fabric": 0.618, "wet_floor": 2.81}
 #: How a surface lowers the lab gains: (dk^l, dk^r) = -delta * profile, delta calibrated.
 SURFACE_SLIP_PROFILE = {"lab_floor": (1.0, 1.0), "paper": (1.0, 1.0), "fabric": (1.0, 0.85),
@@ -202,7 +203,7 @@ def linearize(nominal_states, nominal_inputs, lab_gains, gains, dt: float = DT):
 
 
 def epsilon_from_gains(gains, lab_gains, dt: float = DT) -> float:
-    """Closed-form eq. (dynamicNeighbour) of a surface: max_i ||dt R_w/2 M diag(dk^l, dk^r)||_2 (heading-free)."""
+    """Closed-form eq. (15) of a surface: max_i ||dt R_w/2 M diag(dk^l, dk^r)||_2 (heading-free)."""
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     lab = np.broadcast_to(np.atleast_2d(np.asarray(lab_gains, dtype=np.float64)), gains.shape)
     M = np.array([[1.0, 1.0], [0.0, 0.0], [-2.0 / AXLE_LENGTH, 2.0 / AXLE_LENGTH]])  # M(phi = 0)
@@ -258,7 +259,7 @@ def surface_gains(surface, n_robots: int = N_ROBOTS) -> np.ndarray:
 
 
 def dynamics_epsilon(a, b) -> float:
-    """Eq. (dynamicNeighbour) between two games or dynamics (:func:`ilqg_envs.core.transfer.dynamics_epsilon`).
+    """Eq. (15) between two games or dynamics (:func:`ilqg_envs.core.transfer.dynamics_epsilon`).
 
     max over t and i of ||A^a_t - A^b_t||_2 and ||B^{a,i}_t - B^{b,i}_t||_2; ``a`` and ``b`` are
     :class:`~ilqg_envs.LQGame` or :class:`~ilqg_envs.LinearGaussianDynamics` of equal sizes.
@@ -280,14 +281,16 @@ def default_starts_goals(radius: float = TRIANGLE_RADIUS) -> tuple[np.ndarray, n
 
 
 @dataclass(frozen=True, eq=False)
-class UnicycleScenario:
-    """A robots game on one surface, with everything the nonlinear env needs.
+class UnicycleScenario(ReferenceScenario):
+    """A robots game on one surface, with everything the nonlinear env needs (a
+    :class:`~ilqg_envs.scenarios.base.Scenario`).
 
     Attributes:
         game: the LQ game in deviation coordinates (dx, du) on this surface's B.
         surface: preset name or ``"custom"``.  gains: (N, 2) this surface's (k^l, k^r).
         lab_gains: (N, 2) the expert's (lab floor) gains, which define the nominal and A.
-        nominal_states: (T+1, 3N) xbar (absolute).  nominal_inputs: (T, 2N) ubar (wheel commands).
+        reference_states: (T+1, 3N) the nominal xbar (absolute).  reference_inputs: (T, 2N) the
+            nominal ubar (wheel commands).
         starts: (N, 3).  goals: (N, 2).  dt: step.
         stage_cost_offsets: (T, N) the constants the deviation form drops: robot i's stage cost
             on absolute quantities at step t is the game's stage cost plus ``[t, i]``
@@ -298,36 +301,31 @@ class UnicycleScenario:
     surface: str
     gains: np.ndarray
     lab_gains: np.ndarray
-    nominal_states: np.ndarray
-    nominal_inputs: np.ndarray
+    reference_states: np.ndarray
+    reference_inputs: np.ndarray
     starts: np.ndarray
     goals: np.ndarray
     dt: float = DT
     stage_cost_offsets: np.ndarray | None = None
     params: dict = field(default_factory=dict, repr=False)
 
+    is_linear = False
+
     @property
     def n_robots(self) -> int:
         return self.gains.shape[0]
 
-    @property
-    def T(self) -> int:
-        return self.game.T
+    def nonlinear_step(self, t: int, x, u, rng: np.random.Generator | None = None,
+                       integrator: str = "euler") -> np.ndarray:
+        """The nonlinear robots on this surface (:func:`unicycle_step`): x (..., 3N), absolute wheel
+        commands u (..., 2N) -> x_{t+1}; with ``rng`` the game's process noise N(0, W) is added."""
+        return self._add_noise(t, unicycle_step(x, u, self.gains, self.dt, integrator), rng)
 
-    def step(self, x, u, integrator: str = "euler") -> np.ndarray:
-        """The nonlinear robots on this surface: x (..., 3N), absolute wheel commands u (..., 2N)."""
-        return unicycle_step(x, u, self.gains, self.dt, integrator)
-
-    def deviation(self, t: int, x) -> np.ndarray:
-        """dx = x - xbar_t with heading differences wrapped to [-pi, pi)."""
-        d = np.asarray(x, dtype=np.float64) - self.nominal_states[t]
+    def to_deviation(self, t: int, x) -> np.ndarray:
+        """dx = x - xbar_t (..., 3N) with heading differences wrapped to [-pi, pi)."""
+        d = np.asarray(x, dtype=np.float64) - self.reference_states[t]
         d[..., 2::3] = (d[..., 2::3] + np.pi) % (2 * np.pi) - np.pi
         return d
-
-    def wheel_commands(self, strategy: AffineStrategy, t: int, x) -> np.ndarray:
-        """Absolute commands u = ubar_t - K_t dx - alpha_t (2N,) of an LQ strategy at absolute state x."""
-        dx = self.deviation(t, x)
-        return self.nominal_inputs[t] - dx @ strategy.K_all[t].T - strategy.alpha_all[t]
 
     def on_surface(self, surface) -> "UnicycleScenario":
         """The same scenario (nominal, A, costs) on another surface (only B changes)."""

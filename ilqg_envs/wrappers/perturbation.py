@@ -1,13 +1,13 @@
 """Wrappers that change an env's world or its rewards, and record what they changed.
 
 * :class:`DynamicsPerturbation` -- the env's (A, B) perturbed by ``perturb_dynamics`` (the paper's
-  Section III: a neighbouring system of size epsilon, eq. (dynamicNeighbour)).
+  Section III: a neighbouring system of size epsilon, eq. (15)).
 * :class:`SurfaceSwitch` -- the robots on another floor surface (Section IV.C, Table I).
 * :class:`IdentifiedReward` -- every agent's reward from identified cost parameters (eq. (2)),
   the true reward kept in ``info["true_reward"]``.
 
 Tracing.  A perturbing wrapper keeps what it did in ``wrapper.perturbation`` (a dict: the kind,
-epsilon, seed, parts, the measured eq. (dynamicNeighbour) size ``dynamics_epsilon`` and the
+epsilon, seed, parts, the measured eq. (15) size ``dynamics_epsilon`` and the
 env's name), in ``wrapper.metadata["perturbation"]`` and in every agent's ``info`` at reset and
 step (``info["perturbation"]``; ``info["surface"]`` for :class:`SurfaceSwitch`), so a result can
 be traced to the env that produced it.
@@ -24,8 +24,8 @@ x_{t+1} = f(x_t, u_t) + w_t + delta_A_t dx_t + sum_i delta_B^i_t du^i_t, with dx
 deviation coordinates of x_t, u_t.  Every env of the suite has it
 (:meth:`~ilqg_envs.envs.lq_env.LQGameParallelEnv.set_dynamics_perturbation`); envs without it
 raise :class:`~ilqg_envs.errors.ConfigError`.  Likewise :class:`SurfaceSwitch` uses
-``env.unwrapped.set_surface(surface)`` when an env offers it, and knows
-:class:`~ilqg_envs.envs.unicycle_env.UnicycleRobotsEnv`.
+``env.unwrapped.set_surface(surface)`` (the robots env,
+:class:`~ilqg_envs.envs.unicycle_env.UnicycleRobotsEnv`, has it).
 """
 
 from __future__ import annotations
@@ -42,19 +42,17 @@ __all__ = ["DynamicsPerturbation", "SurfaceSwitch", "IdentifiedReward"]
 
 
 def _lq_base(env, who: str):
-    from ..envs.lq_env import LQGameParallelEnv
-
+    """The unwrapped env, which must be over an LQ game and declare ``is_linear_game``."""
     base = getattr(env, "unwrapped", env)
-    if not isinstance(base, LQGameParallelEnv) or not isinstance(getattr(base, "game", None), LQGame):
-        raise ConfigError(f"env: {who} expects an env of the suite over an LQ game, found {type(base).__name__}")
+    if not isinstance(getattr(base, "game", None), LQGame) or not isinstance(getattr(base, "is_linear_game", None), bool):
+        raise ConfigError(f"env: {who} expects an env of the suite over an LQ game (declaring is_linear_game), "
+                          f"found {type(base).__name__}")
     return base
 
 
 def _is_linear(base) -> bool:
-    from ..envs.lq_env import LQGameParallelEnv
-
-    cls = type(base)
-    return cls._transition is LQGameParallelEnv._transition
+    """The env's declaration: does it step its game's linear dynamics (``is_linear_game``)?"""
+    return bool(getattr(base, "is_linear_game", False))
 
 
 def _set_game(base, game: LQGame) -> None:
@@ -96,7 +94,7 @@ class DynamicsPerturbation(_RecordingWrapper):
         env: an env of the suite over an LQ game (possibly wrapped).
         epsilon: size >= 0; ``kind="uniform"`` (the paper's choice) adds U[-epsilon, epsilon] to every
             entry, ``"gaussian"`` N(0, epsilon^2), ``"direction"`` a given direction scaled to
-            eq. (dynamicNeighbour) size epsilon (see :func:`~ilqg_envs.core.transfer.perturb_dynamics`).
+            eq. (15) size epsilon (see :func:`~ilqg_envs.core.transfer.perturb_dynamics`).
         kind, seed, parts, per_step, direction: as :func:`~ilqg_envs.core.transfer.perturb_dynamics`
             (``parts``: ``"A"``, ``"B"`` or ``"AB"``; ``seed`` an int: the only randomness).
 
@@ -108,7 +106,7 @@ class DynamicsPerturbation(_RecordingWrapper):
 
     Attributes:
         perturbation: {"type": "dynamics", "epsilon", "kind", "seed", "parts", "per_step",
-            "dynamics_epsilon" (eq. (dynamicNeighbour) of the drawn perturbation), "env"}.
+            "dynamics_epsilon" (eq. (15) of the drawn perturbation), "env"}.
         nominal_game, perturbed_dynamics, perturbed_game: the game before, the dynamics after, and
             the game with those dynamics (the true costs).
     """
@@ -155,7 +153,7 @@ class SurfaceSwitch(_RecordingWrapper):
 
     Attributes:
         perturbation: {"type": "surface", "surface", "gains" (N x 2 nested tuple),
-            "dynamics_epsilon" (eq. (dynamicNeighbour) against the lab floor), "env"}; also in
+            "dynamics_epsilon" (eq. (15) against the lab floor), "env"}; also in
             ``info["surface"]``.
     """
 
@@ -165,17 +163,10 @@ class SurfaceSwitch(_RecordingWrapper):
         super().__init__(env)
         base = getattr(env, "unwrapped", env)
         hook = getattr(base, "set_surface", None)
-        if callable(hook):
-            hook(surface)
-        else:
-            from ..envs.unicycle_env import UnicycleRobotsEnv
-
-            if not isinstance(base, UnicycleRobotsEnv):
-                raise ConfigError(f"env: SurfaceSwitch expects the robots env (UnicycleRobotsEnv) or an env with "
-                                  f"set_surface(surface), found {type(base).__name__}")
-            sc = base.scenario.on_surface(surface)
-            base.scenario = sc
-            _set_game(base, sc.game)
+        if not callable(hook):
+            raise ConfigError(f"env: SurfaceSwitch expects the robots env (UnicycleRobotsEnv) or an env with "
+                              f"set_surface(surface), found {type(base).__name__}")
+        hook(surface)
         sc = base.scenario
         self.nominal_game = sc.on_surface("lab_floor").game
         self._record({"type": "surface", "surface": sc.surface,

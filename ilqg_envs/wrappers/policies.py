@@ -5,16 +5,17 @@ linear envs step the game itself, the nonlinear envs step absolute states whose 
 from a reference are the game's states.  :class:`GameView` is the map between the two; it is
 what the bridges (default opponents), the wrappers (identified rewards) and the expert use.
 
-Protocol for env authors: an env (its ``unwrapped`` object) may define ``game_view()``
-returning a :class:`GameView`; otherwise :func:`game_view` knows
+Protocol for env authors: an env (its ``unwrapped`` object) declares what it is with two
+attributes (:class:`~ilqg_envs.envs.lq_env.LQGameParallelEnv` has both):
 
-* :class:`~ilqg_envs.envs.lq_env.LQGameParallelEnv` whose transition is the linear one of its
-  ``game`` (the linear envs, the linear intersection env): identity coordinates;
-* the intersection worlds (:class:`~ilqg_envs.envs.intersection_env.IntersectionWorldEnv`: the
-  nonlinear RK4 env and the highway-env env): dx = x - x_bar_t (the scenario's reference),
-  u = u_bar_t + du;
-* :class:`~ilqg_envs.envs.unicycle_env.UnicycleRobotsEnv`: dx = x - x_bar_t with wrapped headings
-  (``scenario.deviation``), u = u_bar_t + du; observations in either of its coordinates.
+* ``is_linear_game``: True when the env steps its ``game``'s linear dynamics in the game's own
+  coordinates (then the view is the identity);
+* ``scenario``: for the other envs, a :class:`~ilqg_envs.scenarios.base.Scenario` whose
+  ``to_deviation`` / ``to_absolute_inputs`` / ``to_input_deviation`` map the env's absolute states
+  and actions to the game's (deviation) coordinates.  An env whose observations are already the
+  deviations sets ``coordinates = "deviation"``.
+
+An env may instead define ``game_view()`` returning a :class:`GameView` of its own.
 
 A policy here is a callable ``policy(agent, obs, t=None) -> action`` (the form the bridges
 accept for fixed opponents); :class:`StrategyPolicy` makes one from an
@@ -31,6 +32,7 @@ import numpy as np
 
 from ..core.game import AffineStrategy, LQGame
 from ..errors import ConfigError, GameDimensionError
+from ..scenarios.base import is_scenario
 
 __all__ = ["GameView", "game_view", "StrategyPolicy", "equilibrium_strategy"]
 
@@ -114,17 +116,13 @@ class GameView:
         return u.reshape(dx.shape[:-1] + (u.shape[-1],))
 
 
-def _lq_env_class():
-    from ..envs.lq_env import LQGameParallelEnv
-
-    return LQGameParallelEnv
-
-
 def game_view(env) -> GameView:
     """The :class:`GameView` of an env of the suite (or of any env offering ``game_view()``).
 
+    Reads the env's declaration (module docstring): ``is_linear_game`` and ``scenario``.
+
     Raises:
-        ConfigError: the env has no known map to an LQ game.
+        ConfigError: the env declares no map to an LQ game.
     """
     base = getattr(env, "unwrapped", env)
     hook = getattr(base, "game_view", None)
@@ -133,47 +131,24 @@ def game_view(env) -> GameView:
         if not isinstance(view, GameView):
             raise ConfigError(f"env.game_view(): expected a GameView, found {type(view).__name__}")
         return view
-    LQEnv = _lq_env_class()
-    if not isinstance(base, LQEnv):
-        raise ConfigError(f"env: expected an env of the suite over an LQ game (or one with a game_view() method), "
-                          f"found {type(base).__name__}")
+    game = getattr(base, "game", None)
+    linear = getattr(base, "is_linear_game", None)
+    if not isinstance(game, LQGame) or not isinstance(linear, bool):
+        raise ConfigError(f"env: expected an env over an LQ game declaring is_linear_game (or one with a "
+                          f"game_view() method), found {type(base).__name__}")
     agents = tuple(base.possible_agents)
     lay = base.observation_layout
-    game = base.game
     n = game.n_states
-    cls = type(base)
-    if cls._transition is LQEnv._transition and cls._initial_state is LQEnv._initial_state \
-            and cls._observe is LQEnv._observe:
+    if linear:
         return GameView(game, agents, lay, n)
-    try:
-        from ..envs.intersection_env import IntersectionWorldEnv
-    except ImportError:  # pragma: no cover - the env module is optional here
-        IntersectionWorldEnv = ()
-    try:
-        from ..envs.unicycle_env import UnicycleRobotsEnv
-    except ImportError:  # pragma: no cover
-        UnicycleRobotsEnv = ()
-    if isinstance(base, IntersectionWorldEnv):
-        sc = base.scenario
-        xs = np.asarray(sc.reference_states, dtype=np.float64).reshape(sc.T + 1, -1)
-        us = np.asarray(sc.reference_inputs, dtype=np.float64).reshape(sc.T, -1)
-        return GameView(game, agents, lay, n,
-                        state_to_game=lambda t, x: np.asarray(x, dtype=np.float64) - xs[t],
-                        obs_state_to_game=lambda t, x: np.asarray(x, dtype=np.float64) - xs[t],
-                        inputs_to_env=lambda t, du: us[t] + du,
-                        inputs_to_game=lambda t, u: np.asarray(u, dtype=np.float64) - us[t],
-                        coordinates="deviation")
-    if isinstance(base, UnicycleRobotsEnv):
-        sc = base.scenario
-        ubar = np.asarray(sc.nominal_inputs, dtype=np.float64)
-        dev = sc.deviation
-        obs_map = _identity if base.coordinates == "deviation" else dev
-        return GameView(game, agents, lay, n, state_to_game=dev, obs_state_to_game=obs_map,
-                        inputs_to_env=lambda t, du: ubar[t] + du,
-                        inputs_to_game=lambda t, u: np.asarray(u, dtype=np.float64) - ubar[t],
-                        coordinates="deviation")
-    raise ConfigError(f"env: {cls.__name__} overrides the transition of LQGameParallelEnv and defines no "
-                      "game_view(); it cannot be mapped to its LQ game")
+    sc = getattr(base, "scenario", None)
+    if not is_scenario(sc):
+        raise ConfigError(f"env: {type(base).__name__} declares is_linear_game = False but its scenario "
+                          f"({type(sc).__name__}) does not offer the Scenario protocol; it cannot be mapped to its LQ game")
+    obs_map = _identity if getattr(base, "coordinates", "absolute") == "deviation" else sc.to_deviation
+    return GameView(game, agents, lay, n, state_to_game=sc.to_deviation, obs_state_to_game=obs_map,
+                    inputs_to_env=sc.to_absolute_inputs, inputs_to_game=sc.to_input_deviation,
+                    coordinates="deviation")
 
 
 def equilibrium_strategy(game: LQGame) -> AffineStrategy:
