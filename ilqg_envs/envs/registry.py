@@ -35,6 +35,7 @@ ENV_SPECS: dict[str, tuple[str, dict, str]] = {
         "ilqg_envs.envs.unicycle_env:UnicycleRobotsEnv", {},
         "Three differential-drive robots (JetBots) on a chosen surface, nonlinear model",
     ),
+    "ilqg/LaneChange-v0": ("ilqg_envs.envs.lane_change_env:LaneChangeEnv", {}, "Three cars changing lanes along the authors' reference, nonlinear unicycles (RK4)"),
 }
 
 

@@ -7,6 +7,7 @@ from .linear_gaussian import paper_constraints, paper_linear_game, random_game
 from .unicycle import SURFACE_GAINS, SURFACES, unicycle_game, unicycle_scenario
 from .registry import SCENARIOS, make_scenario
 from .authors import AuthorsGame, authors_game  # noqa: E402  (the authors' published games)
+from .lane_change import LaneChangeScenario, lane_change_scenario  # noqa: E402
 
 __all__ = [
     "Scenario", "ReferenceScenario", "LinearScenario", "is_scenario",
@@ -16,4 +17,4 @@ __all__ = [
     "intersection_game", "intersection_scenario",
     "unicycle_game", "unicycle_scenario", "SURFACES", "SURFACE_GAINS",
 ]
-__all__ += ["AuthorsGame", "authors_game"]
+__all__ += ["AuthorsGame", "authors_game", "LaneChangeScenario", "lane_change_scenario"]

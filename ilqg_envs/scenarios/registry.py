@@ -14,6 +14,7 @@ from .base import LinearScenario, Scenario
 from .intersection import intersection_scenario
 from .linear_gaussian import paper_linear_game, random_game
 from .unicycle import unicycle_scenario
+from .lane_change import lane_change_scenario
 
 __all__ = ["SCENARIOS", "make_scenario"]
 
@@ -32,6 +33,7 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "random": _random,
     "intersection": intersection_scenario,
     "robots": unicycle_scenario,
+    "lane_change": lane_change_scenario,
 }
 
 
