@@ -274,3 +274,21 @@ def test_noise_choices_reach_the_game():
     g = authors_game("lane_change", noise_std=0.05, initial_std=0.2)
     np.testing.assert_allclose(g.game.dynamics.W[0], 0.05**2 * np.eye(12))
     np.testing.assert_allclose(g.game.dynamics.Sigma0, 0.04 * np.eye(12))
+
+
+@pytest.mark.slow
+def test_authors_fig5_quick_run_writes_its_figure_and_json(tmp_path):
+    import json
+
+    from baselines.experiments import authors_fig5
+
+    out = authors_fig5.main(["--quick", "--out", str(tmp_path)])
+    data = json.loads((tmp_path / "authors_fig5.json").read_text())
+    assert (tmp_path / "authors_fig5.png").stat().st_size > 10_000
+    for name in ("authors", "ours"):
+        g = data["games"][name]
+        assert g["constraint_set"] == out["games"][name]["constraint_set"]
+        assert g["policy_reproduction_error"] < 1e-6
+        assert abs(g["zero_epsilon_total"]) < 1e-6 * g["expert_total_cost"]
+        med = g["median_abs_total"]
+        assert med[0] < med[-1]  # the perturbation grows with epsilon

@@ -10,7 +10,7 @@ pipeline as ``reproduce_intersection`` step 2-4 and 6, with the same draw machin
 feedback Nash policy (``identify``, constraint set ``auto``: the box QPs, then the PSD SDP if they
 do not explain the policy; the set used is recorded), then per nominal epsilon and realisation add
 uniform noise of that size (jittered by +-1e-4) to every entry of A_t, B_t^i and of theta_id and
-evaluate eq. (accumCostPerturbation) exactly with ``cost_value_perturbation``.  Reported: the
+evaluate eq. (16) exactly with ``cost_value_perturbation``.  Reported: the
 median |sum over players| per epsilon, its quartiles, the same relative to the expert's total
 expected cost on the unperturbed game, and the linear-regime slope (``linear_regime``).
 
@@ -117,11 +117,12 @@ def figure(results: dict, path: Path, realisations: int) -> Path:
         e = np.asarray(r["epsilons"])
         q = np.asarray(r["quartiles"])
         ax.plot(e, r["median_abs_total"], "o-", color=colors[name], ms=3,
-                label=f"{labels[name]} (slope {r['regime']['slope']:.3g})")
+                label=f"{labels[name]} (log-log slope {r['regime']['loglog_slope']:.2f} on $\\epsilon \\leq$ "
+                      f"{r['regime']['fit_max_epsilon']:g})")
         ax.fill_between(e, q[:, 0], q[:, 1], color=colors[name], alpha=0.15)
         bx.plot(e, r["median_relative"], "o-", color=colors[name], ms=3,
                 label=f"{labels[name]} (expert cost {r['expert_total_cost']:.4g})")
-    for a, yl, title in ((ax, "median |eq. (accumCostPerturbation)|", "(a) absolute, quartile bands"),
+    for a, yl, title in ((ax, "median |eq. (16)|", "(a) absolute, quartile bands"),
                          (bx, "median |sum| / expert's total cost", "(b) relative to the expert's cost")):
         a.set_xscale("log")
         a.set_yscale("log")
@@ -146,8 +147,8 @@ def main(argv=None) -> dict:
     for name, r in results.items():
         cells = ", ".join(f"{e:g}: {m:.3g}" for e, m in zip(r["epsilons"], r["median_abs_total"]))
         print(f"{name}: identify -> {r['constraint_set']} (policy error {r['policy_reproduction_error']:.1e}); "
-              f"expert cost {r['expert_total_cost']:.4g}; slope {r['regime']['slope']:.4g}, linear until "
-              f"{r['regime']['linear_until']:g}; median |sum| {cells}")
+              f"expert cost {r['expert_total_cost']:.4g}; slope {r['regime']['slope']:.4g} (log-log slope "
+              f"{r['regime']['loglog_slope']:.3f}); median |sum| {cells}")
     print(f"wrote {files['figure']} and {files['json']}")
     return {"games": {k: {kk: v[kk] for kk in ("median_abs_total", "constraint_set", "expert_total_cost", "regime")}
                       for k, v in results.items()}, "files": files}
