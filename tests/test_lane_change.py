@@ -1,8 +1,9 @@
 """The lane-change scenario and ``ilqg/LaneChange-v0``.
 
-Oracles: the authors' raw arrays; a classical RK4 step and central finite differences of it
-(written here); the linear LQ env of the same game driven with the same seeds (common random
-numbers), whose mean is the exact ``propagate``; PettingZoo's API and seed tests.
+Oracles: the authors' raw arrays; the RK4 step (tested against the closed-form flow elsewhere)
+and central finite differences of it; the linear LQ env of the same game driven with the same
+seeds (common random numbers), whose mean is the exact ``propagate``; PettingZoo's API and seed
+tests.
 """
 
 import numpy as np
@@ -16,23 +17,14 @@ from ilqg_envs.errors import ConfigError, InvalidActionError
 from ilqg_envs.scenarios import is_scenario, lane_change_scenario, make_scenario
 from ilqg_envs.scenarios.authors import load_authors_arrays
 from ilqg_envs.scenarios.checks import check_bounded_below
+from ilqg_envs.scenarios.intersection import rk4_step
 
 DT = 0.2
 
 
-def rk4(s, u, h=DT):
-    def f(s):
-        return np.stack([s[..., 3] * np.cos(s[..., 2]), s[..., 3] * np.sin(s[..., 2]), u[..., 0], u[..., 1]], axis=-1)
-
-    k1 = f(s)
-    k2 = f(s + h / 2 * k1)
-    k3 = f(s + h / 2 * k2)
-    k4 = f(s + h * k3)
-    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
 def world(x, u):
-    return rk4(x.reshape(3, 4), u.reshape(3, 2)).reshape(12)
+    """The RK4 world (rk4_step is checked against the closed-form unicycle flow in test_intersection)."""
+    return rk4_step(x.reshape(3, 4), u.reshape(3, 2), DT).reshape(12)
 
 
 def test_scenario_is_registered_bounded_below_and_follows_the_authors_reference():

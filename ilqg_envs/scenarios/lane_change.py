@@ -43,7 +43,7 @@ from ..errors import ConfigError, GameDimensionError
 from .authors import DEFAULT_NOISE_STD, AuthorsGame, authors_game
 from .base import ReferenceScenario
 from .checks import check_bounded_below
-from .intersection import NU, NX, rk4_jacobians, rk4_step
+from .intersection import NU, NX, IntersectionScenario, rk4_jacobians, rk4_step
 
 __all__ = ["LaneChangeConfig", "LaneChangeScenario", "lane_change_scenario", "LINEARISATIONS", "LANE_CENTRES"]
 
@@ -122,11 +122,8 @@ class LaneChangeScenario(ReferenceScenario):
             self._nash.append(solve_nash(self.game).strategy)
         return self._nash[0]
 
-    def to_deviation(self, t: int, x) -> np.ndarray:
-        """Absolute car states x (..., 3, 4) or (..., 12) at time t -> deviation dx (..., 12)."""
-        x = np.asarray(x, dtype=float)
-        flat = x.reshape(x.shape[:-2] + (-1,)) if x.shape[-2:] == (3, NX) else x
-        return flat - self.reference_states[t]
+    #: Absolute car states x (..., 3, 4) or (..., 12) at time t -> deviation dx (..., 12).
+    to_deviation = IntersectionScenario.to_deviation
 
     def nonlinear_step(self, t: int, x, u, rng: np.random.Generator | None = None) -> np.ndarray:
         """One RK4 step of the cars: x (..., 12), u (..., 6) absolute -> (..., 12); with ``rng`` the
