@@ -29,6 +29,7 @@ _LAZY = {
     "DynamicsPerturbation": "ilqg_envs.wrappers", "SurfaceSwitch": "ilqg_envs.wrappers",
     "IdentifiedReward": "ilqg_envs.wrappers", "SingleAgentEnv": "ilqg_envs.wrappers",
     "MultiAgentVecEnv": "ilqg_envs.wrappers",
+    "make_batched": "ilqg_envs.envs.batched_worlds",
 }
 
 
@@ -56,3 +57,4 @@ __all__ = [
     "cost_value_perturbation", "cost_value_perturbation_mc", "transfer_bound",
     "errors", "__version__",
 ]
+__all__ += ["make_batched"]

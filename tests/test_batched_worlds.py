@@ -1,0 +1,65 @@
+"""make_batched: every copy of a batched env steps exactly like the single env with the matching seed.
+
+Oracle: the single (PettingZoo) env itself, given copy b's generator
+Generator(PCG64(SeedSequence(seed).spawn(B)[b])), the same actions, across an automatic reset.
+"""
+
+import numpy as np
+import pytest
+
+import ilqg_envs as ig
+from ilqg_envs.envs.batched import BatchedLQGameEnv
+from ilqg_envs.envs.batched_worlds import BATCHED_KINDS, BatchedWorldEnv, make_batched
+from ilqg_envs.errors import ConfigError
+
+IDS = sorted(BATCHED_KINDS)
+KW = {"ilqg/UnicycleRobots-v0": {}, "ilqg/LaneChange-v0": {"noise_std": 0.05}}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_each_copy_steps_like_the_single_env(env_id):
+    B, seed = 3, 11
+    kw = KW.get(env_id, {})
+    benv = make_batched(env_id, B, seed=seed, **kw)
+    assert isinstance(benv, BatchedWorldEnv if BATCHED_KINDS[env_id] != "linear" else BatchedLQGameEnv)
+    singles = []
+    for b in range(B):
+        e = ig.make(env_id, dtype=np.float64, **kw)
+        e = getattr(e, "unwrapped", e)
+        e.np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed).spawn(B)[b]))
+        singles.append(e)
+    obs_b, _ = benv.reset()
+    obs_s = [e.reset()[0] for e in singles]
+    for b in range(B):
+        np.testing.assert_allclose(obs_b[b], obs_s[b]["agent_0"], rtol=1e-12, atol=1e-12)
+    rng = np.random.default_rng(0)
+    T = benv.T
+    for step in range(T + 3):  # across the automatic reset
+        acts = [0.3 * rng.standard_normal((B, m)) for m in benv.game.input_dims]
+        if BATCHED_KINDS[env_id] != "linear":  # absolute inputs near the reference
+            ref = benv.scenario.reference_inputs[benv.t]
+            acts = [a + ref[s] for a, s in zip(acts, benv.game.dynamics.input_slices)]
+        obs_b, rew_b, _, trunc_b, info = benv.step(acts)
+        for b, e in enumerate(singles):
+            o, r, _, tr, _ = e.step({a: acts[i][b] for i, a in enumerate(e.possible_agents)})
+            np.testing.assert_allclose([r[a] for a in e.possible_agents], rew_b[b], rtol=1e-9, atol=1e-9)
+            assert tr["agent_0"] == trunc_b[b]
+            if tr["agent_0"]:
+                np.testing.assert_allclose(info["final_observation"][b], o["agent_0"], rtol=1e-10, atol=1e-10)
+                o = e.reset()[0]
+            np.testing.assert_allclose(obs_b[b], o["agent_0"], rtol=1e-10, atol=1e-10)
+
+
+def test_copy_streams_do_not_depend_on_num_envs():
+    a = make_batched("ilqg/IntersectionNonlinear-v0", 2, seed=5)
+    b = make_batched("ilqg/IntersectionNonlinear-v0", 6, seed=5)
+    oa, _ = a.reset()
+    ob, _ = b.reset()
+    np.testing.assert_array_equal(oa, ob[:2])
+
+
+def test_highway_and_unknown_ids_are_refused():
+    with pytest.raises(ConfigError, match="highway"):
+        make_batched("ilqg/IntersectionHighway-v0", 4)
+    with pytest.raises(ConfigError, match="env_id"):
+        make_batched("ilqg/Nope-v0", 4)
