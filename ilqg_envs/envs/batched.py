@@ -208,6 +208,18 @@ class BatchedLQGameEnv:
             U[:, s] = a
         return U
 
+    # --- hooks (overridden by batched nonlinear worlds, ilqg_envs.envs.batched_worlds) ----------
+    def _advance(self, t: int, U: np.ndarray) -> np.ndarray:
+        """x_{t+1} of every copy (B, n) from the current states and the inputs U (B, M), noise included."""
+        self._XU[:, : self._n] = self._X
+        X1 = self._XU @ self._ABt[t]
+        X1 += self._W[t]
+        return X1
+
+    def _game_coords(self, t: int, X1: np.ndarray, U: np.ndarray):
+        """The game's coordinates (dx_{t+1}, du_t) in which the stage costs are evaluated (identity here)."""
+        return X1, U
+
     def step(self, actions):
         U = self._gather(actions)  # a view of the scratch buffer _XU; the state is _X, _t, _W
         B, N, t = self.num_envs, self.n_agents, self._t
@@ -223,12 +235,11 @@ class BatchedLQGameEnv:
                                              f"found {U[b, k]} at copy {b}")
                 clipped = (out.astype(np.float64) @ self._Sel) > 0
                 U[:] = Uc
-        self._XU[:, : self._n] = self._X
-        X1 = self._XU @ self._ABt[t]
-        X1 += self._W[t]
-        sc = ((X1 @ self._Qcat[t]) * np.tile(X1, N)) @ self._Sel_n
-        lc = X1 @ self._Lt[t]
-        ic = (U * (U @ self._Rbd[t])) @ self._Sel
+        X1 = self._advance(t, U)
+        dX1, dU = self._game_coords(t, X1, U)
+        sc = ((dX1 @ self._Qcat[t]) * np.tile(dX1, N)) @ self._Sel_n
+        lc = dX1 @ self._Lt[t]
+        ic = (dU * (dU @ self._Rbd[t])) @ self._Sel
         rewards = -(sc + lc + ic)
         self._ret += rewards
         self._X = X1

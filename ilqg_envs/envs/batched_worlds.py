@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError, InvalidActionError
+from ..errors import ConfigError
 from .batched import BatchedLQGameEnv
 
 __all__ = ["BatchedWorldEnv", "make_batched", "unicycle_rk4_batched", "BATCHED_KINDS"]
@@ -106,39 +106,11 @@ class BatchedWorldEnv(BatchedLQGameEnv):
         finally:
             self._X = X
 
-    def step(self, actions):
-        U = self._gather(actions)
-        B, N, t = self.num_envs, self.n_agents, self._t
-        clipped = np.zeros((B, N), dtype=bool)
-        if self._bounded:
-            Uc = np.minimum(np.maximum(U, self._low), self._high)
-            out = Uc != U
-            if out.any():
-                if not self.clip_actions:
-                    b, k = np.argwhere(out)[0]
-                    i = next(j for j, s in enumerate(self._slices) if s.start <= k < s.stop)
-                    raise InvalidActionError(f"actions[{i}]: expected values in [{self._low[k]}, {self._high[k]}], "
-                                             f"found {U[b, k]} at copy {b}")
-                clipped = (out.astype(np.float64) @ self._Sel) > 0
-                U[:] = Uc
-        X1 = self._world(t, self._X, U) + self._W[t]
-        dX1 = self.scenario.to_deviation(t + 1, X1)
-        dU = U - self._ref_u[t]
-        sc = ((dX1 @ self._Qcat[t]) * np.tile(dX1, N)) @ self._Sel_n
-        lc = dX1 @ self._Lt[t]
-        ic = (dU * (dU @ self._Rbd[t])) @ self._Sel
-        rewards = -(sc + lc + ic)
-        self._ret += rewards
-        self._X = X1
-        self._t = t + 1
-        info = {"t": t + 1, "state_cost": sc, "linear_cost": lc, "input_cost": ic, "clipped": clipped}
-        done = self._t >= self.T
-        if done:
-            info["final_observation"] = self._observe()
-            info["final_state"] = X1
-            info["episode_return"] = self._ret.copy()
-            self._new_episode()
-        return self._observe(), rewards, np.zeros(B, dtype=bool), np.full(B, done), info
+    def _advance(self, t: int, U: np.ndarray) -> np.ndarray:
+        return self._world(t, self._X, U) + self._W[t]
+
+    def _game_coords(self, t: int, X1: np.ndarray, U: np.ndarray):
+        return self.scenario.to_deviation(t + 1, X1), U - self._ref_u[t]
 
 
 def make_batched(env_id: str, num_envs: int, seed=0, **kwargs):
