@@ -70,6 +70,29 @@ def bench_batched(num_envs: int, repeats: int, calls: int) -> float:
     return float(np.median(rates))
 
 
+#: Nonlinear worlds benchmarked batched (``make_batched``) beside their single env.
+BATCHED_WORLDS = ("ilqg/IntersectionNonlinear-v0", "ilqg/LaneChange-v0")
+
+
+def bench_batched_world(env_id: str, num_envs: int, repeats: int, calls: int) -> float:
+    """env-steps/s of ``make_batched(env_id, num_envs)`` stepped with inputs near the reference."""
+    from ilqg_envs.envs.batched_worlds import make_batched
+
+    env = make_batched(env_id, num_envs, seed=0)
+    rng = np.random.default_rng(0)
+    ref = env.scenario.reference_inputs
+    pool = [[ref[k, s] + 0.1 * rng.standard_normal((num_envs, s.stop - s.start))
+             for s in env.game.dynamics.input_slices] for k in range(env.T)]
+    env.reset()
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            env.step(pool[env.t])
+        rates.append(num_envs * calls / (time.perf_counter() - t0))
+    return float(np.median(rates))
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="timed repetitions per env (median reported)")
@@ -104,6 +127,16 @@ def main(argv=None) -> dict:
             key = f"BatchedLQGameEnv(paper, num_envs={B})"
             results[key] = rate
             print(f"  {key:34s} {rate:14,.0f}")
+    if args.only is None or "batched_worlds" in args.only:
+        for env_id in BATCHED_WORLDS:
+            single = results.get(env_id)
+            if not isinstance(single, float):
+                single = bench_parallel_env(env_id, args.repeats, args.steps, args.budget)
+            for B in args.batch:
+                rate = bench_batched_world(env_id, B, args.repeats, args.batch_calls)
+                key = f"make_batched({env_id}, {B})"
+                results[key] = rate
+                print(f"  {key:34s} {rate:14,.0f}   single env {single:,.0f}: {rate / single:.0f}x")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)
