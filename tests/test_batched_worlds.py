@@ -63,3 +63,13 @@ def test_highway_and_unknown_ids_are_refused():
         make_batched("ilqg/IntersectionHighway-v0", 4)
     with pytest.raises(ConfigError, match="env_id"):
         make_batched("ilqg/Nope-v0", 4)
+
+
+def test_the_batched_car_step_equals_the_general_rk4_of_the_scenario():
+    from ilqg_envs.envs.batched_worlds import unicycle_rk4_batched
+    from ilqg_envs.scenarios.intersection import rk4_step
+
+    rng = np.random.default_rng(0)
+    s, u = rng.normal(size=(7, 3, 4)), rng.normal(size=(7, 3, 2))
+    np.testing.assert_allclose(unicycle_rk4_batched(s.reshape(7, 12), u.reshape(7, 6), 0.2, 3),
+                               rk4_step(s, u, 0.2).reshape(7, 12), rtol=1e-12, atol=1e-12)

@@ -50,14 +50,16 @@ def unicycle_rk4_batched(X: np.ndarray, U: np.ndarray, dt: float, n_cars: int) -
     B = X.shape[0]
     s = X.reshape(B, n_cars, 4)
     u = U.reshape(B, n_cars, 2)
-    c = np.array([0.0, 0.5 * dt, dt])
-    simpson = np.array([1.0, 4.0, 1.0]) * (dt / 6.0)
-    th = s[..., 2:3] + u[..., 0:1] * c
-    vv = (s[..., 3:4] + u[..., 1:2] * c) * simpson
+    th0, v0, w, a = s[..., 2], s[..., 3], u[..., 0], u[..., 1]
+    thm, th1 = th0 + (0.5 * dt) * w, th0 + dt * w
+    vm, v1 = v0 + (0.5 * dt) * a, v0 + dt * a
+    h = dt / 6.0
     out = np.empty_like(s)
-    out[..., 0] = s[..., 0] + (vv * np.cos(th)).sum(axis=-1)
-    out[..., 1] = s[..., 1] + (vv * np.sin(th)).sum(axis=-1)
-    out[..., 2:] = s[..., 2:] + dt * u
+    # written out term by term: numpy reductions over axes of length 3 cost more than the arithmetic
+    out[..., 0] = s[..., 0] + h * (v0 * np.cos(th0) + 4.0 * vm * np.cos(thm) + v1 * np.cos(th1))
+    out[..., 1] = s[..., 1] + h * (v0 * np.sin(th0) + 4.0 * vm * np.sin(thm) + v1 * np.sin(th1))
+    out[..., 2] = th1
+    out[..., 3] = v1
     return out.reshape(B, -1)
 
 
