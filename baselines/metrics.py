@@ -3,7 +3,8 @@ equilibrium's return, and for linear games the exact Nash gap of the behaviour f
 affine policy.
 
 Policies are evaluated by running the env itself (:func:`run_episodes`): episode e is reset with
-``seed + e``, so two policies evaluated with the same seed see the same initial states and the
+the e-th child of ``numpy.random.SeedSequence(seed)`` (:func:`episode_seeds`), so different seeds
+share no episodes, and two policies evaluated with the same seed see the same initial states and the
 same process noise (the envs draw an episode's noise at reset, independently of the actions):
 common random numbers, which make return *differences* much more precise than either return.
 
@@ -26,7 +27,7 @@ from ilqg_envs.errors import (ConfigError, GameDimensionError, InfeasibleConstra
                               SolverError)
 from ilqg_envs.wrappers.policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 
-__all__ = ["Episodes", "run_episodes", "mean_se", "fit_affine_strategy", "affine_residuals", "AffineFit", "BaselineReport",
+__all__ = ["Episodes", "episode_seeds", "run_episodes", "mean_se", "fit_affine_strategy", "affine_residuals", "AffineFit", "BaselineReport",
            "evaluate_policy", "nash_reference", "NashReference", "is_linear_env"]
 
 
@@ -48,7 +49,7 @@ class Episodes:
         returns: (E, N) undiscounted episode returns (sums of the env's rewards).
         states: (E, T+1, n_env) env states x_0..x_T (``env.trajectory()``), float64.
         inputs: (E, T, M) applied env inputs (after clipping), float64.
-        seeds: (E,) reset seeds.
+        seeds: (E,) reset seeds (uint64, :func:`episode_seeds`).
         infos: the last step's infos of every episode (a list of dicts).
     """
 
@@ -83,23 +84,32 @@ def _policies(policy, agents) -> dict:
     return out
 
 
+def episode_seeds(seed: int, n_episodes: int) -> np.ndarray:
+    """(n_episodes,) uint64 reset seeds: episode e gets the first word of the e-th child of
+    ``SeedSequence(seed).spawn(...)``.  Independent streams for different ``seed`` (``seed`` 0 and 5
+    share no episode, unlike ``seed + e``), and the first k seeds do not depend on ``n_episodes``."""
+    children = np.random.SeedSequence(int(seed)).spawn(int(n_episodes))
+    return np.array([c.generate_state(1, np.uint64)[0] for c in children], dtype=np.uint64)
+
+
 def run_episodes(env, policy, n_episodes: int, seed: int = 0, progress: Callable | None = None) -> Episodes:
     """Run ``n_episodes`` episodes of ``policy`` in ``env`` (a ParallelEnv of the suite).
 
-    Episode e is reset with ``seed + e``.  The env must offer ``trajectory()`` (every env of the
-    suite does) and end all its agents together.
+    Episode e is reset with ``episode_seeds(seed, n_episodes)[e]``.  The env must offer
+    ``trajectory()`` (every env of the suite does) and end all its agents together.
     """
     if not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
         raise ConfigError(f"n_episodes: expected an integer >= 1, found {n_episodes!r}")
-    if not isinstance(seed, (int, np.integer)):
-        raise ConfigError(f"seed: expected an int, found {seed!r}")
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"seed: expected an integer >= 0, found {seed!r}")
+    seeds = episode_seeds(seed, n_episodes)
     agents = tuple(env.possible_agents)
     pols = _policies(policy, agents)
     base = env.unwrapped
     returns = np.zeros((n_episodes, len(agents)))
     states, inputs, infos = [], [], []
     for e in range(int(n_episodes)):
-        obs, _ = env.reset(seed=int(seed) + e)
+        obs, _ = env.reset(seed=int(seeds[e]))
         t = 0
         last = {}
         while env.agents:
@@ -117,8 +127,7 @@ def run_episodes(env, policy, n_episodes: int, seed: int = 0, progress: Callable
     lens = {x.shape[0] for x in states}
     if len(lens) != 1:
         raise GameDimensionError(f"env: episodes of different lengths {sorted(lens)}; Episodes needs equal lengths")
-    return Episodes(agents, returns, np.stack(states), np.stack(inputs),
-                    np.arange(int(seed), int(seed) + int(n_episodes)), infos)
+    return Episodes(agents, returns, np.stack(states), np.stack(inputs), seeds, infos)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -70,6 +70,8 @@ def _strategy_arrays(s: AffineStrategy) -> dict:
 def _write(path, tag: str, n_players: int, arrays: dict) -> None:
     path = Path(path)
     meta = {"format": tag, "version": FORMAT_VERSION, "n_players": n_players}
+    if path.is_dir():
+        raise FileFormatError(f"path: expected a file name ending in .npz or .json, found a folder at {str(path)!r}")
     if path.suffix == ".json":
         payload = dict(meta, arrays={k: {"shape": list(v.shape), "data": np.asarray(v).ravel().tolist()} for k, v in arrays.items()})
         atomic_write_bytes(path, json.dumps(payload).encode())
@@ -85,8 +87,14 @@ def _write(path, tag: str, n_players: int, arrays: dict) -> None:
 
 def _read(path, tag: str) -> tuple[int, dict]:
     path = Path(path)
+    if path.is_dir():
+        raise FileFormatError(f"path: expected a .npz or .json file, found a folder at {str(path)!r}")
     if not path.is_file():
         raise FileFormatError(f"path: expected an existing file, found nothing at {str(path)!r}")
+    if path.suffix == ".npz" and not zipfile.is_zipfile(path):
+        # np.load would try the file as a pickle and answer with an allow_pickle hint
+        raise FileFormatError(f"{path.name}: not an .npz archive (expected the zip file save_game or "
+                              "save_strategy writes)")
     try:
         if path.suffix == ".json":
             payload = json.loads(path.read_text())
