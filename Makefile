@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip >/dev/null
+	$(BIN)/python -m pip install --upgrade pip 'setuptools>=77' >/dev/null  # tests/test_installed.py builds the wheel with it
 	$(BIN)/python -m pip install torch==2.13.0
 	$(BIN)/python -m pip install -e ".[test,ray,tensorboard]"
 	touch $(STAMP)

@@ -127,3 +127,56 @@ def test_cli_solve_rejects_bad_files_cleanly(tmp_path, content, match):
     r = _cli("solve", str(path), "--out", str(out), cwd=tmp_path)
     assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()  # nothing written on failure
+
+
+# the `ilqg` command: every user mistake ends in one line on stderr and exit code 2, before any
+# work, and the command writes nothing.  Each case: argv (with {tmp} for a fresh folder holding
+# `afile` (a file), `text.npz` (text), `folder/`, `game.npz` and a neighbouring `game.json`), the
+# message expected, and the path that must not exist afterwards (or None).
+CLI_CASES = {
+    "demo negative seed": (["demo", "--seed", "-1", "--out", "{tmp}/o"], "argument --seed: expected an integer >= 0, found -1", "o"),
+    "train negative seed": (["train", "--env", "ilqg/LinearGaussian-v0", "--seed", "-2", "--out", "{tmp}/o"], "argument --seed: expected an integer >= 0, found -2", "o"),
+    "evaluate negative seed": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--seed", "-3"], "argument --seed: expected an integer >= 0, found -3", None),
+    "demo out is a file": (["demo", "--out", "{tmp}/afile"], "--out: expected a folder, found an existing file", None),
+    "demo out under a file": (["demo", "--out", "{tmp}/afile/sub"], "is a file, not a folder", None),
+    "train out is a file": (["train", "--env", "ilqg/LinearGaussian-v0", "--out", "{tmp}/afile"], "--out: expected a folder, found an existing file", None),
+    "train out under a file": (["train", "--env", "ilqg/LinearGaussian-v0", "--out", "{tmp}/afile/x/y"], "is a file, not a folder", None),
+    "reproduce out is a file": (["reproduce", "robots", "--quick", "--out", "{tmp}/afile"], "--out: expected a folder, found an existing file", None),
+    "reproduce quick and full": (["reproduce", "robots", "--quick", "--full", "--out", "{tmp}/o"], "argument --full: not allowed with argument --quick", "o"),
+    "solve out is a folder": (["solve", "{tmp}/game.npz", "--out", "{tmp}/folder"], "--out: expected a file name ending in .npz or .json, found a folder", None),
+    "solve out under a file": (["solve", "{tmp}/game.npz", "--out", "{tmp}/afile/s.npz"], "is a file, not a folder", None),
+    "identify out bad suffix": (["identify", "{tmp}/game.npz", "--out", "{tmp}/id.txt"], "--out: expected a file name ending in .npz or .json, found 'id.txt'", "id.txt"),
+    "solve a folder": (["solve", "{tmp}/folder"], "path: expected a .npz or .json file, found a folder", None),
+    "solve a text file named .npz": (["solve", "{tmp}/text.npz"], "text.npz: not an .npz archive", None),
+    "train unknown env": (["train", "--env", "ilqg/Nope-v0", "--out", "{tmp}/o"], "env_id: expected one of", "o"),
+    "train zero timesteps": (["train", "--env", "ilqg/LinearGaussian-v0", "--timesteps", "0", "--out", "{tmp}/o"], "argument --timesteps: expected an integer >= 1, found 0", "o"),
+    "train unknown env option": (["train", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "colour=red", "--out", "{tmp}/o"], "--env-kwarg: ilqg/LinearGaussian-v0 does not accept ['colour']", "o"),
+    "evaluate env option not KEY=VALUE": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained"], "expected KEY=VALUE", None),
+    "evaluate unknown policy": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "foo"], "--policy: expected nash, expert, or comma-separated MODEL.zip files", None),
+    "evaluate policy is a game file": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "{tmp}/game.npz"], "(not a .zip model)", None),
+    "evaluate missing model": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "{tmp}/m.zip"], "found no model file", None),
+    "evaluate one episode": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--episodes", "1"], "argument --episodes: expected an integer >= 2 (a standard error needs two episodes), found 1", None),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CLI_CASES))
+def test_cli_user_mistake_is_one_line_and_exit_2(name, tmp_path, capsys, monkeypatch):
+    from baselines.cli import main
+
+    argv, match, absent = CLI_CASES[name]
+    (tmp_path / "afile").write_text("a file")
+    (tmp_path / "text.npz").write_text("not a zip")
+    (tmp_path / "folder").mkdir()
+    il.save_game(tmp_path / "game.npz", GU)
+    (tmp_path / "game.json").write_text('{"algo": "PPO", "agents": [], "action_maps": []}')  # must not be opened
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    try:
+        code = main([a.replace("{tmp}", str(tmp_path)) for a in argv])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and match in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing written, nothing half-made
+    if absent:
+        assert not (tmp_path / absent).exists()
