@@ -286,6 +286,11 @@ def cmd_reproduce(args) -> int:
         t0 = time.perf_counter()
         _script(script).main(argv)
         summary.append([name, what, f"{time.perf_counter() - t0:.1f} s", str(out_root / name)])
+        from baselines.report import part_headlines
+
+        headline = part_headlines(out_root / name, keys=("headline",))  # e.g. robots: Table I
+        if headline:
+            print("\n".join(headline).rstrip())
     print(_table(summary, ["part", "what", "wall time", "results"]))
     if args.what == "all":
         from baselines.report import write_report

@@ -21,7 +21,7 @@ from pathlib import Path
 from ilqg_envs.core.io import atomic_write_bytes
 from .results import git_commit
 
-__all__ = ["write_report", "MAX_TABLE_ROWS", "MAX_TABLE_COLUMNS"]
+__all__ = ["write_report", "part_headlines", "headline_markdown", "MAX_TABLE_ROWS", "MAX_TABLE_COLUMNS"]
 
 MAX_TABLE_ROWS = 25
 MAX_TABLE_COLUMNS = 10
@@ -120,7 +120,7 @@ def headline_markdown(h, prefix: str = "") -> list[str]:
     return bullets + ([""] if bullets else []) + blocks
 
 
-def _headline(path: Path) -> list[str] | None:
+def _headline(path: Path, keys=HEADLINE_KEYS) -> list[str] | None:
     """The headline numbers of a result JSON as markdown lines (None when it has none)."""
     try:
         data = json.loads(path.read_text())
@@ -128,11 +128,22 @@ def _headline(path: Path) -> list[str] | None:
         return None
     if not isinstance(data, dict):
         return None
-    for key in HEADLINE_KEYS:
+    for key in keys:
         if data.get(key):
             lines = headline_markdown(data[key])
             return [f"Headline numbers ({path.name}, `{key}`):", ""] + lines if lines else None
     return None
+
+
+def part_headlines(folder, keys=HEADLINE_KEYS) -> list[str]:
+    """The headline numbers of every result JSON of a part's folder (model sidecars skipped), as
+    markdown lines; ``keys`` are the JSON entries looked for, in order of preference."""
+    folder = Path(folder)
+    lines = []
+    for js in sorted(folder.rglob("*.json")) if folder.is_dir() else []:
+        if "models" not in js.relative_to(folder).parts:
+            lines += (_headline(js, keys) or [])
+    return lines
 
 
 def write_report(root, parts: list[tuple[str, str]]) -> Path:
@@ -148,10 +159,9 @@ def write_report(root, parts: list[tuple[str, str]]) -> Path:
             md += ["(no results written)", ""]
             continue
         link = lambda p: (lambda r: f"[{r}]({r})")(p.relative_to(root).as_posix())  # noqa: E731
-        jsons = sorted(folder.rglob("*.json"))
-        headlines = [h for h in (_headline(js) for js in jsons if "models" not in js.parts) if h]
-        for h in headlines:
-            md += h + [""]
+        jsons = [js for js in sorted(folder.rglob("*.json")) if "models" not in js.relative_to(folder).parts]
+        headlines = part_headlines(folder)
+        md += headlines + [""]
         if not headlines:
             md += ["(no headline numbers: the part wrote no result JSON with a headline, summary or rows)", ""]
         for png in sorted(folder.rglob("*.png")):

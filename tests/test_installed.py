@@ -92,4 +92,5 @@ def test_ilqg_subcommands_run_outside_a_checkout(installed):
           "--no-progress", "--out", "runs"], work, env)
     assert (work / "runs" / "ppo_shared.zip").is_file()
     out = _run([ilqg, "reproduce", "robots", "--quick", "--out", "results"], work, env)
-    assert (work / "results" / "robots" / "robots.json").is_file() and "robots" in out
+    assert (work / "results" / "robots" / "robots.json").is_file()
+    assert "Headline numbers" in out and "wet_floor" in out  # Table I printed, like the other parts' headlines
