@@ -344,8 +344,10 @@ def cmd_train(args) -> int:
     env_kwargs = dict(args.env_kwarg or [])
     torch.set_num_threads(1)
     env_fn = lambda: _make_env(args.env, env_kwargs.items())  # noqa: E731
+    created = [p for p in reversed(out.parents) if not p.exists()]  # folders this run makes, outermost first
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    done = False
     kw = dict(algo=args.algo, total_timesteps=args.timesteps, seed=args.seed, progress_bar=False)
     t0 = time.perf_counter()
     try:
@@ -361,8 +363,11 @@ def cmd_train(args) -> int:
             paths = [m.model_path for m in models.values()]
         finals = [out / Path(p).relative_to(tmp) for p in paths]
         _move_into(tmp, out)
+        done = True
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        if not done and created:  # the folders made for --out go too
+            shutil.rmtree(created[0], ignore_errors=True)
     print(_table([[str(p)] for p in finals], ["saved model"]))
     print(f"trained {args.algo} ({args.mode}) on {args.env} for {args.timesteps} steps in {time.perf_counter() - t0:.1f} s")
     return 0

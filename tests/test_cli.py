@@ -146,7 +146,7 @@ def test_train_failing_half_way_leaves_nothing_behind(tmp_path, monkeypatch, cap
         raise RuntimeError("killed half-way")
 
     monkeypatch.setattr(agents, "train_shared", half_then_fail)
-    out = tmp_path / "train"
+    out = tmp_path / "train" if previous else tmp_path / "runs" / "train"  # runs/ made by the command
     if previous:  # an earlier run's files stay as they were
         out.mkdir()
         (out / "ppo_shared.zip").write_bytes(b"earlier run")

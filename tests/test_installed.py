@@ -77,6 +77,13 @@ def test_the_venv_imports_the_installed_packages_not_the_checkout(installed):
         assert str(Path(line).resolve()).startswith(venv), line
 
 
+def test_every_experiment_module_imports_from_the_wheel(installed):
+    code = ("import importlib, pkgutil, baselines.experiments as x; "
+            "names = [m.name for m in pkgutil.iter_modules(x.__path__)]; "
+            "[importlib.import_module('baselines.experiments.' + n) for n in names]; print(len(names))")
+    assert int(_run([installed["py"], "-c", code], installed["work"], installed["env"])) >= 10
+
+
 def test_ilqg_subcommands_run_outside_a_checkout(installed):
     ilqg, work, env, py = installed["ilqg"], installed["work"], installed["env"], installed["py"]
     assert "ilqg/LinearGaussian-v0" in _run([ilqg, "envs"], work, env)
