@@ -93,8 +93,8 @@ def _read(path, tag: str) -> tuple[int, dict]:
         raise FileFormatError(f"path: expected an existing file, found nothing at {str(path)!r}")
     if path.suffix == ".npz" and not zipfile.is_zipfile(path):
         # np.load would try the file as a pickle and answer with an allow_pickle hint
-        raise FileFormatError(f"{path.name}: not an .npz archive (expected the zip file save_game or "
-                              "save_strategy writes)")
+        raise FileFormatError(f"{path.name}: could not be read as an ilqg-envs file: not an .npz archive "
+                              "(another kind of file, or truncated; save_game and save_strategy write zip archives)")
     try:
         if path.suffix == ".json":
             payload = json.loads(path.read_text())
