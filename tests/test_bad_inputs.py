@@ -147,7 +147,7 @@ CLI_CASES = {
     "solve out under a file": (["solve", "{tmp}/game.npz", "--out", "{tmp}/afile/s.npz"], "is a file, not a folder", None),
     "identify out bad suffix": (["identify", "{tmp}/game.npz", "--out", "{tmp}/id.txt"], "--out: expected a file name ending in .npz or .json, found 'id.txt'", "id.txt"),
     "solve a folder": (["solve", "{tmp}/folder"], "path: expected a .npz or .json file, found a folder", None),
-    "solve a text file named .npz": (["solve", "{tmp}/text.npz"], "text.npz: not an .npz archive", None),
+    "solve a text file named .npz": (["solve", "{tmp}/text.npz"], "not an .npz archive (another kind of file", None),
     "train unknown env": (["train", "--env", "ilqg/Nope-v0", "--out", "{tmp}/o"], "env_id: expected one of", "o"),
     "train zero timesteps": (["train", "--env", "ilqg/LinearGaussian-v0", "--timesteps", "0", "--out", "{tmp}/o"], "argument --timesteps: expected an integer >= 1, found 0", "o"),
     "train unknown env option": (["train", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "colour=red", "--out", "{tmp}/o"], "--env-kwarg: ilqg/LinearGaussian-v0 does not accept ['colour']", "o"),
