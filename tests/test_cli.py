@@ -106,11 +106,11 @@ def test_evaluate_names_its_reference_and_the_reason_for_a_missing_figure(capsys
     assert "generalized Nash equilibrium of the env's constrained game" in out
     assert "ignores the shared constraints" in out and "--env-kwarg constrained=false" in out
     assert "Nash gap (affine fit) n/a: the affine fit needs at least n + 2 = 5 episodes, found 3" in out
-    # the unconstrained game through --env-kwarg: the reference is the exact Nash return
+    # the unconstrained game through repeated --env-kwarg: the reference is the exact Nash return
     code, out, _ = _run(["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained=false",
-                         "--episodes", "20", "--seed", "5"], capsys)
+                         "--env-kwarg", "horizon=10", "--episodes", "20", "--seed", "5"], capsys)
     assert code == 0 and "feedback Nash equilibrium of the env's game, exact" in out and "n/a" not in out
-    game = paper_linear_game(constrained=False)
+    game = paper_linear_game(constrained=False, horizon=10)
     J = il.expected_costs(game, il.solve_nash(game).strategy)
     for i in range(3):
         ret, se, nash_ret, gap, nash_gap = _numbers(out, f"agent_{i}")
