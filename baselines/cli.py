@@ -468,11 +468,23 @@ def cmd_envs(args) -> int:
     return 0
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default: ``(default: X)``, ``(default: none)`` or ``(required)``."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if not action.option_strings or action.default is argparse.SUPPRESS or "%(default)" in text:
+            return text
+        if action.required:
+            return text + " (required)"
+        return text + (" (default: none)" if action.default is None else " (default: %(default)s)")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit code 2) and every option's default in its help."""
 
     def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", _DefaultsFormatter)
         super().__init__(*args, **kwargs)
 
     def error(self, message):

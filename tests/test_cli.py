@@ -67,7 +67,9 @@ def test_every_option_has_help_that_shows_its_default():
                 continue
             assert action.help, f"ilqg {name} {action.dest}: no help text"
             if action.option_strings:
-                assert f"(default: {action.default})" in " ".join(text.split()), f"ilqg {name} {action.dest}"
+                want = "(required)" if action.required else \
+                    "(default: none)" if action.default is None else f"(default: {action.default})"
+                assert f"{' '.join(action.help.split())} {want}" in " ".join(text.split()), f"ilqg {name} {action.dest}"
 
 
 def test_tables_runs_baselines_tables_with_the_remaining_arguments(monkeypatch, capsys):
