@@ -1,7 +1,7 @@
-"""Smoke test of scripts/reproduce_constrained.py --quick: files, per-game numbers, honest counts."""
+"""Smoke test of baselines.experiments.reproduce_constrained --quick: files, per-game numbers, honest
+counts; the configuration's validation; and that the scripts/ shim runs the module."""
 
 import csv
-import importlib.util
 import json
 import subprocess
 import sys
@@ -18,17 +18,15 @@ def load_script():
     return reproduce_constrained
 
 
-@pytest.mark.slow
-def test_quick_run_writes_every_output(tmp_path):
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--no-progress", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "our dual step reproduces 5" in proc.stdout
+def test_quick_run_writes_every_output(tmp_path, capsys):
+    summary = load_script().main(["--quick", "--no-progress", "--out", str(tmp_path)])
+    assert "our dual step reproduces 5" in capsys.readouterr().out
     for name in ("fig2_residuals_deviations.png", "fig3_episodes.png", "sample_complexity.png", "paper_games.csv",
                  "random_games.csv", "sample_complexity.csv", "constrained.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     data = json.loads((tmp_path / "constrained.json").read_text())
     assert data["metadata"]["config"]["quick"] is True
+    assert data["summary"] == json.loads(json.dumps(summary))  # main returns what the file holds
     summary = data["summary"]
     rows = [r for r in csv.DictReader(line for line in open(tmp_path / "paper_games.csv") if not line.startswith("#"))]
     assert len(rows) == len(data["paper_games"]) == 5
@@ -49,3 +47,21 @@ def test_config_is_validated():
         mod.parse_args(["--n-games", "0"])
     with pytest.raises(ConfigError, match="episodes: expected at most n_games = 2, found 5"):
         mod.parse_args(["--n-games", "2"])
+    with pytest.raises(ConfigError, match=r"sample_sizes: expected an int >= 4, found \(2, 8\)"):
+        mod.parse_args(["--sample-sizes", "2,8"])
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['n_game'\]"):
+        mod.Config.from_kwargs(n_game=3)
+    with pytest.raises(ConfigError, match=r"n_games: expected an int, found 2.5"):
+        mod.Config.from_kwargs(n_games=2.5)
+    # a user's 0 is not replaced by a default: it reaches the check (and is refused there)
+    with pytest.raises(ConfigError, match=r"sample_repeats: expected an int >= 1, found 0"):
+        mod.parse_args(["--sample-repeats", "0"])
+    assert mod.parse_args(["--seed", "0", "--input-noise", "0"]).input_noise == 0.0
+    with pytest.raises(SystemExit):
+        mod.parse_args(["--quick", "--full"])
+
+
+def test_script_shim_runs_the_module():
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "--quick" in proc.stdout and "(default 100; --quick: 5)" in proc.stdout

@@ -1,4 +1,4 @@
-"""Smoke tests of the transfer reproductions (scripts/reproduce_intersection.py, scripts/reproduce_robots.py).
+"""Smoke tests of the transfer reproductions (baselines.experiments.reproduce_intersection and reproduce_robots).
 
 Each script runs once with ``--quick`` into a temporary folder (module-scoped fixtures); the checks
 compare its headline numbers with expectations that do not come from the scripts: identical
@@ -144,7 +144,7 @@ def test_intersection_perturbed_world_matches_the_linear_formula_at_small_epsilo
 
 def test_intersection_rejects_bad_arguments(intersection):
     mod = intersection[0]
-    with pytest.raises(ConfigError, match=r"worlds: expected a subset of \['nonlinear', 'highway'\], found \['moon'\]"):
+    with pytest.raises(ConfigError, match=r"worlds: expected one of \['nonlinear', 'highway'\], found 'moon'"):
         mod["parse_args"](["--worlds", "nonlinear,moon"])
     with pytest.raises(ConfigError, match=r"epsilons: expected a non-empty grid of epsilons > 0"):
         mod["parse_args"](["--epsilons", "0,0.1"])
@@ -189,7 +189,11 @@ def test_robots_perturbation_grows_with_epsilon_and_wet_floor_is_not_transferabl
 
 def test_robots_rejects_bad_arguments(robots):
     mod = robots[0]
-    with pytest.raises(ConfigError, match=r"--runs, --precision-runs: expected ints >= 2"):
+    with pytest.raises(ConfigError, match=r"runs: expected an int >= 2, found 1"):
         mod["parse_args"](["--runs", "1"])
-    with pytest.raises(ConfigError, match=r"--seed: expected an int >= 0, found -1"):
+    with pytest.raises(ConfigError, match=r"seed: expected an int >= 0, found -1"):
         mod["parse_args"](["--seed", "-1"])
+    with pytest.raises(ConfigError, match=r"surfaces: expected one of .*found 'ice'"):
+        mod["parse_args"](["--surfaces", "paper,ice"])
+    with pytest.raises(SystemExit):  # --quick and --full exclude each other
+        mod["parse_args"](["--quick", "--full"])

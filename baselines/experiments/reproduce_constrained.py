@@ -9,7 +9,7 @@ Pipeline, for each of ``n_games`` randomised games of the paper's example
 
 1. the generalized Nash equilibrium (``solve_gne``: exact C~, d~, Lemke);
 2. Algorithm 1 (``identify``, default options: box constraints falling back to PSD, our dual step);
-3. the paper's dual step (``Identification.with_dual("paper")``, eq. LCPdual) on the same QPs;
+3. the paper's dual step (``Identification.with_dual("paper")``, eq. (12)) on the same QPs;
 4. each identified game re-solved (``solve_gne``) and compared with the ground truth: relative
    deviations of the policy [K, alpha], the mean states and the mean inputs (Fig. 2), and the
    absolute norm differences the paper plots.  "Reproduces" means all three relative deviations
@@ -34,15 +34,16 @@ the summary counts, timings, configuration, version and git commit).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from baselines.config import ExperimentConfig, param
 from baselines.cells import compare_reproduction, constrained_game_cell, flat_strategy
 from ilqg_envs.core.estimate import identify_from_demonstrations, sample_demonstrations
 from ilqg_envs.core.evaluate import simulate
@@ -56,67 +57,42 @@ from ilqg_envs.scenarios.linear_gaussian import PAPER_NOISE, paper_linear_game, 
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(ExperimentConfig):
     """Everything the run depends on (recorded in every result file)."""
 
-    seed: int = 0
-    out: str = "results/constrained"
-    n_games: int = 100
-    horizon: int = 20
-    noise: float = PAPER_NOISE
-    episodes: int = 5
-    reproduce_tol: float = 1e-6
-    random_games: int = 100
-    random_constraints: int = 4
-    sample_sizes: tuple = (50, 100, 200, 400, 800, 1600, 3200)
-    sample_repeats: int = 5
-    input_noise: float = 0.05
-    demo_active_tol: float = 1e-2
-    executor: str = "serial"
-    workers: int | None = None
-    address: str | None = None
-    quick: bool = False
-    progress: bool = True
+    QUICK: ClassVar[dict] = dict(n_games=5, episodes=3, random_games=6, sample_sizes=(100, 400, 1600),
+                                 sample_repeats=2)
+    DESCRIPTION: ClassVar[str] = __doc__
 
+    out: str = param("results/constrained", "output folder")
+    seed: int = param(0, "first game seed", min=0)
+    n_games: int = param(100, "randomised paper games", min=1)
+    horizon: int = param(20, "horizon T of the paper's example", min=1)
+    noise: float = param(PAPER_NOISE, "process-noise scale of the paper's example", min=0.0)
+    episodes: int = param(5, "games drawn in Fig. 3 (at most n_games)", min=1)
+    reproduce_tol: float = param(1e-6, "relative deviation below which a re-solved game reproduces", gt=0.0)
+    random_games: int = param(100, "random constrained games for the dual-step comparison", min=1)
+    random_constraints: int = param(4, "shared constraints per random game", min=1)
+    sample_sizes: tuple[int, ...] = param((50, 100, 200, 400, 800, 1600, 3200),
+                                          "demonstration counts of the sample-complexity study", min=4)
+    sample_repeats: int = param(5, "demonstration sets per sample size", min=1)
+    input_noise: float = param(0.05, "std of the Gaussian noise on the demonstrated inputs", min=0.0)
+    demo_active_tol: float = param(1e-2, "active_tol of identify_from_demonstrations", gt=0.0)
+    executor: str = param("serial", "how the paper games run: serial, a local process pool, or Ray",
+                          choices=list(EXECUTORS))
+    workers: int | None = param(None, "pool size for --executor process/ray", min=1)
+    address: str | None = param(None, "Ray cluster address for --executor ray (default: a local instance)")
 
-QUICK = dict(n_games=5, episodes=3, random_games=6, sample_sizes=(100, 400, 1600), sample_repeats=2)
+    def check(self) -> None:
+        if self.episodes > self.n_games:
+            raise ConfigError(f"episodes: expected at most n_games = {self.n_games}, found {self.episodes}")
+        if not self.sample_sizes:
+            raise ConfigError("sample_sizes: expected at least one size >= n + 1 = 4, found ()")
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="smoke run: 5 paper games, 6 random games, 3 sample sizes")
-    p.add_argument("--out", default=None, help="output folder (default results/constrained)")
-    p.add_argument("--seed", type=int, default=None, help="first game seed (default 0)")
-    p.add_argument("--n-games", type=int, default=None, help="randomised paper games (default 100)")
-    p.add_argument("--random-games", type=int, default=None, help="random constrained games for the dual comparison (100)")
-    p.add_argument("--sample-repeats", type=int, default=None, help="demonstration sets per sample size (5)")
-    p.add_argument("--executor", default=None, choices=list(EXECUTORS),
-                   help="how the paper games run: serial (default), a local process pool, or Ray")
-    p.add_argument("--workers", type=int, default=None, help="pool size for --executor process/ray")
-    p.add_argument("--address", default=None, help="Ray cluster address for --executor ray (default: a local instance)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    a = p.parse_args(argv)
-    kw = dict(QUICK) if a.quick else {}
-    kw.update(quick=a.quick, progress=not a.no_progress)
-    for name in ("out", "seed", "n_games", "random_games", "sample_repeats", "executor", "workers", "address"):
-        if getattr(a, name) is not None:
-            kw[name] = getattr(a, name)
-    return check_config(Config(**kw))
-
-
-def check_config(cfg: Config) -> Config:
-    for name in ("n_games", "random_games", "sample_repeats", "horizon", "episodes", "random_constraints"):
-        v = getattr(cfg, name)
-        if not isinstance(v, int) or v < 1:
-            raise ConfigError(f"{name}: expected an int >= 1, found {v!r}")
-    if cfg.seed < 0:
-        raise ConfigError(f"seed: expected an int >= 0, found {cfg.seed}")
-    if cfg.episodes > cfg.n_games:
-        raise ConfigError(f"episodes: expected at most n_games = {cfg.n_games}, found {cfg.episodes}")
-    if not cfg.sample_sizes or min(cfg.sample_sizes) < 4:
-        raise ConfigError(f"sample_sizes: expected sizes >= n + 1 = 4, found {cfg.sample_sizes}")
-    return cfg
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -318,11 +294,21 @@ def summarise(cfg, paper_rows, random_rows, sc_rows, timings):
     )
 
 
-def main(argv=None) -> dict:
-    cfg = parse_args(argv)
-    out = Path(cfg.out)
-    meta = run_metadata(cfg, seeds=dict(paper_games=[cfg.seed, cfg.seed + cfg.n_games - 1],
-                                        random_games_from=10_001 + cfg.seed, sample_complexity_game=cfg.seed))
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What :func:`run` computed: the per-game rows of each study, Fig. 3's episodes and the summary."""
+
+    config: Config
+    paper_rows: list
+    episodes: list  # (seed, game, true strategy, re-solved identified strategy or None)
+    random_rows: list
+    sample_rows: list
+    summary: dict
+    seeds: dict
+
+
+def run(cfg: Config) -> Result:
+    """The three studies (computation only; the paper games' resume file goes to ``cfg.out``)."""
     t0 = time.perf_counter()
     paper_rows, episodes = run_paper_games(cfg)
     t1 = time.perf_counter()
@@ -330,26 +316,58 @@ def main(argv=None) -> dict:
     t2 = time.perf_counter()
     sc_rows = run_sample_complexity(cfg)
     t3 = time.perf_counter()
-    fig2(paper_rows, out / "fig2_residuals_deviations.png")
-    fig3(episodes, out / "fig3_episodes.png")
-    fig_sample_complexity(sc_rows, out / "sample_complexity.png")
-    timings = dict(paper_games=t1 - t0, random_games=t2 - t1, sample_complexity=t3 - t2,
-                   figures=time.perf_counter() - t3, total=time.perf_counter() - t0)
-    summary = summarise(cfg, paper_rows, random_rows, sc_rows, timings)
-    write_csv(out / "paper_games.csv", paper_rows, meta)
-    write_csv(out / "random_games.csv", random_rows, meta)
-    write_csv(out / "sample_complexity.csv", sc_rows, meta)
-    write_json(out / "constrained.json", dict(summary=summary, paper_games=paper_rows, random_games=random_rows,
-                                              sample_complexity=sc_rows), meta)
+    timings = dict(paper_games=t1 - t0, random_games=t2 - t1, sample_complexity=t3 - t2, total=t3 - t0)
+    seeds = dict(paper_games=[cfg.seed, cfg.seed + cfg.n_games - 1], random_games_from=10_001 + cfg.seed,
+                 sample_complexity_game=cfg.seed)
+    return Result(cfg, paper_rows, episodes, random_rows, sc_rows,
+                  summarise(cfg, paper_rows, random_rows, sc_rows, timings), seeds)
+
+
+def make_figures(result: Result, out) -> dict:
+    """Fig. 2, Fig. 3 and the sample-complexity plot, written to ``out``; {name: path}."""
+    out = Path(out)
+    return {"fig2": fig2(result.paper_rows, out / "fig2_residuals_deviations.png"),
+            "fig3": fig3(result.episodes, out / "fig3_episodes.png"),
+            "sample_complexity": fig_sample_complexity(result.sample_rows, out / "sample_complexity.png")}
+
+
+def write_files(result: Result, out) -> dict:
+    """The CSVs (one row per game / run) and ``constrained.json``, with the run's metadata; {name: path}."""
+    out = Path(out)
+    meta = run_metadata(result.config, seeds=result.seeds)
+    return {
+        "paper_games_csv": write_csv(out / "paper_games.csv", result.paper_rows, meta),
+        "random_games_csv": write_csv(out / "random_games.csv", result.random_rows, meta),
+        "sample_complexity_csv": write_csv(out / "sample_complexity.csv", result.sample_rows, meta),
+        "json": write_json(out / "constrained.json", dict(summary=result.summary, paper_games=result.paper_rows,
+                                                           random_games=result.random_rows,
+                                                           sample_complexity=result.sample_rows), meta),
+    }
+
+
+def headline(summary: dict) -> str:
+    """The headline numbers as printed lines."""
     pg, rg = summary["paper_games"], summary["random_games"]
-    print(f"paper's example, {pg['n']} games: our dual step reproduces {pg['ours_reproduces']}, "
-          f"the paper's {pg['paper_reproduces']} (max QP residual {pg['qp_residual_max']['max']:.1e}, "
-          f"max policy deviation ours {pg['ours_policy']['max']:.1e})")
-    print(f"random constrained games (l != 0, some rows inactive), {rg['n']} games: ours {rg['ours_reproduces']}, "
-          f"the paper's {rg['paper_reproduces']}")
-    print(f"sample complexity: fitted slope {summary['sample_complexity']['fitted_slope']:.2f} (n^-1/2 is -0.5)")
-    print(f"total {timings['total']:.1f} s; results in {out}/")
-    return summary
+    return "\n".join([
+        f"paper's example, {pg['n']} games: our dual step reproduces {pg['ours_reproduces']}, "
+        f"the paper's {pg['paper_reproduces']} (max QP residual {pg['qp_residual_max']['max']:.1e}, "
+        f"max policy deviation ours {pg['ours_policy']['max']:.1e})",
+        f"random constrained games (l != 0, some rows inactive), {rg['n']} games: ours {rg['ours_reproduces']}, "
+        f"the paper's {rg['paper_reproduces']}",
+        f"sample complexity: fitted slope {summary['sample_complexity']['fitted_slope']:.2f} (n^-1/2 is -0.5)",
+        f"total {summary['timings_s']['total']:.1f} s",
+    ])
+
+
+def main(argv=None) -> dict:
+    """Parse ``argv``, run, write the figures and files, print the headline; returns the summary."""
+    cfg = parse_args(argv)
+    result = run(cfg)
+    make_figures(result, cfg.out)
+    write_files(result, cfg.out)
+    print(headline(result.summary))
+    print(f"results in {cfg.out}/")
+    return result.summary
 
 
 if __name__ == "__main__":

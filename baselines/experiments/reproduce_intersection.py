@@ -17,7 +17,7 @@ Pipeline (the paper's, in our conventions):
    the projection size is recorded) gives theta_hat.  The three generators of a draw are seeded by
    ``numpy.random.default_rng([seed, round(1e9 e), r, part])``: draws are independent across e
    and r, and a draw is the same in every world.
-4. Linear world (Fig. 5): eq. (accumCostPerturbation) exactly,
+4. Linear world (Fig. 5): eq. (16) exactly,
    sum_i J^i(theta_E, NE(A', B', theta_E)) - J^i(theta_E, NE(A', B', theta_hat)), from the expected
    cost formulas (``cost_value_perturbation``).  Its sign is not fixed in a game (each player's
    difference is first order in the policy error, of either sign; see ``CostValuePerturbation``),
@@ -33,7 +33,7 @@ Pipeline (the paper's, in our conventions):
    ``10**6 (seed + 1) + k`` for both policies), theta_E is the env's reward ``"lq"`` (minus the
    expert's LQ stage cost of the realised deviations from the reference; its constant offset fixed
    by x_0 cancels in the paired difference), and ``cost_value_perturbation_mc(paired=True)`` gives
-   the Monte-Carlo eq. (accumCostPerturbation) with its standard error.  The nonlinear "true" stage
+   the Monte-Carlo eq. (16) with its standard error.  The nonlinear "true" stage
    cost (``info["true_cost"]``) is reported beside it.
 6. Slope and linear regime (documented rule): c is the least-squares slope through the origin of
    the medians m(e) of |sum| over the grid points with e <= ``fit_max_epsilon`` (0.01); the
@@ -43,7 +43,7 @@ Pipeline (the paper's, in our conventions):
    finding); it is called linear up to the grid point before.  The local log-log slopes between
    neighbouring grid points are recorded beside it.
 7. Theorem 1's bound (constants one, ``transfer_bound``) at the measured perturbation size of each
-   grid point (median over realisations of max(eq. (dynamicNeighbour), eq. (costParamBound)); an
+   grid point (median over realisations of max(eq. (15), eq. (13)); an
    elementwise perturbation of size e has spectral norm up to sqrt(n m) e), plotted in log10 next
    to the measured medians.
 
@@ -55,10 +55,10 @@ Outputs in ``--out`` (default ``results/intersection/``): ``fig4_trajectories.pn
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +75,7 @@ from ilqg_envs.core.transfer import (
     transfer_bound,
 )
 from ilqg_envs.errors import ConfigError
+from baselines.config import ExperimentConfig, param
 from baselines.plotting import _plt, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.scenarios.intersection import intersection_scenario
@@ -84,94 +85,46 @@ WORLDS = ("nonlinear", "highway")
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(ExperimentConfig):
     """Everything the run depends on (recorded in every result file)."""
 
-    seed: int = 0
-    out: str = "results/intersection"
-    epsilons: tuple = (0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2)
-    realisations: int = 30
-    jitter: float = 1e-4
-    fig4_epsilons: tuple = (1e-3, 1e-2, 1e-1)
-    fig4_realisations: int = 5  # draw 0 is drawn bold, the others faint
-    fit_max_epsilon: float = 0.01
-    linear_tolerance: float = 1.5
-    identify_tau: float = 1.0
-    nonlinear_epsilons: tuple = (0.0, 0.001, 0.01, 0.05, 0.1)
-    nonlinear_realisations: int = 10
-    nonlinear_rollouts: int = 20
-    highway_epsilons: tuple = (0.0, 0.01, 0.1)
-    highway_realisations: int = 5
-    highway_rollouts: int = 4
-    worlds: tuple = WORLDS
-    perturb_world: bool = False  # also add the draw's (A' - A, B' - B) to the world's transition
-    quick: bool = False
-    progress: bool = True
+    QUICK: ClassVar[dict] = dict(epsilons=(0.001, 0.01, 0.1), realisations=4, fig4_realisations=2,
+                                 nonlinear_epsilons=(0.0, 0.01), nonlinear_realisations=2, nonlinear_rollouts=3,
+                                 highway_epsilons=(0.01,), highway_realisations=1, highway_rollouts=2)
+    DESCRIPTION: ClassVar[str] = __doc__
 
+    out: str = param("results/intersection", "output folder")
+    seed: int = param(0, "base seed of every draw", min=0)
+    epsilons: tuple[float, ...] = param((0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2),
+                                        "Fig. 5 grid of nominal noise sizes epsilon (comma-separated, > 0)")
+    realisations: int = param(30, "noise realisations per epsilon (Fig. 5)", min=1)
+    jitter: float = param(1e-4, "epsilon used = nominal + U[-jitter, jitter] (the paper's)", min=0.0)
+    fig4_epsilons: tuple[float, ...] = param((1e-3, 1e-2, 1e-1), "epsilons drawn in Fig. 4", min=0.0)
+    fig4_realisations: int = param(5, "draws per epsilon in Fig. 4 (draw 0 bold, the others faint)", min=1)
+    fit_max_epsilon: float = param(0.01, "largest epsilon of the small-epsilon slope fit", gt=0.0)
+    linear_tolerance: float = param(1.5, "growth stops being linear where median > tolerance x the line", gt=1.0)
+    identify_tau: float = param(1.0, "identify(tau=...): scale of the identified costs", gt=0.0, flag="--tau")
+    nonlinear_epsilons: tuple[float, ...] = param((0.0, 0.001, 0.01, 0.05, 0.1), "epsilons of the RK4 world",
+                                                  min=0.0)
+    nonlinear_realisations: int = param(10, "draws per epsilon, RK4 world", min=1)
+    nonlinear_rollouts: int = param(20, "paired rollouts per draw, RK4 world", min=2)
+    highway_epsilons: tuple[float, ...] = param((0.0, 0.01, 0.1), "epsilons of the highway-env world", min=0.0)
+    highway_realisations: int = param(5, "draws per epsilon, highway-env world", min=1)
+    highway_rollouts: int = param(4, "paired rollouts per draw, highway-env world", min=2)
+    worlds: tuple[str, ...] = param(WORLDS, "nonlinear worlds to run (comma-separated subset; '' for none)",
+                                    choices=WORLDS)
+    perturb_world: bool = param(False, "also perturb the nonlinear/highway worlds by each draw's (A' - A, B' - B), "
+                                       "added to their transition in the game's deviation coordinates")
 
-QUICK = dict(epsilons=(0.001, 0.01, 0.1), realisations=4, fig4_realisations=2, nonlinear_epsilons=(0.0, 0.01),
-             nonlinear_realisations=2, nonlinear_rollouts=3, highway_epsilons=(0.01,), highway_realisations=1,
-             highway_rollouts=2)
+    def check(self) -> None:
+        if not self.epsilons or min(self.epsilons) <= 0:
+            raise ConfigError(f"epsilons: expected a non-empty grid of epsilons > 0, found {self.epsilons}")
+        object.__setattr__(self, "epsilons", tuple(sorted(self.epsilons)))
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="smoke run: 3 epsilons x 4 realisations, tiny world budgets")
-    p.add_argument("--out", default=None, help="output folder (default results/intersection)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of every draw (default 0)")
-    p.add_argument("--realisations", type=int, default=None, help="noise realisations per epsilon (default 30)")
-    p.add_argument("--epsilons", type=str, default=None, help="comma-separated Fig. 5 grid (default 1e-3 ... 0.2)")
-    p.add_argument("--nonlinear-rollouts", type=int, default=None, help="paired rollouts per draw, RK4 world (20)")
-    p.add_argument("--highway-rollouts", type=int, default=None, help="paired rollouts per draw, highway-env (4)")
-    p.add_argument("--worlds", type=str, default=None,
-                   help="comma-separated subset of nonlinear,highway ('' for none; default both)")
-    p.add_argument("--tau", type=float, default=None, help="identify(tau=...): scale of the identified costs (1)")
-    p.add_argument("--perturb-world", action="store_true",
-                   help="also perturb the nonlinear/highway worlds by each draw's (A' - A, B' - B), added to their "
-                        "transition in the game's deviation coordinates (set_dynamics_perturbation)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    a = p.parse_args(argv)
-    kw = dict(QUICK) if a.quick else {}
-    kw.update(quick=a.quick, seed=a.seed, progress=not a.no_progress, perturb_world=a.perturb_world)
-    if a.out is not None:
-        kw["out"] = a.out
-    if a.realisations is not None:
-        kw["realisations"] = a.realisations
-    if a.epsilons is not None:
-        kw["epsilons"] = tuple(float(v) for v in a.epsilons.split(",") if v.strip())
-    if a.nonlinear_rollouts is not None:
-        kw["nonlinear_rollouts"] = a.nonlinear_rollouts
-    if a.highway_rollouts is not None:
-        kw["highway_rollouts"] = a.highway_rollouts
-    if a.worlds is not None:
-        kw["worlds"] = tuple(w.strip() for w in a.worlds.split(",") if w.strip())
-    if a.tau is not None:
-        kw["identify_tau"] = a.tau
-    return check_config(Config(**kw))
-
-
-def check_config(cfg: Config) -> Config:
-    if cfg.seed < 0:
-        raise ConfigError(f"--seed: expected an int >= 0, found {cfg.seed}")
-    for name in ("epsilons", "fig4_epsilons", "nonlinear_epsilons", "highway_epsilons"):
-        v = getattr(cfg, name)
-        if any(not np.isfinite(e) or e < 0 for e in v):
-            raise ConfigError(f"{name}: expected finite epsilons >= 0, found {v}")
-    if not cfg.epsilons or min(cfg.epsilons) <= 0:
-        raise ConfigError(f"epsilons: expected a non-empty grid of epsilons > 0, found {cfg.epsilons}")
-    for name in ("realisations", "fig4_realisations", "nonlinear_realisations", "highway_realisations"):
-        if getattr(cfg, name) < 1:
-            raise ConfigError(f"{name}: expected an int >= 1, found {getattr(cfg, name)}")
-    for name in ("nonlinear_rollouts", "highway_rollouts"):
-        if getattr(cfg, name) < 2:
-            raise ConfigError(f"{name}: expected an int >= 2 (a standard error needs two), found {getattr(cfg, name)}")
-    bad = sorted(set(cfg.worlds) - set(WORLDS))
-    if bad:
-        raise ConfigError(f"worlds: expected a subset of {list(WORLDS)}, found {bad}")
-    if cfg.linear_tolerance <= 1:
-        raise ConfigError(f"linear_tolerance: expected > 1, found {cfg.linear_tolerance}")
-    return replace(cfg, epsilons=tuple(sorted(cfg.epsilons)))
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -184,7 +137,7 @@ def _rng(cfg: Config, eps: float, r: int, part: str) -> np.random.Generator:
 
 @dataclass(frozen=True, eq=False)
 class Draw:
-    """One perturbation draw: the size used, (A', B'), theta_hat and the exact eq. (accumCostPerturbation)."""
+    """One perturbation draw: the size used, (A', B'), theta_hat and the exact eq. (16)."""
 
     eps_nominal: float
     realisation: int
@@ -445,7 +398,7 @@ def figure5(epsilons, samples, parts: dict, regime, path: Path):
         k = list(epsilons).index(regime["nonlinear_from"])
         ax.axvline(k - 0.5, color="tab:red", lw=1, ls=":", label=f"linear until {regime['linear_until']:g}")
     ax.set_xticks(pos, [f"{e:g}" for e in epsilons], rotation=45)
-    _style(ax, "$\\epsilon$ (cost parameters and dynamics)", "|eq. (accumCostPerturbation)|",
+    _style(ax, "$\\epsilon$ (cost parameters and dynamics)", "|eq. (16)|",
            f"(a) {len(samples[epsilons[0]])} noise realisations per $\\epsilon$", logy=True)
     e = np.asarray(epsilons)
     for (name, vals), c in zip(parts.items(), ("tab:orange", "tab:purple", "tab:green")):
@@ -467,7 +420,7 @@ def figure_bound(summary, xi: float, path: Path):
     ax.plot(e, np.log10([s["median_abs"] for s in summary]), "o-", label="measured median |sum|")
     gap = [s["log10_bound_over_measured"] for s in summary]
     ax.text(0.03, 0.5, f"bound / measured = 10^{min(gap):.0f} ... 10^{max(gap):.0f}\n"
-            f"xi = {xi:.4g} (eq. uniformNormB)", transform=ax.transAxes, fontsize=9)
+            f"xi = {xi:.4g} (eq. (14))", transform=ax.transAxes, fontsize=9)
     _style(ax, "$\\epsilon$ (nominal; the bound is evaluated at the measured size)", "log10 of cost value perturbation",
            "Theorem 1 vs measurement (linear intersection game)", logx=True)
     return save_figure(fig, path)
@@ -489,7 +442,7 @@ def figure_worlds(linear_summary, worlds: dict, path: Path):
                     color=c, capsize=3, label=f"{world} world, Monte Carlo (median over draws, median SE)")
         ax.plot(x, [s["median_abs_linear"] for s in pts], m + ":", color=c, mfc="none",
                 label=f"linear game, exact, on the {world} draws")
-    _style(ax, "$\\epsilon$", "|eq. (accumCostPerturbation)|, $\\theta_E$ = LQ cost",
+    _style(ax, "$\\epsilon$", "|eq. (16)|, $\\theta_E$ = LQ cost",
            "Transfer of the identified costs to the nonlinear worlds", logx=True, logy=True, legend=7)
     return save_figure(fig, path)
 
@@ -497,12 +450,30 @@ def figure_worlds(linear_summary, worlds: dict, path: Path):
 # ----------------------------------------------------------------------------------------------
 
 
-def main(argv=None) -> dict:
-    """Run the reproduction; returns the headline numbers (also written to ``intersection.json``)."""
-    cfg = parse_args(argv)
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What :func:`run` computed (every number of ``intersection.json``, and what the figures draw)."""
+
+    config: Config
+    scenario: object
+    expert_traj: np.ndarray
+    fig4: dict
+    samples: dict
+    parts: dict
+    regime: dict
+    lin_summary: list
+    lin_rows: list
+    world_rows: list
+    world_summary: dict
+    xi: float
+    headline: dict
+    data: dict
+    seeds: dict
+
+
+def run(cfg: Config) -> Result:
+    """The identification, Fig. 5's linear sweep, Fig. 4's draws and the nonlinear worlds (no files)."""
     t_start = time.perf_counter()
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     timing = {}
 
     t0 = time.perf_counter()
@@ -606,22 +577,10 @@ def main(argv=None) -> dict:
         world_summary[world] = summarise_world(rows)
         timing[f"{world}_s"] = time.perf_counter() - t0
 
-    files = {
-        "fig4": figure4(sc, expert_traj, fig4, out / "fig4_trajectories.png"),
-        "fig5": figure5(list(cfg.epsilons), samples, parts, regime, out / "fig5_cost_perturbation.png"),
-        "fig5_bound": figure_bound(lin_summary, bound.xi, out / "fig5_bound.png"),
-    }
-    if world_summary:
-        files["worlds_figure"] = figure_worlds(lin_summary, world_summary, out / "transfer_worlds.png")
     timing["total_s"] = time.perf_counter() - t_start
-
     seeds = {"base": cfg.seed, "draw": "numpy.random.default_rng([seed, round(1e9 * eps), realisation, part]), "
              "part 0 jitter, 1 dynamics, 2 costs",
              "rollouts": [10**6 * (cfg.seed + 1) + k for k in range(max(cfg.nonlinear_rollouts, cfg.highway_rollouts))]}
-    meta = run_metadata(asdict(cfg), seeds)
-    files["csv_linear"] = write_csv(out / "fig5_linear.csv", lin_rows, meta)
-    if world_rows:
-        files["csv_worlds"] = write_csv(out / "transfer_worlds.csv", world_rows, meta)
     nb = bound.xi_report
     headline = {
         "slope": regime["slope"], "loglog_slope": regime["loglog_slope"],
@@ -647,24 +606,60 @@ def main(argv=None) -> dict:
         "fig4": fig4_summary,
         "worlds": world_summary,
         "timing_s": timing,
-        "files": {k: str(v) for k, v in files.items()},
     }
-    files["json"] = write_json(out / "intersection.json", data, meta)
-    headline["files"] = {k: str(v) for k, v in files.items()}
-    return headline
+    return Result(cfg, sc, expert_traj, fig4, samples, parts, regime, lin_summary, lin_rows, world_rows,
+                  world_summary, float(bound.xi), headline, data, seeds)
 
 
-def _print(h: dict) -> None:
-    print(f"Fig. 5 (linear game): slope c = {h['slope']:.4g} (log-log slope {h['loglog_slope']:.3f}); "
-          f"linear until eps = {h['linear_until']}, faster from {h['nonlinear_from']}")
-    print("  median |sum| per eps: " + ", ".join(f"{e}: {m:.4g}" for e, m in h["medians"].items()))
-    print(f"  eps = 0: {h['epsilon_zero_total']:.3g} (expert total cost {h['expert_total_cost']:.4g}); "
-          f"xi = {h['xi']:.4g}")
+def make_figures(result: Result, out) -> dict:
+    """Fig. 4, Fig. 5, the bound panel and the worlds' figure, written to ``out``; {name: path}."""
+    out = Path(out)
+    files = {
+        "fig4": figure4(result.scenario, result.expert_traj, result.fig4, out / "fig4_trajectories.png"),
+        "fig5": figure5(list(result.config.epsilons), result.samples, result.parts, result.regime,
+                        out / "fig5_cost_perturbation.png"),
+        "fig5_bound": figure_bound(result.lin_summary, result.xi, out / "fig5_bound.png"),
+    }
+    if result.world_summary:
+        files["worlds_figure"] = figure_worlds(result.lin_summary, result.world_summary, out / "transfer_worlds.png")
+    return files
+
+
+def write_files(result: Result, out) -> dict:
+    """``fig5_linear.csv``, ``transfer_worlds.csv`` and ``intersection.json`` with the run's metadata."""
+    out = Path(out)
+    meta = run_metadata(result.config, result.seeds)
+    files = {"csv_linear": write_csv(out / "fig5_linear.csv", result.lin_rows, meta)}
+    if result.world_rows:
+        files["csv_worlds"] = write_csv(out / "transfer_worlds.csv", result.world_rows, meta)
+    files["json"] = write_json(out / "intersection.json", result.data, meta)
+    return files
+
+
+def headline(h: dict) -> str:
+    """The headline numbers as printed lines."""
+    lines = [f"Fig. 5 (linear game): slope c = {h['slope']:.4g} (log-log slope {h['loglog_slope']:.3f}); "
+             f"linear until eps = {h['linear_until']}, faster from {h['nonlinear_from']}",
+             "  median |sum| per eps: " + ", ".join(f"{e}: {m:.4g}" for e, m in h["medians"].items()),
+             f"  eps = 0: {h['epsilon_zero_total']:.3g} (expert total cost {h['expert_total_cost']:.4g}); "
+             f"xi = {h['xi']:.4g}"]
     for w, d in h["worlds"].items():
-        print(f"  {w}: " + ", ".join(f"{e}: {v['median_abs_mc']:.4g} +- {v['median_mc_se']:.2g} "
-                                     f"(linear {v['median_abs_linear']:.4g})" for e, v in d.items()))
-    print(f"wall time {h['wall_time_s']:.1f} s; files in {Path(h['files']['json']).parent}")
+        lines.append(f"  {w}: " + ", ".join(f"{e}: {v['median_abs_mc']:.4g} +- {v['median_mc_se']:.2g} "
+                                            f"(linear {v['median_abs_linear']:.4g})" for e, v in d.items()))
+    lines.append(f"wall time {h['wall_time_s']:.1f} s")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    """Parse ``argv``, run, write the figures and files, print the headline; returns the headline
+    numbers (also in ``intersection.json``) with ``files``: {name: path}."""
+    cfg = parse_args(argv)
+    result = run(cfg)
+    files = {**make_figures(result, cfg.out), **write_files(result, cfg.out)}
+    print(headline(result.headline))
+    print(f"files in {cfg.out}/")
+    return {**result.headline, "files": {k: str(v) for k, v in files.items()}}
 
 
 if __name__ == "__main__":
-    _print(main())
+    main()

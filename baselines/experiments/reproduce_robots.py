@@ -10,7 +10,7 @@ Pipeline:
    coordinates along a straight nominal, T = 25, dt = 0.2 s) and its feedback Nash policy (the
    expert).  ``identify`` (Algorithm 1, unconstrained) recovers theta_id from that policy alone.
 2. For each surface s (lab floor, paper, fabric, wet floor; only the wheel gains, hence only B,
-   change): epsilon_s = eq. (dynamicNeighbour) of the surface's game against the lab floor's (the
+   change): epsilon_s = eq. (15) of the surface's game against the lab floor's (the
    gains are calibrated so that this column is the paper's), the expert's Nash policy
    NE(A, B_s, theta_E) with its exact expected costs J^i_E(s) (the "expected" trajectory, dark in
    Fig. 7), and the identified costs' Nash policy NE(A, B_s, theta_id), which drives the robots.
@@ -20,7 +20,7 @@ Pipeline:
    noise w_t ~ N(0, W)), reset with seed ``10**6 seed + r``, controlled by NE(A, B_s, theta_id).
    Its realised cost C^i_r is robot i's return negated: the expert's LQ cost of eq. (2) on the
    realised deviations from the nominal (the same theta_E on every surface).  The run's cost value
-   perturbation is eq. (accumCostPerturbation) with the executed run in place of the identified
+   perturbation is eq. (16) with the executed run in place of the identified
    expectation, Delta_r = sum_i [J^i_E(s) - C^i_r]: expected-with-expert minus executed-with-
    identified, as Fig. 7 compares them.
 4. Table I's column is the average over the runs of |Delta_r| (the paper reports positive values,
@@ -38,10 +38,10 @@ with version, git commit, seeds and configuration).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +53,7 @@ from ilqg_envs.core.inverse import identify, reproduction_errors
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.core.transfer import cost_value_perturbation, cost_value_perturbation_mc
 from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
-from ilqg_envs.errors import ConfigError
+from baselines.config import ExperimentConfig, param
 from baselines.plotting import _plt, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.scenarios.unicycle import SURFACES, TABLE_I_EPSILON, dynamics_epsilon, unicycle_scenario
@@ -65,44 +65,25 @@ COLORS = ("tab:blue", "tab:green", "tab:red")
 
 
 @dataclass(frozen=True)
-class Config:
-    seed: int = 0
-    out: str = "results/robots"
-    runs: int = 10
-    precision_runs: int = 200
-    integrator: str = "euler"
-    surfaces: tuple = SURFACES
-    identify_tau: float = 1.0
-    quick: bool = False
-    progress: bool = True
+class Config(ExperimentConfig):
+    """Everything the run depends on (recorded in every result file)."""
+
+    QUICK: ClassVar[dict] = dict(precision_runs=20)
+    DESCRIPTION: ClassVar[str] = __doc__
+
+    out: str = param("results/robots", "output folder")
+    seed: int = param(0, "base seed of the runs", min=0)
+    runs: int = param(10, "runs per surface in Table I (the paper's 10)", min=2)
+    precision_runs: int = param(200, "runs for the population estimate of avg |Delta|", min=2)
+    integrator: str = param("euler", "nonlinear robots: forward Euler (the linearised model) or RK4",
+                            choices=("euler", "rk4"))
+    surfaces: tuple[str, ...] = param(SURFACES, "surfaces of Table I (comma-separated)", choices=SURFACES)
+    identify_tau: float = param(1.0, "identify(tau=...): scale of the identified costs", gt=0.0, flag="--tau")
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="smoke run (20 precision runs instead of 200)")
-    p.add_argument("--out", default=None, help="output folder (default results/robots)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of the runs (default 0)")
-    p.add_argument("--runs", type=int, default=None, help="runs per surface in Table I (default 10, the paper's)")
-    p.add_argument("--precision-runs", type=int, default=None, help="runs for the population estimate (200)")
-    p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
-                   help="nonlinear robots: forward Euler (the linearised model) or RK4")
-    p.add_argument("--tau", type=float, default=None, help="identify(tau=...): scale of the identified costs (1)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    a = p.parse_args(argv)
-    kw = dict(quick=a.quick, seed=a.seed, integrator=a.integrator, progress=not a.no_progress)
-    if a.quick:
-        kw["precision_runs"] = 20
-    for name, v in (("out", a.out), ("runs", a.runs), ("precision_runs", a.precision_runs), ("identify_tau", a.tau)):
-        if v is not None:
-            kw[name] = v
-    cfg = Config(**kw)
-    if cfg.seed < 0:
-        raise ConfigError(f"--seed: expected an int >= 0, found {cfg.seed}")
-    if cfg.runs < 2 or cfg.precision_runs < 2:
-        raise ConfigError(f"--runs, --precision-runs: expected ints >= 2 (standard errors), found {cfg.runs}, "
-                          f"{cfg.precision_runs}")
-    return cfg
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 def run_episodes(env: UnicycleRobotsEnv, strategy, seeds) -> dict:
@@ -208,12 +189,20 @@ def figure7(results: list[dict], path: Path):
     return save_figure(fig, path)
 
 
-def main(argv=None) -> dict:
-    """Run the reproduction; returns the headline numbers (also written to ``robots.json``)."""
-    cfg = parse_args(argv)
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What :func:`run` computed: one measurement per surface (see :func:`measure_surface`) and the headline."""
+
+    config: Config
+    surfaces: list
+    headline: dict
+    data: dict
+    seeds: dict
+
+
+def run(cfg: Config) -> Result:
+    """Identify on the lab floor, then measure every surface (no files)."""
     t_start = time.perf_counter()
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     lab = unicycle_scenario("lab_floor")
     expert = solve_nash(lab.game).strategy
     ident = identify(lab.game.dynamics, expert, tau=cfg.identify_tau)
@@ -226,42 +215,62 @@ def main(argv=None) -> dict:
     for surface in tqdm(cfg.surfaces, desc="surfaces", disable=not cfg.progress, file=sys.stderr):
         results.append(measure_surface(cfg, lab, surface, ident.costs, seeds, precision_seeds))
     table = [r["summary"] for r in results]
-    files = {"fig7": figure7(results, out / "fig7_trajectories.png")}
-    seed_info = {"base": cfg.seed, "runs": seeds,
-                 "precision_runs": f"10**6 * seed + 500000 + r, r < {cfg.precision_runs}"}
-    meta = run_metadata(asdict(cfg), seed_info)
-    files["table1_csv"] = write_csv(out / "table1.csv", table, meta)
-    files["runs_csv"] = write_csv(out / "runs.csv", [row for r in results for row in r["runs"]], meta)
-    wall = time.perf_counter() - t_start
     headline = {
         "table": {s["surface"]: {k: s[k] for k in ("epsilon", "paper_epsilon", "avg_abs_perturbation",
                                                   "paper_perturbation", "mean_perturbation", "se_perturbation",
                                                   "precision_avg_abs", "precision_avg_abs_se", "precision_mean",
                                                   "precision_mean_se", "def2_exact",
                                                   "def2_mc", "def2_mc_se")} for s in table},
-        "runs": cfg.runs, "wall_time_s": wall,
+        "runs": cfg.runs, "precision_runs": cfg.precision_runs, "wall_time_s": time.perf_counter() - t_start,
     }
     data = {"headline": headline, "table1": table,
             "identification": {"success": ident.success, "constraint_set": ident.constraint_set,
                                "max_qp_residual": ident.max_qp_residual, "reproduction_errors": rep,
                                "tau": cfg.identify_tau},
-            "runs": [row for r in results for row in r["runs"]],
-            "files": {k: str(v) for k, v in files.items()}}
-    files["json"] = write_json(out / "robots.json", data, meta)
-    headline["files"] = {k: str(v) for k, v in files.items()}
-    return headline
+            "runs": [row for r in results for row in r["runs"]]}
+    seed_info = {"base": cfg.seed, "runs": seeds,
+                 "precision_runs": f"10**6 * seed + 500000 + r, r < {cfg.precision_runs}"}
+    return Result(cfg, results, headline, data, seed_info)
 
 
-def _print(h: dict) -> None:
-    print(f"Table I ({h['runs']} runs per surface; ours vs the paper's real robots)")
-    print(f"{'surface':20s} {'eps':>7s} {'paper':>7s} {'avg |D|':>9s} {'paper':>7s} {'mean D +- SE':>17s} "
-          f"{'Def.2 exact':>12s} {'Def.2 MC +- SE':>19s}")
+def make_figures(result: Result, out) -> dict:
+    """Fig. 7, written to ``out``; {name: path}."""
+    return {"fig7": figure7(result.surfaces, Path(out) / "fig7_trajectories.png")}
+
+
+def write_files(result: Result, out) -> dict:
+    """``table1.csv``, ``runs.csv`` and ``robots.json`` with the run's metadata; {name: path}."""
+    out = Path(out)
+    meta = run_metadata(result.config, result.seeds)
+    return {"table1_csv": write_csv(out / "table1.csv", result.data["table1"], meta),
+            "runs_csv": write_csv(out / "runs.csv", result.data["runs"], meta),
+            "json": write_json(out / "robots.json", result.data, meta)}
+
+
+def headline(h: dict) -> str:
+    """Table I as printed lines (ours beside the paper's real robots)."""
+    lines = [f"Table I ({h['runs']} runs per surface; ours vs the paper's real robots)",
+             f"{'surface':20s} {'eps':>7s} {'paper':>7s} {'avg |D|':>9s} {'paper':>7s} {'mean D +- SE':>17s} "
+             f"{'Def.2 exact':>12s} {'Def.2 MC +- SE':>19s}"]
     for s, v in h["table"].items():
-        print(f"{LABELS.get(s, s):20s} {v['epsilon']:7.3f} {v['paper_epsilon']:7.3f} {v['avg_abs_perturbation']:9.4g} "
-              f"{v['paper_perturbation']:7.2f} {v['mean_perturbation']:9.3g} +- {v['se_perturbation']:<6.2g}"
-              f"{v['def2_exact']:12.3g} {v['def2_mc']:11.3g} +- {v['def2_mc_se']:<6.2g}")
-    print(f"wall time {h['wall_time_s']:.1f} s; files in {Path(h['files']['json']).parent}")
+        lines.append(f"{LABELS.get(s, s):20s} {v['epsilon']:7.3f} {v['paper_epsilon']:7.3f} "
+                     f"{v['avg_abs_perturbation']:9.4g} {v['paper_perturbation']:7.2f} "
+                     f"{v['mean_perturbation']:9.3g} +- {v['se_perturbation']:<6.2g}"
+                     f"{v['def2_exact']:12.3g} {v['def2_mc']:11.3g} +- {v['def2_mc_se']:<6.2g}")
+    lines.append(f"wall time {h['wall_time_s']:.1f} s")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    """Parse ``argv``, run, write the figure and files, print Table I; returns the headline numbers
+    (also in ``robots.json``) with ``files``: {name: path}."""
+    cfg = parse_args(argv)
+    result = run(cfg)
+    files = {**make_figures(result, cfg.out), **write_files(result, cfg.out)}
+    print(headline(result.headline))
+    print(f"files in {cfg.out}/")
+    return {**result.headline, "files": {k: str(v) for k, v in files.items()}}
 
 
 if __name__ == "__main__":
-    _print(main())
+    main()
