@@ -6,8 +6,6 @@ Oracles: the independent single-player LQR (``lqr_affine``), exact expected cost
 the identified costs must reproduce, known affine strategies for the least-squares fit, and
 exact Nash gaps."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,7 @@ from ilqg_envs.errors import ConfigError, FileFormatError, InsufficientDataError
 from ilqg_envs.wrappers import SingleAgentEnv, StrategyPolicy, equilibrium_strategy
 
 torch.set_num_threads(1)
-ROOT = Path(__file__).resolve().parents[1]
+
 
 
 def one_player_game(T=10):
@@ -238,9 +236,14 @@ def test_sac_shared_saving_and_logs(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("script", ["benchmark_reward_recovery.py", "benchmark_transfer.py"])
-def test_benchmark_scripts_quick(script, tmp_path):
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--quick", "--out", str(tmp_path)],
-                         capture_output=True, text=True, timeout=600, cwd=ROOT)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert list(tmp_path.glob("*.json")) and list(tmp_path.glob("*.csv")) and list(tmp_path.glob("*.png"))
+@pytest.mark.parametrize("name", ["benchmark_reward_recovery", "benchmark_transfer"])
+def test_benchmark_scripts_quick(name, tmp_path):
+    import importlib
+    import json
+
+    mod = importlib.import_module(f"baselines.experiments.{name}")
+    rows = mod.main(["--quick", "--no-progress", "--out", str(tmp_path)])
+    assert list(tmp_path.glob("*.csv")) and list(tmp_path.glob("*.png"))
+    (js,) = tmp_path.glob("*.json")
+    data = json.loads(js.read_text())
+    assert data["metadata"]["config"]["quick"] is True and data["rows"] == json.loads(json.dumps(rows))

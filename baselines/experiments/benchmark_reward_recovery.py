@@ -21,16 +21,19 @@ Writes ``reward_recovery.csv``, ``reward_recovery.json``, ``reward_recovery_curv
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import importlib.util
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from baselines.config import ExperimentConfig, param
 from baselines.expert import InverseLQGExpert
+from ilqg_envs.errors import ConfigError
 from baselines.metrics import fit_affine_strategy, mean_se, run_episodes
 from baselines.sb3_agents import PeriodicEvaluation, TrainedModel, train_single_agent
 from ilqg_envs.core.evaluate import expected_costs, nash_gap
@@ -47,26 +50,33 @@ def env_fn():
     return make_paper_linear_env(constrained=False)
 
 
-def parse(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="tiny budget (smoke test)")
-    p.add_argument("--out", type=Path, default=Path("results/baselines"), help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="training seed (agent k uses seed + 1000 k)")
-    p.add_argument("--timesteps", type=int, default=None, help="learner steps per run (default 150000, quick 2048)")
-    p.add_argument("--agents", nargs="*", default=None, help="learning agents (default all, quick agent_0)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="final evaluation episodes (default 300, quick 30)")
-    p.add_argument("--demo-episodes", type=int, default=None, help="demonstration episodes (default 100, quick 20)")
-    p.add_argument("--irl", choices=["auto", "airl", "none"], default="auto",
-                   help="run AIRL from `imitation` (auto: when importable)")
-    a = p.parse_args(argv)
-    q = a.quick
-    a.timesteps = a.timesteps or (2048 if q else 150_000)
-    a.eval_episodes = a.eval_episodes or (30 if q else 300)
-    a.demo_episodes = a.demo_episodes or (20 if q else 100)
-    a.agents = a.agents or (["agent_0"] if q else ["agent_0", "agent_1", "agent_2"])
-    a.curve_points = 4 if q else 12
-    a.curve_episodes = 10 if q else 30
-    return a
+@dataclass(frozen=True)
+class Config(ExperimentConfig):
+    """Everything the run depends on (recorded in every result file)."""
+
+    QUICK: ClassVar[dict] = dict(timesteps=2048, agents=("agent_0",), eval_episodes=30, demo_episodes=20,
+                                 curve_points=4, curve_episodes=10)
+    DESCRIPTION: ClassVar[str] = __doc__
+
+    out: str = param("results/baselines", "output folder")
+    seed: int = param(0, "training seed (agent k uses seed + 1000 k)", min=0)
+    timesteps: int = param(150_000, "learner steps per run", min=1)
+    agents: tuple[str, ...] = param(("agent_0", "agent_1", "agent_2"), "learning agents (comma-separated)",
+                                    choices=("agent_0", "agent_1", "agent_2"))
+    eval_episodes: int = param(300, "final evaluation episodes", min=2)
+    demo_episodes: int = param(100, "demonstration episodes of the identification", min=1)
+    irl: str = param("auto", "run AIRL from `imitation` (auto: when importable)", choices=("auto", "airl", "none"))
+    curve_points: int = param(12, "points of each training curve", min=1)
+    curve_episodes: int = param(30, "evaluation episodes per training-curve point", min=1)
+
+    def check(self) -> None:
+        if not self.agents:
+            raise ConfigError("agents: expected at least one of agent_0, agent_1, agent_2, found ()")
+
+
+def parse(argv=None) -> Config:
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 def learner_returns(policy_k, agent, nash, n, seed):
@@ -137,14 +147,30 @@ def run_airl(agent, demos_env_seed, args, demonstrator, eval_fn, log_dir):
     return model_policy(learner, view.action_map, agent), curve, time.perf_counter() - t0
 
 
-def main(argv=None):
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What :func:`run` computed: one row per (agent, method), the training curves, the identification."""
+
+    config: Config
+    rows: list
+    curves: dict
+    identification: dict
+    irl: dict
+    methods: list
+    optimum: np.ndarray
+    all_agents: list
+    seeds: dict
+
+
+def run(cfg: Config) -> Result:
+    """Identify, train every method for every agent, evaluate on the true reward (SB3 logs and models
+    are written under ``cfg.out``)."""
     import torch
     from tqdm import tqdm
 
-    args = parse(argv)
+    args = cfg
     torch.set_num_threads(1)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(cfg.out)
     env = env_fn()
     game, view = env.game, game_view(env)
     nash_s = equilibrium_strategy(game)
@@ -167,7 +193,7 @@ def main(argv=None):
         if importlib.util.find_spec("imitation") is None:
             irl_status = f"imitation not importable: {IMITATION_PIP}"
             if irl == "airl":
-                raise SystemExit(irl_status)
+                raise ConfigError(f"irl: expected 'auto' or 'none' ('airl' needs imitation), found 'airl'; {irl_status}")
             irl = "none"
         else:
             irl = "airl"
@@ -175,7 +201,7 @@ def main(argv=None):
 
     methods = ["ppo_true", "ppo_identified"] + (["airl"] if irl == "airl" else [])
     rows, curves = [], {}
-    bar = tqdm(total=len(args.agents) * len(methods), desc="reward recovery", unit="run")
+    bar = tqdm(total=len(args.agents) * len(methods), desc="reward recovery", unit="run", disable=not cfg.progress)
     for agent in args.agents:
         k = env.possible_agents.index(agent)
         seed_k = args.seed + 1000 * k
@@ -219,20 +245,44 @@ def main(argv=None):
             bar.update(1)
     bar.close()
 
-    cfg = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-    meta = run_metadata(cfg, seeds={"train": args.seed, "demonstrations": demo_seed, "evaluation": eval_seed,
-                                    "curves": curve_seed})
-    write_csv(out / "reward_recovery.csv", rows, meta)
-    write_json(out / "reward_recovery.json", {"rows": rows, "curves": curves, "identification": ident_info,
-                                              "irl": {"method": irl, "status": irl_status},
-                                              "optimum": optimum.tolist()}, meta)
-    plot(out, rows, curves, args.agents, methods, optimum, env.possible_agents)
-    for r in rows:
-        print(f"{r['agent']:8s} {r['method']:15s} return {r['return_mean']:9.3f} +- {r['return_se']:.3f}  "
-              f"optimum {r['optimum']:8.3f}  gap {r['gap_to_optimum']:8.3f}  exact subopt {r['exact_suboptimality']:.4f}")
-    print(f"identification: {ident_info}")
-    print(f"irl: {irl_status}")
-    print(f"wrote {out}/reward_recovery.{{csv,json}}, reward_recovery_curves.png, reward_recovery_returns.png")
+    seeds = {"train": args.seed, "demonstrations": demo_seed, "evaluation": eval_seed, "curves": curve_seed}
+    return Result(cfg, rows, curves, ident_info, {"method": irl, "status": irl_status}, methods, optimum,
+                  list(env.possible_agents), seeds)
+
+
+def write_files(result: Result, out) -> dict:
+    """``reward_recovery.csv`` and ``reward_recovery.json`` with the run's metadata; {name: path}."""
+    out = Path(out)
+    meta = run_metadata(result.config, seeds=result.seeds)
+    return {"csv": write_csv(out / "reward_recovery.csv", result.rows, meta),
+            "json": write_json(out / "reward_recovery.json",
+                               {"rows": result.rows, "curves": result.curves, "identification": result.identification,
+                                "irl": result.irl, "optimum": result.optimum.tolist()}, meta)}
+
+
+def make_figures(result: Result, out) -> dict:
+    """The training curves and the final returns; {name: path}."""
+    return plot(Path(out), result.rows, result.curves, list(result.config.agents), result.methods, result.optimum,
+                result.all_agents)
+
+
+def headline(result: Result) -> str:
+    lines = [f"{r['agent']:8s} {r['method']:15s} return {r['return_mean']:9.3f} +- {r['return_se']:.3f}  "
+             f"optimum {r['optimum']:8.3f}  gap {r['gap_to_optimum']:8.3f}  exact subopt {r['exact_suboptimality']:.4f}"
+             for r in result.rows]
+    lines += [f"identification: {result.identification}", f"irl: {result.irl['status']}"]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> list:
+    """Parse ``argv``, run, write the files and figures, print the rows; returns the rows."""
+    cfg = parse(argv)
+    result = run(cfg)
+    write_files(result, cfg.out)
+    make_figures(result, cfg.out)
+    print(headline(result))
+    print(f"wrote {cfg.out}/reward_recovery.{{csv,json}}, reward_recovery_curves.png, reward_recovery_returns.png")
+    return result.rows
 
 
 def plot(out, rows, curves, agents, methods, optimum, all_agents):
@@ -256,7 +306,7 @@ def plot(out, rows, curves, agents, methods, optimum, all_agents):
     axes[0][0].legend(fontsize=8)
     fig.suptitle("Training curves on the true reward (others at equilibrium)")
     fig.tight_layout(rect=(0, 0, 1, 0.94))
-    save_figure(fig, out / "reward_recovery_curves.png")
+    files = {"curves": save_figure(fig, out / "reward_recovery_curves.png")}
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     width = 0.8 / len(methods)
@@ -271,7 +321,8 @@ def plot(out, rows, curves, agents, methods, optimum, all_agents):
     ax.set_ylabel("true return - optimum (+-2 se)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
-    save_figure(fig, out / "reward_recovery_returns.png")
+    files["returns"] = save_figure(fig, out / "reward_recovery_returns.png")
+    return files
 
 
 if __name__ == "__main__":

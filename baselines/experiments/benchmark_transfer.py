@@ -31,7 +31,7 @@ three worlds).  Strategy profiles on linear worlds are evaluated exactly (-expec
 and every nonlinear world by Monte Carlo (``--episodes`` episodes, common seeds).  Degradation
 is the return on the perturbed world minus the return on the nominal world.  For the linear
 worlds the exact cost value perturbation of Definition 2
-(:func:`~ilqg_envs.core.transfer.cost_value_perturbation`, summed, eq. (accumCostPerturbation))
+(:func:`~ilqg_envs.core.transfer.cost_value_perturbation`, summed, eq. (16))
 is reported too.
 
 Writes ``transfer.csv``, ``transfer.json``, ``transfer_degradation.png`` (degradation against
@@ -41,12 +41,14 @@ epsilon per method), ``transfer_worlds.png`` (surfaces and intersection worlds) 
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from baselines.config import ExperimentConfig, param
 from baselines.expert import InverseLQGExpert
 from baselines.metrics import mean_se, run_episodes
 from baselines.sb3_agents import joint_policy, read_training_curve, train_per_agent
@@ -59,31 +61,33 @@ METHODS = ("equilibrium", "expert_transfer", "expert_fixed", "ppo")
 PARTS = ("linear", "intersection", "robots")
 
 
-def parse(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="tiny budget (smoke test)")
-    p.add_argument("--out", type=Path, default=Path("results/baselines"), help="output folder")
-    p.add_argument("--parts", nargs="*", choices=PARTS, default=list(PARTS), help="which worlds")
-    p.add_argument("--seed", type=int, default=0, help="training seed")
-    p.add_argument("--timesteps", type=int, default=None, help="PPO steps per agent (default 100000, quick 1024)")
-    p.add_argument("--epsilons", type=float, nargs="*", default=None,
-                   help="epsilon grid (default 0 0.01 0.02 0.05 0.1 0.2; quick 0 0.1)")
-    p.add_argument("--realisations", type=int, default=None, help="perturbation seeds per epsilon (default 10, quick 1)")
-    p.add_argument("--nonlinear-realisations", type=int, default=None,
-                   help="perturbation seeds per epsilon on the nonlinear intersection (default 4, quick 1)")
-    p.add_argument("--episodes", type=int, default=None, help="Monte-Carlo episodes per evaluation (default 100, quick 4)")
-    p.add_argument("--demo-episodes", type=int, default=None, help="demonstration episodes (default 60, quick 16)")
-    a = p.parse_args(argv)
-    q = a.quick
-    a.timesteps = a.timesteps or (1024 if q else 100_000)
-    a.epsilons = a.epsilons if a.epsilons is not None else ([0.0, 0.1] if q else [0.0, 0.01, 0.02, 0.05, 0.1, 0.2])
-    if 0.0 not in a.epsilons:
-        a.epsilons = [0.0] + list(a.epsilons)
-    a.realisations = a.realisations or (1 if q else 10)
-    a.nonlinear_realisations = a.nonlinear_realisations or (1 if q else 4)
-    a.episodes = a.episodes or (4 if q else 100)
-    a.demo_episodes = a.demo_episodes or (16 if q else 60)
-    return a
+@dataclass(frozen=True)
+class Config(ExperimentConfig):
+    """Everything the run depends on (recorded in every result file)."""
+
+    QUICK: ClassVar[dict] = dict(timesteps=1024, epsilons=(0.0, 0.1), realisations=1, nonlinear_realisations=1,
+                                 episodes=4, demo_episodes=16)
+    DESCRIPTION: ClassVar[str] = __doc__
+
+    out: str = param("results/baselines", "output folder")
+    seed: int = param(0, "training seed", min=0)
+    parts: tuple[str, ...] = param(PARTS, "which worlds (comma-separated)", choices=PARTS)
+    timesteps: int = param(100_000, "PPO steps per agent", min=1)
+    epsilons: tuple[float, ...] = param((0.0, 0.01, 0.02, 0.05, 0.1, 0.2), "epsilon grid (0 is always added)",
+                                        min=0.0)
+    realisations: int = param(10, "perturbation seeds per epsilon", min=1)
+    nonlinear_realisations: int = param(4, "perturbation seeds per epsilon on the nonlinear intersection", min=1)
+    episodes: int = param(100, "Monte-Carlo episodes per evaluation", min=2)
+    demo_episodes: int = param(60, "demonstration episodes of the identification", min=1)
+
+    def check(self) -> None:
+        if 0.0 not in self.epsilons:
+            object.__setattr__(self, "epsilons", (0.0,) + tuple(self.epsilons))
+
+
+def parse(argv=None) -> Config:
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 EVAL_SEED, DEMO_SEED = 10_000, 50_000
@@ -182,7 +186,21 @@ def add_degradation(rows: list[dict]) -> None:
             r["degradation"] = r["return_mean"] - nominal[key]
 
 
-def run(args):
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What :func:`run` computed: one row per (part, world, epsilon, realisation, method), the parts
+    (expert and PPO agents) and the worlds skipped with the reason."""
+
+    config: Config
+    rows: list
+    parts: dict
+    skipped: dict
+    seeds: dict
+
+
+def run(args: Config) -> Result:
+    """Identify and train on every nominal world, evaluate every method on every world (SB3 logs and
+    models are written under ``args.out``)."""
     import torch
     from tqdm import tqdm
 
@@ -192,7 +210,7 @@ def run(args):
     n_grid = 1 + (len(args.epsilons) - 1) * args.realisations
     n_nl = 1 + (len(args.epsilons) - 1) * args.nonlinear_realisations
     total = sum({"linear": n_grid, "intersection": n_grid + n_nl + 1, "robots": 4}[p] for p in args.parts)
-    bar = tqdm(total=total, desc="transfer", unit="world")
+    bar = tqdm(total=total, desc="transfer", unit="world", disable=not args.progress)
     rows, parts, skipped = [], {}, {}
 
     if "linear" in args.parts:
@@ -232,16 +250,25 @@ def run(args):
             bar.update(1)
     bar.close()
     add_degradation(rows)
+    seeds = {"train": args.seed, "evaluation": EVAL_SEED, "demonstrations": DEMO_SEED,
+             "perturbations": "realisation index r = 0..realisations-1"}
+    return Result(args, rows, parts, skipped, seeds)
 
-    cfg = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-    meta = run_metadata(cfg, seeds={"train": args.seed, "evaluation": EVAL_SEED, "demonstrations": DEMO_SEED,
-                                    "perturbations": "realisation index r = 0..realisations-1"})
-    keys = sorted({k for r in rows for k in r})
-    write_csv(out / "transfer.csv", [{k: r.get(k) for k in keys} for r in rows], meta)
-    write_json(out / "transfer.json", {"rows": rows, "identification": {k: p.identification() for k, p in parts.items()},
-                                       "skipped": skipped}, meta)
-    plot(out, rows, parts, args)
-    summary(rows, parts, skipped)
+
+def write_files(result: Result, out) -> dict:
+    """``transfer.csv`` and ``transfer.json`` with the run's metadata; {name: path}."""
+    out = Path(out)
+    meta = run_metadata(result.config, seeds=result.seeds)
+    keys = sorted({k for r in result.rows for k in r})
+    return {"csv": write_csv(out / "transfer.csv", [{k: r.get(k) for k in keys} for r in result.rows], meta),
+            "json": write_json(out / "transfer.json",
+                               {"rows": result.rows, "skipped": result.skipped,
+                                "identification": {k: p.identification() for k, p in result.parts.items()}}, meta)}
+
+
+def make_figures(result: Result, out) -> None:
+    """``transfer_degradation.png``, ``transfer_worlds.png``, ``transfer_training_curves.png``."""
+    plot(Path(out), result.rows, result.parts, result.config)
 
 
 def summary(rows, parts, skipped):
@@ -327,8 +354,14 @@ def plot(out, rows, parts, args):
     save_figure(fig, out / "transfer_training_curves.png")
 
 
-def main(argv=None):
-    run(parse(argv))
+def main(argv=None) -> list:
+    """Parse ``argv``, run, write the files and figures, print the summary; returns the rows."""
+    cfg = parse(argv)
+    result = run(cfg)
+    write_files(result, cfg.out)
+    make_figures(result, cfg.out)
+    summary(result.rows, result.parts, result.skipped)
+    return result.rows
 
 
 if __name__ == "__main__":

@@ -172,25 +172,28 @@ def run_sample_complexity(cfg: Config):
 def _log_box(ax, data, labels, title, floor=1e-17):
     vals = [np.log10(np.maximum(np.asarray(d, float)[np.isfinite(d)], floor)) for d in data]
     ax.boxplot(vals, tick_labels=labels, showfliers=True)
-    ax.set_title(title)
-    ax.set_ylabel("log10 (value)")
+    ax.set_title(title, fontsize=10)
+    ax.set_ylabel("log10 of the value")
     ax.grid(alpha=0.3, axis="y")
-    ax.tick_params(axis="x", labelrotation=30)
+    ax.tick_params(axis="x", labelsize=8)
 
 
 def fig2(rows, path):
     plt = _plt()
     col = lambda k: [r[k] for r in rows]
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.4), layout="constrained")
     _log_box(axes[0], [col("qp_residual_max"), col("qp_relative_residual_max"), col("ours_lcp_residual"),
                        col("paper_lcp_residual")],
-             ["QP r = |M theta|^2", "QP relative", "dual compl. (ours)", "LCP (paper)"],
-             "Optimisation residuals (max over t, i)")
-    _log_box(axes[1], [col("ours_policy"), col("ours_mean_states"), col("ours_inputs")],
-             ["policy", "mean states", "inputs"], "Relative deviations, our dual step")
-    _log_box(axes[2], [col("paper_policy"), col("paper_mean_states"), col("paper_inputs")],
-             ["policy", "mean states", "inputs"], "Relative deviations, the paper's dual step")
-    fig.suptitle(f"Fig. 2: {len(rows)} randomised constrained games (values below 1e-17 drawn at 1e-17)")
+             ["stage QP\nresidual", "stage QP residual\n(relative)", "dual step\nresidual (ours)",
+              "dual LCP residual\n(paper's, eq. (12))"],
+             "(a) optimisation residuals (largest over t and players)")
+    devs = ["policy\n[K, alpha]", "mean\nstates", "mean\ninputs"]
+    _log_box(axes[1], [col("ours_policy"), col("ours_mean_states"), col("ours_inputs")], devs,
+             "(b) relative deviation of the re-solved game\nfrom the ground truth, our dual step")
+    _log_box(axes[2], [col("paper_policy"), col("paper_mean_states"), col("paper_inputs")], devs,
+             "(c) the same with the paper's dual step")
+    fig.suptitle(f"Fig. 2: {len(rows)} randomised constrained games of the paper's example "
+                 "(values below 1e-17 drawn at 1e-17)")
     return save_figure(fig, path)
 
 
@@ -202,13 +205,14 @@ def fig3(episodes, path):
         true_roll = simulate(game, truth, 1, seed=seed).states[0]
         t = np.arange(game.T + 1)
         for k in range(3):
-            ax.plot(t, true_roll[:, k], color=colors[k], lw=2.2, alpha=0.6, label=f"$x^{k + 1}$ ground truth")
+            ax.plot(t, true_roll[:, k], color=colors[k], lw=2.2, alpha=0.6, label=f"state $x^{k + 1}$, true equilibrium")
         if hat is not None:
             id_roll = simulate(game, hat, 1, seed=seed).states[0]  # same seed: same x_0 and noise
             for k in range(3):
-                ax.plot(t, id_roll[:, k], color="k", lw=0.9, ls="--", label="identified" if k == 0 else None)
+                ax.plot(t, id_roll[:, k], color="k", lw=0.9, ls="--",
+                        label="identified game, re-solved" if k == 0 else None)
         ax.set_title(f"game {seed}")
-        ax.set_xlabel("t")
+        ax.set_xlabel("time step t")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("state")
     axes[0][0].legend(fontsize=7)

@@ -358,7 +358,7 @@ def figure4(sc, expert_traj, fig4: dict, path: Path):
     bold, the other draws faint."""
     plt = _plt()
     eps_list = sorted(fig4)
-    fig, axes = plt.subplots(2, len(eps_list), figsize=(4.2 * len(eps_list), 8.6), squeeze=False)
+    fig, axes = plt.subplots(2, len(eps_list), figsize=(4.2 * len(eps_list), 9.0), squeeze=False, layout="constrained")
     for row, world in enumerate(("linear", "rk4")):
         for ax, eps in zip(axes[row], eps_list):
             _road(ax, sc)
@@ -368,17 +368,20 @@ def figure4(sc, expert_traj, fig4: dict, path: Path):
                     for i in range(sc.n_cars):
                         lab = None
                         if k == 0 and i == 0:
-                            lab = "expert costs on (A', B')" if j == 0 else "identified + noise on (A', B')"
+                            lab = ("Nash of the expert's costs on (A', B')" if j == 0
+                                   else "Nash of the identified costs + noise on (A', B')")
                         ax.plot(tr[:, i, 0], tr[:, i, 1], color=COLORS[i % 3], ls=ls, lw=lw, alpha=alpha, label=lab)
             for i in range(sc.n_cars):
                 ax.plot(expert_traj[:, i, 0], expert_traj[:, i, 1], color="k", lw=0.9, ls=":",
-                        label="expert, nominal (A, B)" if i == 0 else None)
+                        label="expert on the nominal (A, B) (the observed behaviour)" if i == 0 else None)
             ax.set_title(f"{'linear game (mean)' if world == 'linear' else 'RK4 world (noise-free)'}, "
                          f"$\\epsilon$ = {eps:g}", fontsize=10)
             ax.set_xlabel("$p_x$ [m]")
         axes[row][0].set_ylabel("$p_y$ [m]")
-    axes[0][0].legend(fontsize=7, loc="lower left")
-    fig.suptitle("Fig. 4: trajectories with uniform noise of size $\\epsilon$ on the identified costs and on (A, B)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle("Fig. 4: the cars' trajectories with uniform noise of size $\\epsilon$ on the identified costs and on "
+                 "(A, B)\n(one colour per car; x: goals; draw 0 bold, other draws faint)")
     return save_figure(fig, path)
 
 
@@ -386,7 +389,8 @@ def figure5(epsilons, samples, parts: dict, regime, path: Path):
     """(a) the paper's box plots of |sum| per epsilon; (b) medians (log-log) with the noise on both,
     on the costs only and on the dynamics only, and the small-epsilon line."""
     plt = _plt()
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.5, 4.4), gridspec_kw=dict(width_ratios=[1.35, 1]))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.5, 4.6), gridspec_kw=dict(width_ratios=[1.35, 1]),
+                                 layout="constrained")
     pos = np.arange(len(epsilons))
     ax.boxplot([samples[e] for e in epsilons], positions=pos, widths=0.55, showfliers=True,
                flierprops=dict(markersize=3))
@@ -398,31 +402,39 @@ def figure5(epsilons, samples, parts: dict, regime, path: Path):
         k = list(epsilons).index(regime["nonlinear_from"])
         ax.axvline(k - 0.5, color="tab:red", lw=1, ls=":", label=f"linear until {regime['linear_until']:g}")
     ax.set_xticks(pos, [f"{e:g}" for e in epsilons], rotation=45)
-    _style(ax, "$\\epsilon$ (cost parameters and dynamics)", "|eq. (16)|",
+    _style(ax, "noise size $\\epsilon$ (on the identified costs and on A, B)",
+           "|cost value perturbation|, summed over cars",
            f"(a) {len(samples[epsilons[0]])} noise realisations per $\\epsilon$", logy=True)
     e = np.asarray(epsilons)
     for (name, vals), c in zip(parts.items(), ("tab:orange", "tab:purple", "tab:green")):
         q = np.array([np.quantile(vals[x], [0.25, 0.5, 0.75]) for x in epsilons])
-        bx.plot(e, q[:, 1], "o-", color=c, ms=3, label=f"noise on {name}")
+        bx.plot(e, q[:, 1], "o-", color=c, ms=3, label=f"noise on {name}, median")
         bx.fill_between(e, q[:, 0], q[:, 2], color=c, alpha=0.15)
-    bx.plot(e, regime["slope"] * e, "--", color="tab:blue", lw=1, label="c $\\epsilon$")
-    _style(bx, "$\\epsilon$", title="(b) medians and quartiles, by what is perturbed", logx=True, logy=True)
-    fig.suptitle("Fig. 5: summed cost value perturbation on the linear intersection game")
+    bx.plot(e, regime["slope"] * e, "--", color="tab:blue", lw=1, label="c $\\epsilon$ (the line of (a))")
+    _style(bx, "noise size $\\epsilon$", "|cost value perturbation|, summed over cars",
+           title="(b) medians and quartiles, by what is perturbed", logx=True, logy=True)
+    fig.suptitle("Fig. 5: cost value perturbation (eq. (16): expert's costs under the expert's vs the identified "
+                 "costs' equilibrium), linear intersection game")
     return save_figure(fig, path)
 
 
 def figure_bound(summary, xi: float, path: Path):
+    """Theorem 1's bound against the measured medians; legend below the axes, the note above them."""
     plt = _plt()
     e = np.array([s["epsilon"] for s in summary])
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
     ax.plot(e, [s["log10_bound_total"] for s in summary], "s-", label="Theorem 1 bound (appendix chain, constants 1)")
-    ax.plot(e, [s["log10_bound_printed_total"] for s in summary], "^-", label="appendix's last display (x N players)")
-    ax.plot(e, np.log10([s["median_abs"] for s in summary]), "o-", label="measured median |sum|")
+    ax.plot(e, [s["log10_bound_printed_total"] for s in summary], "^-",
+            label="appendix's last displayed bound, times N players")
+    ax.plot(e, np.log10([s["median_abs"] for s in summary]), "o-", label="measured median |cost value perturbation|")
     gap = [s["log10_bound_over_measured"] for s in summary]
-    ax.text(0.03, 0.5, f"bound / measured = 10^{min(gap):.0f} ... 10^{max(gap):.0f}\n"
-            f"xi = {xi:.4g} (eq. (14))", transform=ax.transAxes, fontsize=9)
-    _style(ax, "$\\epsilon$ (nominal; the bound is evaluated at the measured size)", "log10 of cost value perturbation",
-           "Theorem 1 vs measurement (linear intersection game)", logx=True)
+    ax.set_xscale("log")
+    ax.set_xlabel("noise size $\\epsilon$ (nominal; the bound is evaluated at the measured size)")
+    ax.set_ylabel("log10 of the summed cost value perturbation")
+    ax.set_title(f"Theorem 1 vs measurement (linear intersection game)\nbound / measured = 10^{min(gap):.0f} ... "
+                 f"10^{max(gap):.0f};  $\\xi$ = {xi:.4g} (eq. (14))", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1, frameon=False)
     return save_figure(fig, path)
 
 
@@ -439,10 +451,10 @@ def figure_worlds(linear_summary, worlds: dict, path: Path):
         m, c = marks[world]
         x = np.array([s["epsilon"] for s in pts])
         ax.errorbar(x, [s["median_abs_mc"] for s in pts], yerr=[s["median_mc_se"] for s in pts], fmt=m + "--",
-                    color=c, capsize=3, label=f"{world} world, Monte Carlo (median over draws, median SE)")
+                    color=c, capsize=3, label=f"{'RK4' if world == 'nonlinear' else 'highway-env'} world, Monte Carlo (median over draws, median s.e.)")
         ax.plot(x, [s["median_abs_linear"] for s in pts], m + ":", color=c, mfc="none",
-                label=f"linear game, exact, on the {world} draws")
-    _style(ax, "$\\epsilon$", "|eq. (16)|, $\\theta_E$ = LQ cost",
+                label=f"linear game, exact, on the {'RK4' if world == 'nonlinear' else 'highway-env'} draws")
+    _style(ax, "noise size $\\epsilon$", "|cost value perturbation| (expert's LQ costs)",
            "Transfer of the identified costs to the nonlinear worlds", logx=True, logy=True, legend=7)
     return save_figure(fig, path)
 

@@ -160,7 +160,7 @@ def figure7(results: list[dict], path: Path):
     k = len(results)
     cols = 2 if k > 1 else 1
     rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.4 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.4 * rows + 0.5), squeeze=False, layout="constrained")
     for ax, res in zip(axes.ravel(), results):
         sc = res["scenario"]
         N = sc.n_robots
@@ -173,19 +173,22 @@ def figure7(results: list[dict], path: Path):
                         label="executed, identified costs" if (i == 0 and r == 0) else None)
             ax.plot(ex[:, i, 0], ex[:, i, 1], color=c, lw=2.2, alpha=1.0,
                     label="expected, expert costs" if i == 0 else None)
-            ax.plot(*sc.starts[i, :2], "o", color=c, ms=4)
-            ax.plot(*sc.goals[i], "x", color="k", ms=6)
+            ax.plot(*sc.starts[i, :2], "o", color=c, ms=4, label="start" if i == 0 else None)
+            ax.plot(*sc.goals[i], "x", color="k", ms=6, label="goal" if i == 0 else None)
         s = res["summary"]
-        ax.set_title(f"{LABELS.get(res['surface'], res['surface'])}: $\\epsilon$ = {s['epsilon']:.3g}, "
-                     f"avg |$\\Delta$| = {s['avg_abs_perturbation']:.3g}", fontsize=10)
+        ax.set_title(f"{LABELS.get(res['surface'], res['surface'])}: $\\epsilon$ = {s['epsilon']:.3g}\n"
+                     f"mean |cost value perturbation| = {s['avg_abs_perturbation']:.3g}", fontsize=10)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
         ax.set_xlabel("$p_x$ [m]")
         ax.set_ylabel("$p_y$ [m]")
     for ax in axes.ravel()[k:]:
         ax.axis("off")
-    axes[0][0].legend(fontsize=7, loc="lower left")
-    fig.suptitle("Fig. 7: robots per surface, expected with the expert's costs (dark) vs executed (light)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, [lab + " (one colour per robot)" if lab.startswith("executed") else lab for lab in labels],
+               loc="outside lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle("Fig. 7: robots on each surface: expected trajectory under the expert's costs (dark) vs\n"
+                 f"{len(results[0]['run_states'])} executed runs under the identified costs (light)")
     return save_figure(fig, path)
 
 
