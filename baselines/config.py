@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 
 from ilqg_envs.errors import ConfigError
 
-__all__ = ["ExperimentConfig", "param", "build_parser"]
+__all__ = ["ConfigBase", "ExperimentConfig", "BenchConfig", "param", "build_parser"]
 
 
 def param(default, help: str, *, min=None, gt=None, choices=None, flag: str | None = None, cli: bool = True):
@@ -85,17 +85,14 @@ def _scalar(name, v, t, many, optional):
 
 
 @dataclass(frozen=True)
-class ExperimentConfig:
-    """Fields every experiment has; subclasses add theirs with :func:`param`, ``QUICK`` (the
-    ``--quick`` sizes) and ``check()`` (relations between fields)."""
+class ConfigBase:
+    """The mechanism: subclasses declare fields with :func:`param`, ``QUICK`` (the ``--quick``
+    sizes) and ``check()`` (relations between fields)."""
 
     QUICK: ClassVar[dict] = {}
     DESCRIPTION: ClassVar[str] = ""
 
-    out: str = param("results", "output folder")
-    seed: int = param(0, "base seed of every random draw", min=0)
     quick: bool = param(False, "the smoke-run sizes", cli=False)
-    progress: bool = param(True, "progress bars", flag="--no-progress")
 
     def __post_init__(self):
         hints = typing.get_type_hints(type(self))
@@ -139,6 +136,25 @@ class ExperimentConfig:
         return cls.from_kwargs(**kw)
 
 
+@dataclass(frozen=True)
+class ExperimentConfig(ConfigBase):
+    """Fields every experiment has: its output folder, base seed and progress bars."""
+
+    out: str = param("results", "output folder")
+    seed: int = param(0, "base seed of every random draw", min=0)
+    progress: bool = param(True, "progress bars", flag="--no-progress")
+
+
+@dataclass(frozen=True)
+class BenchConfig(ConfigBase):
+    """Fields every timing benchmark has (see :mod:`baselines.bench`)."""
+
+    repeats: int = param(30, "timed repetitions per measurement (the median is reported)", min=1)
+    json: str | None = param(None, "also write the results (with version, commit, command, configuration) "
+                                   "to this JSON file")
+    blas_threads: int = param(1, "BLAS threads during the measurements (0: the library default)", min=0)
+
+
 def _split(t: type):
     """argparse type of one token of a sequence option: comma-separated values (empty ones dropped)."""
     def parse(token: str):
@@ -160,7 +176,7 @@ def _show(v) -> str:
     return repr(v) if isinstance(v, str) else str(v)
 
 
-def build_parser(cls: type[ExperimentConfig], description: str | None = None) -> argparse.ArgumentParser:
+def build_parser(cls: type[ConfigBase], description: str | None = None) -> argparse.ArgumentParser:
     """An argparse parser with one option per command-line field of ``cls`` (help shows the default
     and, where it differs, the ``--quick`` value); only options the user gives reach the config."""
     p = argparse.ArgumentParser(description=description or cls.DESCRIPTION or cls.__doc__,

@@ -18,7 +18,7 @@ import numpy as np
 
 from ilqg_envs.core.io import atomic_write_bytes
 
-__all__ = ["run_metadata", "write_json", "write_csv", "git_commit"]
+__all__ = ["run_metadata", "write_json", "write_csv", "git_commit", "command_line"]
 
 
 def git_commit() -> str | None:
@@ -51,15 +51,31 @@ def _plain(obj):
     return obj
 
 
+def command_line(argv: list[str] | None = None) -> str:
+    """The command that is running, as a user would type it: an experiment module or a scripts/ shim
+    started by path becomes ``python -m baselines.experiments.<name> ...``; anything else (e.g. the
+    ``ilqg`` command) is the program's base name and its arguments."""
+    argv = list(sys.argv if argv is None else argv)
+    if not argv:
+        return ""
+    prog = Path(argv[0])
+    if prog.suffix == ".py" and prog.parent.name in ("experiments", "scripts"):
+        head = f"python -m baselines.experiments.{prog.stem}"
+    else:
+        head = prog.name
+    return " ".join([head] + argv[1:])
+
+
 def run_metadata(config, seeds=None, command: str | None = None) -> dict:
-    """What a result file must carry to be regenerated: version, commit, seeds, configuration."""
+    """What a result file must carry to be regenerated: version, commit, seeds, configuration, and
+    the command line (:func:`command_line` unless given)."""
     from ilqg_envs import __version__
 
     return {
         "package": "ilqg-envs",
         "version": __version__,
         "git_commit": git_commit(),
-        "command": command if command is not None else " ".join(sys.argv),
+        "command": command if command is not None else command_line(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "created_unix": round(time.time(), 3),

@@ -1,9 +1,38 @@
-"""Smoke test of the core benchmark script (speed itself is measured by running it, not in tests)."""
+"""Smoke tests of the benchmark modules (speed itself is measured by running them, not in tests),
+and the per-player loop solver they compare with against solve_nash."""
 
-from baselines.experiments import bench_core
+import json
+
+import numpy as np
+
+from baselines.experiments import bench_core, bench_envs
 
 
-def test_bench_core_runs_and_reports_every_measurement(capsys):
-    res = bench_core.main(["--repeats", "1"])
-    assert len(res) == 8 and all(v > 0 for v in res.values())
+def test_bench_core_runs_and_reports_every_measurement(capsys, tmp_path):
+    res = bench_core.main(["--repeats", "1", "--json", str(tmp_path / "core.json")])
+    assert len(res) == 10 and all(v > 0 for v in res.values())
     assert "BLAS threads: 1" in capsys.readouterr().out
+    data = json.loads((tmp_path / "core.json").read_text())
+    assert data["results"] == res and data["metadata"]["config"]["repeats"] == 1
+    assert data["metadata"]["command"] and data["metadata"]["version"]
+
+
+def test_per_player_loop_solver_is_an_independent_nash_solver():
+    """The comparison of bench_core solves the same game: its policy is a Nash equilibrium (no player
+    gains by a unilateral change: nash_gap ~ 0) and equals solve_nash's."""
+    import ilqg_envs as il
+    from ilqg_envs.core.game import AffineStrategy
+    from ilqg_envs.scenarios import random_game
+
+    game = random_game(3, 4, [1, 2, 1], 6, seed=3)
+    K, a = bench_core.solve_nash_loop(game)
+    strategy = AffineStrategy([np.stack([K[t][i] for t in range(game.T)]) for i in range(3)],
+                              [np.stack([a[t][i] for t in range(game.T)]) for i in range(3)])
+    assert np.abs(il.nash_gap(game, strategy)).max() < 1e-9 * np.abs(il.expected_costs(game, strategy)).max()
+    assert bench_core.loop_agrees(game, il.solve_nash(game).strategy) < 1e-9
+
+
+def test_bench_envs_dict_loop_is_measured_beside_the_envs(tmp_path):
+    res = bench_envs.main(["--quick", "--only", "ilqg/LinearGaussian-v0", "dict-loop", "--json", str(tmp_path / "e.json")])
+    assert set(res) == {"ilqg/LinearGaussian-v0", "dict-loop (bare Python loop, paper's game)"}
+    assert json.loads((tmp_path / "e.json").read_text())["results"] == res

@@ -1,24 +1,32 @@
 """Benchmark of the environments: env-steps per second of every registered env, median of repeats, printed.
 
-    python scripts/bench_envs.py [--repeats 5] [--steps 20000] [--quick] [--json out.json]
+    python -m baselines.experiments.bench_envs [--repeats 5] [--steps 20000] [--quick]
+        [--json docs/results/bench/bench_envs.json]
 
 Each registered env (``ilqg_envs.envs.ENV_SPECS``) is made with its default kwargs and stepped
 with actions sampled once from its action spaces before timing (a pool of 64 joint actions,
 cycled), so the figure is the env's own cost per ``step``; resets at the episode ends are
 included.  An env whose entry point fails to import or construct is skipped, with the reason.
 Slow envs get fewer steps (each repeat is capped at about ``--budget`` seconds).  The batched
-env (``BatchedLQGameEnv``) on the paper's example counts ``num_envs`` env-steps per call.
+env (``BatchedLQGameEnv``) on the paper's example counts ``num_envs`` env-steps per call.  For
+comparison, ``dict-loop`` is a bare Python loop over the paper's linear dynamics with dict actions,
+observations and rewards (:func:`bench_dict_loop`: no spaces, checks or info), the least a
+dict-based multi-agent env can do per step.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
 import time
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
+
+from baselines.bench import run_benchmark
+from baselines.config import BenchConfig, param
+from baselines.results import run_metadata, write_json
 
 from ilqg_envs.envs import BatchedLQGameEnv, ENV_SPECS, make
 from ilqg_envs.scenarios import paper_linear_game
@@ -70,19 +78,52 @@ def bench_batched(num_envs: int, repeats: int, calls: int) -> float:
     return float(np.median(rates))
 
 
+def bench_dict_loop(repeats: int, steps: int) -> float:
+    """Env-steps/s of a bare dict-based loop over the paper's linear dynamics (see the module docstring)."""
+    game = paper_linear_game(constrained=False)
+    dyn, costs = game.dynamics, game.costs
+    agents = [f"agent_{i}" for i in range(game.n_players)]
+    rng = np.random.default_rng(0)
+    pool = [{a: rng.standard_normal(m) for a, m in zip(agents, game.input_dims)} for _ in range(64)]
+    L = np.linalg.cholesky(dyn.W[0] + 1e-12 * np.eye(dyn.n_states))
+
+    def episode_steps(n):
+        x, t = dyn.mu0.copy(), 0
+        t0 = time.perf_counter()
+        for k in range(n):
+            if t == dyn.T:
+                x, t = dyn.mu0.copy(), 0
+            u = pool[k % 64]
+            x = dyn.A[t] @ x + sum(dyn.B[i][t] @ u[a] for i, a in enumerate(agents)) + L @ rng.standard_normal(dyn.n_states)
+            obs = {a: x.copy() for a in agents}  # noqa: F841 - what a dict env hands back
+            rew = {a: -(x @ costs.Q[i][t] @ x + costs.l[i][t] @ x + u[a] @ costs.R[i][t] @ u[a])  # noqa: F841
+                   for i, a in enumerate(agents)}
+            t += 1
+        return time.perf_counter() - t0
+
+    episode_steps(min(steps, 200))
+    return float(np.median([steps / episode_steps(steps) for _ in range(repeats)]))
+
+
+@dataclass(frozen=True)
+class Config(BenchConfig):
+    QUICK: ClassVar[dict] = dict(repeats=2, steps=200, budget=0.3, batch_calls=40)
+    DESCRIPTION: ClassVar[str] = __doc__
+
+    repeats: int = param(5, "timed repetitions per env (the median is reported)", min=1)
+    steps: int = param(20000, "env steps per repetition (fewer for slow envs)", min=1)
+    budget: float = param(3.0, "seconds per repetition at most (approximately)", gt=0.0)
+    batch: tuple[int, ...] = param((1024,), "num_envs of the batched env", min=1)
+    batch_calls: int = param(2000, "step calls per repetition of the batched env", min=1)
+    only: tuple[str, ...] | None = param(None, "env ids to run, 'batched' and/or 'dict-loop' (default: all)")
+
+
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5, help="timed repetitions per env (median reported)")
-    ap.add_argument("--steps", type=int, default=20000, help="env steps per repetition (fewer for slow envs)")
-    ap.add_argument("--budget", type=float, default=3.0, help="seconds per repetition at most (approximately)")
-    ap.add_argument("--batch", type=int, nargs="+", default=[1024], help="num_envs of the batched env")
-    ap.add_argument("--batch-calls", type=int, default=2000, help="step calls per repetition of the batched env")
-    ap.add_argument("--only", nargs="*", default=None, help="env ids to run (default: all)")
-    ap.add_argument("--quick", action="store_true", help="tiny sizes, for smoke tests")
-    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
-    args = ap.parse_args(argv)
-    if args.quick:
-        args.repeats, args.steps, args.budget, args.batch_calls = 2, 200, 0.3, 40
+    """Parse ``argv``, measure, print; returns {label: env-steps/s or the reason it was skipped}."""
+    return run_benchmark(Config, _measure, argv)
+
+
+def _measure(args: Config) -> dict:
 
     results: dict[str, float | str] = {}
     print(f"env-steps/s, median of {args.repeats} repeats ({platform.processor() or platform.machine()}, "
@@ -104,9 +145,13 @@ def main(argv=None) -> dict:
             key = f"BatchedLQGameEnv(paper, num_envs={B})"
             results[key] = rate
             print(f"  {key:34s} {rate:14,.0f}")
+    if args.only is None or "dict-loop" in args.only:
+        rate = bench_dict_loop(args.repeats, args.steps)
+        key = "dict-loop (bare Python loop, paper's game)"
+        results[key] = rate
+        print(f"  {key:34s} {rate:14,.0f}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+        write_json(args.json, {"title": "env-steps/s", "results": results}, run_metadata(args))
     return results
 
 

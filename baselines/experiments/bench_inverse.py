@@ -1,6 +1,6 @@
 """Benchmark of the constrained solvers and the identifier: median wall time of repeated runs, printed.
 
-    python scripts/bench_inverse.py [--repeats 30] [--json out.json]
+    python -m baselines.experiments.bench_inverse [--repeats 30] [--json docs/results/bench/bench_inverse.json]
 
 Measures, on the paper's example (``paper_linear_game()``: N = 3, n = 3, T = 20, O = 40 shared
 constraints): ``solve_gne`` (exact C~, d~ and Lemke), its MILP variant (``method="milp"``, HiGHS,
@@ -14,22 +14,31 @@ identify < 150 ms.
 from __future__ import annotations
 
 import time
-
-import numpy as np
+from dataclasses import dataclass
+from typing import ClassVar
 
 from baselines.bench import median_time, report, run_benchmark
+from baselines.config import BenchConfig
 from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import identify
+from ilqg_envs.errors import SolverError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game
 
 
+@dataclass(frozen=True)
+class Config(BenchConfig):
+    QUICK: ClassVar[dict] = dict(repeats=3)
+    DESCRIPTION: ClassVar[str] = __doc__
+
+
 def main(argv=None) -> dict:
-    return run_benchmark(__doc__.splitlines()[0], _measure, argv)
+    return run_benchmark(Config, _measure, argv)
 
 
-def _measure(args) -> dict:
-    r = args.repeats
+def _measure(cfg: Config) -> dict:
+    r = cfg.repeats
+    milp_repeats = min(5, r)
 
     game = paper_linear_game(seed=0)
     gne = solve_gne(game)
@@ -40,13 +49,17 @@ def _measure(args) -> dict:
     X, U = sample_demonstrations(game, st, 1000, input_noise=0.05, seed=0)
     res = {
         "solve_gne paper (N=3, n=3, T=20, O=40) [ms]": 1e3 * median_time(lambda: solve_gne(game), r),
-        "solve_gne paper, method='milp' [ms] (5 runs)": 1e3 * median_time(lambda: solve_gne(game, method="milp"), 5, 1),
         "identify paper, defaults [ms]": 1e3 * median_time(lambda: identify(dyn, st, cons), r),
         "identify paper, dual='paper' [ms]": 1e3 * median_time(lambda: identify(dyn, st, cons, dual="paper"), r),
         "identify paper, first call incl. cvxpy compilation [ms]": 1e3 * first,
         "estimate_strategy, 1000 demonstrations [ms]": 1e3 * median_time(lambda: estimate_strategy(X, U), r),
     }
-    return report("constrained-solver and identifier benchmark", res, r, args.json, args.blas_threads)
+    key = f"solve_gne paper, method='milp' [ms] ({milp_repeats} runs)"
+    try:  # the MILP formulation is the comparison; a solver failure is reported, not fatal
+        res[key] = 1e3 * median_time(lambda: solve_gne(game, method="milp"), milp_repeats, 1)
+    except SolverError as exc:
+        res[key] = f"failed: {str(exc)[:160]}"
+    return report("constrained-solver and identifier benchmark", res, cfg)
 
 
 if __name__ == "__main__":
