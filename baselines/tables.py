@@ -1,0 +1,286 @@
+"""The tables of ``docs/benchmarks.md`` and of the README, generated from the committed results.
+
+    python -m baselines.tables            # rewrite docs/benchmarks.md and the README's generated region
+    python -m baselines.tables --check    # exit 1 when either differs from what the results give
+
+Every number comes from a JSON file under ``docs/results/`` written by an experiment or benchmark
+module (with its metadata: version, commit, command, configuration); every table names the command
+that wrote its file.  A file that is not there gives a line saying how to produce it instead of a
+table.  The README region lies between ``<!-- BEGIN GENERATED: benchmarks -->`` and
+``<!-- END GENERATED: benchmarks -->``; ``tests/test_tables.py`` checks that it equals what this
+module generates from the committed files, so text and results cannot drift.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ilqg_envs.core.io import atomic_write_bytes
+from ilqg_envs.errors import ConfigError, FileFormatError
+
+__all__ = ["SOURCES", "render_sections", "benchmarks_markdown", "readme_region", "replace_region", "main"]
+
+BEGIN = "<!-- BEGIN GENERATED: benchmarks -->"
+END = "<!-- END GENERATED: benchmarks -->"
+
+#: name -> (file under the results folder, the command that writes it)
+SOURCES = {
+    "constrained": ("constrained/constrained.json",
+                    "python -m baselines.experiments.reproduce_constrained --out docs/results/constrained"),
+    "intersection": ("intersection/intersection.json",
+                     "python -m baselines.experiments.reproduce_intersection --out docs/results/intersection"),
+    "robots": ("robots/robots.json", "python -m baselines.experiments.reproduce_robots --out docs/results/robots"),
+    "bench_core": ("bench/bench_core.json",
+                   "python -m baselines.experiments.bench_core --json docs/results/bench/bench_core.json"),
+    "bench_inverse": ("bench/bench_inverse.json",
+                      "python -m baselines.experiments.bench_inverse --json docs/results/bench/bench_inverse.json"),
+    "bench_envs": ("bench/bench_envs.json",
+                   "python -m baselines.experiments.bench_envs --json docs/results/bench/bench_envs.json"),
+    "bench_transfer": ("bench/bench_transfer.json",
+                       "python -m baselines.experiments.bench_transfer --json docs/results/bench/bench_transfer.json"),
+    "reward_recovery": ("baselines/reward_recovery.json",
+                        "python -m baselines.experiments.benchmark_reward_recovery --out docs/results/baselines"),
+    "transfer": ("baselines/transfer.json",
+                 "python -m baselines.experiments.benchmark_transfer --out docs/results/baselines"),
+}
+
+TITLES = {
+    "constrained": "Section IV.A: identification in the constrained game (Fig. 2)",
+    "intersection": "Section IV.B: the intersection, Fig. 5 (linear game, exact)",
+    "robots": "Section IV.C: the robots, Table I",
+    "bench_core": "Speed: the math core",
+    "bench_inverse": "Speed: the constrained solver and the identifier",
+    "bench_envs": "Speed: the environments (env-steps/s)",
+    "bench_transfer": "Speed: the transferability math",
+    "reward_recovery": "Baselines: PPO on the true vs the identified reward",
+    "transfer": "Baselines: expert vs PPO on perturbed worlds",
+}
+
+
+def _g(v, digits: int = 3) -> str:
+    """A number for a table: ``digits`` significant digits, thousands separators for large ones."""
+    if v is None:
+        return "-"
+    if isinstance(v, str):
+        return v
+    v = float(v)
+    if v != v:
+        return "nan"
+    if abs(v) >= 10 ** digits:
+        return f"{v:,.0f}"
+    return f"{v:.{digits}g}"
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(c if isinstance(c, str) else _g(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _provenance(data: dict) -> str:
+    m = data.get("metadata") or {}
+    commit = (m.get("git_commit") or "unknown")[:12]
+    return (f"Written by `{m.get('command') or '?'}` (ilqg-envs {m.get('version', '?')}, commit {commit}, "
+            f"Python {m.get('python', '?')}, numpy {m.get('numpy', '?')}).")
+
+
+# ----------------------------------------------------------------------------------------------
+# one renderer per results file: (data) -> markdown body
+
+
+def _constrained(d: dict) -> str:
+    s = d["summary"]
+    pg, rg, sc = s["paper_games"], s["random_games"], s["sample_complexity"]
+    rows = [
+        ["paper's example (randomised costs)", pg["n"], pg["ours_reproduces"], pg["paper_reproduces"],
+         _g(pg["ours_policy"]["max"], 2)],
+        ["random constrained games (l != 0, some constraints inactive)", rg["n"], rg["ours_reproduces"],
+         rg["paper_reproduces"], "-"],
+    ]
+    out = [_table(["games", "n", "reproduced, our dual step", "reproduced, the paper's dual step",
+                   "largest relative policy deviation (ours)"], rows), ""]
+    med = sc["median_identification_error"]
+    out += [f"Sample complexity (demonstrations with input noise {sc['input_noise']:g}; median relative policy "
+            f"error of the re-solved identified game; fitted log-log slope {sc['fitted_slope']:.2f}, "
+            f"n^-1/2 is -0.5):", "",
+            _table(["demonstrations n"] + list(med), [["median error"] + [_g(v) for v in med.values()]]), "",
+            f"Wall time {s['timings_s']['total']:.1f} s (paper games {s['timings_s']['paper_games']:.1f} s, random "
+            f"games {s['timings_s']['random_games']:.1f} s, sample complexity "
+            f"{s['timings_s']['sample_complexity']:.1f} s)."]
+    return "\n".join(out)
+
+
+def _intersection(d: dict) -> str:
+    h, summ = d["headline"], d["fig5_linear"]["summary"]
+    cfg = d["metadata"]["config"]
+    out = [f"Median over {cfg['realisations']} draws of |summed cost value perturbation| (eq. (16)), noise of size "
+           "epsilon on every entry of the identified costs and of (A, B); beside it the same with noise on the "
+           "costs only and on the dynamics only:", "",
+           _table(["epsilon"] + [_g(s["epsilon"]) for s in summ],
+                  [["both (the paper's)"] + [s["median_abs"] for s in summ],
+                   ["costs only"] + [s["median_abs_costs_only"] for s in summ],
+                   ["dynamics only"] + [s["median_abs_dynamics_only"] for s in summ]]), ""]
+    costs = h["by_part"].get("costs only", {})
+    gap = [s["log10_bound_over_measured"] for s in summ]
+    out += [f"Slope on epsilon <= {cfg['fit_max_epsilon']:g}: c = {_g(h['slope'], 4)} (log-log slope "
+            f"{h['loglog_slope']:.2f}); growth is linear up to epsilon = {_g(h['linear_until'])} and faster from "
+            f"{_g(h['nonlinear_from'])} (the first grid point whose median exceeds {cfg['linear_tolerance']:g} c "
+            f"epsilon). Costs only: linear up to {_g(costs.get('linear_until'))} (log-log slope "
+            f"{_g(costs.get('loglog_slope'))}). At epsilon = 0: {_g(h['epsilon_zero_total'], 2)} against an expert "
+            f"cost of {_g(h['expert_total_cost'], 4)}. Theorem 1's bound (constants one, xi = {_g(h['xi'], 4)}) "
+            f"exceeds the measured medians by 10^{min(gap):.0f} to 10^{max(gap):.0f}.", ""]
+    worlds = d.get("worlds") or {}
+    if worlds:
+        eps = sorted({s["epsilon"] for w in worlds.values() for s in w if s["epsilon"] > 0})
+        names = {"nonlinear": "RK4 world", "highway": "highway-env"}
+        rows = []
+        for e in eps:
+            row, lin = [_g(e)], []
+            for w in worlds:
+                s = next((s for s in worlds[w] if s["epsilon"] == e), None)
+                row.append("-" if s is None else f"{_g(s['median_abs_mc'])} +- {_g(s['median_mc_se'], 2)}")
+                lin.append("-" if s is None else _g(s["median_abs_linear"]))
+            rows.append(row + [" / ".join(lin)])
+        collisions = ", ".join(
+            f"{names.get(w, w)}: expert's costs {sum(s['expert_collisions'] for s in v)}, identified costs "
+            f"{sum(s['identified_collisions'] for s in v)}" for w, v in worlds.items())
+        out += [f"Other worlds (Monte Carlo, paired seeds; median over draws of |sum| +- median standard error; "
+                f"world perturbed by the draw's dynamics: {cfg['perturb_world']}):", "",
+                _table(["epsilon"] + [names.get(w, w) for w in worlds]
+                       + ["linear game, exact, same draws (" + " / ".join(names.get(w, w) for w in worlds) + ")"],
+                       rows), "",
+                f"Rollouts with a collision over the whole grid ({collisions}).", ""]
+    out.append(f"Wall time {h['wall_time_s']:.1f} s.")
+    return "\n".join(out)
+
+
+LABELS = {"lab_floor": "lab floor", "paper": "paper", "fabric": "fabric", "wet_floor": "wet floor"}
+
+
+def _robots(d: dict) -> str:
+    h = d["headline"]
+    rows = [[LABELS.get(s, s), f"{v['epsilon']:.3f}", _g(v["paper_epsilon"]), v["avg_abs_perturbation"],
+             f"{_g(v['precision_avg_abs'])} +- {_g(v['precision_avg_abs_se'], 2)}", _g(v["paper_perturbation"], 4),
+             _g(v["def2_exact"], 2)] for s, v in h["table"].items()]
+    return "\n".join([
+        "A run is one seeded noisy episode of the nonlinear robots on a surface under the Nash policy of the costs "
+        "identified on the lab floor; Delta is the expert costs' expected cost on that surface minus the run's "
+        "realised cost, summed over robots:", "",
+        _table(["surface", "epsilon (ours)", "epsilon (paper)", f"avg \\|Delta\\|, {h['runs']} runs",
+                f"{h.get('precision_runs', '')}-run estimate", "paper", "Definition 2, exact"], rows), "",
+        f"Wall time {h['wall_time_s']:.1f} s."])
+
+
+def _bench(d: dict) -> str:
+    rows = [[k, v if isinstance(v, str) else _g(v, 3)] for k, v in d["results"].items()]
+    return "\n".join([d.get("header", ""), "", _table(["measurement", "median"], rows)])
+
+
+def _reward_recovery(d: dict) -> str:
+    rows = [[r["agent"], r["method"], f"{r['return_mean']:.3f} +- {r['return_se']:.3f}", f"{r['optimum']:.3f}",
+             f"{r['gap_to_optimum']:.3f}"] for r in d["rows"]]
+    return _table(["agent", "method", "true-reward return", "optimum (exact)", "gap"], rows)
+
+
+def _transfer(d: dict) -> str:
+    by: dict = {}
+    for r in d["rows"]:
+        by.setdefault((r["part"], r["world"], r["epsilon"], r["method"]), []).append(r)
+    rows = []
+    for (part, world, eps, method), rs in by.items():
+        deg = [r["degradation"] for r in rs if "degradation" in r]
+        rows.append([part, world, "-" if eps is None else _g(eps), method,
+                     sum(r["return_mean"] for r in rs) / len(rs), sum(deg) / len(deg) if deg else None])
+    return _table(["part", "world", "epsilon", "method", "summed return", "degradation"], rows)
+
+
+RENDER = {"constrained": _constrained, "intersection": _intersection, "robots": _robots,
+          "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_transfer": _bench,
+          "reward_recovery": _reward_recovery, "transfer": _transfer}
+
+
+def _load(path: Path):
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except ValueError as exc:
+        raise FileFormatError(f"{path}: expected a results JSON file, found invalid JSON ({exc})") from None
+
+
+def render_sections(results_dir) -> dict[str, str]:
+    """{name: markdown section (heading, provenance, tables)} for every entry of :data:`SOURCES`."""
+    root = Path(results_dir)
+    sections = {}
+    for name, (rel, command) in SOURCES.items():
+        data = _load(root / rel)
+        head = f"### {TITLES[name]}"
+        if data is None:
+            sections[name] = f"{head}\n\nNot in the committed results yet: `{command}` writes `docs/results/{rel}`."
+        else:
+            sections[name] = f"{head}\n\n{_provenance(data)}\n\n{RENDER[name](data)}"
+    return sections
+
+
+#: what the README shows (the rest is in docs/benchmarks.md)
+README_SECTIONS = ("constrained", "intersection", "robots", "bench_core", "bench_inverse", "bench_envs")
+
+
+def benchmarks_markdown(results_dir) -> str:
+    sections = render_sections(results_dir)
+    return "\n\n".join(["# Benchmarks and reproduced results",
+                        "Generated by `python -m baselines.tables` from the JSON files in `docs/results/`; do not "
+                        "edit by hand. Each table names the command that wrote its file. Timings are medians of "
+                        "repeated runs on the machine named in the file's header line (a shared 2-core machine "
+                        "for the committed ones: expect spread)."] + list(sections.values())) + "\n"
+
+
+def readme_region(results_dir) -> str:
+    sections = render_sections(results_dir)
+    body = ["Generated by `python -m baselines.tables` from `docs/results/` (every table with the command "
+            "that wrote its file; all tables, including the transferability timings and the RL baselines, in "
+            "[docs/benchmarks.md](docs/benchmarks.md))."]
+    body += [sections[n] for n in README_SECTIONS]
+    return "\n\n".join(body)
+
+
+def replace_region(text: str, region: str) -> str:
+    """``text`` with the part between the BEGIN/END markers replaced by ``region``."""
+    i, j = text.find(BEGIN), text.find(END)
+    if i < 0 or j < i:
+        raise FileFormatError(f"README: expected the markers {BEGIN!r} ... {END!r}, found none")
+    return text[: i + len(BEGIN)] + "\n" + region + "\n" + text[j:]
+
+
+def main(argv=None) -> int:
+    """Write (or with ``--check`` compare) docs/benchmarks.md and the README region; returns 0 when
+    up to date or written, 1 when ``--check`` finds a difference."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", default="docs/results", help="folder of the results JSON files (default docs/results)")
+    ap.add_argument("--benchmarks", default="docs/benchmarks.md", help="file to write (default docs/benchmarks.md)")
+    ap.add_argument("--readme", default="README.md", help="README whose generated region is replaced (default README.md)")
+    ap.add_argument("--check", action="store_true", help="write nothing; exit 1 when a file is not up to date")
+    args = ap.parse_args(argv)
+    if not Path(args.results).is_dir():
+        raise ConfigError(f"--results: expected a folder of results, found {args.results!r}")
+    bench_path, readme_path = Path(args.benchmarks), Path(args.readme)
+    new_bench = benchmarks_markdown(args.results)
+    old_readme = readme_path.read_text()
+    new_readme = replace_region(old_readme, readme_region(args.results))
+    old_bench = bench_path.read_text() if bench_path.is_file() else None
+    if args.check:
+        stale = [str(p) for p, old, new in ((bench_path, old_bench, new_bench), (readme_path, old_readme, new_readme))
+                 if old != new]
+        print("up to date" if not stale else f"not up to date: {', '.join(stale)} (run python -m baselines.tables)")
+        return 1 if stale else 0
+    atomic_write_bytes(bench_path, new_bench.encode())
+    atomic_write_bytes(readme_path, new_readme.encode())
+    print(f"wrote {bench_path} and the generated region of {readme_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
