@@ -22,12 +22,13 @@ __all__ = ["run_metadata", "write_json", "write_csv", "git_commit", "command_lin
 
 
 def git_commit() -> str | None:
-    """The current git commit of the source tree, or None outside a checkout."""
+    """The current git commit of the source tree (``-dirty`` when a tracked file other than the
+    committed results under ``docs/results/`` differs from it), or None outside a checkout."""
+    here = Path(__file__).resolve().parent
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent, capture_output=True,
-                             text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).resolve().parent,
-                               capture_output=True, text=True, timeout=5)
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)",
+                                ":(top,exclude)docs/results"], cwd=here, capture_output=True, text=True, timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0:

@@ -32,6 +32,9 @@ SOURCES = {
                     "python -m baselines.experiments.reproduce_constrained --out docs/results/constrained"),
     "intersection": ("intersection/intersection.json",
                      "python -m baselines.experiments.reproduce_intersection --out docs/results/intersection"),
+    "intersection_perturbed": ("intersection_perturbed/intersection.json",
+                               "python -m baselines.experiments.reproduce_intersection --perturb-world "
+                               "--out docs/results/intersection_perturbed"),
     "robots": ("robots/robots.json", "python -m baselines.experiments.reproduce_robots --out docs/results/robots"),
     "bench_core": ("bench/bench_core.json",
                    "python -m baselines.experiments.bench_core --json docs/results/bench/bench_core.json"),
@@ -50,6 +53,7 @@ SOURCES = {
 TITLES = {
     "constrained": "Section IV.A: identification in the constrained game (Fig. 2)",
     "intersection": "Section IV.B: the intersection, Fig. 5 (linear game, exact)",
+    "intersection_perturbed": "Section IV.B: the nonlinear worlds perturbed like the linear model (--perturb-world)",
     "robots": "Section IV.C: the robots, Table I",
     "bench_core": "Speed: the math core",
     "bench_inverse": "Speed: the constrained solver and the identifier",
@@ -132,7 +136,16 @@ def _intersection(d: dict) -> str:
             f"{_g(costs.get('loglog_slope'))}). At epsilon = 0: {_g(h['epsilon_zero_total'], 2)} against an expert "
             f"cost of {_g(h['expert_total_cost'], 4)}. Theorem 1's bound (constants one, xi = {_g(h['xi'], 4)}) "
             f"exceeds the measured medians by 10^{min(gap):.0f} to 10^{max(gap):.0f}.", ""]
+    out += _worlds(d)
+    out.append(f"Wall time {h['wall_time_s']:.1f} s.")
+    return "\n".join(out)
+
+
+def _worlds(d: dict) -> list[str]:
+    """The nonlinear worlds' table of an intersection results file (lines)."""
+    cfg = d["metadata"]["config"]
     worlds = d.get("worlds") or {}
+    out = []
     if worlds:
         eps = sorted({s["epsilon"] for w in worlds.values() for s in w if s["epsilon"] > 0})
         names = {"nonlinear": "RK4 world", "highway": "highway-env"}
@@ -153,8 +166,11 @@ def _intersection(d: dict) -> str:
                        + ["linear game, exact, same draws (" + " / ".join(names.get(w, w) for w in worlds) + ")"],
                        rows), "",
                 f"Rollouts with a collision over the whole grid ({collisions}).", ""]
-    out.append(f"Wall time {h['wall_time_s']:.1f} s.")
-    return "\n".join(out)
+    return out
+
+
+def _intersection_perturbed(d: dict) -> str:
+    return "\n".join(_worlds(d) + [f"Wall time {d['headline']['wall_time_s']:.1f} s."])
 
 
 LABELS = {"lab_floor": "lab floor", "paper": "paper", "fabric": "fabric", "wet_floor": "wet floor"}
@@ -197,7 +213,8 @@ def _transfer(d: dict) -> str:
     return _table(["part", "world", "epsilon", "method", "summed return", "degradation"], rows)
 
 
-RENDER = {"constrained": _constrained, "intersection": _intersection, "robots": _robots,
+RENDER = {"constrained": _constrained, "intersection": _intersection,
+          "intersection_perturbed": _intersection_perturbed, "robots": _robots,
           "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_transfer": _bench,
           "reward_recovery": _reward_recovery, "transfer": _transfer}
 
@@ -226,7 +243,8 @@ def render_sections(results_dir) -> dict[str, str]:
 
 
 #: what the README shows (the rest is in docs/benchmarks.md)
-README_SECTIONS = ("constrained", "intersection", "robots", "bench_core", "bench_inverse", "bench_envs")
+README_SECTIONS = ("constrained", "intersection", "intersection_perturbed", "robots", "bench_core", "bench_inverse",
+                   "bench_envs")
 
 
 def benchmarks_markdown(results_dir) -> str:

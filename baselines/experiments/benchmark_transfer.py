@@ -133,7 +133,9 @@ class Part:
         view = game_view(env)
         # the world's game: its true costs on its (perturbed) dynamics (a perturbed nonlinear world keeps its
         # nominal env.game; its perturbed linearisation is the wrapper's perturbed_game)
-        truth = getattr(env, "perturbed_game", None) or env.unwrapped.game
+        truth = getattr(env, "perturbed_game", None)
+        if truth is None:
+            truth = env.unwrapped.game
         strategies = {"equilibrium": equilibrium_strategy(truth), "expert_transfer": self.expert.transfer(env).strategy,
                       "expert_fixed": self.expert.strategy}
         rows = []
@@ -155,11 +157,12 @@ class Part:
 def epsilon_grid(part: Part, args, bar, world: str, make_env=None, realisations=None) -> list[dict]:
     """The methods on DynamicsPerturbation(world, eps, seed=r); exact on linear worlds, else Monte Carlo."""
     rows = []
-    make_env = make_env or part.env_fn
+    if make_env is None:
+        make_env = part.env_fn
     exact = make_env is part.env_fn
     nominal_game = part.env_fn().game
     for eps in args.epsilons:
-        seeds = [0] if eps == 0 else range(realisations or args.realisations)
+        seeds = [0] if eps == 0 else range(args.realisations if realisations is None else realisations)
         for r in seeds:
             env = DynamicsPerturbation(make_env(), eps, seed=int(r))
             cvp = cost_value_perturbation(nominal_game, part.expert.game.costs, env.perturbed_dynamics)
