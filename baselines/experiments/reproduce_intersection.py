@@ -665,12 +665,9 @@ def headline(h: dict) -> str:
 def main(argv=None) -> dict:
     """Parse ``argv``, run, write the figures and files, print the headline; returns the headline
     numbers (also in ``intersection.json``) with ``files``: {name: path}."""
-    cfg = parse_args(argv)
-    result = run(cfg)
-    files = {**make_figures(result, cfg.out), **write_files(result, cfg.out)}
-    print(headline(result.headline))
-    print(f"files in {cfg.out}/")
-    return {**result.headline, "files": {k: str(v) for k, v in files.items()}}
+    from baselines.experiments import run_main
+
+    return run_main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":
