@@ -18,26 +18,26 @@ import pytest
 
 from ilqg_envs.errors import ConfigError
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 PAPER_TABLE_I_EPSILON = {"lab_floor": 0.0, "paper": 0.195, "fabric": 0.618, "wet_floor": 2.81}
 
 
-def _run(tmp_path_factory, script: str, result: str):
-    """Run ``scripts/<script>`` with --quick into a fresh folder: (module dict, folder, headline, JSON)."""
-    mod = vars(importlib.import_module(f"baselines.experiments.{Path(script).stem}"))
-    out = tmp_path_factory.mktemp(Path(script).stem)
+def _run(tmp_path_factory, name: str, result: str):
+    """Run ``baselines.experiments.<name>.main`` with --quick into a fresh folder: (module dict, folder,
+    headline, JSON)."""
+    mod = vars(importlib.import_module(f"baselines.experiments.{name}"))
+    out = tmp_path_factory.mktemp(name)
     headline = mod["main"](["--quick", "--out", str(out), "--no-progress"])
     return mod, out, headline, json.loads((out / result).read_text())
 
 
 @pytest.fixture(scope="module")
 def intersection(tmp_path_factory):
-    return _run(tmp_path_factory, "reproduce_intersection.py", "intersection.json")
+    return _run(tmp_path_factory, "reproduce_intersection", "intersection.json")
 
 
 @pytest.fixture(scope="module")
 def robots(tmp_path_factory):
-    return _run(tmp_path_factory, "reproduce_robots.py", "robots.json")
+    return _run(tmp_path_factory, "reproduce_robots", "robots.json")
 
 
 def _csv_rows(path: Path) -> list[dict]:
@@ -197,3 +197,16 @@ def test_robots_rejects_bad_arguments(robots):
         mod["parse_args"](["--surfaces", "paper,ice"])
     with pytest.raises(SystemExit):  # --quick and --full exclude each other
         mod["parse_args"](["--quick", "--full"])
+
+
+def test_robots_main_prints_table_one(robots, capsys):
+    mod, _, headline, _ = robots
+    text = mod["headline"](headline)
+    assert text.startswith("Table I (10 runs per surface")
+    for label in ("Lab floor (expert)", "Paper", "Fabric", "Wet floor"):
+        assert f"\n{label} " in text
+    # main prints exactly this (robots is fast enough to run once more here, at 2 precision runs)
+    mod["main"](["--quick", "--precision-runs", "2", "--surfaces", "lab_floor", "--out", str(robots[1] / "again"),
+                 "--no-progress"])
+    out = capsys.readouterr().out
+    assert "Table I (10 runs per surface" in out and "Lab floor (expert)" in out
