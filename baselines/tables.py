@@ -192,7 +192,8 @@ def _robots(d: dict) -> str:
 
 def _bench(d: dict) -> str:
     rows = [[k, v if isinstance(v, str) else _g(v, 3)] for k, v in d["results"].items()]
-    return "\n".join([d.get("header", ""), "", _table(["measurement", "median"], rows)])
+    head = [d["header"], ""] if d.get("header") else []
+    return "\n".join(head + [_table(["measurement", "median"], rows)])
 
 
 def _reward_recovery(d: dict) -> str:

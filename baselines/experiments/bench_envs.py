@@ -126,8 +126,9 @@ def main(argv=None) -> dict:
 def _measure(args: Config) -> dict:
 
     results: dict[str, float | str] = {}
-    print(f"env-steps/s, median of {args.repeats} repeats ({platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, numpy {np.__version__})")
+    header = (f"env-steps/s, median of {args.repeats} repeats ({platform.processor() or platform.machine()}, "
+              f"{os.cpu_count()} cores, numpy {np.__version__})")
+    print(header)
     for env_id in ENV_SPECS:
         if args.only is not None and env_id not in args.only:
             continue
@@ -151,7 +152,7 @@ def _measure(args: Config) -> dict:
         results[key] = rate
         print(f"  {key:34s} {rate:14,.0f}")
     if args.json:
-        write_json(args.json, {"title": "env-steps/s", "results": results}, run_metadata(args))
+        write_json(args.json, {"title": "env-steps/s", "header": header, "results": results}, run_metadata(args))
     return results
 
 
