@@ -1,0 +1,48 @@
+"""The one configuration mechanism of the experiments (baselines.config): every experiment module's
+Config parses its command line the same way, and users' values are kept or refused, never replaced."""
+
+import importlib
+from dataclasses import fields
+
+import pytest
+
+from baselines.config import BenchConfig, ConfigBase, ExperimentConfig, build_parser
+from ilqg_envs.errors import ConfigError
+
+MODULES = ["reproduce_constrained", "reproduce_intersection", "reproduce_robots", "benchmark_reward_recovery",
+           "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs"]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_every_experiment_parses_defaults_quick_and_full_alike(name):
+    Config = importlib.import_module(f"baselines.experiments.{name}").Config
+    assert issubclass(Config, (ExperimentConfig, BenchConfig))
+    assert Config.from_argv([]) == Config() == Config.from_argv(["--full"])
+    assert Config.from_argv(["--quick"]) == Config(**Config.QUICK, quick=True)
+    help_text = " ".join(build_parser(Config).format_help().split())
+    for f in fields(Config):
+        if f.metadata.get("cli", True) and f.type not in ("bool",):
+            assert f"--{f.name.replace('_', '-')}" in help_text or f.metadata.get("flag") in help_text
+    with pytest.raises(SystemExit):
+        Config.from_argv(["--quick", "--full"])
+    with pytest.raises(ConfigError, match="unknown key"):
+        Config.from_kwargs(no_such_option=1)
+
+
+def test_values_are_checked_and_kept():
+    from baselines.experiments.reproduce_intersection import Config
+
+    cfg = Config.from_argv(["--epsilons", "0.1,0.01", "0.05", "--worlds", "", "--seed", "0"])
+    assert cfg.epsilons == (0.01, 0.05, 0.1) and cfg.worlds == () and cfg.seed == 0
+    assert Config.from_kwargs(jitter=0).jitter == 0.0  # a user's 0 stays 0
+    with pytest.raises(ConfigError, match=r"jitter: expected a number >= 0.0, found -1.0"):
+        Config.from_kwargs(jitter=-1)
+    with pytest.raises(ConfigError, match=r"realisations: expected an int, found '3'"):
+        Config.from_kwargs(realisations="3")
+    with pytest.raises(ConfigError, match=r"linear_tolerance: expected a number > 1.0, found 1.0"):
+        Config.from_kwargs(linear_tolerance=1)
+    with pytest.raises(ConfigError, match=r"fig4_epsilons: expected a sequence of numbers, found 0.1"):
+        Config.from_kwargs(fig4_epsilons=0.1)
+    with pytest.raises(ConfigError, match=r"identify_tau: expected a finite number, found nan"):
+        Config.from_kwargs(identify_tau=float("nan"))
+    assert issubclass(Config, ConfigBase)
