@@ -1,8 +1,8 @@
 """Reward recovery: PPO on the true reward vs PPO on the identified reward, both evaluated on the
 true reward (and AIRL from the ``imitation`` package when it is importable).
 
-    .venv/bin/python scripts/benchmark_reward_recovery.py            # default (~10 min on 2 cores)
-    .venv/bin/python scripts/benchmark_reward_recovery.py --quick    # smoke test (< 1 min)
+    python -m baselines.experiments.benchmark_reward_recovery            # default (~10 min on 2 cores)
+    python -m baselines.experiments.benchmark_reward_recovery --quick    # smoke test (< 1 min)
 
 Setting: the paper's 3-player linear-Gaussian game (Section IV.A, unconstrained, game seed 0).
 The identified costs theta_hat come from demonstrations of the equilibrium collected in the env

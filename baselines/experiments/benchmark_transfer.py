@@ -1,8 +1,8 @@
 """Transfer: the inverse-LQG expert vs PPO agents, all built on the nominal world, evaluated on
 perturbed worlds.
 
-    .venv/bin/python scripts/benchmark_transfer.py            # default (~15 min on 2 cores)
-    .venv/bin/python scripts/benchmark_transfer.py --quick    # smoke test (~1-2 min)
+    python -m baselines.experiments.benchmark_transfer            # default (~15 min on 2 cores)
+    python -m baselines.experiments.benchmark_transfer --quick    # smoke test (~1-2 min)
 
 On the nominal world the expert identifies costs theta_hat from demonstrations of the
 equilibrium (:meth:`baselines.expert.InverseLQGExpert.from_demonstrations`), and PPO trains one

@@ -1,7 +1,7 @@
 """Reproduce the paper's Section IV.A (Fig. 2, Fig. 3): cost identification in the constrained LQG game.
 
-    .venv/bin/python scripts/reproduce_constrained.py            # full run (100 + 100 games, < 60 s)
-    .venv/bin/python scripts/reproduce_constrained.py --quick    # smoke run (a few seconds)
+    python -m baselines.experiments.reproduce_constrained            # full run (100 + 100 games, about 1 min on 2 cores)
+    python -m baselines.experiments.reproduce_constrained --quick    # smoke run (seconds)
 
 Pipeline, for each of ``n_games`` randomised games of the paper's example
 (``paper_linear_game(seed)``: N = 3, x in R^3, A = I, B^i = e_i, diagonal Q, R uniform in

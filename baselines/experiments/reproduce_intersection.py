@@ -1,8 +1,8 @@
 """Reproduce the paper's Fig. 4 and Fig. 5 (Section IV.B) on the three-car intersection, and transfer
 the identified costs to the nonlinear (RK4) and highway-env worlds.
 
-    .venv/bin/python scripts/reproduce_intersection.py            # full run (~1.5 min on 2 cores)
-    .venv/bin/python scripts/reproduce_intersection.py --quick    # smoke run (~15 s)
+    python -m baselines.experiments.reproduce_intersection            # full run (~1.5 min on 2 cores)
+    python -m baselines.experiments.reproduce_intersection --quick    # smoke run (under a minute)
 
 Pipeline (the paper's, in our conventions):
 

@@ -1,8 +1,8 @@
 """Reproduce the paper's Table I and Fig. 7 (Section IV.C): costs identified on the lab floor, transferred
 to the robots on paper, fabric and a wet floor.
 
-    .venv/bin/python scripts/reproduce_robots.py            # full run (a few seconds)
-    .venv/bin/python scripts/reproduce_robots.py --quick    # smoke run
+    python -m baselines.experiments.reproduce_robots            # full run (seconds)
+    python -m baselines.experiments.reproduce_robots --quick    # smoke run
 
 Pipeline:
 
