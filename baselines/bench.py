@@ -50,7 +50,7 @@ def run_benchmark(config_cls: type[BenchConfig], measure, argv=None) -> dict:
         return measure(cfg)
 
 
-def report(title: str, results: dict, config: BenchConfig, units: dict | None = None) -> dict:
+def report(title: str, results: dict, config: BenchConfig) -> dict:
     """Print ``results`` ({label: value}) under a header naming the versions; write ``config.json``
     (when set) with the run's metadata."""
     from ilqg_envs import __version__
