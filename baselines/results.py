@@ -18,16 +18,17 @@ import numpy as np
 
 from ilqg_envs.core.io import atomic_write_bytes
 
-__all__ = ["run_metadata", "write_json", "write_csv", "git_commit"]
+__all__ = ["run_metadata", "write_json", "write_csv", "git_commit", "command_line"]
 
 
 def git_commit() -> str | None:
-    """The current git commit of the source tree, or None outside a checkout."""
+    """The current git commit of the source tree (``-dirty`` when a tracked file other than the
+    committed results under ``docs/results/`` differs from it), or None outside a checkout."""
+    here = Path(__file__).resolve().parent
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent, capture_output=True,
-                             text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).resolve().parent,
-                               capture_output=True, text=True, timeout=5)
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)",
+                                ":(top,exclude)docs/results"], cwd=here, capture_output=True, text=True, timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0:
@@ -51,15 +52,31 @@ def _plain(obj):
     return obj
 
 
+def command_line(argv: list[str] | None = None) -> str:
+    """The command that is running, as a user would type it: an experiment module or a scripts/ shim
+    started by path becomes ``python -m baselines.experiments.<name> ...``; anything else (e.g. the
+    ``ilqg`` command) is the program's base name and its arguments."""
+    argv = list(sys.argv if argv is None else argv)
+    if not argv:
+        return ""
+    prog = Path(argv[0])
+    if prog.suffix == ".py" and prog.parent.name in ("experiments", "scripts"):
+        head = f"python -m baselines.experiments.{prog.stem}"
+    else:
+        head = prog.name
+    return " ".join([head] + argv[1:])
+
+
 def run_metadata(config, seeds=None, command: str | None = None) -> dict:
-    """What a result file must carry to be regenerated: version, commit, seeds, configuration."""
+    """What a result file must carry to be regenerated: version, commit, seeds, configuration, and
+    the command line (:func:`command_line` unless given)."""
     from ilqg_envs import __version__
 
     return {
         "package": "ilqg-envs",
         "version": __version__,
         "git_commit": git_commit(),
-        "command": command if command is not None else " ".join(sys.argv),
+        "command": command if command is not None else command_line(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "created_unix": round(time.time(), 3),
