@@ -20,7 +20,8 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ilqg_envs.core.estimate import estimate_strategy
-from ilqg_envs.core.evaluate import expected_costs, nash_gap
+from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.core.game import AffineStrategy
 from ilqg_envs.errors import (ConfigError, GameDimensionError, InfeasibleConstraintsError, InsufficientDataError,
                               SolverError)

@@ -5,7 +5,8 @@ The math core (``ilqg_envs.core``) imports no RL library; environments and basel
 
 from .core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from .core.nash import NashBatchSolution, NashSolution, solve_nash, solve_nash_batch
-from .core.evaluate import expected_costs, nash_gap, propagate, simulate
+from .core.evaluate import expected_costs, propagate, simulate
+from .core.best_response import nash_gap
 from .core.gne import GNESolution, solve_gne
 from .core.inverse import Identification, identify, reproduction_errors
 from .core.estimate import estimate_strategy, identify_from_demonstrations

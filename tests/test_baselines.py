@@ -18,7 +18,8 @@ from stable_baselines3 import PPO
 from baselines.expert import InverseLQGExpert
 from baselines.metrics import evaluate_policy, fit_affine_strategy, mean_se, nash_reference, run_episodes
 from baselines.sb3_agents import TrainedModel, joint_policy, read_training_curve, train_shared, train_single_agent
-from ilqg_envs.core.evaluate import expected_costs, nash_gap, simulate
+from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.evaluate import expected_costs, simulate
 from ilqg_envs.core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from ilqg_envs.core.lqr import lqr_affine
 from ilqg_envs.envs import LQGameParallelEnv, make_paper_linear_env

@@ -9,10 +9,10 @@ lambda >= 0, g <= 0, lambda'g = 0); C~ and d~ agree with finite differences of r
 import numpy as np
 import pytest
 
-from ilqg_envs.core.evaluate import best_response_costs, expected_costs, nash_gap, propagate
+from ilqg_envs.core.best_response import best_response_costs, constrained_best_response_costs, nash_gap
+from ilqg_envs.core.evaluate import expected_costs, propagate
 from ilqg_envs.core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
-from ilqg_envs.core.gne import (augmented_linear_terms, constrained_best_response_costs, gne_linearization,
-                                solve_gne)
+from ilqg_envs.core.gne import augmented_linear_terms, gne_linearization, solve_gne
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.errors import ConfigError, GameDimensionError, InfeasibleConstraintsError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
@@ -180,7 +180,8 @@ def test_best_response_on_a_profile_fitted_to_data_is_finite_and_near_zero():
     """Regression: an affine fit of 50 noise-free demonstrations meets the constraints only to ~1e-9;
     an interior-point solve once returned a Nash gap of -3.8e11 here."""
     from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
-    from ilqg_envs.core.evaluate import expected_costs, nash_gap
+    from ilqg_envs.core.best_response import nash_gap
+    from ilqg_envs.core.evaluate import expected_costs
 
     game = paper_linear_game(0)
     gne = solve_gne(game)
@@ -192,20 +193,16 @@ def test_best_response_on_a_profile_fitted_to_data_is_finite_and_near_zero():
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_exact_best_response_agrees_with_an_interior_point_solve(seed):
+def test_exact_best_response_agrees_with_an_interior_point_solve(seed, monkeypatch):
     """The dual-LCP route and cvxpy/Clarabel (independent methods) give the same constrained best
     response on perturbed (non-equilibrium) profiles of random constrained games."""
-    from ilqg_envs.core import gne as G
+    from ilqg_envs.core import best_response as G
 
     game = random_game(3, 3, [1, 2, 1], 6, seed=seed, constrained=True)
     rng = np.random.default_rng(seed)
     s = solve_gne(game).strategy
     s = AffineStrategy(s.K, [a + 0.05 * rng.standard_normal(a.shape) for a in s.alpha])
     exact = G.constrained_best_response_costs(game, s)
-    orig = G._convex_qp_value
-    try:
-        G._convex_qp_value = lambda *a, **k: None  # force the interior-point route
-        ipm = G.constrained_best_response_costs(game, s)
-    finally:
-        G._convex_qp_value = orig
+    monkeypatch.setattr(G, "_convex_qp_value", lambda *a, **k: None)  # force the interior-point route
+    ipm = G.constrained_best_response_costs(game, s)
     np.testing.assert_allclose(exact, ipm, rtol=1e-7, atol=1e-9)

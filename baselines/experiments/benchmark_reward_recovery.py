@@ -33,7 +33,8 @@ import numpy as np
 from baselines.expert import InverseLQGExpert
 from baselines.metrics import fit_affine_strategy, mean_se, run_episodes
 from baselines.sb3_agents import PeriodicEvaluation, TrainedModel, train_single_agent
-from ilqg_envs.core.evaluate import expected_costs, nash_gap
+from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.envs import make_paper_linear_env
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.wrappers import IdentifiedReward, SingleAgentEnv, StrategyPolicy, equilibrium_strategy, game_view

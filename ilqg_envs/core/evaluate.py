@@ -1,4 +1,4 @@
-"""Exact evaluation (means, covariances, expected costs), Monte Carlo, and the Nash gap.
+"""Exact evaluation (means, covariances, expected costs) and Monte Carlo rollouts.
 
 For a strategy u_t^i = -K_t^i x_t - alpha_t^i the closed loop is x_{t+1} = F_t x_t - beta_t + w_t
 with F_t = A_t - sum_i B_t^i K_t^i and beta_t = sum_i B_t^i alpha_t^i, so
@@ -17,9 +17,9 @@ import numpy as np
 
 from ..errors import GameDimensionError, SolverError
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame
-from .lqr import lqr_affine
+from .validation import check_game_strategy
 
-__all__ = ["Propagation", "Rollouts", "closed_loop", "propagate", "expected_costs", "simulate", "nash_gap"]
+__all__ = ["Propagation", "Rollouts", "closed_loop", "propagate", "expected_costs", "simulate"]
 
 
 class Propagation(NamedTuple):
@@ -36,14 +36,6 @@ class Rollouts(NamedTuple):
     states: np.ndarray
     inputs: list
     costs: np.ndarray
-
-
-def _check(game, strategy, need_game=True):
-    if need_game and not isinstance(game, LQGame):
-        raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
-    if not isinstance(strategy, AffineStrategy):
-        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
-    strategy.check_compatible(game)
 
 
 def closed_loop(dynamics: LinearGaussianDynamics, strategy: AffineStrategy):
@@ -83,7 +75,7 @@ def propagate(game: LQGame | LinearGaussianDynamics, strategy: AffineStrategy) -
     dyn = game.dynamics if isinstance(game, LQGame) else game
     if not isinstance(dyn, LinearGaussianDynamics):
         raise GameDimensionError(f"game: expected an LQGame or LinearGaussianDynamics, found {type(game).__name__}")
-    _check(dyn, strategy, need_game=False)
+    check_game_strategy(dyn, strategy, need_game=False)
     return _propagate(dyn, strategy)
 
 
@@ -104,7 +96,7 @@ def _expected_costs_from(game: LQGame, strategy: AffineStrategy, prop: Propagati
 
 def expected_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
     """Exact expected cost of eq. (2) for every player, (N,): mean part plus covariance traces."""
-    _check(game, strategy)
+    check_game_strategy(game, strategy)
     return _expected_costs_from(game, strategy, _propagate(game.dynamics, strategy))
 
 
@@ -126,7 +118,7 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
         :class:`Rollouts` with states (R, T+1, n), inputs (list of (R, T, m_i)) and the realised
         per-player cost of eq. (2), costs (R, N).
     """
-    _check(game, strategy)
+    check_game_strategy(game, strategy)
     if not isinstance(n_rollouts, (int, np.integer)) or n_rollouts < 1:
         raise GameDimensionError(f"n_rollouts: expected an integer >= 1, found {n_rollouts!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -167,41 +159,12 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
     return Rollouts(states, inputs, costs)
 
 
-def others_fixed(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, i: int):
-    """Player i's dynamics with the other players on ``strategy``: x' = A_i x + B^i u^i + drift + w.
-
-    Returns (A_i (T, n, n), drift (T, n)) with A_i = A - sum_{j != i} B^j K^j and
-    drift = -sum_{j != i} B^j alpha^j.
-    """
-    others = np.ones(dynamics.B_all.shape[-1], dtype=bool)
-    others[strategy.input_slices[i]] = False
-    Bo = dynamics.B_all[..., others]
-    return dynamics.A - Bo @ strategy.K_all[:, others], -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+#: Names that moved to :mod:`ilqg_envs.core.best_response` (it builds on this module, so this
+#: module cannot import them back without an import cycle).
+_MOVED = ("nash_gap", "others_fixed", "best_response_costs")
 
 
-def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
-    """(N,) each player's least expected cost over its own affine feedback, the others fixed.
-
-    Unconstrained games only; an independent single-player LQ solve (:func:`lqr_affine`).
-    """
-    dyn, costs = game.dynamics, game.costs
-    out = np.empty(game.n_players)
-    for i in range(game.n_players):
-        A_i, drift = others_fixed(dyn, strategy, i)
-        out[i] = lqr_affine(A_i, dyn.B[i], costs.Q[i], costs.l[i], costs.R[i], dyn.W, dyn.mu0, dyn.Sigma0, drift)[2]
-    return out
-
-
-def nash_gap(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
-    """(N,) each player's expected cost minus its best unilateral-deviation cost (others fixed).
-
-    Non-negative up to round-off, and about zero exactly at an equilibrium.  For games with
-    shared constraints the best response must keep the expected state feasible (a convex QP in
-    the player's offsets, see :mod:`ilqg_envs.core.gne`).
-    """
-    _check(game, strategy)
-    if game.is_constrained:
-        from .gne import constrained_best_response_costs
-
-        return expected_costs(game, strategy) - constrained_best_response_costs(game, strategy)
-    return expected_costs(game, strategy) - best_response_costs(game, strategy)
+def __getattr__(name):
+    if name in _MOVED:
+        raise AttributeError(f"ilqg_envs.core.evaluate.{name} moved to ilqg_envs.core.best_response.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -31,7 +31,8 @@ in general neither symmetric nor definite (Remark 1), so it is solved exactly by
 feedback Nash of the augmented game, and the residuals are measured on its exactly propagated mean
 trajectory, independently of C~.
 
-:func:`constrained_best_response_costs` is the independent certificate used by ``nash_gap``.
+The independent certificate of a solution, each player's best response under the shared constraints
+(used by ``nash_gap``), lives in :mod:`ilqg_envs.core.best_response`.
 """
 
 from __future__ import annotations
@@ -41,14 +42,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
-from .evaluate import expected_costs, others_fixed, propagate
+from .evaluate import expected_costs, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
-from .lcp import LCPResult, solve_lcp
-from .lqr import lqr_affine
+from .lcp import LCPResult, infeasible_rows, solve_lcp
 from .nash import NashSolution, solve_nash
 
-__all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "constrained_best_response_costs",
-           "augmented_linear_terms", "ACTIVE_TOL"]
+__all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "augmented_linear_terms", "ACTIVE_TOL"]
 
 #: A constraint row counts as active when g_o >= -ACTIVE_TOL * (1 + |d_o| + |C_o| |E x|_inf).
 ACTIVE_TOL = 1e-8
@@ -147,27 +146,6 @@ def gne_linearization(game: LQGame) -> GNELinearization:
     return GNELinearization(g[:, 1:], g[:, 0] + cons.d, base, a[:, :, 1:], mu[:, :, 1:])
 
 
-def _infeasible_rows(A: np.ndarray, b: np.ndarray, nonneg: bool, tol: float = 1e-9) -> list[int]:
-    """Rows of A x <= b that cannot hold together, from a Farkas certificate (empty if feasible).
-
-    The system (with x >= 0 if ``nonneg``, x free otherwise) is infeasible iff some y >= 0 has
-    A'y >= 0 (A'y = 0 for free x) and b'y < 0.  The simplex vertex of
-    min b'y s.t. those conditions, sum y = 1 (HiGHS) has a small support: the rows returned.
-    """
-    from scipy.optimize import linprog
-
-    O, k = A.shape
-    ones = np.ones((1, O))
-    kw = dict(A_ub=-A.T, b_ub=np.zeros(k)) if nonneg else dict(A_eq=np.vstack([A.T, ones]),
-                                                              b_eq=np.concatenate([np.zeros(k), [1.0]]))
-    if nonneg:
-        kw.update(A_eq=ones, b_eq=[1.0])
-    res = linprog(b, bounds=[(0, None)] * O, method="highs-ds", **kw)
-    if res.status != 0 or res.fun >= -tol * (1.0 + np.abs(b).max()):
-        return []
-    return [int(o) for o in np.flatnonzero(res.x > tol)]
-
-
 @dataclass(frozen=True, eq=False)
 class GNESolution:
     """A generalized Nash equilibrium with one shared dual lambda (Section II).
@@ -252,7 +230,7 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
     else:
         lcp = solve_lcp(-Ct, -dt, method="lemke")
     if not lcp.success:
-        rows = _infeasible_rows(Ct, -dt, nonneg=True)
+        rows = infeasible_rows(Ct, -dt, nonneg=True)
         if rows:
             raise InfeasibleConstraintsError(
                 f"solve_gne: the shared constraints cannot be met by any lambda >= 0; rows {rows} "
@@ -276,203 +254,3 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
         feasibility_residual=feas, active=_active_mask(game.constraints, mean, g, active_tol), lbar=lbar,
         C_tilde=Ct, d_tilde=dt, nash=nash, expected_costs=expected_costs(game, nash.strategy), lcp=lcp,
     )
-
-
-# ----------------------------------------------------------------------------------------------
-# the independent certificate: each player's best response under the shared constraints
-
-
-def _condensed_mean(A, drift, B, mu0):
-    """Mean states mu_{k+1} = h_k + G_k v for x_{t+1} = A_t x_t + drift_t + B_t v_t, x_0 = mu0.
-
-    Returns h (T, n) and G (T, n, T*m) (G_k's columns for v_j, j > k, are zero).
-    """
-    T, n, m = B.shape
-    h = np.empty((T, n))
-    G = np.zeros((T, n, T * m))
-    prev_h, prev_G = mu0, np.zeros((n, T * m))
-    for k in range(T):
-        h[k] = A[k] @ prev_h + drift[k]
-        G[k] = A[k] @ prev_G
-        G[k][:, k * m : (k + 1) * m] = B[k]
-        prev_h, prev_G = h[k], G[k]
-    return h, G
-
-
-#: Relative constraint violation of a profile treated as round-off by the best responses.
-FIT_TOL = 1e-6
-
-#: Clarabel settings of the best-response QPs: tight, because the Nash gap is a small difference
-#: of two costs (with Clarabel's defaults the gap at an exact GNE is off by ~1e-7 relative).
-BEST_RESPONSE_CLARABEL = dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10)
-
-
-def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solver: str = "CLARABEL",
-                                    **solver_options) -> np.ndarray:
-    """(N,) each player's least expected cost over its own affine policy, the others fixed,
-    subject to the shared constraints on the expected state.
-
-    For fixed gains the cost splits into a mean part (the mean states and mean inputs) and a
-    covariance part (the gains only), and the constraints act on the mean only.  Any mean input
-    sequence is reachable through the offsets whatever the gains, so the best response is
-
-        min over K^i of the covariance part   -- single-player LQR (:func:`lqr_affine`, zero mean)
-      + min over mean inputs v of the mean part s.t. the constraints  -- a convex QP,
-
-    solved exactly through its dual LCP by Lemke's method (:func:`_convex_qp_value`; robust where
-    a player's feasible set collapses to a point, which trips interior-point solvers), with a
-    polished cvxpy solve as the fallback.
-
-    Args:
-        game, strategy: the game (constrained or not) and the strategy every player follows.
-        solver: a cvxpy solver name (default Clarabel, run with :data:`BEST_RESPONSE_CLARABEL`).
-        **solver_options: passed to ``Problem.solve``.
-
-    Raises:
-        InfeasibleConstraintsError: some player cannot meet the constraints with the others' strategy
-            fixed (names the player and the rows).
-        SolverError: the QP solver did not reach an optimal status.
-    """
-    if not isinstance(game, LQGame):
-        raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
-    if not isinstance(strategy, AffineStrategy):
-        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
-    strategy.check_compatible(game)
-    dyn, costs = game.dynamics, game.costs
-    T, n = game.T, game.n_states
-    cons = game.constraints if game.is_constrained else None
-    mean_inputs = propagate(game, strategy).mean_inputs
-    out = np.empty(game.n_players)
-    for i in range(game.n_players):
-        A_i, drift = others_fixed(dyn, strategy, i)
-        Q, l, R = costs.Q[i], costs.l[i], costs.R[i]
-        cov = lqr_affine(A_i, dyn.B[i], Q, np.zeros_like(l), R, dyn.W, np.zeros(n), dyn.Sigma0)[2]
-        m = dyn.B[i].shape[-1]
-        h, G = _condensed_mean(A_i, drift, dyn.B[i], dyn.mu0)
-        H = np.einsum("tna,tnk,tkb->ab", G, Q, G)
-        for k in range(T):
-            H[k * m : (k + 1) * m, k * m : (k + 1) * m] += R[k]
-        H = 0.5 * (H + H.T)
-        f = np.einsum("tna,tn->a", G, 2.0 * np.einsum("tnk,tk->tn", Q, h) + l)
-        c0 = float(np.einsum("tn,tnk,tk->", h, Q, h) + np.einsum("tn,tn->", l, h))
-        Acon = bcon = None
-        if cons is not None:
-            Acon = np.einsum("otn,tna->oa", cons.C, G)
-            bcon = -(np.einsum("otn,tn->o", cons.C, h) + cons.d)
-            # A profile that meets the constraints only to round-off (a strategy fitted to data) keeps
-            # its own point feasible: rows it violates by at most FIT_TOL (relative) are relaxed to
-            # its values, so the best response is never worse than staying put.  Larger violations
-            # are real and kept (the best response must repair them, or is infeasible).
-            v0 = mean_inputs[i].reshape(-1)
-            own = Acon @ v0
-            slack = FIT_TOL * (1.0 + np.abs(bcon))
-            bcon = np.where((own > bcon) & (own <= bcon + slack), own, bcon)
-        try:
-            value = _convex_qp_value(H, f, Acon, bcon)
-            if value is None:  # the exact route did not certify a solution: an interior-point solve, polished
-                value = _cvxpy_qp_value(H, f, Acon, bcon, i, solver, solver_options)
-            if Acon is not None and np.all(Acon @ v0 <= bcon):
-                stay = float(v0 @ H @ v0 + f @ v0)
-                if value > stay + 1e-9 * (1.0 + abs(stay)):
-                    raise SolverError(f"constrained_best_response_costs: player {i}: the QP returned {value:.6g}, "
-                                      f"worse than the feasible current inputs ({stay:.6g})")
-        except InfeasibleConstraintsError:
-            rows = _infeasible_rows(Acon, bcon, nonneg=False)
-            raise InfeasibleConstraintsError(
-                f"constrained_best_response_costs: player {i} cannot meet the shared constraints with "
-                f"the other players' strategies fixed; rows {rows} cannot hold together", rows) from None
-        out[i] = value + c0 + cov
-    return out
-
-
-def _convex_qp_value(H, f, A, b, feas_tol: float = 1e-9):
-    """min v'Hv + f'v s.t. A v <= b (H positive definite), exactly, through its dual LCP.
-
-    With v = -(2H)^{-1}(f + A'mu) the KKT conditions are the LCP w = M mu + q >= 0, mu >= 0,
-    mu'w = 0 with M = A (2H)^{-1} A' (positive semidefinite) and q = b + A (2H)^{-1} f, which
-    Lemke's method solves exactly, and for a positive semidefinite M a ray proves infeasibility.
-    ``b`` is relaxed by ``feas_tol (1 + |b|)`` so that a profile meeting the constraints only to
-    round-off (a strategy fitted to data) keeps its feasible point.  Returns the optimal value, or
-    None when the LCP route does not certify a solution (the caller then uses a QP solver); raises
-    :class:`InfeasibleConstraintsError` (rows unnamed) on a proven-infeasible problem.
-    """
-    L = np.linalg.cholesky(2.0 * H)
-    solve2H = lambda x: np.linalg.solve(L.T, np.linalg.solve(L, x))  # noqa: E731
-    if A is None or A.shape[0] == 0:
-        v = -solve2H(f)
-        return float(v @ H @ v + f @ v)
-    bt = b + feas_tol * (1.0 + np.abs(b))
-    HiAt = solve2H(A.T)
-    M = A @ HiAt
-    q = bt + A @ solve2H(f)
-    res = solve_lcp(0.5 * (M + M.T), q, method="lemke")
-    if res.status == "ray_termination":
-        raise InfeasibleConstraintsError("ray", None)
-    if not res.success:
-        return None
-    v = -solve2H(f) - HiAt @ res.z
-    if not np.all(A @ v <= bt + 1e-8 * (1.0 + np.abs(bt))):
-        return None
-    return float(v @ H @ v + f @ v)
-
-
-def _cvxpy_qp_value(H, f, A, b, i, solver, solver_options) -> float:
-    import cvxpy as cp
-
-    Lh = np.linalg.cholesky(H)  # H is positive definite (R_k > 0)
-    v = cp.Variable(H.shape[0])
-    constraints = [] if A is None else [A @ v <= b]
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(Lh.T @ v) + f @ v), constraints)
-    status = _solve_with_fallback(prob, solver, solver_options)
-    if status in ("infeasible", "infeasible_inaccurate"):
-        raise InfeasibleConstraintsError("infeasible", None)
-    if status not in ("optimal", "optimal_inaccurate"):
-        raise SolverError(f"constrained_best_response_costs: player {i}: QP status {status!r} (solver {solver})")
-    return _polished_value(H, f, A, b, np.asarray(v.value))
-
-
-def _solve_with_fallback(prob, solver, solver_options) -> str:
-    """Solve with tight Clarabel settings (unless options are given), then with its defaults.
-
-    The retry uses a fresh ``cp.Problem`` over the same expressions: after a failed solve cvxpy's
-    cached solver state makes every later solve of the same object fail as well.
-    """
-    import cvxpy as cp
-
-    attempts = [dict(solver_options)] if solver_options or solver != "CLARABEL" else [dict(BEST_RESPONSE_CLARABEL), {}]
-    status = "solver_error"
-    for opts in attempts:
-        try:
-            prob.solve(solver=solver, **opts)
-        except cp.SolverError:
-            prob = cp.Problem(prob.objective, prob.constraints)
-            continue
-        status = prob.status
-        if status == "optimal" or status.startswith("infeasible"):
-            break
-        prob = cp.Problem(prob.objective, prob.constraints)
-    return status
-
-
-def _polished_value(H, f, A, b, v) -> float:
-    """min v'Hv + f'v s.t. A v <= b, refined on the active set of the interior-point solution ``v``.
-
-    Solves the KKT system [2H A_a'; A_a 0] [v; mu] = [-f; b_a] of the rows active at ``v``; the
-    refined point is used when it is feasible with mu >= 0 (then it is the exact optimum).
-    """
-    def obj(x):
-        return float(x @ H @ x + f @ x)
-
-    k = H.shape[0]
-    if A is None:
-        return obj(np.linalg.solve(2.0 * H, -f))
-    tol = 1e-7 * (1.0 + np.abs(b))
-    act = (b - A @ v) <= tol
-    Aa = A[act]
-    KKT = np.block([[2.0 * H, Aa.T], [Aa, np.zeros((Aa.shape[0], Aa.shape[0]))]])
-    sol = np.linalg.lstsq(KKT, np.concatenate([-f, b[act]]), rcond=None)[0]
-    v1, mu = sol[:k], sol[k:]
-    feasible = np.all(A @ v1 <= b + 1e-10 * (1.0 + np.abs(b)))
-    if feasible and (mu.size == 0 or mu.min() >= -1e-9 * (1.0 + np.abs(mu).max())):
-        return obj(v1)
-    return obj(v)

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InvalidGameError
 
-__all__ = ["LCPResult", "solve_lcp", "lcp_residuals", "lemke", "lcp_milp"]
+__all__ = ["LCPResult", "solve_lcp", "lcp_residuals", "lemke", "lcp_milp", "infeasible_rows"]
 
 #: Statuses an :class:`LCPResult` can carry.
 STATUSES = ("solved", "ray_termination", "max_iterations", "infeasible", "bound_reached", "solver_failed")
@@ -285,3 +285,24 @@ def solve_lcp(M, q, method: str = "lemke", **options) -> LCPResult:
         out = lemke(M, q)
         return out if out.success else lcp_milp(M, q, **options)
     raise ConfigError(f"method: expected 'lemke', 'milp' or 'auto', found {method!r}")
+
+
+def infeasible_rows(A: np.ndarray, b: np.ndarray, nonneg: bool, tol: float = 1e-9) -> list[int]:
+    """Rows of A x <= b that cannot hold together, from a Farkas certificate (empty if feasible).
+
+    The system (with x >= 0 if ``nonneg``, x free otherwise) is infeasible iff some y >= 0 has
+    A'y >= 0 (A'y = 0 for free x) and b'y < 0.  The simplex vertex of
+    min b'y s.t. those conditions, sum y = 1 (HiGHS) has a small support: the rows returned.
+    """
+    from scipy.optimize import linprog
+
+    O, k = A.shape
+    ones = np.ones((1, O))
+    kw = dict(A_ub=-A.T, b_ub=np.zeros(k)) if nonneg else dict(A_eq=np.vstack([A.T, ones]),
+                                                              b_eq=np.concatenate([np.zeros(k), [1.0]]))
+    if nonneg:
+        kw.update(A_eq=ones, b_eq=[1.0])
+    res = linprog(b, bounds=[(0, None)] * O, method="highs-ds", **kw)
+    if res.status != 0 or res.fun >= -tol * (1.0 + np.abs(b).max()):
+        return []
+    return [int(o) for o in np.flatnonzero(res.x > tol)]

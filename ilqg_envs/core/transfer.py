@@ -27,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InsufficientDataError, InvalidGameError
-from .evaluate import _check as _check_game_strategy
 from .evaluate import expected_costs
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from .nash import _require_unconstrained as _require_unconstrained_nash
 from .nash import solve_nash
+from .validation import check_game_strategy
 
 __all__ = [
     "perturb_dynamics",
@@ -633,7 +633,7 @@ def uniform_norm_bound(game: LQGame, strategy: AffineStrategy) -> NormBound:
     ||K_t||, ||alpha_t||, ||mu0||, ||Sigma0||, then forced strictly above 1.  The paper's xi must
     also bound the perturbed games' quantities; this evaluates it at the nominal pair given.
     """
-    _check_game_strategy(game, strategy)
+    check_game_strategy(game, strategy)
     d, c = game.dynamics, game.costs
     terms = {
         "A": float(_spectral(d.A).max()),
