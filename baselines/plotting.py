@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot with the Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -24,14 +25,14 @@ def save_figure(fig, path) -> Path:
     path = Path(path)
     buf = io.BytesIO()
     fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=130, bbox_inches="tight")
-    _plt().close(fig)
+    pyplot().close(fig)
     atomic_write_bytes(path, buf.getvalue())
     return path
 
 
 def plot_mean_trajectories(propagation, path, title="Mean state trajectories", labels=None) -> Path:
     """Each state coordinate's mean over t = 0..T with a one-sigma band from the covariances."""
-    plt = _plt()
+    plt = pyplot()
     mu, _, S = propagation
     T1, n = mu.shape
     t = np.arange(T1)

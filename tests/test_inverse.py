@@ -11,7 +11,7 @@ import pytest
 from ilqg_envs.core.evaluate import closed_loop
 from ilqg_envs.core.game import AffineStrategy, SharedConstraints
 from ilqg_envs.core.gne import solve_gne
-from ilqg_envs.core.inverse import _stage_problem, identify, reproduction_errors, stage_matrix
+from ilqg_envs.core.inverse import stage_problem, identify, reproduction_errors, stage_matrix
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.errors import ConfigError, GameDimensionError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
@@ -175,9 +175,9 @@ def test_dual_step_ours_always_reproduces_the_papers_not_always():
 
 
 def test_stage_problems_are_dpp_and_built_once():
-    a = _stage_problem(3, (1, 1, 1), "box")
-    assert a is _stage_problem(3, (1, 1, 1), "box")
-    assert a.problem.is_dcp(dpp=True) and _stage_problem(3, (1, 2), "psd").problem.is_dcp(dpp=True)
+    a = stage_problem(3, (1, 1, 1), "box")
+    assert a is stage_problem(3, (1, 1, 1), "box")
+    assert a.problem.is_dcp(dpp=True) and stage_problem(3, (1, 2), "psd").problem.is_dcp(dpp=True)
 
 
 def test_options_tau_and_solver_selection():
@@ -220,7 +220,7 @@ def test_input_validation():
 def test_joint_fallback_when_the_backward_pass_gets_stuck():
     """An ill-conditioned coupled game (gains up to ~150) where the backward pass's choice at t = 7
     can leave no admissible cost at t = 6; identifying all stages at once does."""
-    from ilqg_envs.core.inverse import IdentifyOptions, _finish, _solve_joint
+    from ilqg_envs.core.inverse import IdentifyOptions, finish_identification, solve_joint
 
     game = random_game(2, 3, [1, 1], 8, seed=10077, constrained=True, n_constraints=4)
     gne = solve_gne(game)
@@ -235,7 +235,7 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
         assert ident.stage_method == "joint" and ident.constraint_set == "psd"
     # and the joint problem on its own always explains the policy.
     opts = IdentifyOptions.from_kwargs({})
-    joint = _finish(game.dynamics, gne.strategy, game.constraints, opts,
-                    _solve_joint(game.dynamics, gne.strategy, opts, "psd"))
+    joint = finish_identification(game.dynamics, gne.strategy, game.constraints, opts,
+                    solve_joint(game.dynamics, gne.strategy, opts, "psd"))
     assert joint.success and joint.stage_method == "joint"
     assert_reproduces(joint)

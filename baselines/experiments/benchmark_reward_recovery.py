@@ -237,9 +237,9 @@ def main(argv=None):
 
 
 def plot(out, rows, curves, agents, methods, optimum, all_agents):
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(agents), figsize=(4.2 * len(agents), 3.4), squeeze=False)
     for ax, agent in zip(axes[0], agents):
         opt = optimum[all_agents.index(agent)]

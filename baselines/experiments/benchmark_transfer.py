@@ -263,9 +263,9 @@ def summary(rows, parts, skipped):
 
 
 def plot(out, rows, parts, args):
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     grid = [(p, w) for p, w in (("linear", "linear"), ("intersection", "intersection_linear"),
                                  ("intersection", "intersection_nonlinear")) if p in parts]
     if grid:

@@ -49,7 +49,7 @@ from ilqg_envs.core.evaluate import simulate
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import identify
 from ilqg_envs.errors import ConfigError
-from baselines.plotting import _plt, save_figure
+from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from baselines.sweep import EXECUTORS, run_sweep
 from ilqg_envs.scenarios.linear_gaussian import PAPER_NOISE, paper_linear_game, random_game
@@ -203,7 +203,7 @@ def _log_box(ax, data, labels, title, floor=1e-17):
 
 
 def fig2(rows, path):
-    plt = _plt()
+    plt = pyplot()
     col = lambda k: [r[k] for r in rows]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     _log_box(axes[0], [col("qp_residual_max"), col("qp_relative_residual_max"), col("ours_lcp_residual"),
@@ -219,7 +219,7 @@ def fig2(rows, path):
 
 
 def fig3(episodes, path):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(episodes), figsize=(3.6 * len(episodes), 3.4), sharey=True, squeeze=False)
     colors = ["C0", "C1", "C2"]
     for ax, (seed, game, truth, hat) in zip(axes[0], episodes):
@@ -241,7 +241,7 @@ def fig3(episodes, path):
 
 
 def fig_sample_complexity(rows, path):
-    plt = _plt()
+    plt = pyplot()
     sizes = sorted({r["n_demonstrations"] for r in rows})
     fig, ax = plt.subplots(figsize=(5.6, 4))
     for key, lab, c, style in (("estimation_error", "estimated policy", "C1", "-s"),

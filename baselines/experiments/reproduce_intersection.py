@@ -75,7 +75,7 @@ from ilqg_envs.core.transfer import (
     transfer_bound,
 )
 from ilqg_envs.errors import ConfigError
-from baselines.plotting import _plt, save_figure
+from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.scenarios.intersection import intersection_scenario
 
@@ -403,7 +403,7 @@ def figure4(sc, expert_traj, fig4: dict, path: Path):
     same policies.  Solid: the expert's costs' Nash policy on (A', B'); dashed: the identified costs'
     (with noise); black dotted: the expert on the nominal dynamics (the observed behaviour).  Draw 0
     bold, the other draws faint."""
-    plt = _plt()
+    plt = pyplot()
     eps_list = sorted(fig4)
     fig, axes = plt.subplots(2, len(eps_list), figsize=(4.2 * len(eps_list), 8.6), squeeze=False)
     for row, world in enumerate(("linear", "rk4")):
@@ -432,7 +432,7 @@ def figure4(sc, expert_traj, fig4: dict, path: Path):
 def figure5(epsilons, samples, parts: dict, regime, path: Path):
     """(a) the paper's box plots of |sum| per epsilon; (b) medians (log-log) with the noise on both,
     on the costs only and on the dynamics only, and the small-epsilon line."""
-    plt = _plt()
+    plt = pyplot()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.5, 4.4), gridspec_kw=dict(width_ratios=[1.35, 1]))
     pos = np.arange(len(epsilons))
     ax.boxplot([samples[e] for e in epsilons], positions=pos, widths=0.55, showfliers=True,
@@ -459,7 +459,7 @@ def figure5(epsilons, samples, parts: dict, regime, path: Path):
 
 
 def figure_bound(summary, xi: float, path: Path):
-    plt = _plt()
+    plt = pyplot()
     e = np.array([s["epsilon"] for s in summary])
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     ax.plot(e, [s["log10_bound_total"] for s in summary], "s-", label="Theorem 1 bound (appendix chain, constants 1)")
@@ -474,7 +474,7 @@ def figure_bound(summary, xi: float, path: Path):
 
 
 def figure_worlds(linear_summary, worlds: dict, path: Path):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     e = np.array([s["epsilon"] for s in linear_summary])
     ax.plot(e, [s["median_abs"] for s in linear_summary], "o-", color="k", label="linear game, exact (Fig. 5)")

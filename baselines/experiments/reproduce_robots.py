@@ -54,7 +54,7 @@ from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.core.transfer import cost_value_perturbation, cost_value_perturbation_mc
 from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
 from ilqg_envs.errors import ConfigError
-from baselines.plotting import _plt, save_figure
+from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.scenarios.unicycle import SURFACES, TABLE_I_EPSILON, dynamics_epsilon, unicycle_scenario
 
@@ -175,7 +175,7 @@ def measure_surface(cfg: Config, lab, surface: str, identified_costs, seeds, pre
 
 
 def figure7(results: list[dict], path: Path):
-    plt = _plt()
+    plt = pyplot()
     k = len(results)
     cols = 2 if k > 1 else 1
     rows = int(np.ceil(k / cols))

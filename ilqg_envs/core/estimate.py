@@ -18,20 +18,21 @@ import numpy as np
 
 from ..errors import GameDimensionError, InsufficientDataError, InvalidGameError
 from .evaluate import simulate
-from .game import AffineStrategy, LinearGaussianDynamics, LQGame, SharedConstraints, _as_float
+from .game import AffineStrategy, LinearGaussianDynamics, LQGame, SharedConstraints
+from .validation import as_float
 
 __all__ = ["estimate_strategy", "identify_from_demonstrations", "sample_demonstrations"]
 
 
 def _check_demos(states, inputs):
-    X = _as_float(states, "states")
+    X = as_float(states, "states")
     if X.ndim != 3 or X.shape[1] < 2:
         raise GameDimensionError(f"states: expected shape (n_traj, T+1, n) with T >= 1, found {X.shape}")
     n_traj, T1, n = X.shape
     if isinstance(inputs, np.ndarray) and inputs.ndim == 3:
         inputs = [inputs]
     try:
-        U = [_as_float(u, f"inputs[{i}]") for i, u in enumerate(inputs)]
+        U = [as_float(u, f"inputs[{i}]") for i, u in enumerate(inputs)]
     except TypeError:
         raise GameDimensionError(f"inputs: expected a sequence of (n_traj, T, m_i) arrays, found "
                                  f"{type(inputs).__name__}") from None

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import GameDimensionError, SolverError
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame
+from .linalg import psd_sqrt
 from .validation import check_game_strategy
 
 __all__ = ["Propagation", "Rollouts", "closed_loop", "propagate", "expected_costs", "simulate"]
@@ -100,12 +101,6 @@ def expected_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
     return _expected_costs_from(game, strategy, _propagate(game.dynamics, strategy))
 
 
-def _psd_sqrt(S: np.ndarray) -> np.ndarray:
-    """A factor L with L L' = S for a stack of PSD matrices (eigh, so singular S is fine)."""
-    w, V = np.linalg.eigh(S)
-    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
-
-
 def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) -> Rollouts:
     """Monte-Carlo rollouts, vectorised over rollouts (the loop is over time only).
 
@@ -127,9 +122,9 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
     # time-major work arrays (T+1, R, n), and plain 2-D matmuls per t: numpy's stacked matmul
     # does not reach BLAS for tiny inner sizes and is ~10x slower here.
     X = np.empty((T + 1, n_rollouts, n))
-    X[0] = rng.standard_normal((n_rollouts, n)) @ _psd_sqrt(dyn.Sigma0).T + dyn.mu0
+    X[0] = rng.standard_normal((n_rollouts, n)) @ psd_sqrt(dyn.Sigma0).T + dyn.mu0
     noise = rng.standard_normal((T, n_rollouts, n))
-    Lw = _psd_sqrt(dyn.W)
+    Lw = psd_sqrt(dyn.W)
     M = strategy.K_all.shape[1]
     U = np.empty((T, n_rollouts, M))
     # stage costs of all players at once: Qcat_t = [Q^1_t ... Q^N_t] (n, N n), R block diagonal

@@ -52,7 +52,8 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------------------------------
-# validation helpers (private; every public constructor goes through them)
+# validation helpers (every public constructor goes through them; ``as_float`` is shared with
+# the other modules through :mod:`ilqg_envs.core.validation`)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -61,7 +62,7 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _as_float(value, name: str) -> np.ndarray:
+def as_float(value, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -78,7 +79,7 @@ def _time_array(value, name: str, inner: tuple, horizon: int | None) -> tuple[np
     ``inner`` is the expected per-step shape; ``value`` may have shape ``inner`` (time-invariant,
     returned with a leading axis of 1) or ``(T,) + inner``.
     """
-    arr = _as_float(value, name)
+    arr = as_float(value, name)
     if arr.shape == inner:
         return arr[None], False
     if arr.ndim == len(inner) + 1 and arr.shape[1:] == inner:
@@ -198,7 +199,7 @@ class LinearGaussianDynamics:
     horizon: int | None = field(default=None, repr=False)
 
     def __post_init__(self):
-        A_raw = _as_float(self.A, "A")
+        A_raw = as_float(self.A, "A")
         if A_raw.ndim not in (2, 3) or A_raw.shape[-1] != A_raw.shape[-2]:
             raise GameDimensionError(f"A: expected shape (T, n, n) or (n, n), found {A_raw.shape}")
         n = A_raw.shape[-1]
@@ -206,15 +207,15 @@ class LinearGaussianDynamics:
         Bs = _player_list(self.B, "B")
         B_list = []
         for i, b in enumerate(Bs):
-            b = _as_float(b, f"B[{i}]")
+            b = as_float(b, f"B[{i}]")
             if b.ndim not in (2, 3) or b.shape[-2] != n:
                 raise GameDimensionError(f"B[{i}]: expected shape (T, {n}, m_{i}) or ({n}, m_{i}), found {b.shape}")
             B_list.append(_time_array(b, f"B[{i}]", b.shape[-2:], None))
         W, w_var = (np.zeros((1, n, n)), False) if self.W is None else _time_array(self.W, "W", (n, n), None)
-        mu0 = np.zeros(n) if self.mu0 is None else _as_float(self.mu0, "mu0")
+        mu0 = np.zeros(n) if self.mu0 is None else as_float(self.mu0, "mu0")
         if mu0.shape != (n,):
             raise GameDimensionError(f"mu0: expected shape ({n},), found {mu0.shape}")
-        S0 = np.zeros((n, n)) if self.Sigma0 is None else _as_float(self.Sigma0, "Sigma0")
+        S0 = np.zeros((n, n)) if self.Sigma0 is None else as_float(self.Sigma0, "Sigma0")
         if S0.shape != (n, n):
             raise GameDimensionError(f"Sigma0: expected shape ({n}, {n}), found {S0.shape}")
         T = _resolve_horizon(
@@ -299,7 +300,7 @@ class QuadraticCosts:
         N = len(Qs)
         if len(Rs) != N:
             raise GameDimensionError(f"R: expected {N} players (as in Q), found {len(Rs)}")
-        q0 = _as_float(Qs[0], "Q[0]")
+        q0 = as_float(Qs[0], "Q[0]")
         if q0.ndim not in (2, 3) or q0.shape[-1] != q0.shape[-2]:
             raise GameDimensionError(f"Q[0]: expected shape (T, n, n) or (n, n), found {q0.shape}")
         n = q0.shape[-1]
@@ -313,7 +314,7 @@ class QuadraticCosts:
             l_list = [_time_array(v, f"l[{i}]", (n,), None) for i, v in enumerate(ls)]
         R_list = []
         for i, r in enumerate(Rs):
-            r = _as_float(r, f"R[{i}]")
+            r = as_float(r, f"R[{i}]")
             if r.ndim not in (2, 3) or r.shape[-1] != r.shape[-2]:
                 raise GameDimensionError(f"R[{i}]: expected shape (T, m_{i}, m_{i}) or (m_{i}, m_{i}), found {r.shape}")
             R_list.append(_time_array(r, f"R[{i}]", r.shape[-2:], None))
@@ -380,10 +381,10 @@ class SharedConstraints:
     d: np.ndarray
 
     def __post_init__(self):
-        C = _as_float(self.C, "C")
+        C = as_float(self.C, "C")
         if C.ndim != 3:
             raise GameDimensionError(f"C: expected shape (O, T, n), found {C.shape}")
-        d = _as_float(self.d, "d")
+        d = as_float(self.d, "d")
         if d.shape != (C.shape[0],):
             raise GameDimensionError(f"d: expected shape ({C.shape[0]},), found {d.shape}")
         if C.shape[1] < 1:
@@ -491,7 +492,7 @@ class AffineStrategy:
         Ks = _player_list(self.K, "K")
         K_list = []
         for i, k in enumerate(Ks):
-            k = _as_float(k, f"K[{i}]")
+            k = as_float(k, f"K[{i}]")
             if k.ndim != 3:
                 raise GameDimensionError(f"K[{i}]: expected shape (T, m_{i}, n), found {k.shape}")
             K_list.append(k)
@@ -507,7 +508,7 @@ class AffineStrategy:
                 raise GameDimensionError(f"alpha: expected {len(K_list)} players (as in K), found {len(As)}")
             a_list = []
             for i, a in enumerate(As):
-                a = _as_float(a, f"alpha[{i}]")
+                a = as_float(a, f"alpha[{i}]")
                 if a.shape != (T, K_list[i].shape[1]):
                     raise GameDimensionError(f"alpha[{i}]: expected shape {(T, K_list[i].shape[1])}, found {a.shape}")
                 a_list.append(a)
@@ -551,7 +552,7 @@ class AffineStrategy:
         """
         if not isinstance(t, (int, np.integer)) or not 0 <= t < self.T:
             raise GameDimensionError(f"t: expected an integer in [0, {self.T - 1}], found {t!r}")
-        x = _as_float(x, "x")
+        x = as_float(x, "x")
         if x.shape[-1:] != (self.n_states,) or x.ndim > 2:
             raise GameDimensionError(f"x: expected shape ({self.n_states},) or (b, {self.n_states}), found {x.shape}")
         u = -(x @ self.K_all[t].T) - self.alpha_all[t]

@@ -46,6 +46,7 @@ from .evaluate import expected_costs, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
 from .lcp import LCPResult, infeasible_rows, solve_lcp
 from .nash import NashSolution, solve_nash
+from .validation import require_constrained
 
 __all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "augmented_linear_terms", "ACTIVE_TOL"]
 
@@ -122,16 +123,9 @@ class GNELinearization:
     mean_response: np.ndarray
 
 
-def _check_constrained(game, name="game"):
-    if not isinstance(game, LQGame):
-        raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
-    if not game.is_constrained:
-        raise ConfigError(f"{name}: has no shared constraints; use solve_nash or solve_gne")
-
-
 def gne_linearization(game: LQGame) -> GNELinearization:
     """Exact C~ and d~ of a constrained game by one backward pass with 1 + O right-hand sides."""
-    _check_constrained(game)
+    require_constrained(game)
     dyn, costs, cons = game.dynamics, game.costs, game.constraints
     base = solve_nash(game.replace(constraints=None))
     N, T, n, O = game.n_players, game.T, game.n_states, cons.n_constraints
@@ -179,13 +173,14 @@ class GNESolution:
     lcp: LCPResult | None
 
 
-def _row_scale(constraints, mean_states) -> np.ndarray:
+def row_scale(constraints, mean_states) -> np.ndarray:
     """(O,) the size of each row's terms, 1 + |d_o| + sum|C_o| max|E x|: the scale of its tolerances."""
     return 1.0 + np.abs(constraints.d) + np.abs(constraints.C).sum(axis=(1, 2)) * np.abs(mean_states).max()
 
 
-def _active_mask(constraints, mean_states, g, tol):
-    return g >= -tol * _row_scale(constraints, mean_states)
+def active_mask(constraints, mean_states, g, tol):
+    """(O,) bool: row o counts as active when g_o >= -tol * row_scale_o."""
+    return g >= -tol * row_scale(constraints, mean_states)
 
 
 def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL,
@@ -251,6 +246,6 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
     feas = float(max(0.0, g.max()))
     return GNESolution(
         strategy=nash.strategy, lam=lam, constraint_values=g, complementarity_residual=comp,
-        feasibility_residual=feas, active=_active_mask(game.constraints, mean, g, active_tol), lbar=lbar,
+        feasibility_residual=feas, active=active_mask(game.constraints, mean, g, active_tol), lbar=lbar,
         C_tilde=Ct, d_tilde=dt, nash=nash, expected_costs=expected_costs(game, nash.strategy), lcp=lcp,
     )

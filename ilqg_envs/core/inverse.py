@@ -142,7 +142,7 @@ class IdentifyOptions:
             c > 0) and the interior-point solver drifts to huge costs.  0 switches it off.
         joint_fallback: when the backward pass leaves a stage unexplained with every constraint set
             tried, identify all stages of each player at once (a convex problem, see
-            :func:`_solve_joint`); the result's ``stage_method`` says which was used.  Default on.
+            :func:`solve_joint`); the result's ``stage_method`` says which was used.  Default on.
         verify: for ``dual="nnls"``, re-solve the identified constrained game and keep the fitted
             lambda only if the LCP returns the observed equilibrium (the identified game can have
             several generalized equilibria); otherwise use lambda = 0 (l = lbar), which always
@@ -302,7 +302,7 @@ class _StageProblem:
         return [(Q.value, lb.value, R.value) for Q, lb, R in self.vars], status
 
 
-def _stage_problem(n, dims, kind) -> _StageProblem:
+def stage_problem(n, dims, kind) -> _StageProblem:
     key = (n, tuple(dims), kind)
     if key not in _PROBLEMS:
         _PROBLEMS[key] = _StageProblem(n, tuple(dims), kind)
@@ -460,7 +460,7 @@ class Identification:
         if method not in DUAL_METHODS:
             raise ConfigError(f"method: expected one of {DUAL_METHODS}, found {method!r}")
         opts = replace(self.options, dual=method)
-        return _finish(self.dynamics, self.strategy, self.constraints, opts, self._stage_results)
+        return finish_identification(self.dynamics, self.strategy, self.constraints, opts, self._stage_results)
 
     @property
     def _stage_results(self):
@@ -521,8 +521,8 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
         if stages is not None:
             break
     if stages is None:
-        stages = _solve_joint(dynamics, strategy, opts, kinds[-1])
-    result = _finish(dynamics, strategy, constraints, opts, stages)
+        stages = solve_joint(dynamics, strategy, opts, kinds[-1])
+    result = finish_identification(dynamics, strategy, constraints, opts, stages)
     if not (opts.verify and result.success):
         return result
     # Small stage residuals can still be amplified by ill-conditioned stages (large gains): check that
@@ -530,11 +530,11 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
     dev = _policy_deviation(dynamics, stages, strategy)
     if dev > REPRODUCE_TOL and opts.joint_fallback and stages["method"] != "joint":
         try:
-            joint = _solve_joint(dynamics, strategy, opts, stages["kind"] if stages["kind"] in kinds else kinds[-1])
+            joint = solve_joint(dynamics, strategy, opts, stages["kind"] if stages["kind"] in kinds else kinds[-1])
         except SolverError:
             joint = None
         if joint is not None and _policy_deviation(dynamics, joint, strategy) <= REPRODUCE_TOL:
-            return _finish(dynamics, strategy, constraints, opts, joint)
+            return finish_identification(dynamics, strategy, constraints, opts, joint)
     if dev > REPRODUCE_TOL:
         msg = (f"the identified costs do not reproduce the observed policy: relative deviation {dev:.3g} > "
                f"{REPRODUCE_TOL:g} after re-solving (ill-conditioned stages amplify the stage residuals)")
@@ -569,7 +569,7 @@ def _solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identif
     T, n, N, dims = dyn.T, dyn.n_states, dyn.n_players, dyn.input_dims
     tau = float(opts.tau)
     tau_bar = float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
-    problem = _stage_problem(n, dims, kind)
+    problem = stage_problem(n, dims, kind)
     Q = [np.zeros((T, n, n)) for _ in range(N)]
     lbar = [np.zeros((T, n)) for _ in range(N)]
     R = [np.zeros((T, m, m)) for m in dims]
@@ -636,7 +636,7 @@ def _stage_matrices(dyn, st, F, beta, R, P, zeta, i, t):
     return stage_matrix(F[k], beta[k], st.K[i][k], st.alpha[i][k], dyn.B[i][k], Delta, Omega), Delta, Omega
 
 
-def _solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str) -> dict:
+def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str) -> dict:
     """All stages of each player at once: the fallback when the backward pass gets stuck.
 
     The backward pass fixes stage t+1 before it looks at stage t, and a choice that is fine at
@@ -774,9 +774,9 @@ def _reproduces(dyn, S, lbar, lam, constraints, st, tol: float = 1e-7) -> bool:
     return bool(np.linalg.norm(new - ref) <= tol * max(np.linalg.norm(ref), 1e-12))
 
 
-def _finish(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identification:
+def finish_identification(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identification:
     """The dual step, the recovery of l, and the result object."""
-    from .gne import _active_mask, _row_scale, solve_gne
+    from .gne import active_mask, row_scale, solve_gne
 
     N, T, n = dyn.n_players, dyn.T, dyn.n_states
     lbar = S["lbar"]
@@ -795,8 +795,8 @@ def _finish(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identificat
     else:
         mean = propagate(dyn, st).mean_states
         gobs = constraints.values(mean)
-        active = _active_mask(constraints, mean, gobs, opts.active_tol)
-        violated = np.flatnonzero(gobs > opts.active_tol * _row_scale(constraints, mean))
+        active = active_mask(constraints, mean, gobs, opts.active_tol)
+        violated = np.flatnonzero(gobs > opts.active_tol * row_scale(constraints, mean))
         if violated.size:
             messages.append(f"the observed mean trajectory violates constraint rows {violated.tolist()} "
                             f"(max g = {gobs.max():.3g}); no constrained game has it as an equilibrium")

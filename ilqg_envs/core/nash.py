@@ -35,8 +35,9 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from ..errors import ConstrainedGameError, GameDimensionError, SingularSystemError, SolverError
+from ..errors import GameDimensionError, SingularSystemError, SolverError
 from .game import AffineStrategy, LQGame
+from .validation import require_unconstrained
 
 #: Largest condition number of a stacked matrix Phi_t that the solver accepts.
 MAX_CONDITION = 1e12
@@ -267,15 +268,6 @@ def _stack_games(games: Sequence[LQGame]):
     return A, B_all, Q, l, R_all, W, mu0, S0
 
 
-def _require_unconstrained(game, name="game",
-                           why="solve_nash is for unconstrained games, use solve_gne for the generalized Nash equilibrium"):
-    """Raise unless ``game`` is an LQGame without shared constraints; ``why`` ends the message."""
-    if not isinstance(game, LQGame):
-        raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
-    if game.is_constrained:
-        raise ConstrainedGameError(f"{name}: has {game.constraints.n_constraints} shared constraints; {why}")
-
-
 def solve_nash(game: LQGame, max_condition: float = MAX_CONDITION) -> NashSolution:
     """Feedback Nash equilibrium of an unconstrained LQG game (one stacked solve per t).
 
@@ -290,7 +282,7 @@ def solve_nash(game: LQGame, max_condition: float = MAX_CONDITION) -> NashSoluti
         ConstrainedGameError: the game has shared constraints.
         SingularSystemError: Phi_t is singular or badly conditioned (names t and the condition number).
     """
-    _require_unconstrained(game)
+    require_unconstrained(game)
     A, B_all, Q, l, R_all, W, mu0, S0 = _stack_games([game])
     out = riccati_backward(A, B_all, Q, l, R_all, W, game.input_dims, max_condition)
     costs = _value_costs(out["P"][:, :, 0], out["zeta"][:, :, 0], out["c"][:, :, 0], mu0, S0)[0]
@@ -308,7 +300,7 @@ def solve_nash_batch(games: Sequence[LQGame], max_condition: float = MAX_CONDITI
         raise GameDimensionError("games: expected at least one game, found none")
     g0 = games[0]
     for k, g in enumerate(games):
-        _require_unconstrained(g, f"games[{k}]")
+        require_unconstrained(g, f"games[{k}]")
         if (g.T, g.n_states, g.input_dims) != (g0.T, g0.n_states, g0.input_dims):
             raise GameDimensionError(
                 f"games[{k}]: expected shape (T, n, m) = {(g0.T, g0.n_states, g0.input_dims)} as games[0], "

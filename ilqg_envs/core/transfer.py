@@ -29,9 +29,8 @@ import numpy as np
 from ..errors import ConfigError, GameDimensionError, InsufficientDataError, InvalidGameError
 from .evaluate import expected_costs
 from .game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
-from .nash import _require_unconstrained as _require_unconstrained_nash
 from .nash import solve_nash
-from .validation import check_game_strategy
+from .validation import check_game_strategy, require_unconstrained
 
 __all__ = [
     "perturb_dynamics",
@@ -63,7 +62,7 @@ DEFAULT_R_MIN = 1e-6
 
 
 def _require_unconstrained(game, name: str) -> None:
-    _require_unconstrained_nash(game, name, "the transferability analysis (Section III) is for unconstrained games, "
+    require_unconstrained(game, name, "the transferability analysis (Section III) is for unconstrained games, "
                                 "drop them with game.replace(constraints=None)")
 
 

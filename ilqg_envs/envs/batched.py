@@ -6,10 +6,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..core.evaluate import _psd_sqrt
+from ..core.linalg import psd_sqrt
 from ..core.game import LQGame
 from ..errors import ConfigError, GameDimensionError, InvalidActionError
-from .lq_env import OBSERVATION_LAYOUTS, _check_agent_keys, _constraint_schedule, _parse_bounds
+from .lq_env import OBSERVATION_LAYOUTS, check_agent_keys, constraint_schedule, parse_bounds
 
 __all__ = ["BatchedLQGameEnv"]
 
@@ -80,8 +80,8 @@ class BatchedLQGameEnv:
         self._slices = dyn.input_slices
         M = sum(dims)
 
-        low = _parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
-        high = _parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
+        low = parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
+        high = parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
         for a, lo, hi in zip(self.possible_agents, low, high):
             if np.any(lo > hi):
                 raise ConfigError(f"action_low[{a!r}]: expected <= action_high, found {lo} > {hi}")
@@ -101,12 +101,12 @@ class BatchedLQGameEnv:
             S[s, i] = 1.0
         self._Sel = S
         self._Sel_n = np.kron(np.eye(N), np.ones((n, 1)))  # (N n, N): sums each player's n columns
-        self._L0t = _psd_sqrt(dyn.Sigma0).T.copy()
-        self._Lwt = np.ascontiguousarray(np.swapaxes(_psd_sqrt(dyn.W), 1, 2))
+        self._L0t = psd_sqrt(dyn.Sigma0).T.copy()
+        self._Lwt = np.ascontiguousarray(np.swapaxes(psd_sqrt(dyn.W), 1, 2))
         self._mu0 = np.array(dyn.mu0)
         self._constrained = game.is_constrained
         if self._constrained:
-            self._c_active, Cact, self._c_done = _constraint_schedule(game)
+            self._c_active, Cact, self._c_done = constraint_schedule(game)
             self._c_CactT = [np.ascontiguousarray(c.T) for c in Cact]
             self._c_d = np.array(game.constraints.d)
             self._g_run = np.zeros((B, len(self._c_d)))
@@ -184,7 +184,7 @@ class BatchedLQGameEnv:
     def _gather(self, actions) -> np.ndarray:
         B, N = self.num_envs, self.n_agents
         if isinstance(actions, Mapping):
-            _check_agent_keys(actions, self.possible_agents, self.possible_agents)
+            check_agent_keys(actions, self.possible_agents, self.possible_agents)
             actions = [actions[a] for a in self.possible_agents]
         elif not isinstance(actions, Sequence) and not (isinstance(actions, np.ndarray) and actions.ndim == 3):
             raise InvalidActionError(f"actions: expected a sequence of {N} arrays (num_envs, m_i), found "

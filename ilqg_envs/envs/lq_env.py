@@ -14,7 +14,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from ..core.evaluate import _psd_sqrt
+from ..core.linalg import psd_sqrt
 from ..core.game import LQGame
 from ..errors import ConfigError, GameDimensionError, InvalidActionError
 from .rendering import time_series_frame
@@ -25,7 +25,7 @@ __all__ = ["LQGameParallelEnv", "OBSERVATION_LAYOUTS", "make_paper_linear_env", 
 OBSERVATION_LAYOUTS = ("full_state_time", "full_state", "full_state_onehot_time")
 
 
-def _parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndarray]:
+def parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndarray]:
     """None | scalar | sequence of N (scalars or (m_i,) arrays) | {agent: ...} -> N float64 arrays."""
     if value is None:
         return [np.full(m, default) for m in dims]
@@ -55,7 +55,7 @@ def _parse_bounds(value, name: str, agents, dims, default: float) -> list[np.nda
     return out
 
 
-def _constraint_schedule(game: LQGame):
+def constraint_schedule(game: LQGame):
     """Per step t: rows o with C[o, t] != 0, those rows' C[o, t] (r, n), and the rows whose last time is t.
 
     A row's value sum_k C[o, k] x_{k+1} + d[o] is complete once its last time is reached (an
@@ -69,7 +69,7 @@ def _constraint_schedule(game: LQGame):
         [np.flatnonzero(last == t) for t in range(T)]
 
 
-def _check_agent_keys(actions: Mapping, possible_agents, live_agents) -> None:
+def check_agent_keys(actions: Mapping, possible_agents, live_agents) -> None:
     """Raise InvalidActionError on the first unknown key of ``actions`` or missing live agent."""
     unknown = [a for a in actions if a not in possible_agents]
     if unknown:
@@ -200,8 +200,8 @@ class LQGameParallelEnv(ParallelEnv):
         self._n, self._N, self._dims = n, N, dims
 
         # spaces (built once: observation_space(agent) must return the same object every call)
-        low = _parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
-        high = _parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
+        low = parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
+        high = parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
         for a, lo, hi in zip(self.possible_agents, low, high):
             if np.any(lo > hi):
                 raise ConfigError(f"action_low[{a!r}]: expected <= action_high, found {lo} > {hi}")
@@ -272,14 +272,14 @@ class LQGameParallelEnv(ParallelEnv):
         self._offsets = np.array([s.start for s in dyn.input_slices])
         self._unit_inputs = all(m == 1 for m in self._dims)
         self._slices = dyn.input_slices
-        self._L0 = _psd_sqrt(dyn.Sigma0)
-        self._Lw = _psd_sqrt(dyn.W)
+        self._L0 = psd_sqrt(dyn.Sigma0)
+        self._Lw = psd_sqrt(dyn.W)
         self._mu0 = np.array(dyn.mu0)
         self._onehot = np.eye(g.T + 1, dtype=self.dtype)
         # shared constraints: rows completed at step t (their last non-zero time index is t)
         self._constrained = g.is_constrained
         if self._constrained:
-            self._c_active, self._c_Cact, self._c_done = _constraint_schedule(g)
+            self._c_active, self._c_Cact, self._c_done = constraint_schedule(g)
             self._c_d = np.array(g.constraints.d)
             self._g_run = np.zeros(len(self._c_d))
 
@@ -406,7 +406,7 @@ class LQGameParallelEnv(ParallelEnv):
         """Raise the InvalidActionError that describes what is wrong with ``actions`` (slow path)."""
         if not isinstance(actions, Mapping):
             raise InvalidActionError(f"actions: expected a dict {{agent: action}}, found {type(actions).__name__}")
-        _check_agent_keys(actions, self.possible_agents, self.agents)
+        check_agent_keys(actions, self.possible_agents, self.agents)
         for a, m in zip(self.possible_agents, self._dims):
             try:
                 arr = np.asarray(actions[a], dtype=np.float64)
