@@ -150,3 +150,22 @@ def test_strategy_validation_and_act():
         s.act(0, np.ones(3))
     with pytest.raises(InvalidGameError, match=r"K\[0\]: expected finite values"):
         AffineStrategy([np.full((3, 1, 2), np.nan)])
+
+
+def test_joint_input_cost_is_the_block_diagonal_of_the_players_R():
+    """QuadraticCosts.R_all against scipy.linalg.block_diag, and u'R_all u = sum_i u^i'R^i u^i."""
+    from scipy.linalg import block_diag
+
+    rng = np.random.default_rng(3)
+    dims, T, n = (1, 3, 2), 4, 2
+    Rs = []
+    for m in dims:
+        X = rng.standard_normal((T, m, m))
+        Rs.append(X @ np.swapaxes(X, 1, 2) + np.eye(m))
+    costs = QuadraticCosts([np.eye(n)] * 3, None, Rs)
+    assert costs.R_all.shape == (T, 6, 6) and not costs.R_all.flags.writeable
+    for t in range(T):
+        np.testing.assert_array_equal(costs.R_all[t], block_diag(*(R[t] for R in Rs)))
+    u = rng.standard_normal(6)
+    parts = np.split(u, np.cumsum(dims)[:-1])
+    assert np.isclose(u @ costs.R_all[2] @ u, sum(p @ R[2] @ p for p, R in zip(parts, Rs)))

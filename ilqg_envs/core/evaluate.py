@@ -131,9 +131,7 @@ def simulate(game: LQGame, strategy: AffineStrategy, n_rollouts: int, seed=0) ->
     N = game.n_players
     Qcat = np.concatenate(game.costs.Q, axis=-1)  # (T, n, N n)
     Lt = np.stack(game.costs.l, axis=-1)  # (T, n, N)
-    Rbd = np.zeros((T, M, M))
-    for i, s in enumerate(strategy.input_slices):
-        Rbd[:, s, s] = game.costs.R[i]
+    Rbd = game.costs.R_all
     owner = np.zeros((M, N))  # owner[j, i] = 1 when input row j is player i's
     for i, s in enumerate(strategy.input_slices):
         owner[s, i] = 1.0

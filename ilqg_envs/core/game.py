@@ -355,6 +355,19 @@ class QuadraticCosts:
     def input_dims(self) -> tuple[int, ...]:
         return tuple(r.shape[-1] for r in self.R)
 
+    @cached_property
+    def R_all(self) -> np.ndarray:
+        """(T, M, M) the joint input cost blkdiag(R^1_k, ..., R^N_k): u_k'R_all u_k = sum_i u^i_k'R^i_k u^i_k.
+
+        Rows and columns follow the stacked input vector (``input_slices`` of the dynamics);
+        the one place the block-diagonal R is built.  Read-only.
+        """
+        M = sum(self.input_dims)
+        out = np.zeros((self.R[0].shape[0], M, M))
+        for r, s in zip(self.R, _input_slices(self.input_dims)):
+            out[:, s, s] = r
+        return _readonly(out)
+
     def with_horizon(self, T: int) -> "QuadraticCosts":
         if self.horizon == T:
             return self

@@ -81,9 +81,7 @@ def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarr
     T, n, sl = dyn.T, dyn.n_states, dyn.input_slices
     B, M = dyn.B_all, dyn.B_all.shape[-1]
     F = dyn.A - B @ K_all
-    R_all = np.zeros((T, M, M))
-    for i, s in enumerate(sl):
-        R_all[:, s, s] = costs.R[i]
+    R_all = costs.R_all
     r = L.shape[-1]
     Z = L[:, T - 1].copy()
     a = np.empty((T, M, r))

@@ -45,16 +45,6 @@ MAX_CONDITION = 1e12
 __all__ = ["NashSolution", "NashBatchSolution", "solve_nash", "solve_nash_batch", "riccati_backward", "MAX_CONDITION"]
 
 
-def _blockdiag_R(R_list: Sequence[np.ndarray], slices) -> np.ndarray:
-    """Per-player R (..., T, m_i, m_i) -> block diagonal (..., T, M, M)."""
-    lead = R_list[0].shape[:-2]
-    M = slices[-1].stop
-    out = np.zeros(lead + (M, M))
-    for r, s in zip(R_list, slices):
-        out[..., s, s] = r
-    return out
-
-
 def _solve(Phi, rhs, t):
     """Solve Phi X = rhs: one system (2-D) straight with LAPACK, a batch (3-D) with numpy."""
     try:
@@ -261,7 +251,7 @@ def _stack_games(games: Sequence[LQGame]):
     B_all = np.concatenate([np.array([g.dynamics.B[i] for g in games]) for i in range(N)], axis=-1)
     Q = np.array([g.costs.Q for g in games])
     l = np.array([g.costs.l for g in games])
-    R_all = _blockdiag_R([np.array([g.costs.R[i] for g in games]) for i in range(N)], g0.dynamics.input_slices)
+    R_all = np.array([g.costs.R_all for g in games])
     W = np.array([g.dynamics.W for g in games])
     mu0 = np.array([g.dynamics.mu0 for g in games])
     S0 = np.array([g.dynamics.Sigma0 for g in games])

@@ -92,10 +92,7 @@ class BatchedLQGameEnv:
         self._ABt = np.ascontiguousarray(np.swapaxes(np.concatenate([dyn.A, dyn.B_all], axis=-1), 1, 2))
         self._Qcat = np.ascontiguousarray(np.concatenate(costs.Q, axis=-1))  # (T, n, N n): x'[Q_1 .. Q_N]
         self._Lt = np.ascontiguousarray(np.swapaxes(np.stack(costs.l, axis=1), 1, 2))  # (T, n, N)
-        Rbd = np.zeros((T, M, M))
-        for r, s in zip(costs.R, self._slices):
-            Rbd[:, s, s] = r
-        self._Rbd = Rbd
+        self._Rbd = costs.R_all
         S = np.zeros((M, N))
         for i, s in enumerate(self._slices):
             S[s, i] = 1.0

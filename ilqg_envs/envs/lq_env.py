@@ -264,11 +264,7 @@ class LQGameParallelEnv(ParallelEnv):
         self._AB = np.ascontiguousarray(np.concatenate([dyn.A, dyn.B_all], axis=-1))  # (T, n, n + M)
         self._Qs = np.ascontiguousarray(np.stack(costs.Q, axis=1))  # (T, N, n, n)
         self._Ls = np.ascontiguousarray(np.stack(costs.l, axis=1))  # (T, N, n)
-        M = sum(self._dims)
-        Rbd = np.zeros((g.T, M, M))
-        for r, s in zip(costs.R, dyn.input_slices):
-            Rbd[:, s, s] = r
-        self._Rbd = Rbd
+        self._Rbd = costs.R_all
         self._offsets = np.array([s.start for s in dyn.input_slices])
         self._unit_inputs = all(m == 1 for m in self._dims)
         self._slices = dyn.input_slices
