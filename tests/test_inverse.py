@@ -11,7 +11,8 @@ import pytest
 from ilqg_envs.core.evaluate import closed_loop
 from ilqg_envs.core.game import AffineStrategy, SharedConstraints
 from ilqg_envs.core.gne import solve_gne
-from ilqg_envs.core.inverse import stage_problem, identify, reproduction_errors, stage_matrix
+from ilqg_envs.core.inverse import identify, reproduction_errors, stage_matrix
+from ilqg_envs.core.inverse.stage_problems import stage_problem
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.errors import ConfigError, GameDimensionError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
@@ -220,7 +221,9 @@ def test_input_validation():
 def test_joint_fallback_when_the_backward_pass_gets_stuck():
     """An ill-conditioned coupled game (gains up to ~150) where the backward pass's choice at t = 7
     can leave no admissible cost at t = 6; identifying all stages at once does."""
-    from ilqg_envs.core.inverse import IdentifyOptions, finish_identification, solve_joint
+    from ilqg_envs.core.inverse import IdentifyOptions
+    from ilqg_envs.core.inverse.identification import finish_identification
+    from ilqg_envs.core.inverse.joint import solve_joint
 
     game = random_game(2, 3, [1, 1], 8, seed=10077, constrained=True, n_constraints=4)
     gne = solve_gne(game)

@@ -453,7 +453,7 @@ def test_bound_exceeds_the_measured_perturbation():
 
 
 def test_bound_errors():
-    with pytest.raises(ConfigError, match=r"xi: expected a finite real number > 1 \(eq. \(uniformNormB\)\), found 1.0"):
+    with pytest.raises(ConfigError, match=r"xi: expected a finite real number > 1 \(eq. \(14\)\), found 1.0"):
         transfer_bound_log10(1e-3, 5, 2, 1.0)
     with pytest.raises(ConfigError, match=r"T: expected an integer >= 1, found 0"):
         transfer_bound_log10(1e-3, 0, 2, 2.0)

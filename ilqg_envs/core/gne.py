@@ -1,14 +1,14 @@
 """Generalized Nash equilibrium of an LQG game with shared affine constraints on the mean.
 
 Section II of the paper.  A game with shared constraints g(E x) = sum_k C[:, k] E[x_{k+1}] + d <= 0
-and one shared dual lambda >= 0 has, by the KKT conditions (eq. KKTconditions), the equilibria
+and one shared dual lambda >= 0 has, by the KKT conditions (eq. (5)), the equilibria
 
     (K, alpha) = feedback Nash of the *unconstrained* game with lbar^i_k = l^i_k + C[:, k]' lambda,
     lambda >= 0,   g <= 0,   lambda' g = 0
 
 (eq. (2) has the cost l'x with no factor 2, so the multiplier enters lbar unhalved).
 
-**C~ and d~ exactly (eq. linearInLambda).**  The gains K and the value matrices P do not depend on
+**C~ and d~ exactly (eq. (8)).**  The gains K and the value matrices P do not depend on
 the linear cost terms (nash.py); with K fixed, the offsets alpha and the linear value terms zeta are
 *linear* in the linear terms, and the mean trajectory is affine in alpha.  So one backward pass
 with a matrix of right-hand sides -- column 0 the game's own l (with mu0 driving the mean), column
@@ -108,7 +108,7 @@ def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarr
 
 @dataclass(frozen=True, eq=False)
 class GNELinearization:
-    """g(lambda) = C_tilde @ lambda + d_tilde (eq. linearInLambda), exactly, for a constrained game.
+    """g(lambda) = C_tilde @ lambda + d_tilde (eq. (8)), exactly, for a constrained game.
 
     Attributes: C_tilde (O, O), d_tilde (O,), nash (the unconstrained equilibrium, lambda = 0),
     alpha_response (T, M, O) d alpha_t / d lambda, mean_response (T+1, n, O) d E[x_t] / d lambda.
@@ -151,7 +151,7 @@ class GNESolution:
         feasibility_residual: max(0, max_o g_o).
         active: (O,) bool, g_o >= -ACTIVE_TOL * scale_o.
         lbar: tuple of N arrays (T, n), the augmented linear terms l + C'lambda.
-        C_tilde, d_tilde: the exact LCP data (eq. linearInLambda), (O, O) and (O,).
+        C_tilde, d_tilde: the exact LCP data (eq. (8)), (O, O) and (O,).
         nash: :class:`NashSolution` of the augmented game (values P, zeta, c of lbar).
         expected_costs: (N,) each player's expected cost of eq. (2) with its true l.
         lcp: the :class:`~ilqg_envs.core.lcp.LCPResult` (method, status, pivots), or None.

@@ -3,7 +3,7 @@
     find z >= 0 such that w = M z + q >= 0 and z'w = 0.
 
 The generalized Nash equilibrium of a game with shared constraints is such an LCP (Section II,
-eq. (linearInLambda) and (dualCharacterization): z = lambda, M = -C~, q = -d~), and C~ is in
+eqs. (8) and (10): z = lambda, M = -C~, q = -d~), and C~ is in
 general neither symmetric nor definite (Remark 1), so a convex QP does not solve it.  Two
 methods:
 
