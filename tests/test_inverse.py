@@ -230,8 +230,9 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
     ident = identify(game.dynamics, gne.strategy, game.constraints)
     assert ident.success and ident.qp_relative_residuals.max() <= 1e-8
     assert_reproduces(ident)
-    # Whether the backward pass gets stuck depends on the interior-point path (it has been seen to
-    # differ between test orders); when it is stuck the default must have used the joint problem,
+    # Whether the backward pass gets stuck depends on the interior-point path (before every solve
+    # started cold it differed between test orders); when it is stuck the default must have used the
+    # joint problem,
     stuck = identify(game.dynamics, gne.strategy, game.constraints, joint_fallback=False)
     if not stuck.success:
         assert stuck.stage_method == "backward"
@@ -242,3 +243,68 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
                     solve_joint(game.dynamics, gne.strategy, opts, "psd"))
     assert joint.success and joint.stage_method == "joint"
     assert_reproduces(joint)
+
+
+# ----------------------------------------------------------------------------------------------
+# the same answer every time: identify's result does not depend on what was identified before
+
+_ORDER_GAME = dict(N=2, n=3, m=[1, 1], T=8, seed=10077, constrained=True, n_constraints=4)
+
+
+def _order_target():
+    """The identification of an ill-conditioned coupled game whose interior-point path is sensitive
+    (the game of test_joint_fallback_when_the_backward_pass_gets_stuck), as one flat vector."""
+    g = _ORDER_GAME
+    game = random_game(g["N"], g["n"], g["m"], g["T"], seed=g["seed"], constrained=True,
+                       n_constraints=g["n_constraints"])
+    r = identify(game.dynamics, solve_gne(game).strategy, game.constraints, joint_fallback=False)
+    parts = list(r.costs.Q) + list(r.lbar) + list(r.costs.R) + [r.lam, r.qp_relative_residuals]
+    return np.concatenate([np.ravel(p) for p in parts]), (r.success, r.stage_method, r.constraint_set)
+
+
+def _unrelated_identifications():
+    """Identifications of other games: same shape (box and psd), other shapes, a constrained one."""
+    for seed in range(3):
+        g = random_game(2, 3, [1, 1], 8, seed=seed, constrained=True, n_constraints=4)
+        identify(g.dynamics, solve_gne(g).strategy, g.constraints)
+    for seed, kind in ((0, "psd"), (1, "box")):
+        g = random_game(3, 2, [1, 2, 1], 5, seed=seed)
+        identify(g.dynamics, solve_nash(g).strategy, constraint_set=kind)
+    g = paper_linear_game(0)
+    identify(g.dynamics, solve_gne(g).strategy, g.constraints)
+
+
+def _close(a, b, rtol=1e-9):
+    return np.abs(a - b).max() <= rtol * max(np.abs(b).max(), 1e-300)
+
+
+def test_identify_does_not_depend_on_call_order(tmp_path):
+    """Run first in a fresh process, run here (after whatever ran before), and run after a batch of
+    unrelated identifications: the same costs, dual and residuals to round-off (1e-9 relative).
+    Before every stage solve started cold (cvxpy reused Clarabel's solver object, keeping the first
+    data's equilibration), the batch moved this result by ~2% and could flip ``success``."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "fresh.npy"
+    code = ("import sys, numpy as np; import test_inverse as t; "
+            "v, meta = t._order_target(); np.save(sys.argv[1], v); print(meta)")
+    proc = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=300,
+                          cwd=Path(__file__).resolve().parent)  # `python -c` imports from its working folder
+    assert proc.returncode == 0, proc.stderr
+    fresh = np.load(out)
+    here, meta_here = _order_target()
+    _unrelated_identifications()
+    after, meta_after = _order_target()
+    assert proc.stdout.strip() == str(meta_here) == str(meta_after)
+    assert fresh.shape == here.shape == after.shape
+    assert _close(here, fresh) and _close(after, fresh), (np.abs(here - fresh).max(), np.abs(after - fresh).max())
+
+
+def test_cached_stage_problems_solve_cold():
+    """The cached problems are solved without a warm start, whatever the caller's solver options."""
+    from ilqg_envs.core.inverse.stage_problems import solve_options
+
+    assert solve_options(None) == {"warm_start": False}
+    assert solve_options({"max_iter": 50, "warm_start": True}) == {"max_iter": 50, "warm_start": False}

@@ -35,6 +35,10 @@ space of every M_t^i (dimension n(n+1)/2 + n + m(m+1)/2 - m(n+1) over symmetric 
 therefore differ a lot from the expert's and still reproduce the policy exactly; judge them by
 what they reproduce (:func:`reproduction_errors`), not by equality with the expert's.  Likewise
 the dual: any lambda >= 0 on the active set, with l = lbar - C'lambda, is consistent.
+
+**Determinism.**  The compiled stage problems are cached per shape, but every solve starts from
+scratch (no warm start, no solver state kept between calls), so a result does not depend on what
+was identified before.
 """
 
 from .identification import REPRODUCE_TOL, Identification, identify

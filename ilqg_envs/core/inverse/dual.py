@@ -21,6 +21,7 @@ from .options import IdentifyOptions
 
 __all__ = ["DualStep", "dual_step"]
 
+
 def nnls_dual(A: np.ndarray, b: np.ndarray, solver: str) -> tuple[np.ndarray, str]:
     """min ||A x - b|| over x >= 0: bounded-variable least squares, verified by its KKT conditions."""
     from scipy.optimize import lsq_linear

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ...errors import ConfigError, GameDimensionError, SolverError
+from ..evaluate import propagate
 from ..game import AffineStrategy, LQGame, LinearGaussianDynamics, QuadraticCosts, SharedConstraints
 from .dual import dual_step
 from .joint import solve_joint
@@ -21,6 +22,7 @@ from .options import DUAL_METHODS, IdentifyOptions
 from .stage_problems import solve_stages
 
 __all__ = ["Identification", "identify", "REPRODUCE_TOL", "finish_identification"]
+
 
 @dataclass(frozen=True, eq=False)
 class Identification:
@@ -153,7 +155,8 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
     if not (opts.verify and result.success):
         return result
     # Small stage residuals can still be amplified by ill-conditioned stages (large gains): check that
-    # the identified costs (with lbar, which carries the dual) reproduce the observed policy.
+    # the identified costs (with lbar, which carries the dual) reproduce the observed policy and the mean
+    # trajectory it produces.
     dev = _policy_deviation(dynamics, stages, strategy)
     if dev > REPRODUCE_TOL and opts.joint_fallback and stages["method"] != "joint":
         try:
@@ -163,27 +166,37 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
         if joint is not None and _policy_deviation(dynamics, joint, strategy) <= REPRODUCE_TOL:
             return finish_identification(dynamics, strategy, constraints, opts, joint)
     if dev > REPRODUCE_TOL:
-        msg = (f"the identified costs do not reproduce the observed policy: relative deviation {dev:.3g} > "
+        msg = (f"the identified costs do not reproduce the observed equilibrium: relative deviation {dev:.3g} > "
                f"{REPRODUCE_TOL:g} after re-solving (ill-conditioned stages amplify the stage residuals)")
         result = replace(result, success=False, message=msg)
     return result
 
 
-#: Largest relative policy deviation, after re-solving, that ``identify`` accepts as reproduced.
+#: Largest relative deviation, after re-solving, of the policy, the mean states or the mean inputs
+#: that ``identify`` accepts as reproduced.
 REPRODUCE_TOL = 1e-6
 
 
 def _policy_deviation(dyn, stages: dict, strategy: AffineStrategy) -> float:
-    """Relative deviation of the Nash policy of (Q, lbar, R) from the observed one (inf if unsolvable)."""
+    """Largest relative deviation of the Nash equilibrium of (Q, lbar, R) from the observation (inf if
+    unsolvable): of the stacked policy [K, alpha], and of the mean states and mean inputs it produces
+    (the measures of :func:`~ilqg_envs.core.inverse.reproduction_errors`).
+    """
     from ..nash import solve_nash
 
     try:
         hat = solve_nash(LQGame(dyn, QuadraticCosts(stages["Q"], stages["lbar"], stages["R"]))).strategy
+        pa, pb = propagate(dyn, strategy), propagate(dyn, hat)
     except (SolverError, ValueError):
         return float("inf")
-    a = np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()])
-    b = np.concatenate([hat.K_all.ravel(), hat.alpha_all.ravel()])
-    return float(np.linalg.norm(b - a) / max(np.linalg.norm(a), 1e-300))
+
+    def rel(b, a):
+        return float(np.linalg.norm(b - a) / max(np.linalg.norm(a), 1e-300))
+
+    return max(rel(np.concatenate([hat.K_all.ravel(), hat.alpha_all.ravel()]),
+                   np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()])),
+               rel(pb.mean_states, pa.mean_states),
+               rel(np.concatenate(pb.mean_inputs, axis=1), np.concatenate(pa.mean_inputs, axis=1)))
 
 
 def finish_identification(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identification:

@@ -22,6 +22,7 @@ from .stage_matrix import relative_residual, stage_matrices, theta_vector
 
 __all__ = ["solve_joint"]
 
+
 def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str) -> dict:
     """All stages of each player at once: the fallback when the backward pass gets stuck.
 

@@ -16,6 +16,7 @@ from ...errors import ConfigError
 
 __all__ = ["IdentifyOptions", "CONSTRAINT_SETS", "DUAL_METHODS"]
 
+
 CONSTRAINT_SETS = ("auto", "box", "psd")
 
 

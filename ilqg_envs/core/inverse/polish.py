@@ -14,6 +14,7 @@ from .stage_matrix import theta_basis, theta_vector
 
 __all__ = ["clean_stage", "polish_stage"]
 
+
 def is_admissible(Q, R) -> bool:
     eq = np.linalg.eigvalsh(Q)
     er = np.linalg.eigvalsh(R)

@@ -15,6 +15,7 @@ from .identification import Identification
 
 __all__ = ["reproduction_errors"]
 
+
 def reproduction_errors(identification: Identification, reference: AffineStrategy | None = None) -> dict:
     """Re-solve the identified game and compare with ``reference`` (default: the observed policy).
 

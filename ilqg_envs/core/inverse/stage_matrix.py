@@ -18,6 +18,7 @@ import numpy as np
 
 __all__ = ["stage_matrix", "stage_matrices", "theta_vector", "relative_residual", "theta_basis"]
 
+
 def stage_matrix(F, beta, K, alpha, B, Delta, Omega) -> np.ndarray:
     """M_t^i (m (n+1), n^2 + n + m^2 + 1) acting on [vec Q_t, lbar_t, vec R_{t-1}, 1] (column-major vec).
 

@@ -24,6 +24,9 @@ from .stage_matrix import relative_residual, stage_matrices, theta_vector
 
 __all__ = ["stage_problem", "solve_stages"]
 
+
+#: The compiled stage problems, one per (n, input sizes, constraint set).  Only the compilation
+#: (cvxpy's parameter maps) is reused: every solve starts cold (:func:`solve_options`).
 _PROBLEMS: dict = {}
 
 
@@ -84,13 +87,24 @@ class StageProblem:
         try:
             with warnings.catch_warnings():  # "solution may be inaccurate": the status says it, we report it
                 warnings.simplefilter("ignore", UserWarning)
-                problem.solve(solver=solver, **(solver_options or {}))
+                problem.solve(solver=solver, **solve_options(solver_options))
         except cp.SolverError as exc:
             return None, f"solver_error: {exc}"
         status = problem.status
         if status not in ("optimal", "optimal_inaccurate"):
             return None, status
         return [(Q.value, lb.value, R.value) for Q, lb, R in self.vars], status
+
+
+def solve_options(solver_options) -> dict:
+    """Keyword arguments of ``Problem.solve`` for a cached problem: the caller's, with ``warm_start=False``.
+
+    cvxpy keeps the solver object of a problem between solves and, with its default
+    ``warm_start=True``, updates it in place (Clarabel keeps the first data's equilibration and
+    settings, SCS its last iterate), so a cached problem's answer would depend on what it solved
+    before.  Without a warm start every solve builds its solver from this call's data alone.
+    """
+    return {**(solver_options or {}), "warm_start": False}
 
 
 def stage_problem(n, dims, kind) -> StageProblem:

@@ -21,6 +21,7 @@ from .checks import check_unconstrained, spectral_norms
 
 __all__ = ["NormBound", "uniform_norm_bound", "TransferBound", "transfer_bound_log10", "transfer_bound"]
 
+
 @dataclass(frozen=True, eq=False)
 class NormBound:
     """xi of eq. (14).

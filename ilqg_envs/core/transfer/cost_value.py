@@ -21,6 +21,7 @@ from .checks import check_costs_like, check_unconstrained, spectral_norms
 
 __all__ = ["CostValuePerturbation", "cost_value_perturbation", "MonteCarloPerturbation", "cost_value_perturbation_mc"]
 
+
 @dataclass(frozen=True, eq=False)
 class CostValuePerturbation:
     """Result of :func:`cost_value_perturbation` (Definition 2 on one perturbed dynamics).

@@ -16,6 +16,7 @@ from .checks import check_costs_like, spectral_norms
 
 __all__ = ["dynamics_epsilon", "costs_epsilon"]
 
+
 def _same_dynamics_shape(a, b):
     for name, d in (("dynamics_a", a), ("dynamics_b", b)):
         if not isinstance(d, LinearGaussianDynamics):

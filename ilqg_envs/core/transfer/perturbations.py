@@ -21,7 +21,9 @@ from ..game import LinearGaussianDynamics, QuadraticCosts
 from .checks import as_generator, check_epsilon, check_kind, spectral_norms
 from .measures import costs_epsilon
 
-__all__ = ["perturb_dynamics", "perturb_costs", "CostPerturbation", "DYNAMICS_KINDS", "COST_KINDS", "DYNAMICS_PARTS", "DEFAULT_R_MIN"]
+__all__ = ["perturb_dynamics", "perturb_costs", "CostPerturbation", "DYNAMICS_KINDS", "COST_KINDS", "DYNAMICS_PARTS",
+           "DEFAULT_R_MIN"]
+
 
 DYNAMICS_KINDS = ("uniform", "gaussian", "direction")
 
