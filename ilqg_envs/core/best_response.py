@@ -172,6 +172,8 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
 def _convex_qp_value(H, f, A, b, feas_tol: float = 1e-9):
     """min v'Hv + f'v s.t. A v <= b (H positive definite), exactly, through its dual LCP.
 
+    Derived in docs/derivations.md, "The constrained best response".
+
     With v = -(2H)^{-1}(f + A'mu) the KKT conditions are the LCP w = M mu + q >= 0, mu >= 0,
     mu'w = 0 with M = A (2H)^{-1} A' (positive semidefinite) and q = b + A (2H)^{-1} f, which
     Lemke's method solves exactly, and for a positive semidefinite M a ray proves infeasibility.

@@ -8,7 +8,8 @@ The fit is well posed at t only when the n_traj x (n + 1) regressor has full col
 needs n_traj >= n + 1 and spread in x_t (a deterministic x_0, Sigma0 = 0, gives a rank-one
 regressor at t = 0).  With noise on the observed inputs the estimate is unbiased and its error
 shrinks like n_traj^{-1/2}; the identified costs then reproduce the *estimated* policy (the QP
-residual stays at zero thanks to the null space of M_t^i, PAPER_NOTES), so the identification
+residual stays at zero thanks to the null space of M_t^i, docs/derivations.md, "The identifier's
+matrices M_t^i"), so the identification
 error inherits that rate.
 """
 

@@ -14,16 +14,18 @@ the linear cost terms (nash.py); with K fixed, the offsets alpha and the linear 
 with a matrix of right-hand sides -- column 0 the game's own l (with mu0 driving the mean), column
 1 + o the row C[o] given to every player (with zero initial mean) -- yields
 
-    g(lambda) = C~ lambda + d~,   d~ = g at lambda = 0 (uses the game's l and mu0; compare D5),
+    g(lambda) = C~ lambda + d~,   d~ = g at lambda = 0 (uses the game's l and mu0),
     C~[:, o]  = the change in g per unit lambda_o.
 
-The recursion on those columns (our full zeta, see nash.py's docstring) is, for t = T-1..0,
+The recursion on those columns (our full zeta, see :mod:`ilqg_envs.core.nash`) is, for t = T-1..0,
 
     a_t = Phi_t^{-1} [1/2 B^i' Z^i_{t+1}]_i,        beta_t = sum_j B^j a^j_t,
     Z^i_t = F_t' (Z^i_{t+1} - 2 P^i_{t+1} beta_t) + 2 K^i' R^i a^i_t + L^i_{t-1}   (t >= 1),
 
 with Z^i_T = L^i_{T-1}, and the mean columns mu_{t+1} = F_t mu_t - B_t a_t.  (The paper's printed
-C~ = c'ZHG is twice this one and has the slips D2-D4 of PAPER_NOTES.md.)
+C~ = c'ZHG is twice this one and has three further slips, and its d~ assumes l = 0:
+docs/derivations.md, "Where the printed formulas slip", items 1-4; the derivation is in
+"The generalized Nash equilibrium: C~, d~ and the LCP".)
 
 The LCP  lambda >= 0, -(C~ lambda + d~) >= 0, complementarity  is LCP(M = -C~, q = -d~); C~ is
 in general neither symmetric nor definite (Remark 1), so it is solved exactly by Lemke's method
@@ -68,6 +70,8 @@ def _phi_t(B_t, Pn, R_all_t, slices):
 
 def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarray, mu0_cols: np.ndarray):
     """Offsets and mean trajectories for r sets of linear terms with the gains fixed.
+
+    The column recursion of docs/derivations.md, "The generalized Nash equilibrium: C~, d~ and the LCP".
 
     Args:
         K_all: (T, M, n) the gains (independent of linear terms).  P: (N, T+1, n, n) value matrices.

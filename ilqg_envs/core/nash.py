@@ -1,7 +1,8 @@
 """Feedback Nash equilibrium of an unconstrained LQG game (coupled Riccati recursions).
 
-Derivation (our own, from each player's first-order conditions; compare the paper's
-eq. (recatti:P), (recatti:zeta), (Keq), (alphaeq) and PAPER_NOTES.md, slip D1).
+Derivation (our own, from each player's first-order conditions; docs/derivations.md, "The coupled
+Riccati recursion"; compare the paper's eqs. (7a), (7b), (17) and (18), whose zeta is that of a
+2 l'x cost, docs/derivations.md, "Where the printed formulas slip", item 1).
 Write player i's value at time t >= 1, *including* its stage cost at t, as
 V_t^i(x) = x'P_t^i x + zeta_t^i' x + c_t^i, with V_T^i(x) = x'Q_T^i x + l_T^i' x.
 At time t, with the others on u^j = -K^j x - alpha^j, player i minimises
@@ -85,7 +86,8 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     n1 = n + 1
     starts = np.concatenate([[0], np.cumsum(input_dims)[:-1]]).astype(int)
     own = np.repeat(np.eye(N), input_dims, axis=1)  # (N, M): own[i, j] = 1 if input row j is player i's
-    # Augmented form (the same recursion, fewer operations): with z = [x; 1] each player's value is
+    # Augmented form (the same recursion, fewer operations; docs/derivations.md, "The coupled Riccati
+    # recursion"): with z = [x; 1] each player's value is
     # z' V z, V = [[P, zeta/2], [zeta'/2, c]]; the closed loop is z' = Ft z with
     # Ft = [[A - B K, -B alpha], [0, 1]] = At - Bt X, X = [K | alpha]; so
     #     V_t = Qt_t + Ft' V_{t+1} Ft + X^i' R^i X^i,   Qt = [[Q, l/2], [l'/2, 0]]

@@ -82,6 +82,9 @@ class DualStep:
 def dual_step(dyn, st, constraints, opts: IdentifyOptions, S: dict, explained: bool) -> DualStep:
     """Separate the identified lbar = l + C'lambda into lambda >= 0 and l (``opts.dual``).
 
+    Why any lambda >= 0 on the active set is consistent, and how the two methods choose one:
+    docs/derivations.md, "The dual step".
+
     ``S`` holds the stage results (``Q``, ``lbar``, ``R``); ``explained`` says every stage was
     explained (the verification re-solve is skipped otherwise).
     """

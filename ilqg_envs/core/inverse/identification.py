@@ -123,7 +123,8 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
              **options) -> Identification:
     """Identify costs (and the shared dual) that make ``strategy`` the (generalized) Nash equilibrium.
 
-    The paper's Algorithm 1 with our M_t^i and dual step (module docstring).
+    The paper's Algorithm 1 with our M_t^i and dual step (:mod:`ilqg_envs.core.inverse`; derivations in
+    docs/derivations.md, "The identifier's matrices M_t^i", "Identification" and "The dual step").
 
     Args:
         dynamics: the known dynamics (fixed horizon T).

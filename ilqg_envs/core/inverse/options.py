@@ -28,8 +28,8 @@ class IdentifyOptions:
     """Options of :func:`identify` (pass them as keyword arguments; unknown keys are an error).
 
     Attributes:
-        constraint_set: ``"auto"`` (default), ``"box"`` (the paper's) or ``"psd"``; see the module
-            docstring for when each is appropriate.
+        constraint_set: ``"auto"`` (default), ``"box"`` (the paper's) or ``"psd"``; see
+            :mod:`ilqg_envs.core.inverse` for when each is appropriate.
         tau: lower bound on diag(R), diag(Q) (box) or on R's eigenvalues (psd); sets the scale of
             each player's identified costs.  Default 1.
         tau_bar: bound on |off-diagonal| entries (box); default tau / max(n - 1, m - 1, 1), the

@@ -8,6 +8,21 @@ Omega_t of the value (P_t = Q_t + Delta_t, zeta_t = lbar_t + Omega_t); :func:`st
 computes those parts from the later stages' identified values.  :func:`theta_vector`,
 :func:`relative_residual` and the symmetric coordinates (:func:`sym_basis`, :func:`theta_basis`)
 are the vocabulary the stage solvers share.
+
+With B = B^i_{t-1}, K = K^i_{t-1}, alpha = alpha^i_{t-1}, F = F_{t-1}, beta = beta_{t-1} and
+S = F' kron B', the first-order conditions R_{t-1} K = B' P_t F and
+R_{t-1} alpha = B' (1/2 zeta_t - P_t beta) read M_t^i theta_t^i = 0 with
+
+    M_t^i = [ S                 0      -(K' kron I_m)       S vec(Delta_t)                 ]
+            [ -(beta' kron B')  B'/2   -(alpha' kron I_m)   B' (1/2 Omega_t - Delta_t beta) ],
+
+    Delta_t = F_t' P_{t+1} F_t + K_t' R_t K_t,
+    Omega_t = F_t' zeta_{t+1} - 2 F_t' P_{t+1} beta_t + 2 K_t' R_t alpha_t,   Delta_T = Omega_T = 0.
+
+The first block row is the paper's (Proposition 1); the second replaces the printed one, which
+needs F_{t-1} invertible and carries B' where eq. (2)'s l'x needs B'/2 (docs/derivations.md,
+"Where the printed formulas slip", items 1 and 5).  Symmetry of Q and R is imposed by the solvers'
+variables.
 """
 
 from __future__ import annotations

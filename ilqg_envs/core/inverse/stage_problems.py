@@ -33,6 +33,8 @@ _PROBLEMS: dict = {}
 class StageProblem:
     """All N players' stage problems at one t as separable cvxpy problems with Parameter data.
 
+    Why two problems: docs/derivations.md, "Identification".
+
     Two problems share the variables and parameters:
 
     * ``exact``: min sum_i ||theta_i|| s.t. M_i theta_i = 0 and the constraint set -- the smallest
