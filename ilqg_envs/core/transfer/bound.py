@@ -17,7 +17,7 @@ from ...errors import ConfigError
 from ..game import AffineStrategy, LQGame
 from ..nash import solve_nash
 from ..validation import check_game_strategy
-from .checks import check_unconstrained, spectral_norms
+from .checks import check_real_above, check_unconstrained, spectral_norms
 
 __all__ = ["NormBound", "uniform_norm_bound", "TransferBound", "transfer_bound_log10", "transfer_bound"]
 
@@ -152,12 +152,7 @@ def transfer_bound_log10(epsilon, T: int, N: int, xi: float) -> TransferBound:
         raise ConfigError(f"T: expected an integer >= 1, found {T!r}")
     if isinstance(N, (bool, np.bool_)) or not isinstance(N, (int, np.integer)) or N < 1:
         raise ConfigError(f"N: expected an integer >= 1, found {N!r}")
-    try:
-        xi_f = float(xi)
-    except (TypeError, ValueError):
-        xi_f = float("nan")
-    if not np.isfinite(xi_f) or xi_f <= 1.0:
-        raise ConfigError(f"xi: expected a finite real number > 1 (eq. (14)), found {xi!r}")
+    xi_f = check_real_above(xi, "xi", 1.0, " (eq. (14))")
     T, N = int(T), int(N)
     lN, lx, lT = np.log10(N), np.log10(xi_f), np.log10(T)
     with np.errstate(divide="ignore"):

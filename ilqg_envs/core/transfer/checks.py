@@ -4,6 +4,7 @@
 * :func:`check_epsilon`, :func:`check_kind`, :func:`as_generator`: a perturbation size >= 0, a
   known kind, and a seed (int >= 0 or a numpy Generator) turned into the Generator every draw uses.
 * :func:`spectral_norms`: largest singular values of a stack (..., p, q) -> (...).
+* :func:`check_real_above`: a finite real number above a floor.
 * :func:`check_costs_like`: two :class:`~ilqg_envs.core.game.QuadraticCosts` of the same shape.
 """
 
@@ -61,3 +62,19 @@ def check_costs_like(costs, N, n, input_dims, T, name):
         raise GameDimensionError(f"{name}: expected input sizes {input_dims}, found {costs.input_dims}")
     if T is not None and costs.T is not None and costs.T != T:
         raise GameDimensionError(f"{name}: expected horizon T = {T}, found {costs.T}")
+
+
+def check_real_above(value, name: str, floor: float, note: str = "", show_converted: bool = False) -> float:
+    """``value`` as a float, finite and > ``floor``, else a ConfigError naming ``name``.
+
+    ``note`` ends the expectation (e.g. the equation that defines the quantity); the message shows
+    ``value`` as given, or as converted to float (nan when it is not a number) with ``show_converted``.
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not np.isfinite(v) or v <= floor:
+        raise ConfigError(f"{name}: expected a finite real number > {floor:g}{note}, "
+                          f"found {v if show_converted else value!r}")
+    return v

@@ -18,7 +18,7 @@ import numpy as np
 
 from ...errors import ConfigError, GameDimensionError, InvalidGameError
 from ..game import LinearGaussianDynamics, QuadraticCosts
-from .checks import as_generator, check_epsilon, check_kind, spectral_norms
+from .checks import as_generator, check_epsilon, check_kind, check_real_above, spectral_norms
 from .measures import costs_epsilon
 
 __all__ = ["perturb_dynamics", "perturb_costs", "CostPerturbation", "DYNAMICS_KINDS", "COST_KINDS", "DYNAMICS_PARTS",
@@ -263,12 +263,7 @@ def perturb_costs(costs: QuadraticCosts, epsilon: float, seed=0, kind: str = "un
     check_kind(kind, COST_KINDS)
     if not isinstance(parts, str) or not parts or set(parts) - set("QlR") or len(set(parts)) != len(parts):
         raise ConfigError(f"parts: expected a non-empty combination of the letters 'Q', 'l', 'R', found {parts!r}")
-    try:
-        r_min = float(r_min)
-    except (TypeError, ValueError):
-        r_min = float("nan")
-    if not np.isfinite(r_min) or r_min <= 0:
-        raise ConfigError(f"r_min: expected a finite real number > 0, found {r_min!r}")
+    r_min = check_real_above(r_min, "r_min", 0.0, show_converted=True)
     rng = as_generator(seed)
     N, T_eff, n = costs.n_players, costs.Q[0].shape[0], costs.n_states
 
