@@ -44,6 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
+# constrained_best_response_costs lived here before best_response owned it; it stays importable from
+# here (no cycle: best_response never imports gne)
+from .best_response import constrained_best_response_costs  # noqa: F401
 from .evaluate import expected_costs, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
 from .lcp import LCPResult, infeasible_rows, solve_lcp
@@ -51,6 +54,7 @@ from .nash import NashSolution, solve_nash
 from .validation import require_constrained
 
 __all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "augmented_linear_terms", "ACTIVE_TOL"]
+
 
 #: A constraint row counts as active when g_o >= -ACTIVE_TOL * (1 + |d_o| + |C_o| |E x|_inf).
 ACTIVE_TOL = 1e-8
