@@ -34,7 +34,7 @@ from ilqg_envs.errors import ConfigError
 from ilqg_envs.scenarios.authors import authors_game
 from ilqg_envs.scenarios.intersection import intersection_scenario
 from baselines.experiments.reproduce_intersection import Draws, linear_regime
-from baselines.plotting import _plt, save_figure
+from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_json
 
 GAMES = ("authors", "ours")
@@ -109,7 +109,7 @@ def run_game(name: str, cfg: Config) -> dict:
 
 
 def figure(results: dict, path: Path, realisations: int) -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
     colors = {"authors": "tab:red", "ours": "tab:blue"}
     labels = {"authors": "authors' intersection game", "ours": "our intersection game"}

@@ -36,7 +36,8 @@ from baselines.expert import InverseLQGExpert
 from ilqg_envs.errors import ConfigError
 from baselines.metrics import fit_affine_strategy, mean_se, run_episodes
 from baselines.sb3_agents import PeriodicEvaluation, TrainedModel, train_single_agent
-from ilqg_envs.core.evaluate import expected_costs, nash_gap
+from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.envs import make_paper_linear_env
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.wrappers import IdentifiedReward, SingleAgentEnv, StrategyPolicy, equilibrium_strategy, game_view
@@ -286,9 +287,9 @@ def main(argv=None) -> list:
 
 
 def plot(out, rows, curves, agents, methods, optimum, all_agents):
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(agents), figsize=(4.2 * len(agents), 3.4), squeeze=False)
     for ax, agent in zip(axes[0], agents):
         opt = optimum[all_agents.index(agent)]

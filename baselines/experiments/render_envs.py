@@ -64,10 +64,10 @@ LINEAR = {"ilqg/LinearGaussian-v0": "the paper's 3-player linear-Gaussian game (
 def linear_episode_figure(env, env_id: str, path, seed: int):
     """The episode so far (states x_0..x_t of ``env``) against time, over the equilibrium's mean and
     one-sigma band for t = 0..T; axes, legend and title."""
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
     from ilqg_envs.core.evaluate import propagate
 
-    plt = _plt()
+    plt = pyplot()
     game = env.game.replace(constraints=None) if env.game.is_constrained else env.game
     mu, _, S = propagate(game, solve_nash(game).strategy)
     sd = np.sqrt(np.clip(np.diagonal(S, axis1=1, axis2=2), 0, None))

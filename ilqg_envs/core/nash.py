@@ -1,7 +1,8 @@
 """Feedback Nash equilibrium of an unconstrained LQG game (coupled Riccati recursions).
 
-Derivation (our own, from each player's first-order conditions; compare the paper's
-eq. (recatti:P), (recatti:zeta), (Keq), (alphaeq) and PAPER_NOTES.md, slip D1).
+Derivation (our own, from each player's first-order conditions; docs/derivations.md, "The coupled
+Riccati recursion"; compare the paper's eqs. (7a), (7b), (17) and (18), whose zeta is that of a
+2 l'x cost, docs/derivations.md, "Where the printed formulas slip", item 1).
 Write player i's value at time t >= 1, *including* its stage cost at t, as
 V_t^i(x) = x'P_t^i x + zeta_t^i' x + c_t^i, with V_T^i(x) = x'Q_T^i x + l_T^i' x.
 At time t, with the others on u^j = -K^j x - alpha^j, player i minimises
@@ -35,23 +36,14 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from ..errors import ConstrainedGameError, GameDimensionError, SingularSystemError, SolverError
+from ..errors import GameDimensionError, SingularSystemError, SolverError
 from .game import AffineStrategy, LQGame
+from .validation import require_unconstrained
 
 #: Largest condition number of a stacked matrix Phi_t that the solver accepts.
 MAX_CONDITION = 1e12
 
 __all__ = ["NashSolution", "NashBatchSolution", "solve_nash", "solve_nash_batch", "riccati_backward", "MAX_CONDITION"]
-
-
-def _blockdiag_R(R_list: Sequence[np.ndarray], slices) -> np.ndarray:
-    """Per-player R (..., T, m_i, m_i) -> block diagonal (..., T, M, M)."""
-    lead = R_list[0].shape[:-2]
-    M = slices[-1].stop
-    out = np.zeros(lead + (M, M))
-    for r, s in zip(R_list, slices):
-        out[..., s, s] = r
-    return out
 
 
 def _solve(Phi, rhs, t):
@@ -94,7 +86,8 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     n1 = n + 1
     starts = np.concatenate([[0], np.cumsum(input_dims)[:-1]]).astype(int)
     own = np.repeat(np.eye(N), input_dims, axis=1)  # (N, M): own[i, j] = 1 if input row j is player i's
-    # Augmented form (the same recursion, fewer operations): with z = [x; 1] each player's value is
+    # Augmented form (the same recursion, fewer operations; docs/derivations.md, "The coupled Riccati
+    # recursion"): with z = [x; 1] each player's value is
     # z' V z, V = [[P, zeta/2], [zeta'/2, c]]; the closed loop is z' = Ft z with
     # Ft = [[A - B K, -B alpha], [0, 1]] = At - Bt X, X = [K | alpha]; so
     #     V_t = Qt_t + Ft' V_{t+1} Ft + X^i' R^i X^i,   Qt = [[Q, l/2], [l'/2, 0]]
@@ -260,20 +253,11 @@ def _stack_games(games: Sequence[LQGame]):
     B_all = np.concatenate([np.array([g.dynamics.B[i] for g in games]) for i in range(N)], axis=-1)
     Q = np.array([g.costs.Q for g in games])
     l = np.array([g.costs.l for g in games])
-    R_all = _blockdiag_R([np.array([g.costs.R[i] for g in games]) for i in range(N)], g0.dynamics.input_slices)
+    R_all = np.array([g.costs.R_all for g in games])
     W = np.array([g.dynamics.W for g in games])
     mu0 = np.array([g.dynamics.mu0 for g in games])
     S0 = np.array([g.dynamics.Sigma0 for g in games])
     return A, B_all, Q, l, R_all, W, mu0, S0
-
-
-def _require_unconstrained(game, name="game",
-                           why="solve_nash is for unconstrained games, use solve_gne for the generalized Nash equilibrium"):
-    """Raise unless ``game`` is an LQGame without shared constraints; ``why`` ends the message."""
-    if not isinstance(game, LQGame):
-        raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
-    if game.is_constrained:
-        raise ConstrainedGameError(f"{name}: has {game.constraints.n_constraints} shared constraints; {why}")
 
 
 def solve_nash(game: LQGame, max_condition: float = MAX_CONDITION) -> NashSolution:
@@ -290,7 +274,7 @@ def solve_nash(game: LQGame, max_condition: float = MAX_CONDITION) -> NashSoluti
         ConstrainedGameError: the game has shared constraints.
         SingularSystemError: Phi_t is singular or badly conditioned (names t and the condition number).
     """
-    _require_unconstrained(game)
+    require_unconstrained(game)
     A, B_all, Q, l, R_all, W, mu0, S0 = _stack_games([game])
     out = riccati_backward(A, B_all, Q, l, R_all, W, game.input_dims, max_condition)
     costs = _value_costs(out["P"][:, :, 0], out["zeta"][:, :, 0], out["c"][:, :, 0], mu0, S0)[0]
@@ -308,7 +292,7 @@ def solve_nash_batch(games: Sequence[LQGame], max_condition: float = MAX_CONDITI
         raise GameDimensionError("games: expected at least one game, found none")
     g0 = games[0]
     for k, g in enumerate(games):
-        _require_unconstrained(g, f"games[{k}]")
+        require_unconstrained(g, f"games[{k}]")
         if (g.T, g.n_states, g.input_dims) != (g0.T, g0.n_states, g0.input_dims):
             raise GameDimensionError(
                 f"games[{k}]: expected shape (T, n, m) = {(g0.T, g0.n_states, g0.input_dims)} as games[0], "
