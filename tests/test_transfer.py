@@ -470,7 +470,7 @@ def test_bench_script_quick(capsys):
 
     bench_transfer.main(["--quick"])
     out = capsys.readouterr().out
-    assert "cost value pert. (ms)" in out and "paper linear" in out
+    assert "cost value perturbation [ms]" in out and "paper linear" in out
 
 
 def test_identify_then_transfer_on_the_paper_game():

@@ -41,8 +41,8 @@ x_0 cost (no input can change it), and ``A_f[49]``, ``B_f[:, 49]``, ``R_f[:, 49]
 exact equilibrium of the published game: from dx_0 = 0 the equilibrium mean moves off the
 reference by up to about 0.25 m (doc).
 
-**Bounded below.**  With ``bounded=True`` (default) each l[i][k] is projected onto the range of
-Q[i][k] (the documented minimal fix: it removes the other cars' dual entries, which no player can
+**Bounded below.**  With ``bounded=True`` (default) each ``l[i][k]`` is projected onto the range of
+``Q[i][k]`` (the documented minimal fix: it removes the other cars' dual entries, which no player can
 act on because the game is decoupled, so the equilibrium strategy is unchanged; tested).
 ``AuthorsGame.l_removed`` is the largest removed entry (in our 2 l scale).  ``bounded=False``
 keeps their l as published.

@@ -29,7 +29,7 @@ class Identification:
     """The result of :func:`identify` (Algorithm 1).
 
     Array index k of every per-time array is the paper's stage t = k + 1: ``qp_residuals[k, i]`` is
-    the residual of theta = [Q[i][k], lbar[i][k], R[i][k]], i.e. (Q_{k+1}, lbar_{k+1}, R_k).
+    the residual of theta = ``[Q[i][k], lbar[i][k], R[i][k]]``, i.e. (Q_{k+1}, lbar_{k+1}, R_k).
 
     Attributes:
         costs: the identified :class:`QuadraticCosts` (with l = lbar - C'lambda).

@@ -16,7 +16,7 @@ and the explicit bound of Theorem 1.  One module per job:
 * :mod:`.checks`: the argument checks these share.
 
 Array conventions are those of :mod:`ilqg_envs.core.game` (index k of Q and l weights x_{k+1},
-index k of R weights u_k; so theta^i_{k+1} is (Q[i][k], l[i][k], R[i][k])).
+index k of R weights u_k; so theta^i_{k+1} is (``Q[i][k]``, ``l[i][k]``, ``R[i][k]``)).
 """
 
 from .bound import NormBound, TransferBound, transfer_bound, transfer_bound_log10, uniform_norm_bound
