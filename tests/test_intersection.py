@@ -101,7 +101,7 @@ def test_expm_jacobians_are_the_exact_zero_order_hold_of_the_frozen_linearisatio
 
 
 def test_theta_and_v_rows_are_exact_integrators(sc):
-    """The exact folding of the linear input cost relies on dtheta, dv being pure integrators."""
+    """theta and v are pure integrators of the inputs in the linearised model (as in the nonlinear one)."""
     A, B = sc.game.dynamics.A, sc.game.dynamics.B
     for i in range(3):
         rows = [4 * i + 2, 4 * i + 3]
@@ -145,21 +145,29 @@ def test_game_is_in_a_form_the_core_accepts(sc):
         assert np.allclose(g.costs.R[i], 200 * np.eye(2))
     info = sc.reference_info
     assert info.converged and info.residual < 1e-5
-    assert np.allclose(sc.reference_car_states[0], np.array(IntersectionConfig().starts))
-    # the reference is a rollout of its inputs on the nonlinear model
-    assert np.allclose(rollout(sc.reference_car_states[0], sc.reference_car_inputs, DT), sc.reference_car_states, atol=1e-12)
+    assert np.allclose(sc.linearisation_car_states[0], np.array(IntersectionConfig().starts))
+    assert np.allclose(sc.reference_car_states[0], np.array(IntersectionConfig().starts))  # s_0 = 0
+    # the linearisation trajectory is a rollout of its inputs on the nonlinear model
+    assert np.allclose(rollout(sc.linearisation_car_states[0], sc.linearisation_car_inputs, DT),
+                       sc.linearisation_car_states, atol=1e-12)
+    # the game's coordinates are re-centred: origin x_bar + s, inputs absolute
+    np.testing.assert_allclose(sc.reference_states, sc.linearisation_states + sc.shift, atol=1e-12)
+    assert not sc.reference_inputs.any()
 
 
-def _lq_cost_gradient(game, i):
-    """d/d(du) of player i's LQ cost at du = 0, dx_0 = 0: sum_k (d dx_{k+1}/d du)' l_k, via an adjoint."""
+def _lq_cost_gradient(game, i, z, v):
+    """d/dv of player i's LQ cost along the game trajectory (z (T+1, n), v (T, M)), via an adjoint:
+    the cost is sum_k z_{k+1}'Q_k z_{k+1} + l_k'z_{k+1} + v^i_k'R v^i_k."""
     A, B_all = game.dynamics.A, game.dynamics.B_all
-    l = game.costs.l[i]
+    Q, l, R = game.costs.Q[i], game.costs.l[i], game.costs.R[i]
+    sl = game.dynamics.input_slices[i]
     T = game.T
     grad = np.zeros((T, B_all.shape[-1]))
     lam = np.zeros(game.n_states)
     for k in range(T - 1, -1, -1):
-        lam = lam + l[k]  # d cost / d dx_{k+1}
+        lam = lam + l[k] + 2.0 * Q[k] @ z[k + 1]  # d cost / d z_{k+1}
         grad[k] = B_all[k].T @ lam
+        grad[k, sl] += 2.0 * R[k] @ v[k, sl]
         lam = A[k].T @ lam
     return grad
 
@@ -167,20 +175,22 @@ def _lq_cost_gradient(game, i):
 @pytest.mark.parametrize("player", [0, 2])
 def test_lq_game_is_the_first_order_expansion_of_the_nonlinear_game(sc, player):
     """The gradient of player i's true cost along the RK4 rollout, w.r.t. every input, equals the
-    LQ game's (this checks A_t, B_t, every linear cost term and the folding of the input term)."""
+    LQ game's at the same trajectory in its coordinates, z = x_bar - (x_bar + s) = -s and v = u_bar
+    (this checks A_t, B_t, Q, every linear cost term and the re-centring)."""
     cfg = sc.config
     T = cfg.horizon
     eps = 1e-5
     M = 6
-    base = sc.reference_inputs.reshape(T, M)
+    base = sc.linearisation_inputs
     E = np.eye(T * M).reshape(T * M, T, M) * eps
     U = np.concatenate([base + E, base - E]).reshape(2 * T * M, T, 3, 2)
-    X = rollout(np.broadcast_to(sc.reference_car_states[0], (2 * T * M, 3, 4)), np.moveaxis(U, 1, 0), cfg.dt)
+    X = rollout(np.broadcast_to(sc.linearisation_car_states[0], (2 * T * M, 3, 4)), np.moveaxis(U, 1, 0), cfg.dt)
     total = np.zeros(2 * T * M)
     for k in range(T):
         total += stage_costs(cfg, k + 1, X[k + 1], np.moveaxis(U, 1, 0)[k])["total"][:, player]
     fd = ((total[: T * M] - total[T * M:]) / (2 * eps)).reshape(T, M)
-    lq = _lq_cost_gradient(sc.game, player)
+    lq = _lq_cost_gradient(sc.game, player, sc.to_deviation(slice(None), sc.linearisation_states),
+                           sc.to_input_deviation(slice(None), sc.linearisation_inputs))
     assert np.abs(fd - lq).max() < 1e-4 * max(1.0, np.abs(lq).max())
 
 
@@ -190,9 +200,9 @@ def test_quadratic_terms_are_half_the_hessian_and_gauss_newton_for_proximity():
     cfg = IntersectionConfig()
     base = intersection_scenario()
     k = 30  # weights x_31: goal tracking on; find a time where a proximity term is active
-    ref = base.reference_car_states
+    ref = base.linearisation_car_states
     X = ref[k + 1]
-    no_prox = intersection_scenario(reference=(ref, base.reference_inputs), proximity_weight=0.0)
+    no_prox = intersection_scenario(reference=(ref, base.linearisation_inputs), proximity_weight=0.0)
     f = lambda x: stage_costs(no_prox.config, k + 1, x.reshape(3, 4), np.zeros((3, 2)))["total"]  # noqa: E731
     x0 = X.reshape(-1)
     h = 1e-4
@@ -352,7 +362,7 @@ def test_nonlinear_env_lq_reward_is_the_game_stage_cost_of_the_deviation(sc):
 def test_lq_policy_in_both_envs_follows_the_reference_without_noise(sc):
     """Noise-free: the Nash policy keeps the linear env at dx = 0 and the nonlinear env on the
     reference (which is a nonlinear rollout), with no collision reported."""
-    quiet = intersection_scenario(reference=(sc.reference_states, sc.reference_inputs), initial_std=0.0, noise_std=0.0)
+    quiet = intersection_scenario(reference=(sc.linearisation_states, sc.linearisation_inputs), initial_std=0.0, noise_std=0.0)
     lin = make_intersection_linear_env(scenario=quiet)
     nl = IntersectionNonlinearEnv(scenario=quiet)
     for env in (lin, nl):
@@ -363,15 +373,15 @@ def test_lq_policy_in_both_envs_follows_the_reference_without_noise(sc):
             assert not any(i["collision"] for i in info.values()) if env is nl else True
     xs_lin = lin.trajectory()[0]
     xs_nl = nl.trajectory()[0]
-    assert np.abs(xs_lin).max() < 1e-4
-    assert np.abs(xs_nl - sc.reference_states.reshape(51, 12)).max() < 1e-4
+    assert np.abs(quiet.to_absolute(slice(None), xs_lin) - sc.linearisation_states).max() < 1e-4
+    assert np.abs(xs_nl - sc.linearisation_states).max() < 1e-4
     # and the scenario's own rollout of the same policy agrees
     assert np.abs(quiet.rollout_strategy().reshape(51, 12) - xs_nl).max() < 1e-4
 
 
 def test_initial_state_is_drawn_around_the_starts_for_any_reference(sc):
-    shifted = sc.reference_car_states + np.array([0.3, -0.2, 0.05, 0.1])
-    other = intersection_scenario(reference=(shifted, sc.reference_inputs), noise_std=0.0)
+    shifted = sc.linearisation_car_states + np.array([0.3, -0.2, 0.05, 0.1])
+    other = intersection_scenario(reference=(shifted, sc.linearisation_inputs), noise_std=0.0)
     assert np.allclose(other.game.dynamics.mu0, -np.tile([0.3, -0.2, 0.05, 0.1], 3))
     starts = np.array(other.config.starts).reshape(-1)
     env = IntersectionNonlinearEnv(scenario=other)
@@ -440,3 +450,123 @@ def test_env_option_errors(sc):
         make_intersection_linear_env(colour="red")
     with pytest.raises(ConfigError, match="env: expected an intersection env"):
         lq_action_fn(make("ilqg/LinearGaussian-v0"))
+
+
+# ------------------------------------------------------------------------------------------------
+# costs bounded below (the re-centred expansion)
+
+
+def test_costs_are_bounded_below_for_every_player_and_time(sc):
+    from ilqg_envs.scenarios import check_bounded_below
+
+    rep = check_bounded_below(sc.game)
+    assert rep.bounded and np.all(np.isfinite(rep.lower_bound))
+    for i in range(3):  # independently: Q PSD, and l = Q y solvable (least squares residual ~ 0)
+        for t in range(sc.T):
+            Q, l = sc.game.costs.Q[i][t], sc.game.costs.l[i][t]
+            assert np.linalg.eigvalsh(Q).min() > -1e-9
+            y = np.linalg.lstsq(Q, l, rcond=None)[0]
+            assert np.linalg.norm(Q @ y - l) <= 1e-8 * max(1.0, np.linalg.norm(l))
+
+
+def _best_response_with_linear_input_term(A, B, slices, i, K_all, alpha_all, Q, l, R, r):
+    """Player i's best response (K, a), du^i = -K dx - a, to the others' affine strategies, for the
+    cost sum_k dx_{k+1}'Q_k dx_{k+1} + l_k'dx_{k+1} + du_k'R_k du_k + 2 r_k'du_k on
+    dx_{k+1} = A_k dx_k + sum_j B^j_k du^j_k: a dynamic programme written out here (the oracle)."""
+    T, n = A.shape[0], A.shape[1]
+    si = slices[i]
+    P, p = np.zeros((n, n)), np.zeros(n)
+    K, a = np.zeros((T, si.stop - si.start, n)), np.zeros((T, si.stop - si.start))
+    for k in range(T - 1, -1, -1):
+        others = [s_ for j, s_ in enumerate(slices) if j != i]
+        Abar = A[k] - sum(B[k][:, s_] @ K_all[k][s_] for s_ in others)
+        c = -sum(B[k][:, s_] @ alpha_all[k][s_] for s_ in others)
+        Bi = B[k][:, si]
+        S, q = Q[k] + P, l[k] + p
+        H = R[k] + Bi.T @ S @ Bi
+        K[k] = np.linalg.solve(H, Bi.T @ S @ Abar)
+        a[k] = np.linalg.solve(H, Bi.T @ S @ c + 0.5 * Bi.T @ q + r[k])
+        F, e = Abar - Bi @ K[k], c - Bi @ a[k]
+        P = F.T @ S @ F + K[k].T @ R[k] @ K[k]
+        p = 2.0 * F.T @ S @ e + F.T @ q + 2.0 * K[k].T @ R[k] @ a[k] - 2.0 * K[k].T @ r[k]
+    return K, a
+
+
+def test_equilibrium_is_a_best_response_under_the_true_expanded_cost(sc):
+    """The equilibrium of the re-centred game, written in (dx, du) = (x - x_bar, u - u_bar), is every
+    player's best response for the second-order model of its true cost in (dx, du), which keeps the
+    linear input term 2 u_bar'R du that eq. (2) cannot hold."""
+    from ilqg_envs.scenarios.intersection import cost_expansion
+
+    Q, l, R = cost_expansion(sc.config, sc.linearisation_car_states, sc.linearisation_car_inputs)
+    st = sc.deviation_strategy()
+    d = sc.game.dynamics
+    B = d.B_all
+    for i, s_ in enumerate(d.input_slices):
+        r = np.einsum("tab,tb->ta", R[i], sc.linearisation_inputs[:, s_])
+        K, a = _best_response_with_linear_input_term(d.A, B, d.input_slices, i, st.K_all, st.alpha_all,
+                                                     Q[i], l[i], R[i], r)
+        np.testing.assert_allclose(K, st.K_all[:, s_], atol=1e-7 * max(1.0, np.abs(K).max()))
+        np.testing.assert_allclose(a, st.alpha_all[:, s_], atol=1e-7 * max(1.0, np.abs(a).max()))
+    assert np.abs(st.alpha_all).max() < 1e-5  # at the converged reference the deviation feed-forward vanishes
+
+
+def _folded_game(sc):
+    """The former expansion (for contrast): the linear input term folded into theta, v through the
+    integrator identity du_k = (dy_{k+1} - dy_k) / dt, in (dx, du) coordinates."""
+    from ilqg_envs.core.game import QuadraticCosts
+    from ilqg_envs.scenarios.intersection import cost_expansion
+
+    cfg = sc.config
+    Q, l, R = cost_expansion(cfg, sc.linearisation_car_states, sc.linearisation_car_inputs)
+    l = l.copy()
+    us = sc.linearisation_car_inputs
+    for i in range(3):
+        g = 2.0 * cfg.input_weight * us[:, i] / cfg.dt
+        l[i][:, 4 * i + 2: 4 * i + 4] += g
+        l[i][:-1, 4 * i + 2: 4 * i + 4] -= g[1:]
+    return sc.game.replace(costs=QuadraticCosts(list(Q), list(l), list(R)))
+
+
+def test_equilibrium_resolved_on_perturbed_dynamics_exploits_no_null_direction(sc):
+    """Re-solving on perturbed dynamics (epsilon = 0.1, uniform) cannot push a player's cost below
+    its lower bound, and the summed return does not rise above the nominal one; the former folded
+    expansion (unbounded below) does rise, by hundreds."""
+    from ilqg_envs.core.evaluate import expected_costs
+    from ilqg_envs.core.nash import solve_nash
+    from ilqg_envs.core.transfer import perturb_dynamics
+    from ilqg_envs.scenarios import check_bounded_below
+
+    g = sc.game
+    lower = check_bounded_below(g).lower_bound.sum(axis=1)  # (N,) sum over t
+    J0 = expected_costs(g, solve_nash(g).strategy)
+    old = _folded_game(sc)
+    assert not check_bounded_below(old, raise_error=False).bounded
+    J0_old = expected_costs(old, solve_nash(old).strategy).sum()
+    rises_old = []
+    for seed in range(3):
+        dyn = perturb_dynamics(g.dynamics, 0.1, kind="uniform", seed=seed)
+        gp = g.replace(dynamics=dyn)
+        J = expected_costs(gp, solve_nash(gp).strategy)
+        assert np.all(J >= lower)
+        assert -(J.sum() - J0.sum()) <= 0.0
+        op = old.replace(dynamics=dyn)
+        rises_old.append(-(expected_costs(op, solve_nash(op).strategy).sum() - J0_old))
+    assert min(rises_old) > 100.0
+
+
+def test_game_stage_cost_plus_offset_is_the_true_cost_when_the_cost_is_quadratic(sc):
+    """With the non-quadratic terms off (proximity, wall), the true stage cost is exactly quadratic:
+    the linear env's reward plus the scenario's offset is minus the true stage cost."""
+    exact = intersection_scenario(reference=(sc.linearisation_states, sc.linearisation_inputs),
+                                  proximity_weight=0.0, wall_weight=0.0)
+    env = make_intersection_linear_env(scenario=exact, dtype=np.float64)
+    env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    for t in range(exact.T):
+        v = exact.linearisation_inputs[t] + 0.2 * rng.standard_normal(6)  # absolute inputs
+        _, rew, *_ = env.step({f"agent_{i}": v[2 * i: 2 * i + 2] for i in range(3)})
+        x1 = exact.to_absolute(t + 1, env.state().astype(float))
+        c = stage_costs(exact.config, t + 1, x1.reshape(3, 4), v.reshape(3, 2))["total"]
+        for i in range(3):
+            assert np.isclose(-rew[f"agent_{i}"] + exact.stage_cost_offsets[t, i], c[i], rtol=1e-9, atol=1e-7)

@@ -100,7 +100,7 @@ class IntersectionRenderer:
         bx, by = v([-h, h, h, -h, -h], [-h, -h, h, h, -h])
         c.polyline(bx, by, (150, 60, 60), 1)
         # reference paths and goals
-        ref = self.scenario.reference_car_states
+        ref = self.scenario.linearisation_car_states
         for i in range(self.scenario.n_cars):
             px, py = v(ref[:, i, 0], ref[:, i, 1])
             c.polyline(px, py, lighten(color(i), 0.65), 1)
@@ -178,12 +178,13 @@ def make_intersection_linear_env(scenario: IntersectionScenario | None = None, r
                                  **kwargs) -> LQGameParallelEnv:
     """``ilqg/IntersectionLinear-v0``: the intersection LQ game as a :class:`LQGameParallelEnv`.
 
-    The env steps the game's *deviation* coordinates: observations are [dx_t, t] with
-    dx_t = x_t - x_bar_t (n = 12, car-major (p_x, p_y, theta, v)), actions are the input
-    deviations du_t^i = u_t^i - u_bar_t^i = (theta_dot, v_dot) minus the reference input, and rewards
-    are minus the game's stage costs (the quadratic expansion; see
-    :mod:`ilqg_envs.scenarios.intersection`).  ``env.scenario`` holds the reference; its
-    ``to_absolute(t, dx)`` maps a state back to the road.  Rendering draws the cars on the road.
+    The env steps the game's coordinates (re-centred, see :mod:`ilqg_envs.scenarios.intersection`):
+    observations are [z_t, t] with z_t = x_t - (x_bar_t + s_t) (n = 12, car-major
+    (p_x, p_y, theta, v)), actions are the cars' *absolute* inputs (theta_dot, v_dot) (the game's
+    inputs), and rewards are minus the game's stage costs, i.e. minus the quadratic model of the
+    true stage cost plus the constant ``scenario.stage_cost_offsets[t, i]``.  ``env.scenario``
+    holds the reference; its ``to_absolute(t, z)`` maps a state back to the road.  Rendering draws
+    the cars on the road.
 
     Args:
         scenario: a prebuilt :class:`~ilqg_envs.scenarios.intersection.IntersectionScenario`;
@@ -265,7 +266,7 @@ class IntersectionWorldEnv(LQGameParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def deviation(self) -> np.ndarray:
-        """The current state as the game's deviation from the reference, dx_t = x_t - x_bar_t, float64 (n,)."""
+        """The current state in the game's coordinates, x_t - reference_states[t] (re-centred), float64 (n,)."""
         return self._x - self._ref_x[self._t]
 
 
@@ -303,9 +304,10 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
     ## Rewards
 
     ``reward="lq"`` (default, as the suite's other nonlinear envs): minus the game's stage cost
-    of eq. (2) at the deviations dx_{t+1} = x_{t+1} - x_bar_{t+1}, du_t = u_t - u_bar_t, so the
-    return is minus the LQ game's cost of the realised (nonlinear) trajectory, up to a constant
-    fixed by x_0 (the folded input term, see :mod:`ilqg_envs.scenarios.intersection`).
+    of eq. (2) at the game's coordinates of the realised step, z_{t+1} = ``scenario.to_deviation``
+    (t+1, x_{t+1}) and the absolute inputs u_t, so the return is minus the LQ game's cost of the
+    realised (nonlinear) trajectory; adding ``scenario.stage_cost_offsets[t, i]`` to the stage
+    cost gives the quadratic model of the true cost (see :mod:`ilqg_envs.scenarios.intersection`).
     ``reward="true"``: minus the nonlinear stage cost
     (:func:`~ilqg_envs.scenarios.intersection.stage_costs`: goal tracking for t+1 > 20, speed,
     wall, proximity and input terms).
@@ -378,9 +380,10 @@ def lq_action_fn(env, strategy: AffineStrategy | None = None) -> Callable[..., d
     does not depend on the observation layout; ``observations`` is accepted and ignored so that it
     drops into the usual ``actions = policy(obs)`` loop).  Actions are float32 arrays.
 
-    * :class:`IntersectionNonlinearEnv` and the highway env (any :class:`IntersectionWorldEnv`):
-      absolute inputs u_bar_t - K_t (x_t - x_bar_t) - alpha_t.
-    * the linear env (:func:`make_intersection_linear_env`): deviation inputs -K_t dx_t - alpha_t.
+    * :class:`IntersectionNonlinearEnv` and the highway env (``is_linear_game`` False):
+      ``scenario.absolute_inputs(strategy, t, x_t)``.
+    * the linear env (:func:`make_intersection_linear_env`): the game's inputs -K_t z_t - alpha_t
+      (which are absolute inputs too, the game being re-centred).
 
     Args:
         env: an env made by :func:`make_intersection_linear_env` or :class:`IntersectionNonlinearEnv`.

@@ -64,6 +64,10 @@ class Scenario(Protocol):
         """Absolute inputs (..., M) of a game strategy at absolute state(s) x (..., n):
         u_t = u_bar_t - K_t dx_t - alpha_t."""
 
+    def linearisation_point(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """(x (n,), u (M,)) at which A_t, B_t are the world's Jacobians (the reference unless the
+        scenario re-centres its coordinates)."""
+
     def nonlinear_step(self, t: int, x, u, rng: np.random.Generator | None = None) -> np.ndarray:
         """The world: x_{t+1} (..., n) from absolute x_t (..., n) and absolute u_t (..., M); with
         ``rng``, the process noise w_t ~ N(0, W_t) of the game is added (drawn from ``rng``)."""
@@ -114,6 +118,11 @@ class ReferenceScenario:
 
     def to_absolute_inputs(self, t: int, du) -> np.ndarray:
         return np.asarray(du, dtype=np.float64) + self.reference_inputs[t]
+
+    def linearisation_point(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """(x (n,), u (M,)) at which the game's A_t, B_t are the world's Jacobians: the reference,
+        unless a scenario re-centres its coordinates (the intersection)."""
+        return self.reference_states[t], self.reference_inputs[min(t, self.T - 1)]
 
     def absolute_inputs(self, strategy: AffineStrategy, t: int, x) -> np.ndarray:
         dx = self.to_deviation(t, x)

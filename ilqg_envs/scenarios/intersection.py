@@ -32,57 +32,64 @@ The model (documented in docs/scenarios.md; after the authors' public chance-con
   equilibrium with :func:`~ilqg_envs.core.nash.solve_nash`, roll the equilibrium policy out on the
   nonlinear model (step size halved until no state moves by more than ``ilq_trust_region``), repeat
   until the inputs change by less than ``ilq_tolerance``.  At the fixed point the LQ game's Nash
-  feed-forward alpha vanishes (``reference_residual`` reports max |alpha|), so the reference is a
+  feed-forward in (dx, du) vanishes (``reference_info.residual`` reports its max), so the reference is a
   local feedback Nash trajectory of the nonlinear game and the LQ game is its linearisation.  Pass
   ``reference=(states, inputs)`` to linearise around a trajectory of your own instead.
-* **Coordinates of the LQ game: deviations.**  The game's state is dx_t = x_t - x_bar_t and its
-  inputs are du_t^i = u_t^i - u_bar_t^i, so the dynamics are dx_{t+1} = A_t dx_t + sum_i B_t^i du_t^i
-  with no affine term (our dynamics have none), mu0 = start - x_bar_0 = 0, Sigma0 =
-  ``initial_std``^2 I (0.1 on every state, the authors' number) and W_t = ``noise_std``^2 I
-  (0.01, our choice).  A_t, B_t are the Jacobians of the RK4 step at (x_bar_t, u_bar_t)
+* **Linearisation.**  A_t, B_t are the Jacobians of the RK4 step at (x_bar_t, u_bar_t)
   (``discretisation="rk4"``, the default: the exact linearisation of the model the nonlinear env
   steps) or the zero-order-hold discretisation exp([[J, B_c], [0, 0]] dt) of the continuous
   Jacobians frozen at (x_bar_t, u_bar_t) (``discretisation="expm"``, the authors' choice).
-* **Costs of the LQ game** (eq. (2), Q PSD, R PD): the second-order expansion of the stage cost
-  around the reference in dx, with the proximity term's Hessian replaced by its positive
-  semidefinite Gauss-Newton part 2 w n n' (n the unit vector between the two cars; the dropped part
-  is negative semidefinite) so that Q is PSD; all other terms are quadratic or piecewise quadratic
-  and are expanded exactly.  Array index k of Q, l weights dx_{k+1}.  The input cost
-  200 |u_bar + du|^2 has a term linear in du that eq. (2) cannot hold; because theta and v are
-  exact integrators in both the nonlinear and the linear model (du_k = (dy_{k+1} - dy_k) / dt with
-  y = (theta, v) of that car), it is rewritten exactly as a linear *state* cost,
-  2 R u_bar_k' du_k = (2 R u_bar_k / dt)' (dy_{k+1} - dy_k), moved into l at k+1 and k.  The cost of
-  every strategy profile changes only by a constant that depends on x_0 alone, so the feedback Nash
-  equilibrium is that of the expansion with the linear input term.  Consequently the *stage*
-  rewards of the linear env differ from the nonlinear env's (which uses :func:`stage_costs`); the
-  equilibria agree.
+  Sigma0 = ``initial_std``^2 I (0.1 on every state, the authors' number), W_t = ``noise_std``^2 I
+  (0.01, our choice).
+* **Cost model** (:func:`cost_expansion`): in dx = x - x_bar, the state part of car i's stage
+  cost is expanded to second order, c_x(x_bar_{k+1}) + l_k'dx_{k+1} + dx_{k+1}'Q_k dx_{k+1}, with
+  the proximity term's Hessian replaced by its positive semidefinite Gauss-Newton part 2 w n n'
+  (n the unit vector between the two cars; the dropped part is negative semidefinite); all other
+  terms are quadratic or piecewise quadratic and are expanded exactly.  Every term's gradient lies
+  in the range of its own curvature, so l_k lies in the range of Q_k.  The input cost 200 |u|^2 is
+  kept exactly, in the absolute input u = u_bar + du.
+* **Re-centring: the game's coordinates** (``docs/scenarios.md``, "Costs bounded below").  In
+  du the input cost has a linear term 2 u_bar'R du that eq. (2) cannot hold.  Completing the square,
+  (u_bar + du)'R(u_bar + du) = v'R v with v = u the absolute input, and the linear model
+  dx_{k+1} = A_k dx_k + B_k du_k becomes z_{k+1} = A_k z_k + B_k v_k for z = dx - s with the shift
+  s_0 = 0, s_{k+1} = A_k s_k - B_k u_bar_k (:func:`recentring_shift`).  So the game's state is
+  z_t = x_t - (x_bar_t + s_t) and its inputs are the absolute inputs (``reference_states`` =
+  x_bar + s, ``reference_inputs`` = 0); its costs are Q, l + 2 Q s, R (array index k of Q, l weighs
+  z_{k+1}), bounded below (:func:`~ilqg_envs.scenarios.checks.check_bounded_below`, run at
+  construction), and differ from the cost model by the constants ``stage_cost_offsets``.  This is
+  an exact change of variables: the game's feedback Nash equilibrium, written in (dx, du)
+  (:func:`deviation_strategy`), is the equilibrium of the cost model with its linear input term,
+  and at the converged reference its feed-forward vanishes.  mu0 = start - x_bar_0.
 
 Public API: :class:`IntersectionConfig` (every number above, validated), :func:`intersection_scenario`
 (the game plus the metadata the envs need, cached per configuration) and :func:`intersection_game`
 (just the :class:`~ilqg_envs.core.game.LQGame`); the model functions :func:`unicycle_rhs`,
 :func:`rk4_step`, :func:`rk4_jacobians`, :func:`expm_jacobians`, :func:`rollout`, :func:`stage_costs`,
 :func:`pair_distances`; and the builders :func:`linearise`, :func:`cost_expansion`,
-:func:`lq_game_along`, :func:`compute_reference`.
+:func:`recentring_shift`, :func:`lq_game_along`, :func:`deviation_strategy`, :func:`compute_reference`.
 """
 
 from __future__ import annotations
 
 import functools
 import warnings
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Callable
 
 import numpy as np
 
-from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
+from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from ..core.nash import solve_nash
 from ..errors import ConfigError, GameDimensionError
 from .base import ReferenceScenario
+from .checks import check_bounded_below
 
 __all__ = [
     "IntersectionConfig", "IntersectionScenario", "intersection_scenario", "intersection_game",
     "unicycle_rhs", "rk4_step", "rk4_jacobians", "expm_jacobians", "rollout", "stage_costs",
-    "pair_distances", "linearise", "cost_expansion", "lq_game_along", "compute_reference",
+    "pair_distances", "linearise", "cost_expansion", "ChanceConstraints", "chance_constraints",
+    "closed_loop_covariances", "recentring_shift", "lq_game_along", "deviation_strategy",
+    "compute_reference",
     "STATE_NAMES", "INPUT_NAMES",
 ]
 
@@ -92,6 +99,8 @@ NX, NU = 4, 2  # per car
 
 #: The authors' start states (p_x, p_y, theta, v), one row per car.
 STARTS = ((3.0, -1.0, np.pi, 1.0), (-3.0, 1.0, 0.0, 1.0), (-1.0, 4.0, -np.pi / 2, 2.0))
+#: Weight of the soft proximity cost of the unconstrained game (``proximity_weight`` default).
+PROXIMITY_WEIGHT = 500.0
 #: The authors' goal states, one row per car.
 GOALS = ((-2.0, -1.0, np.pi, 0.0), (3.0, 1.0, 0.0, 0.0), (-1.0, -3.0, -np.pi / 2, 0.0))
 
@@ -109,7 +118,8 @@ class IntersectionConfig:
         speed_weight: weight of v^2 (50).
         wall_weight, wall_half_size: weight (0.04) of the squared distance outside the box
             |p_x|, |p_y| <= wall_half_size (3.5).
-        proximity_weight, proximity_distance: w max(0, d - r)^2 per other car, w = 500, d = 2.0 m.
+        proximity_weight, proximity_distance: w max(0, d - r)^2 per other car, w = 500 (0 by default
+            when ``constrained``), d = 2.0 m.
         collision_distance: two cars closer than this (0.8 m) have collided.
         initial_std: standard deviation of every initial state coordinate (0.1): Sigma0.
         noise_std: standard deviation of the per-step process noise on every state (0.01): W.
@@ -117,6 +127,11 @@ class IntersectionConfig:
             frozen continuous Jacobians).
         ilq_max_iterations, ilq_tolerance, ilq_trust_region: the reference iteration (200, 1e-6 on
             the largest input change, 0.5 m/rad/(m/s) on the largest state change per iteration).
+        constrained: add the chance constraints Pr(||p^i_k - p^j_k|| >= radius) >= 1 - delta for
+            every pair of cars and k = 1..T, as shared affine constraints (:func:`chance_constraints`).
+        delta: violation probability per constraint row (0.05), or of all rows together with
+            ``union_bound`` (then each row gets delta / (number of rows)).
+        radius: the distance r the chance constraint keeps (1.0 m).
     """
 
     dt: float = 0.2
@@ -129,7 +144,7 @@ class IntersectionConfig:
     speed_weight: float = 50.0
     wall_weight: float = 0.04
     wall_half_size: float = 3.5
-    proximity_weight: float = 500.0
+    proximity_weight: float | None = None
     proximity_distance: float = 2.0
     collision_distance: float = 0.8
     initial_std: float = 0.1
@@ -138,8 +153,24 @@ class IntersectionConfig:
     ilq_max_iterations: int = 200
     ilq_tolerance: float = 1e-6
     ilq_trust_region: float = 0.5
+    constrained: bool = False
+    delta: float = 0.05
+    radius: float = 1.0
+    union_bound: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.constrained, (bool, np.bool_)):
+            raise ConfigError(f"constrained: expected True or False, found {self.constrained!r}")
+        if not isinstance(self.union_bound, (bool, np.bool_)):
+            raise ConfigError(f"union_bound: expected True or False, found {self.union_bound!r}")
+        object.__setattr__(self, "constrained", bool(self.constrained))
+        object.__setattr__(self, "union_bound", bool(self.union_bound))
+        if self.proximity_weight is None:  # the soft collision cost is off by default in the constrained game
+            object.__setattr__(self, "proximity_weight", 0.0 if self.constrained else PROXIMITY_WEIGHT)
+        d = self.delta
+        if not isinstance(d, (int, float, np.integer, np.floating)) or isinstance(d, bool) or not 0.0 < d < 0.5:
+            raise ConfigError(f"delta: expected a number in (0, 0.5), found {d!r}")
+        object.__setattr__(self, "delta", float(d))
         def positive(name, strict=True):
             v = getattr(self, name)
             if not isinstance(v, (int, float, np.integer, np.floating)) or isinstance(v, bool) or not np.isfinite(v) \
@@ -154,7 +185,7 @@ class IntersectionConfig:
             object.__setattr__(self, name, int(v))
 
         for name in ("dt", "input_weight", "proximity_distance", "collision_distance", "ilq_tolerance",
-                     "ilq_trust_region"):
+                     "ilq_trust_region", "radius"):
             positive(name)
         for name in ("speed_weight", "wall_weight", "wall_half_size", "proximity_weight", "initial_std", "noise_std"):
             positive(name, strict=False)
@@ -361,10 +392,14 @@ def linearise(config: IntersectionConfig, ref_states: np.ndarray, ref_inputs: np
 
 
 def cost_expansion(config: IntersectionConfig, ref_states: np.ndarray, ref_inputs: np.ndarray):
-    """Quadratic costs of the LQ game in deviation coordinates (see the module docstring).
+    """Quadratic model of the state costs in dx = x - x_bar, and the (exact) input cost.
 
     Returns (Q (N, T, n, n) PSD, l (N, T, n), R (N, T, 2, 2)) in the eq. (2) convention: index k of
-    Q, l weights dx_{k+1}; R = input_weight I.  The linear input term is folded into l exactly.
+    Q, l weights dx_{k+1}; l lies in the range of Q (every term's gradient lies in the range of its
+    own curvature).  The stage cost of car i is modelled as
+    c_x^i(x_bar_{k+1}) + l^i_k' dx_{k+1} + dx_{k+1}' Q^i_k dx_{k+1} + u^i_k' R u^i_k with the *absolute*
+    input u^i_k (the input cost is quadratic, so this is exact in u); :func:`lq_game_along` turns it
+    into a game of eq. (2) by re-centring (module docstring).
     """
     xs, us = _check_reference(config, ref_states, ref_inputs)
     T, N, n = config.horizon, config.n_cars, config.n_states
@@ -405,24 +440,165 @@ def cost_expansion(config: IntersectionConfig, ref_states: np.ndarray, ref_input
             gap = np.where(act, config.proximity_distance - r, 0.0)
             l[i] += -2.0 * config.proximity_weight * gap[:, None] * a
             Q[i] += config.proximity_weight * a[:, :, None] * a[:, None, :]
-        # input: 2 R u_bar_k' du_k = (2 R u_bar_k / dt)' (dy_{k+1} - dy_k), y = (theta, v) of car i
-        g = 2.0 * config.input_weight * us[:, i] / config.dt  # (T, 2)
-        l[i][:, o + 2 : o + 4] += g
-        l[i][:-1, o + 2 : o + 4] -= g[1:]
     R = np.broadcast_to(config.input_weight * np.eye(NU), (N, T, NU, NU)).copy()
     return Q, l, R
 
 
-def lq_game_along(config: IntersectionConfig, ref_states: np.ndarray, ref_inputs: np.ndarray) -> LQGame:
-    """The LQ game in deviation coordinates along (ref_states (T+1, N, 4), ref_inputs (T, N, 2))."""
-    xs, us = _check_reference(config, ref_states, ref_inputs)
+def recentring_shift(A: np.ndarray, Bs, ref_inputs_flat: np.ndarray) -> np.ndarray:
+    """s (T+1, n): s_0 = 0, s_{k+1} = A_k s_k - sum_i B^i_k u_bar^i_k (module docstring, "Re-centring").
+
+    The linear model's state deviation when every absolute input is zero; the game's coordinates
+    are centred at x_bar + s with the absolute inputs as game inputs.
+    """
+    T, n = A.shape[0], A.shape[1]
+    Ball = np.concatenate(list(Bs), axis=-1)
+    s = np.zeros((T + 1, n))
+    for k in range(T):
+        s[k + 1] = A[k] @ s[k] - Ball[k] @ ref_inputs_flat[k]
+    return s
+
+
+@dataclass(frozen=True, eq=False)
+class _Expansion:
+    game: LQGame
+    shift: np.ndarray  # (T+1, n)
+    offsets: np.ndarray  # (T, N)
+
+
+def _expand(config: IntersectionConfig, xs: np.ndarray, us: np.ndarray) -> _Expansion:
+    """The re-centred LQ game along (xs (T+1, N, 4), us (T, N, 2)), its shift and stage-cost offsets."""
+    T, N, n = config.horizon, config.n_cars, config.n_states
     A, Bs = linearise(config, xs, us)
-    Q, l, R = cost_expansion(config, xs, us)
-    n = config.n_states
-    mu0 = (np.asarray(config.starts) - xs[0]).reshape(n)
+    Q, l_dx, R = cost_expansion(config, xs, us)
+    s = recentring_shift(A, Bs, us.reshape(T, -1))
+    S1 = s[1:]  # index k weighs z_{k+1}
+    l = l_dx + 2.0 * np.einsum("itab,tb->ita", Q, S1)
+    cx = np.stack([stage_costs(config, k + 1, xs[k + 1], np.zeros((N, NU)))["total"] for k in range(T)])  # (T, N)
+    offsets = cx + np.einsum("ita,ta->ti", l_dx, S1) + np.einsum("ta,itab,tb->ti", S1, Q, S1)
+    mu0 = (np.asarray(config.starts) - xs[0]).reshape(n)  # s_0 = 0
     dyn = LinearGaussianDynamics(A, Bs, W=config.noise_std**2 * np.eye(n), mu0=mu0,
                                  Sigma0=config.initial_std**2 * np.eye(n))
-    return LQGame(dyn, QuadraticCosts(list(Q), list(l), list(R)))
+    game = LQGame(dyn, QuadraticCosts(list(Q), list(l), list(R)))
+    check_bounded_below(game)
+    return _Expansion(game, s, offsets)
+
+
+def lq_game_along(config: IntersectionConfig, ref_states: np.ndarray, ref_inputs: np.ndarray) -> LQGame:
+    """The (re-centred) LQ game along (ref_states (T+1, N, 4), ref_inputs (T, N, 2)).
+
+    Its state is z = x - (x_bar + s) and its inputs are the absolute inputs (module docstring);
+    checked bounded below (:func:`~ilqg_envs.scenarios.checks.check_bounded_below`).
+    """
+    xs, us = _check_reference(config, ref_states, ref_inputs)
+    return _expand(config, xs, us).game
+
+
+def deviation_strategy(strategy: AffineStrategy, shift: np.ndarray, ref_inputs_flat: np.ndarray) -> AffineStrategy:
+    """A strategy of the re-centred game, v = -K z - a, written in (dx, du) = (x - x_bar, u - u_bar):
+    du = -K dx - (a + u_bar - K s).  Returns that :class:`AffineStrategy` (same K)."""
+    K = strategy.K_all  # (T, M, n)
+    alpha = strategy.alpha_all + ref_inputs_flat - np.einsum("tmn,tn->tm", K, shift[:-1])
+    sl = strategy.input_slices
+    return AffineStrategy([K[:, s_] for s_ in sl], [alpha[:, s_] for s_ in sl])
+
+
+@dataclass(frozen=True, eq=False)
+class ChanceConstraints:
+    """The collision chance constraints of the constrained intersection as shared affine constraints.
+
+    Row o = p T + (k - 1) is pair ``pairs[p]`` = (i, j), i < j, at x_k (k = 1..T):
+    n' E[p^i_k - p^j_k] >= radius + quantile sigma[p, k-1], written C[o, k-1] E[z_k] + d[o] <= 0 on the
+    game's state z (``docs/scenarios.md``, "The chance-constrained intersection").
+
+    Attributes:
+        constraints: the :class:`~ilqg_envs.core.game.SharedConstraints` (O = P T rows).
+        pairs: (P, 2) car indices.  directions: (P, T, 2) unit vectors n between the two cars'
+            linearisation positions at x_1..x_T.
+        sigma: (P, T) standard deviation of n'(p^i_k - p^j_k) under the equilibrium gains.
+        quantile: z_{1 - delta_row}.  delta_row: violation probability allowed per row.
+        radius: r.
+    """
+
+    constraints: SharedConstraints
+    pairs: np.ndarray
+    directions: np.ndarray
+    sigma: np.ndarray
+    quantile: float
+    delta_row: float
+    radius: float
+
+    def halfplane_margins(self, states) -> np.ndarray:
+        """n'(p^i_k - p^j_k) - radius for absolute joint states (..., T+1, n): (..., P T), row order.
+
+        Negative: the linearised collision constraint n'(p^i - p^j) >= r fails on that realisation.
+        """
+        x = np.asarray(states, dtype=float)
+        P, T = self.directions.shape[:2]
+        cars = x[..., 1:, :].reshape(x.shape[:-2] + (T, -1, NX))
+        out = []
+        for p, (i, j) in enumerate(self.pairs):
+            dp = cars[..., :, i, :2] - cars[..., :, j, :2]  # (..., T, 2)
+            out.append(np.sum(dp * self.directions[p], axis=-1) - self.radius)
+        return np.concatenate(out, axis=-1)
+
+
+def closed_loop_covariances(game: LQGame, K_all: np.ndarray) -> np.ndarray:
+    """Sigma (T+1, n, n) of the state under u = -K x - alpha: Sigma_{k+1} = F_k Sigma_k F_k' + W_k,
+    F_k = A_k - B_k K_k, Sigma_0 = Sigma0 (independent of alpha, hence of the shared dual)."""
+    d = game.dynamics
+    S = np.empty((game.T + 1, game.n_states, game.n_states))
+    S[0] = d.Sigma0
+    for k in range(game.T):
+        F = d.A[k] - d.B_all[k] @ K_all[k]
+        S[k + 1] = F @ S[k] @ F.T + d.W[k]
+    return S
+
+
+def chance_constraints(config: IntersectionConfig, game: LQGame, origin_states: np.ndarray,
+                       linearisation_car_states: np.ndarray) -> ChanceConstraints:
+    """Linearised, covariance-tightened collision chance constraints for every pair of cars and k = 1..T.
+
+    Args:
+        config: gives ``delta``, ``radius``, ``union_bound``.
+        game: the (unconstrained) intersection game; its feedback Nash gains are the gains of every
+            generalized equilibrium of the constrained game (the dual enters alpha only), so they
+            fix the covariance.
+        origin_states: (T+1, n) the origin of the game's coordinates (``reference_states``).
+        linearisation_car_states: (T+1, N, 4) the trajectory whose positions give the directions n.
+    """
+    from scipy.stats import norm
+
+    T, N, n = config.horizon, config.n_cars, config.n_states
+    pairs = np.array([(i, j) for i in range(N) for j in range(i + 1, N)], dtype=int).reshape(-1, 2)
+    P = len(pairs)
+    O = P * T
+    delta_row = config.delta / O if config.union_bound else config.delta
+    zq = float(norm.ppf(1.0 - delta_row))
+    K = solve_nash(game.replace(constraints=None)).strategy.K_all
+    Sig = closed_loop_covariances(game, K)
+    C = np.zeros((O, T, n))
+    d = np.zeros(O)
+    dirs = np.zeros((P, T, 2))
+    sig = np.zeros((P, T))
+    pos = linearisation_car_states[1:, :, :2]  # (T, N, 2)
+    for p, (i, j) in enumerate(pairs):
+        diff = pos[:, i] - pos[:, j]
+        dist = np.linalg.norm(diff, axis=-1)
+        if np.any(dist <= 1e-9):
+            k = int(np.argmin(dist))
+            raise ConfigError(f"constrained: cars {i} and {j} coincide at x_{k + 1} of the linearisation "
+                              "trajectory; the chance constraint's direction is undefined")
+        nv = diff / dist[:, None]
+        dirs[p] = nv
+        for k in range(T):
+            a = np.zeros(n)
+            a[NX * i: NX * i + 2] = nv[k]
+            a[NX * j: NX * j + 2] = -nv[k]
+            sig[p, k] = np.sqrt(max(float(a @ Sig[k + 1] @ a), 0.0))
+            o = p * T + k
+            C[o, k] = -a
+            d[o] = config.radius + zq * sig[p, k] - a @ origin_states[k + 1]
+    return ChanceConstraints(SharedConstraints(C, d), pairs, dirs, sig, zq, float(delta_row), config.radius)
 
 
 def _closed_loop_rollout(config, xs, us, K, alpha, eta):
@@ -457,9 +633,14 @@ def compute_reference(config: IntersectionConfig) -> tuple[np.ndarray, np.ndarra
     T, N = config.horizon, config.n_cars
     us = np.zeros((T, N, NU))
     xs = rollout(np.asarray(config.starts), us, config.dt)
+
+    def local_nash(xs, us):  # the equilibrium of the local game in (dx, du) coordinates
+        ex = _expand(config, xs, us)
+        return deviation_strategy(solve_nash(ex.game).strategy, ex.shift, us.reshape(T, -1))
+
     change, it, converged = np.inf, 0, False
     for it in range(1, config.ilq_max_iterations + 1):
-        strat = solve_nash(lq_game_along(config, xs, us)).strategy
+        strat = local_nash(xs, us)
         eta = 1.0
         while True:
             nx, nu = _closed_loop_rollout(config, xs, us, strat.K_all, strat.alpha_all, eta)
@@ -471,7 +652,7 @@ def compute_reference(config: IntersectionConfig) -> tuple[np.ndarray, np.ndarra
         if change < config.ilq_tolerance:
             converged = True
             break
-    residual = float(np.max(np.abs(solve_nash(lq_game_along(config, xs, us)).strategy.alpha_all)))
+    residual = float(np.max(np.abs(local_nash(xs, us).alpha_all)))
     if not converged:
         warnings.warn(
             f"intersection reference: the LQ-game iteration did not converge in {config.ilq_max_iterations} "
@@ -491,17 +672,32 @@ class IntersectionScenario(ReferenceScenario):
     Attributes:
         config: the :class:`IntersectionConfig`.
         game: the :class:`~ilqg_envs.core.game.LQGame` in deviation coordinates (n = 4N, m_i = 2).
-        reference_states: (T+1, n) absolute reference x_bar, car-major (p_x, p_y, theta, v)
-            (``reference_car_states`` is the same as (T+1, N, 4)).
-        reference_inputs: (T, M) absolute reference u_bar, M = 2N (``reference_car_inputs``: (T, N, 2)).
+        reference_states: (T+1, n) the origin of the game's state coordinates, x_bar + s (the
+            re-centred reference; ``reference_car_states`` is the same as (T+1, N, 4)).
+        reference_inputs: (T, M) the origin of the game's inputs: zero (the game's inputs are the
+            absolute inputs), M = 2N.
+        linearisation_states: (T+1, n) x_bar, the trajectory the game linearises (a local Nash
+            trajectory of the nonlinear game by default; ``linearisation_car_states`` (T+1, N, 4)).
+        linearisation_inputs: (T, M) u_bar.
+        shift: (T+1, n) s = reference_states - linearisation_states (:func:`recentring_shift`).
+        stage_cost_offsets: (T, N) the constants the game's stage costs drop: the quadratic model of
+            car i's true stage cost at step k (:func:`cost_expansion`) is the game's stage cost plus
+            ``[k, i]``.
         reference_info: :class:`ReferenceInfo` of the iteration (None for a user-given reference).
+        chance: the :class:`ChanceConstraints` of a constrained scenario (the game's shared
+            constraints), else None.
     """
 
     config: IntersectionConfig
     game: LQGame
     reference_states: np.ndarray
     reference_inputs: np.ndarray
+    linearisation_states: np.ndarray
+    linearisation_inputs: np.ndarray
+    shift: np.ndarray
+    stage_cost_offsets: np.ndarray
     reference_info: ReferenceInfo | None = None
+    chance: ChanceConstraints | None = None
     _nash: list = field(default_factory=list, repr=False)
 
     is_linear = False
@@ -524,9 +720,24 @@ class IntersectionScenario(ReferenceScenario):
         return self.reference_states.reshape(self.T + 1, self.n_cars, NX)
 
     @property
-    def reference_car_inputs(self) -> np.ndarray:
-        """(T, N, 2) view of :attr:`reference_inputs`."""
-        return self.reference_inputs.reshape(self.T, self.n_cars, NU)
+    def linearisation_car_states(self) -> np.ndarray:
+        """(T+1, N, 4) view of :attr:`linearisation_states` (x_bar)."""
+        return self.linearisation_states.reshape(self.T + 1, self.n_cars, NX)
+
+    @property
+    def linearisation_car_inputs(self) -> np.ndarray:
+        """(T, N, 2) view of :attr:`linearisation_inputs` (u_bar)."""
+        return self.linearisation_inputs.reshape(self.T, self.n_cars, NU)
+
+    def linearisation_point(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """(x_bar_t (n,), u_bar_t (M,)): where the game's A_t, B_t are the world's Jacobians."""
+        return self.linearisation_states[t], self.linearisation_inputs[min(t, self.T - 1)]
+
+    def deviation_strategy(self, strategy: AffineStrategy | None = None) -> AffineStrategy:
+        """A strategy of :attr:`game` written in (dx, du) = (x - x_bar, u - u_bar) (:func:`deviation_strategy`);
+        default the equilibrium's (whose alpha vanishes at a converged reference)."""
+        strategy = self.nash_strategy() if strategy is None else strategy
+        return deviation_strategy(strategy, self.shift, self.linearisation_inputs)
 
     def nash_strategy(self) -> AffineStrategy:
         """The equilibrium strategy of :attr:`game` (deviation coordinates), computed once: the
@@ -595,20 +806,43 @@ class IntersectionScenario(ReferenceScenario):
         return out if rng is None else np.moveaxis(out, 0, 1)
 
 
+def _reference_config(config: IntersectionConfig) -> IntersectionConfig:
+    """The configuration whose local Nash trajectory the scenario linearises: its own, or for the
+    constrained game the soft-cost game's (proximity on: a collision-free trajectory whose pair
+    directions are well defined; ``docs/scenarios.md``)."""
+    if not config.constrained:
+        return config
+    w = config.proximity_weight if config.proximity_weight > 0 else PROXIMITY_WEIGHT
+    return replace(config, constrained=False, proximity_weight=w, delta=0.05, radius=1.0, union_bound=False)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_reference(config: IntersectionConfig):
+    return compute_reference(config)
+
+
 @functools.lru_cache(maxsize=16)
 def _cached_scenario(config: IntersectionConfig) -> IntersectionScenario:
-    xs, us, info = compute_reference(config)
+    xs, us, info = _cached_reference(_reference_config(config))
     return _make_scenario(config, xs, us, info)
 
 
 def _make_scenario(config, xs, us, info):
-    game = lq_game_along(config, xs, us)
+    ex = _expand(config, xs, us)
     T, n = config.horizon, config.n_states
-    xs, us = np.array(xs).reshape(T + 1, n), np.array(us).reshape(T, -1)
-    for a in (xs, us):
+    xbar, ubar = np.array(xs).reshape(T + 1, n), np.array(us).reshape(T, -1)
+    ref_x = xbar + ex.shift
+    ref_u = np.zeros_like(ubar)
+    game, chance = ex.game, None
+    if config.constrained:
+        chance = chance_constraints(config, game, ref_x, xbar.reshape(T + 1, config.n_cars, NX))
+        game = game.replace(constraints=chance.constraints)
+    arrays = (xbar, ubar, ref_x, ref_u, ex.shift, ex.offsets)
+    for a in arrays:
         a.flags.writeable = False
-    return IntersectionScenario(config=config, game=game, reference_states=xs, reference_inputs=us,
-                                reference_info=info)
+    return IntersectionScenario(config=config, game=game, reference_states=ref_x, reference_inputs=ref_u,
+                                linearisation_states=xbar, linearisation_inputs=ubar, shift=ex.shift,
+                                stage_cost_offsets=ex.offsets, reference_info=info, chance=chance)
 
 
 def intersection_scenario(reference: tuple | None = None, config: IntersectionConfig | None = None,

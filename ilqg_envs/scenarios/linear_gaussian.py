@@ -20,6 +20,7 @@ from ..core.evaluate import propagate
 from ..core.game import LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from ..core.nash import solve_nash
 from ..errors import GameDimensionError
+from .checks import check_bounded_below
 
 PAPER_T = 20
 PAPER_MU0 = (1.0, 0.0, -1.0)
@@ -55,7 +56,9 @@ def paper_linear_game(seed: int = 0, constrained: bool = True, horizon: int = PA
     Q = [np.diag(rng.uniform(lo, hi, 3)) for _ in range(3)]
     R = [np.diag(rng.uniform(lo, hi, 1)) for _ in range(3)]
     costs = QuadraticCosts(Q, None, R, horizon=horizon)
-    return LQGame(dyn, costs, paper_constraints(horizon) if constrained else None)
+    game = LQGame(dyn, costs, paper_constraints(horizon) if constrained else None)
+    check_bounded_below(game)
+    return game
 
 
 def random_game(n_players: int, n_states: int, n_inputs: int | Sequence[int], horizon: int, seed: int = 0,
@@ -91,6 +94,7 @@ def random_game(n_players: int, n_states: int, n_inputs: int | Sequence[int], ho
         R.append(U @ U.T / mi + 0.5 * np.eye(mi))
     dyn = LinearGaussianDynamics(A, B, W=0.01 * np.eye(n), mu0=rng.standard_normal(n), Sigma0=0.1 * np.eye(n))
     game = LQGame(dyn, QuadraticCosts(Q, l, R))
+    check_bounded_below(game)
     if not constrained:
         return game
     O = min(3, T) if n_constraints is None else int(n_constraints)

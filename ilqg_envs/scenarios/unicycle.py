@@ -70,6 +70,7 @@ from ..core.game import LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..core.transfer import dynamics_epsilon as _dynamics_epsilon
 from ..errors import ConfigError, GameDimensionError
 from .base import ReferenceScenario
+from .checks import check_bounded_below
 
 __all__ = [
     "WHEEL_RADIUS", "AXLE_LENGTH", "DT", "HORIZON", "N_ROBOTS", "LAB_FLOOR_GAIN", "WHEEL_COMMAND_LIMIT",
@@ -410,6 +411,7 @@ def unicycle_scenario(surface="lab_floor", *, starts=None, goals=None, horizon: 
     proc_std = np.tile(np.broadcast_to(np.asarray(process_std, dtype=np.float64), (3,)), N)
     dyn = LinearGaussianDynamics(A, B, W=np.diag(proc_std ** 2), mu0=np.zeros(n), Sigma0=np.diag(init_std ** 2))
     game = LQGame(dyn, QuadraticCosts(Q, l, R))
+    check_bounded_below(game)
     name = surface if isinstance(surface, str) else "custom"
     return UnicycleScenario(game, name, gains, lab, xbar, ubar, starts, goals, dt, offsets, params)
 
