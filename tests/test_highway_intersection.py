@@ -24,7 +24,7 @@ ENV_ID = "ilqg/IntersectionHighway-v0"
 def quiet():
     """The default scenario's reference, without initial or process noise."""
     sc = intersection_scenario()
-    return intersection_scenario(reference=(sc.reference_states, sc.reference_inputs), initial_std=0.0, noise_std=0.0)
+    return intersection_scenario(reference=(sc.linearisation_states, sc.linearisation_inputs), initial_std=0.0, noise_std=0.0)
 
 
 def test_pettingzoo_api_and_seed_tests():
