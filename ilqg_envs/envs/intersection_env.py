@@ -242,6 +242,15 @@ class IntersectionWorldEnv(LQGameParallelEnv):
     def _linear_coords(self, t: int, x: np.ndarray, u: np.ndarray):
         return x - self._ref_x[t], u - self._ref_u[t]
 
+    def _precompute(self) -> None:
+        super()._precompute()
+        if self._constrained:
+            # the shared constraints are on the game's state z = x - reference_states; this env steps
+            # absolute states x, so sum_k C[o, k] z_{k+1} + d[o] = sum_k C[o, k] x_{k+1} + d'[o] with
+            # d' = d - sum_k C[o, k] reference_states[k+1]: the reported values are the game's
+            ref = self.scenario.reference_states[1:]
+            self._c_d = np.asarray(self.game.constraints.d) - np.einsum("okn,kn->o", self.game.constraints.C, ref)
+
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
         # the game's mu0 and Sigma0 are those of the deviation from the reference: x_0 = x_bar_0 + dx_0
         return self._ref_x[0] + self._mu0 + self._L0 @ z0
@@ -324,6 +333,9 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
     cost and ``linear_cost`` 0), plus the true cost terms ``goal_cost``, ``speed_cost``,
     ``wall_cost``, ``proximity_cost``, ``true_input_cost``, ``true_cost``, ``min_distance`` (car i
     to the nearest other car, m) and ``collision`` (min_distance < collision_distance = 0.8 m).
+    With ``constrained=True`` (the chance-constrained game, ``docs/scenarios.md``) also
+    ``constraint_rows`` / ``constraint_values`` as in the linear env: the rows completed at this
+    step and sum_k C[o, k] z_{k+1} + d[o] on the game's coordinates z of the realised states.
 
     ## Errors
 

@@ -23,6 +23,10 @@ ENV_SPECS: dict[str, tuple[str, dict, str]] = {
         "ilqg_envs.envs.intersection_env:make_intersection_linear_env", {},
         "Three cars at an unsignalised intersection, stepping the linearised LQ game",
     ),
+    "ilqg/IntersectionConstrained-v0": (
+        "ilqg_envs.envs.intersection_env:make_intersection_linear_env", {"constrained": True},
+        "The paper's Example 1: the linear intersection game with collision chance constraints, values in info",
+    ),
     "ilqg/IntersectionNonlinear-v0": (
         "ilqg_envs.envs.intersection_env:IntersectionNonlinearEnv", {},
         "Three cars at an unsignalised intersection, nonlinear unicycle model (RK4)",

@@ -31,6 +31,7 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_linear": _paper_linear,
     "random": _random,
     "intersection": intersection_scenario,
+    "intersection_constrained": lambda **kw: intersection_scenario(constrained=True, **kw),
     "robots": unicycle_scenario,
 }
 
