@@ -155,3 +155,25 @@ def test_nonlinear_env_reports_the_same_constraints_on_game_coordinates(sc):
     np.testing.assert_allclose(vals, sc.game.constraints.values(sc.to_deviation(slice(None), x)), atol=1e-9)
     # and they are the tightened halfplane margins of the realised positions
     np.testing.assert_allclose(vals, sc.chance.quantile * sc.chance.sigma.reshape(-1) - _margins(sc, x), atol=1e-9)
+
+
+def test_example1_experiment_recovers_the_active_rows_and_lambda(tmp_path):
+    """reproduce_example1 --quick: with the cost features known, identification recovers the feature
+    weights, lambda and its support (the active rows) from the policy alone, and attributes each
+    car's deviation from its goal-only path to the constraints as the true game does; identify
+    (general costs) reproduces the policy but its lambda is not the true one."""
+    import json
+
+    from baselines.experiments.reproduce_example1 import main
+
+    s = main(["--quick", "--out", str(tmp_path)])
+    assert (tmp_path / "example1.png").stat().st_size > 10_000 and (tmp_path / "lambda.csv").exists()
+    assert json.loads((tmp_path / "example1.json").read_text())["summary"]["active_rows"] == s["active_rows"]
+    assert s["active_match"] and len(s["active_rows"]) >= 1
+    assert s["lambda_rel_error"] < 1e-6 and s["structured_residual"] < 1e-9
+    w, tw = np.array(s["weights"]), np.array(s["true_weights"])
+    np.testing.assert_allclose(w[:, :5], tw[:, :5], rtol=1e-6)  # goal and speed weights (the wall term is
+    np.testing.assert_allclose(w[2, 5], tw[2, 5], rtol=1e-6)   # active for car 3 only, so only its weight shows)
+    assert s["turned_by_constraint_structured"] == s["turned_by_constraint_true"]
+    assert s["identify_success"]
+    assert s["violation_linear_max"] <= s["delta"] + 4 * s["violation_se"]
