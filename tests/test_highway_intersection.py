@@ -115,3 +115,26 @@ def test_bad_action_and_option_errors(quiet):
         HighwayIntersectionEnv(scenario=quiet, scale=0)
     with pytest.raises(ConfigError, match=r"simulation_frequency: expected an integer multiple of 1/dt = 5 Hz, found 7"):
         HighwayIntersectionEnv(scenario=quiet, simulation_frequency=7)
+
+
+def test_constrained_highway_world_reports_the_chance_constraints_on_game_coordinates():
+    """constrained=True: info carries the chance constraints' values sum_k C[o,k] z_{k+1} + d[o] of the
+    realised (highway-env) states in the game's coordinates, as in the linear and RK4 envs."""
+    env = HighwayIntersectionEnv(constrained=True, dtype=np.float64)
+    sc = env.scenario
+    assert env.game.is_constrained and env.game.constraints.n_constraints == 150
+    obs, _ = env.reset(seed=0)
+    act = lq_action_fn(env)
+    got = {}
+    for _ in range(5):
+        obs, rew, term, trunc, info = env.step(act(obs))
+        for o, v in zip(info["agent_0"]["constraint_rows"], info["agent_0"]["constraint_values"]):
+            got[int(o)] = float(v)
+    x = env.trajectory()[0]
+    z = sc.to_deviation(slice(0, x.shape[0]), x)
+    C, d = sc.game.constraints.C, sc.game.constraints.d
+    for o, v in got.items():
+        k = int(np.flatnonzero(np.abs(C[o]).sum(axis=1))[0])  # the row's time index: it weighs z_{k+1}
+        assert np.isclose(v, C[o, k] @ z[k + 1] + d[o], atol=1e-9)
+    assert len(got) == 3 * 5
+    env.close()
