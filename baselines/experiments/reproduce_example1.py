@@ -37,7 +37,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -83,14 +83,6 @@ class Config:
                 raise ConfigError(f"{name}: expected an int >= 100, found {v!r}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed: expected an int >= 0, found {self.seed!r}")
-
-    @classmethod
-    def from_kwargs(cls, **kwargs) -> "Config":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(kwargs) - known)
-        if unknown:
-            raise ConfigError(f"example 1 config: unknown key(s) {unknown}; expected some of {sorted(known)}")
-        return cls(**kwargs)
 
 
 QUICK = dict(mc_rollouts=2000, world_rollouts=200)
@@ -404,7 +396,7 @@ def parse_args(argv=None) -> Config:
     for name in ("out", "seed", "delta", "radius"):
         if getattr(a, name) is not None:
             kw[name] = getattr(a, name)
-    return Config.from_kwargs(**kw)
+    return Config(**kw)
 
 
 def main(argv=None) -> dict:
