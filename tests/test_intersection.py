@@ -137,7 +137,7 @@ def test_game_is_in_a_form_the_core_accepts(sc):
     g = sc.game
     assert (g.T, g.n_states, g.n_players, g.input_dims) == (50, 12, 3, (2, 2, 2))
     assert not g.is_constrained
-    assert np.allclose(g.dynamics.mu0, 0.0)
+    np.testing.assert_allclose(g.dynamics.mu0, -sc.shift[0], atol=1e-12)  # the starts: x_bar_0 + s_0 + mu0
     assert np.allclose(g.dynamics.Sigma0, 0.01 * np.eye(12))
     assert np.allclose(g.dynamics.W, 1e-4 * np.eye(12))
     for i in range(3):
@@ -146,7 +146,7 @@ def test_game_is_in_a_form_the_core_accepts(sc):
     info = sc.reference_info
     assert info.converged and info.residual < 1e-5
     assert np.allclose(sc.linearisation_car_states[0], np.array(IntersectionConfig().starts))
-    assert np.allclose(sc.reference_car_states[0], np.array(IntersectionConfig().starts))  # s_0 = 0
+    np.testing.assert_allclose(sc.to_absolute(0, g.dynamics.mu0), np.ravel(IntersectionConfig().starts), atol=1e-12)
     # the linearisation trajectory is a rollout of its inputs on the nonlinear model
     assert np.allclose(rollout(sc.linearisation_car_states[0], sc.linearisation_car_inputs, DT),
                        sc.linearisation_car_states, atol=1e-12)
@@ -263,13 +263,13 @@ def test_linear_prediction_error_is_second_order_in_the_initial_deviation(sc):
     z = np.random.default_rng(3).standard_normal(12)
     errs = []
     for delta in (0.04, 0.02):
-        dx = delta * z
-        x = sc.reference_states[0].reshape(-1) + dx
+        x = sc.linearisation_states[0] + delta * z
+        dx = sc.to_deviation(0, x)  # the game's state
         err = 0.0
         for t in range(sc.T):
             x = rk4_step(x.reshape(3, 4), sc.controller(strat)(t, x.reshape(3, 4)), DT).reshape(-1)
             dx = (A[t] - B[t] @ K[t]) @ dx - B[t] @ alpha[t]
-            err = max(err, np.abs(x - sc.reference_states[t + 1].reshape(-1) - dx).max())
+            err = max(err, np.abs(x - sc.to_absolute(t + 1, dx)).max())
         errs.append(err)
     assert 3.0 < errs[0] / errs[1] < 5.0
 
@@ -382,8 +382,8 @@ def test_lq_policy_in_both_envs_follows_the_reference_without_noise(sc):
 def test_initial_state_is_drawn_around_the_starts_for_any_reference(sc):
     shifted = sc.linearisation_car_states + np.array([0.3, -0.2, 0.05, 0.1])
     other = intersection_scenario(reference=(shifted, sc.linearisation_inputs), noise_std=0.0)
-    assert np.allclose(other.game.dynamics.mu0, -np.tile([0.3, -0.2, 0.05, 0.1], 3))
     starts = np.array(other.config.starts).reshape(-1)
+    np.testing.assert_allclose(other.to_absolute(0, other.game.dynamics.mu0), starts, atol=1e-12)
     env = IntersectionNonlinearEnv(scenario=other)
     x0 = np.array([env.reset(seed=s)[0]["agent_0"][:12] for s in range(400)])
     assert np.abs(x0.mean(axis=0) - starts).max() < 4 * 0.1 / np.sqrt(400)
@@ -528,31 +528,92 @@ def _folded_game(sc):
     return sc.game.replace(costs=QuadraticCosts(list(Q), list(l), list(R)))
 
 
-def test_equilibrium_resolved_on_perturbed_dynamics_exploits_no_null_direction(sc):
-    """Re-solving on perturbed dynamics (epsilon = 0.1, uniform) cannot push a player's cost below
-    its lower bound, and the summed return does not rise above the nominal one; the former folded
-    expansion (unbounded below) does rise, by hundreds."""
+def _true_model_cost(sc, dyn, dx_strategy):
+    """Expected cost-model value (cost_expansion with the input cost 200 |u_bar + du|^2 kept exactly)
+    of a strategy du = -K dx - alpha on dynamics dx_{k+1} = A dx + B du in (dx, du), per player,
+    from an exact mean/covariance propagation written out here (constants c_x(x_bar) included)."""
+    from ilqg_envs.scenarios.intersection import cost_expansion
+
+    cfg = sc.config
+    Q, l, R = cost_expansion(cfg, sc.linearisation_car_states, sc.linearisation_car_inputs)
+    ubar = sc.linearisation_inputs
+    K, al = dx_strategy.K_all, dx_strategy.alpha_all
+    m = (np.ravel(cfg.starts) - sc.linearisation_states[0])
+    S = dyn.Sigma0.copy()
+    J = np.zeros(3)
+    for k in range(sc.T):
+        mu_u, Su = -K[k] @ m - al[k], K[k] @ S @ K[k].T
+        F = dyn.A[k] - dyn.B_all[k] @ K[k]
+        m = dyn.A[k] @ m + dyn.B_all[k] @ mu_u
+        S = F @ S @ F.T + dyn.W[k]
+        cx = stage_costs(cfg, k + 1, sc.linearisation_car_states[k + 1], np.zeros((3, 2)))["total"]
+        for i in range(3):
+            s_ = slice(2 * i, 2 * i + 2)
+            uu = ubar[k, s_] + mu_u[s_]
+            J[i] += cx[i] + l[i][k] @ m + m @ Q[i][k] @ m + np.trace(Q[i][k] @ S) \
+                + uu @ R[i][k] @ uu + np.trace(R[i][k] @ Su[s_, s_])
+    return J
+
+
+def test_equilibrium_resolved_on_perturbed_dynamics_gains_nothing_fake(sc):
+    """On perturbed dynamics (epsilon = 0.1, uniform) the re-centred game's cost of its re-solved
+    equilibrium is the cost model's value of that behaviour (up to the known offsets): the game's
+    return is a true return.  The former folded expansion's reported cost of its own re-solved
+    equilibrium is off the cost model's value by hundreds (its fold identity needs the nominal
+    dynamics), and its costs are not bounded below."""
     from ilqg_envs.core.evaluate import expected_costs
     from ilqg_envs.core.nash import solve_nash
     from ilqg_envs.core.transfer import perturb_dynamics
     from ilqg_envs.scenarios import check_bounded_below
-
     g = sc.game
-    lower = check_bounded_below(g).lower_bound.sum(axis=1)  # (N,) sum over t
-    J0 = expected_costs(g, solve_nash(g).strategy)
     old = _folded_game(sc)
     assert not check_bounded_below(old, raise_error=False).bounded
-    J0_old = expected_costs(old, solve_nash(old).strategy).sum()
-    rises_old = []
+    lower = check_bounded_below(g).lower_bound.sum(axis=1)
+    offsets = sc.stage_cost_offsets.sum(axis=0)
+    # nominal dynamics: both formulations are exact for their equilibria (old up to a constant)
+    st = solve_nash(g).strategy
+    gap_new0 = _true_model_cost(sc, g.dynamics, sc.deviation_strategy(st)) - expected_costs(g, st) - offsets
+    st_old = solve_nash(old).strategy
+    const_old = _true_model_cost(sc, old.dynamics, st_old) - expected_costs(old, st_old)
+    np.testing.assert_allclose(gap_new0, 0.0, atol=1e-6 * np.abs(offsets).max())
+    fake = []
     for seed in range(3):
         dyn = perturb_dynamics(g.dynamics, 0.1, kind="uniform", seed=seed)
         gp = g.replace(dynamics=dyn)
-        J = expected_costs(gp, solve_nash(gp).strategy)
-        assert np.all(J >= lower)
-        assert -(J.sum() - J0.sum()) <= 0.0
+        stp = solve_nash(gp).strategy
+        Jp = expected_costs(gp, stp)
+        assert np.all(Jp >= lower)
+        # evaluate in z directly: the game's cost plus the offsets is the cost model's value
+        true_new = _true_model_cost_z(sc, gp, stp)
+        np.testing.assert_allclose(Jp + offsets, true_new, rtol=1e-9, atol=1e-6)
         op = old.replace(dynamics=dyn)
-        rises_old.append(-(expected_costs(op, solve_nash(op).strategy).sum() - J0_old))
-    assert min(rises_old) > 100.0
+        stp_old = solve_nash(op).strategy
+        fake.append(float((expected_costs(op, stp_old) + const_old - _true_model_cost(sc, dyn, stp_old)).sum()))
+    assert np.mean(np.abs(fake)) > 100.0, fake
+
+
+def _true_model_cost_z(sc, game, strategy):
+    """Expected cost-model value of a strategy of the re-centred game on its dynamics, evaluated on
+    absolute quantities: x = x_bar + s + z, u = v (cost_expansion's model around x_bar)."""
+    from ilqg_envs.core.evaluate import propagate
+    from ilqg_envs.scenarios.intersection import cost_expansion
+
+    cfg = sc.config
+    Q, l, R = cost_expansion(cfg, sc.linearisation_car_states, sc.linearisation_car_inputs)
+    prop = propagate(game, strategy)
+    mz, Sz = prop.mean_states, prop.covariances
+    K, al = strategy.K_all, strategy.alpha_all
+    J = np.zeros(3)
+    for k in range(sc.T):
+        m = mz[k + 1] + sc.shift[k + 1]  # E[dx_{k+1}]
+        S = Sz[k + 1]
+        mu_u, Su = -K[k] @ mz[k] - al[k], K[k] @ Sz[k] @ K[k].T
+        cx = stage_costs(cfg, k + 1, sc.linearisation_car_states[k + 1], np.zeros((3, 2)))["total"]
+        for i in range(3):
+            s_ = slice(2 * i, 2 * i + 2)
+            J[i] += cx[i] + l[i][k] @ m + m @ Q[i][k] @ m + np.trace(Q[i][k] @ S) \
+                + mu_u[s_] @ R[i][k] @ mu_u[s_] + np.trace(R[i][k] @ Su[s_, s_])
+    return J
 
 
 def test_game_stage_cost_plus_offset_is_the_true_cost_when_the_cost_is_quadratic(sc):

@@ -67,10 +67,10 @@ def test_intersection_identified_costs_transfer_exactly_at_epsilon_zero(intersec
     _, _, headline, data = intersection
     # at epsilon = 0 the identified costs reproduce the expert policy (to the identifier's tolerance),
     # so the perturbation vanishes: orders of magnitude below its value at epsilon = 1e-3
-    J = headline["expert_total_cost"]
+    J = abs(headline["expert_total_cost"])  # the re-centred game's costs drop constants: can be negative
     assert abs(headline["epsilon_zero_total"]) <= 1e-7 * J
     nonlinear_zero = [s for s in data["worlds"]["nonlinear"] if s["epsilon"] == 0.0][0]
-    assert nonlinear_zero["median_abs_mc"] <= 1e-6 * J < 1e-3 * headline["medians"]["0.001"]
+    assert nonlinear_zero["median_abs_mc"] <= min(1e-6 * J, 1e-3 * headline["medians"]["0.001"])
 
 
 def test_intersection_perturbation_grows_and_is_linear_for_small_epsilon(intersection):

@@ -52,14 +52,14 @@ The model (documented in docs/scenarios.md; after the authors' public chance-con
   du the input cost has a linear term 2 u_bar'R du that eq. (2) cannot hold.  Completing the square,
   (u_bar + du)'R(u_bar + du) = v'R v with v = u the absolute input, and the linear model
   dx_{k+1} = A_k dx_k + B_k du_k becomes z_{k+1} = A_k z_k + B_k v_k for z = dx - s with the shift
-  s_0 = 0, s_{k+1} = A_k s_k - B_k u_bar_k (:func:`recentring_shift`).  So the game's state is
+  s_{k+1} = A_k s_k - B_k u_bar_k, s_0 chosen to keep s closest to zero (:func:`recentring_shift`).
   z_t = x_t - (x_bar_t + s_t) and its inputs are the absolute inputs (``reference_states`` =
   x_bar + s, ``reference_inputs`` = 0); its costs are Q, l + 2 Q s, R (array index k of Q, l weighs
   z_{k+1}), bounded below (:func:`~ilqg_envs.scenarios.checks.check_bounded_below`, run at
   construction), and differ from the cost model by the constants ``stage_cost_offsets``.  This is
   an exact change of variables: the game's feedback Nash equilibrium, written in (dx, du)
   (:func:`deviation_strategy`), is the equilibrium of the cost model with its linear input term,
-  and at the converged reference its feed-forward vanishes.  mu0 = start - x_bar_0.
+  and at the converged reference its feed-forward vanishes.  mu0 = start - x_bar_0 - s_0.
 
 Public API: :class:`IntersectionConfig` (every number above, validated), :func:`intersection_scenario`
 (the game plus the metadata the envs need, cached per configuration) and :func:`intersection_game`
@@ -445,17 +445,23 @@ def cost_expansion(config: IntersectionConfig, ref_states: np.ndarray, ref_input
 
 
 def recentring_shift(A: np.ndarray, Bs, ref_inputs_flat: np.ndarray) -> np.ndarray:
-    """s (T+1, n): s_0 = 0, s_{k+1} = A_k s_k - sum_i B^i_k u_bar^i_k (module docstring, "Re-centring").
+    """s (T+1, n): s_{k+1} = A_k s_k - sum_i B^i_k u_bar^i_k (module docstring, "Re-centring").
 
-    The linear model's state deviation when every absolute input is zero; the game's coordinates
-    are centred at x_bar + s with the absolute inputs as game inputs.
+    Every solution of this recursion removes the input cost's linear term exactly; they differ by
+    s_0.  We take the one closest to zero, s_0 = argmin sum_k ||s_k||^2 (least squares over the
+    horizon), so that the game's origin x_bar + s stays near the reference.  The game's coordinates
+    are then z = dx - s with the absolute inputs as game inputs.
     """
     T, n = A.shape[0], A.shape[1]
     Ball = np.concatenate(list(Bs), axis=-1)
     s = np.zeros((T + 1, n))
+    Phi = np.empty((T + 1, n, n))  # Phi_k = A_{k-1} ... A_0
+    Phi[0] = np.eye(n)
     for k in range(T):
         s[k + 1] = A[k] @ s[k] - Ball[k] @ ref_inputs_flat[k]
-    return s
+        Phi[k + 1] = A[k] @ Phi[k]
+    s0 = -np.linalg.lstsq(Phi.reshape(-1, n), s.reshape(-1), rcond=None)[0]
+    return s + Phi @ s0
 
 
 @dataclass(frozen=True, eq=False)
@@ -475,7 +481,7 @@ def _expand(config: IntersectionConfig, xs: np.ndarray, us: np.ndarray) -> _Expa
     l = l_dx + 2.0 * np.einsum("itab,tb->ita", Q, S1)
     cx = np.stack([stage_costs(config, k + 1, xs[k + 1], np.zeros((N, NU)))["total"] for k in range(T)])  # (T, N)
     offsets = cx + np.einsum("ita,ta->ti", l_dx, S1) + np.einsum("ta,itab,tb->ti", S1, Q, S1)
-    mu0 = (np.asarray(config.starts) - xs[0]).reshape(n)  # s_0 = 0
+    mu0 = (np.asarray(config.starts) - xs[0]).reshape(n) - s[0]  # the start in z = dx - s
     dyn = LinearGaussianDynamics(A, Bs, W=config.noise_std**2 * np.eye(n), mu0=mu0,
                                  Sigma0=config.initial_std**2 * np.eye(n))
     game = LQGame(dyn, QuadraticCosts(list(Q), list(l), list(R)))
