@@ -54,18 +54,20 @@ def _measure(args) -> dict:
 def constrained_intersection_timings(repeats: int) -> dict:
     """The chance-constrained intersection (the paper's Example 1; ``intersection_game(constrained=True)``:
     N = 3, n = 12, T = 50, O = 3 x 50 rows): median ms of ``solve_gne`` (``repeats`` runs) and of
-    ``identify`` on its GNE (PSD stage QPs, the mode this time-varying game needs; at most 3 runs,
-    after a first call that compiles the stage problems).  Goals: solve_gne <= 50 ms, identify <= 1 s."""
+    ``identify`` on its GNE (PSD stage QPs, the mode this time-varying game needs; repeats // 10
+    runs, 1 to 3, after a first call that compiles the stage problems: it takes seconds).
+    Goals: solve_gne <= 50 ms, identify <= 1 s."""
     from ilqg_envs.scenarios.intersection import intersection_game
 
     game = intersection_game(constrained=True)
     sol = solve_gne(game)
     dyn, st, cons = game.dynamics, sol.strategy, game.constraints
     identify(dyn, st, cons, constraint_set="psd")
+    runs = max(1, min(3, repeats // 10))
     return {
         "solve_gne intersection (N=3, n=12, T=50, O=150) [ms]": 1e3 * median_time(lambda: solve_gne(game), repeats),
-        "identify intersection, psd [ms] (<= 3 runs)":
-            1e3 * median_time(lambda: identify(dyn, st, cons, constraint_set="psd"), min(repeats, 3), 1),
+        f"identify intersection, psd [ms] ({runs} runs)":
+            1e3 * median_time(lambda: identify(dyn, st, cons, constraint_set="psd"), runs, 0),
     }
 
 if __name__ == "__main__":
