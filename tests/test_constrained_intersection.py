@@ -177,3 +177,9 @@ def test_example1_experiment_recovers_the_active_rows_and_lambda(tmp_path):
     assert s["turned_by_constraint_structured"] == s["turned_by_constraint_true"]
     assert s["identify_success"]
     assert s["violation_linear_max"] <= s["delta"] + 4 * s["violation_se"]
+
+
+def test_constrained_env_passes_the_pettingzoo_api_test():
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(make("ilqg/IntersectionConstrained-v0"), num_cycles=10)
