@@ -195,7 +195,7 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
     As :class:`~ilqg_envs.envs.intersection_env.IntersectionNonlinearEnv`: agents ``agent_0..2``;
     actions ``Box((2,), float32)`` of absolute (theta_dot, v_dot); observation ``[x_t, t]`` with
     x_t the highway-env state mapped to our coordinates (12,); ``reward="lq"`` (default): minus
-    the intersection game's stage cost at the mapped state's deviation from the reference
+    the intersection game's stage cost at the mapped state's game coordinates (``scenario.to_deviation``)
     (``"true"``: the nonlinear stage cost); truncation after T = 50 steps; bad actions raise
     :class:`~ilqg_envs.errors.InvalidActionError` before anything moves.
 

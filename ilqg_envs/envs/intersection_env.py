@@ -2,7 +2,7 @@
 
 * :func:`make_intersection_linear_env` (``ilqg/IntersectionLinear-v0``): the generic
   :class:`~ilqg_envs.envs.lq_env.LQGameParallelEnv` over
-  :func:`~ilqg_envs.scenarios.intersection.intersection_game`, in the game's deviation coordinates,
+  :func:`~ilqg_envs.scenarios.intersection.intersection_game`, in the game's (re-centred) coordinates,
   with a picture of the road, the cars and their trails.
 * :class:`IntersectionNonlinearEnv` (``ilqg/IntersectionNonlinear-v0``): the same cars stepped on
   the nonlinear unicycle model with RK4, in absolute coordinates, rewards = minus the true stage
@@ -56,8 +56,8 @@ class IntersectionRenderer:
 
     Args:
         scenario: the :class:`~ilqg_envs.scenarios.intersection.IntersectionScenario`.
-        coordinates: ``"deviation"`` when the env's states are the game's deviations from the
-            reference (the linear env), ``"absolute"`` for the nonlinear env.
+        coordinates: ``"deviation"`` when the env's states are the game's coordinates (offsets from
+            ``scenario.reference_states``: the linear env), ``"absolute"`` for the nonlinear env.
         size: frame side in pixels (square frames).
         extent: half width of the drawn world square, in metres (5.0).
     """
@@ -252,7 +252,7 @@ class IntersectionWorldEnv(LQGameParallelEnv):
             self._c_d = np.asarray(self.game.constraints.d) - np.einsum("okn,kn->o", self.game.constraints.C, ref)
 
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
-        # the game's mu0 and Sigma0 are those of the deviation from the reference: x_0 = x_bar_0 + dx_0
+        # the game's mu0 and Sigma0 are those of z_0 = x_0 - reference_states[0]
         return self._ref_x[0] + self._mu0 + self._L0 @ z0
 
     def _cost_terms(self, t: int, x1: np.ndarray, u: np.ndarray):
@@ -308,7 +308,7 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
 
     As :class:`LQGameParallelEnv` on the absolute joint state x_t (12,), car-major
     (p_x, p_y, theta, v): by default ``[x_t, t]`` (13,), float32, the same vector for every agent.
-    ``state()`` is x_t; ``deviation()`` is x_t - x_bar_t in float64.
+    ``state()`` is x_t; ``deviation()`` is the game's state x_t - reference_states[t] in float64.
 
     ## Rewards
 
