@@ -32,6 +32,7 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_linear": _paper_linear,
     "random": _random,
     "intersection": intersection_scenario,
+    "intersection_constrained": lambda **kw: intersection_scenario(constrained=True, **kw),
     "robots": unicycle_scenario,
     "lane_change": lane_change_scenario,
 }
