@@ -289,6 +289,6 @@ def test_authors_fig5_quick_run_writes_its_figure_and_json(tmp_path):
         g = data["games"][name]
         assert g["constraint_set"] == out["games"][name]["constraint_set"]
         assert g["policy_reproduction_error"] < 1e-6
-        assert abs(g["zero_epsilon_total"]) < 1e-6 * g["expert_total_cost"]
+        assert abs(g["zero_epsilon_total"]) < 1e-6 * abs(g["expert_total_cost"])  # the re-centred game's costs are negative
         med = g["median_abs_total"]
         assert med[0] < med[-1]  # the perturbation grows with epsilon

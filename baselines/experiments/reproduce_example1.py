@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import nnls
 
-from baselines.plotting import _plt, save_figure
+from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs import identify, solve_gne
 from ilqg_envs.core.evaluate import propagate
@@ -333,7 +333,7 @@ def run(cfg: Config) -> Result:
 def figure(res: Result, path) -> Path:
     """Left: each car's equilibrium path, its goal-only paths (true costs, identified weights) and
     the active constraint times; right: the recovered lambda against the true on the active rows."""
-    plt = _plt()
+    plt = pyplot()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw=dict(width_ratios=(1.25, 1)))
     colors = ("tab:blue", "tab:orange", "tab:green")
     P = res.paths
