@@ -1,7 +1,7 @@
 """Experiment cells: one unit of a sweep each, importable (so every executor can pickle them).
 
 A cell function takes a JSON-serialisable dict (its parameters, seeds included) and returns a
-JSON-serialisable dict; :func:`ilqg_envs.sweep.run_sweep` runs lists of them serially, on a process
+JSON-serialisable dict; :func:`baselines.sweep.run_sweep` runs lists of them serially, on a process
 pool or on Ray, with the same rows for the same cells.
 """
 

@@ -63,3 +63,20 @@ class SingularSystemError(SolverError):
         super().__init__(message)
         self.t = t
         self.condition_number = condition_number
+
+
+class CellFailedError(IlqgError, RuntimeError):
+    """A sweep cell raised, or the worker (process or Ray task) running it died.
+
+    Attributes ``key`` (the cell's key in the sweep file) and ``cell`` (its parameters) name it;
+    the rows finished before the failure are on disk, so rerunning the sweep resumes.
+    """
+
+    def __init__(self, message: str, key: str, cell: dict):
+        super().__init__(message)
+        self.key = key
+        self.cell = cell
+
+
+class TornLineWarning(UserWarning):
+    """A sweep file ended in a half-written line (its writer was killed mid-write); it was dropped."""
