@@ -36,7 +36,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from ilqg_envs.errors import ConfigError, FileFormatError
 from ilqg_envs.wrappers.sb3 import ActionMap, MultiAgentVecEnv, SingleAgentEnv
 
-__all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "TrainedModel", "train_single_agent", "train_per_agent",
+__all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "TrainedModel", "obs_normalization_from", "SIDECAR_FORMAT", "train_single_agent", "train_per_agent",
            "train_shared", "joint_policy", "make_logger", "tensorboard_available", "read_training_curve",
            "PeriodicEvaluation"]
 
@@ -85,6 +85,112 @@ def _algo_class(algo: str):
     return getattr(sb3, algo)
 
 
+#: Version of the JSON sidecar written by :meth:`TrainedModel.save` (2: spaces and schedules in it).
+SIDECAR_FORMAT = 2
+
+#: Classes a model's ``policy_kwargs`` may name (saved by name, rebuilt from this list, never unpickled).
+_SAFE_CLASSES = {f"torch.nn.{n}": ("torch.nn", n) for n in
+                 ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU", "Sigmoid", "Softplus", "Identity")}
+_SAFE_CLASSES.update({f"torch.optim.{n}": ("torch.optim", n) for n in ("Adam", "AdamW", "SGD", "RMSprop")})
+
+
+def _box_to_json(space) -> dict:
+    from gymnasium import spaces
+
+    if not isinstance(space, spaces.Box):
+        raise ConfigError(f"model: only Box observation/action spaces can be saved, found {type(space).__name__}")
+    return {"low": space.low.tolist(), "high": space.high.tolist(), "shape": list(space.shape),
+            "dtype": str(space.dtype)}
+
+
+def _box_from_json(spec, what: str):
+    from gymnasium import spaces
+
+    try:
+        dtype = {"float32": np.float32, "float64": np.float64}[spec["dtype"]]
+        shape = tuple(int(k) for k in spec["shape"])
+        low = np.asarray(spec["low"], dtype=dtype).reshape(shape)
+        high = np.asarray(spec["high"], dtype=dtype).reshape(shape)
+    except (KeyError, TypeError, ValueError) as e:
+        raise FileFormatError(f"path: the sidecar's {what} must be a Box {{low, high, shape, dtype float32|float64}}, "
+                              f"found {str(spec)[:120]} ({e})") from None
+    return spaces.Box(low, high, shape, dtype)
+
+
+def _safe_class(name: str):
+    import importlib
+
+    module, attr = _SAFE_CLASSES[name]
+    return getattr(importlib.import_module(module), attr)
+
+
+def _encode_policy_kwargs(kw: dict) -> dict:
+    by_class = {_safe_class(n): n for n in _SAFE_CLASSES}
+    out = {}
+    for k, v in kw.items():
+        if isinstance(v, type):
+            if v not in by_class:
+                raise ConfigError(f"policy_kwargs[{k!r}]: a saved model may only name the classes "
+                                  f"{sorted(_SAFE_CLASSES)}, found {v!r}")
+            out[k] = {"class": by_class[v]}
+        else:
+            try:
+                json.dumps(v)
+            except TypeError:
+                raise ConfigError(f"policy_kwargs[{k!r}]: a saved model may only hold JSON values and the classes "
+                                  f"{sorted(_SAFE_CLASSES)}, found {v!r}") from None
+            out[k] = v
+    return out
+
+
+def _decode_policy_kwargs(kw) -> dict:
+    if not isinstance(kw, dict):
+        raise FileFormatError(f"path: the sidecar's policy_kwargs must be an object, found {kw!r}")
+    out = {}
+    for k, v in kw.items():
+        if isinstance(v, dict) and set(v) == {"class"}:
+            if v["class"] not in _SAFE_CLASSES:
+                raise FileFormatError(f"path: policy_kwargs[{k!r}] names {v['class']!r}, expected one of "
+                                      f"{sorted(_SAFE_CLASSES)}")
+            out[k] = _safe_class(v["class"])
+        else:
+            out[k] = v
+    return out
+
+
+def _schedule_value(x):
+    """A float hyperparameter or schedule, as the float it starts from (progress_remaining = 1)."""
+    if x is None:
+        return None
+    return float(x(1.0)) if callable(x) else float(x)
+
+
+def obs_normalization_from(vec_normalize) -> dict | None:
+    """The observation statistics of an SB3 ``VecNormalize`` (or None if it does not normalise
+    observations), as the JSON dict :class:`TrainedModel` applies and saves (``obs_norm``)."""
+    if vec_normalize is None or not getattr(vec_normalize, "norm_obs", False):
+        return None
+    rms = vec_normalize.obs_rms
+    return {"mean": np.asarray(rms.mean, dtype=np.float64).tolist(), "var": np.asarray(rms.var, dtype=np.float64).tolist(),
+            "count": float(rms.count), "epsilon": float(vec_normalize.epsilon), "clip_obs": float(vec_normalize.clip_obs)}
+
+
+def _check_obs_norm(norm, size: int | None = None):
+    if norm is None:
+        return None
+    try:
+        mean, var = np.asarray(norm["mean"], dtype=np.float64), np.asarray(norm["var"], dtype=np.float64)
+        eps, clip = float(norm["epsilon"]), float(norm["clip_obs"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise FileFormatError(f"path: the sidecar's obs_norm must be {{mean, var, epsilon, clip_obs}}, found "
+                              f"{str(norm)[:120]} ({e})") from None
+    if mean.shape != var.shape or mean.ndim != 1 or (size is not None and mean.shape != (size,)) \
+            or not (np.all(np.isfinite(mean)) and np.all(var >= 0) and eps > 0 and clip > 0):
+        raise FileFormatError(f"path: the sidecar's obs_norm must hold finite mean and var >= 0 of shape "
+                              f"({size},), epsilon > 0 and clip_obs > 0, found mean {mean.shape}, var {var.shape}")
+    return dict(norm)
+
+
 @dataclass(eq=False)
 class TrainedModel:
     """An SB3 model and what is needed to act with it in the env.
@@ -95,6 +201,8 @@ class TrainedModel:
         action_maps: one :class:`~ilqg_envs.wrappers.sb3.ActionMap` per learning agent.
         agent_index: whether the model's observations carry the agent's one-hot index.
         log_dir, model_path: where its logs and its saved files are (or None).
+        obs_norm: observation normalisation the model was trained with (``VecNormalize``'s
+            statistics, see :func:`obs_normalization_from`), applied by :meth:`act`; None: none.
     """
 
     model: object
@@ -105,6 +213,7 @@ class TrainedModel:
     log_dir: Path | None = None
     model_path: Path | None = None
     info: dict = field(default_factory=dict)
+    obs_norm: dict | None = None
 
     def _model_obs(self, agent, obs) -> np.ndarray:
         o = np.asarray(obs).reshape(-1)
@@ -113,6 +222,14 @@ class TrainedModel:
             onehot[self.agents.index(agent)] = 1
             o = np.concatenate((o, onehot))
         return o
+
+    def normalise(self, o: np.ndarray) -> np.ndarray:
+        """``VecNormalize``'s observation transform, clip((o - mean) / sqrt(var + eps), +-clip_obs)."""
+        if self.obs_norm is None:
+            return o
+        n = self.obs_norm
+        z = (o - np.asarray(n["mean"])) / np.sqrt(np.asarray(n["var"]) + n["epsilon"])
+        return np.clip(z, -n["clip_obs"], n["clip_obs"]).astype(o.dtype)
 
     def act(self, agent, obs, t=None, deterministic: bool = True) -> np.ndarray:
         """The env action of ``agent`` for its observation (float32)."""
@@ -123,7 +240,7 @@ class TrainedModel:
         if o.shape != want:
             raise ConfigError(f"obs: this model was trained on observations of shape {want}, found {o.shape} "
                               "(a model of another env?)")
-        a, _ = self.model.predict(o, deterministic=deterministic)
+        a, _ = self.model.predict(self.normalise(o), deterministic=deterministic)
         return self.action_maps[self.agents.index(agent)].to_env(a).astype(np.float32)
 
     def policy(self, deterministic: bool = True) -> Callable:
@@ -131,37 +248,119 @@ class TrainedModel:
         return lambda agent, obs, t=None: self.act(agent, obs, t, deterministic)
 
     def save(self, path) -> Path:
-        """Save ``path``.zip (SB3) and ``path``.json (our sidecar); returns the zip's path."""
+        """Save ``path``.zip (SB3: the tensors, plus SB3's own fields) and ``path``.json (our sidecar:
+        everything :meth:`load` needs to rebuild the model without unpickling); returns the zip's path."""
         path = Path(path).with_suffix("")
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.model.save(str(path))
-        side = {"algo": self.algo, "agents": list(self.agents), "agent_index": self.agent_index,
+        m = self.model
+        train_freq = getattr(m, "train_freq", None)
+        sb3 = {"observation_space": _box_to_json(m.observation_space), "action_space": _box_to_json(m.action_space),
+               "policy_kwargs": _encode_policy_kwargs(dict(getattr(m, "policy_kwargs", {}) or {})),
+               "learning_rate": _schedule_value(m.learning_rate),
+               "clip_range": _schedule_value(getattr(m, "clip_range", None)),
+               "clip_range_vf": _schedule_value(getattr(m, "clip_range_vf", None)),
+               "train_freq": None if train_freq is None else [int(train_freq.frequency), train_freq.unit.value]}
+        side = {"format": SIDECAR_FORMAT, "algo": self.algo, "agents": list(self.agents),
+                "agent_index": self.agent_index,
                 "action_maps": [{"center": m.center.tolist(), "half_range": m.half_range.tolist(),
                                  "normalised": m.normalised} for m in self.action_maps],
-                "info": self.info}
+                "obs_norm": self.obs_norm, "sb3": sb3, "info": self.info}
+        blob = json.dumps(side, indent=2).encode()  # fails before anything is written if not JSON
+        m.save(str(path))
         from ilqg_envs.core.io import atomic_write_bytes
 
-        atomic_write_bytes(path.with_suffix(".json"), json.dumps(side, indent=2).encode())
+        atomic_write_bytes(path.with_suffix(".json"), blob)
         self.model_path = path.with_suffix(".zip")
         return self.model_path
 
     @classmethod
     def load(cls, path) -> "TrainedModel":
-        """Load a model saved by :meth:`save` (``path`` with or without ``.zip``)."""
+        """Load a model saved by :meth:`save` (``path`` with or without ``.zip``) without unpickling.
+
+        SB3's zip stores some fields pickled (cloudpickle, base64 in its ``data`` JSON): unpickling
+        them could run any code a model file carries.  Every such field is replaced (SB3's
+        ``custom_objects``) by a value rebuilt from our JSON sidecar or set empty (rollout state), and
+        the tensors are read with ``torch.load(weights_only=True)`` (SB3 >= 2.3 does so).  A zip with
+        a pickled field this loader does not know raises :class:`FileFormatError` naming it, as do
+        tensors that are not plain weights.  What a model file may contain: ``docs/models.md``.
+        """
+        import zipfile
+
         path = Path(path).with_suffix("")
-        side_path = path.with_suffix(".json")
+        side_path, zip_path = path.with_suffix(".json"), path.with_suffix(".zip")
         try:
             side = json.loads(side_path.read_text())
             algo = side["algo"]
             maps = [ActionMap(np.asarray(m["center"], dtype=np.float64), np.asarray(m["half_range"], dtype=np.float64),
                               bool(m["normalised"])) for m in side["action_maps"]]
             agents = tuple(side["agents"])
+            sb3 = side["sb3"]
+            if side.get("format") != SIDECAR_FORMAT or not isinstance(sb3, dict):
+                raise ValueError(f"format {side.get('format')!r}, expected {SIDECAR_FORMAT}")
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise FileFormatError(f"path: expected the sidecar {side_path} written by TrainedModel.save, "
-                                  f"found an unreadable file ({e})") from None
-        model = _algo_class(algo).load(str(path.with_suffix(".zip")), device="cpu")
-        return cls(model, algo, agents, maps, bool(side.get("agent_index", False)), None, path.with_suffix(".zip"),
-                   dict(side.get("info", {})))
+            raise FileFormatError(f"path: expected the sidecar {side_path} written by TrainedModel.save "
+                                  f"(format {SIDECAR_FORMAT}), found an unreadable file ({e!r})") from None
+        algo_cls = _algo_class(algo)
+        try:
+            with zipfile.ZipFile(zip_path) as zf:
+                data = json.loads(zf.read("data"))
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
+            raise FileFormatError(f"path: expected an SB3 model zip {zip_path} with a JSON 'data' member, "
+                                  f"found an unreadable file ({e!r})") from None
+        if not isinstance(data, dict):
+            raise FileFormatError(f"path: the 'data' member of {zip_path} must be a JSON object")
+        custom = _rebuilt_fields(algo_cls, sb3)
+        pickled = sorted(k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v)
+        unknown = [k for k in pickled if k not in custom]
+        if unknown:
+            raise FileFormatError(f"path: {zip_path} holds pickled fields {unknown} that TrainedModel.load does not "
+                                  f"rebuild (it never unpickles; known fields: {sorted(custom)})")
+        obs_space = custom["observation_space"]
+        obs_norm = _check_obs_norm(side.get("obs_norm"), int(np.prod(obs_space.shape)))
+        import pickle
+
+        try:
+            model = algo_cls.load(str(zip_path), device="cpu", custom_objects=custom)
+        except (pickle.UnpicklingError, RuntimeError, ValueError, KeyError, AttributeError, TypeError) as e:
+            raise FileFormatError(f"path: {zip_path} is not a loadable {algo} model with plain weights "
+                                  f"(tensors are read with weights_only=True): {type(e).__name__}: "
+                                  f"{str(e)[:300]}") from None
+        return cls(model, algo, agents, maps, bool(side.get("agent_index", False)), None, zip_path,
+                   dict(side.get("info", {})), obs_norm)
+
+
+def _rebuilt_fields(algo_cls, sb3: dict) -> dict:
+    """The value of every field SB3 pickles, rebuilt from the sidecar (or reset, for rollout state)."""
+    from stable_baselines3.common.buffers import ReplayBuffer, RolloutBuffer
+    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+    from stable_baselines3.common.utils import FloatSchedule
+
+    lr = sb3.get("learning_rate")
+    if not isinstance(lr, (int, float)) or isinstance(lr, bool):
+        raise FileFormatError(f"path: the sidecar's sb3.learning_rate must be a number, found {lr!r}")
+    custom = {
+        "observation_space": _box_from_json(sb3.get("observation_space"), "observation_space"),
+        "action_space": _box_from_json(sb3.get("action_space"), "action_space"),
+        "policy_class": algo_cls.policy_aliases["MlpPolicy"],
+        "policy_kwargs": _decode_policy_kwargs(sb3.get("policy_kwargs", {})),
+        "lr_schedule": FloatSchedule(float(lr)), "learning_rate": float(lr),
+        "rollout_buffer_class": RolloutBuffer, "replay_buffer_class": ReplayBuffer,
+        # rollout state: reset on the next learn(); never needed to act
+        "_last_obs": None, "_last_episode_starts": None, "_last_original_obs": None,
+        "ep_info_buffer": None, "ep_success_buffer": None,
+    }
+    for name in ("clip_range", "clip_range_vf"):
+        v = sb3.get(name)
+        if v is not None:
+            custom[name] = float(v)
+    if sb3.get("train_freq") is not None:
+        try:
+            n, unit = sb3["train_freq"]
+            custom["train_freq"] = TrainFreq(int(n), TrainFrequencyUnit(unit))
+        except (TypeError, ValueError) as e:
+            raise FileFormatError(f"path: the sidecar's sb3.train_freq must be [n, 'step'|'episode'], found "
+                                  f"{sb3['train_freq']!r} ({e})") from None
+    return custom
 
 
 def _hyper(algo, algo_kwargs):
