@@ -1,0 +1,611 @@
+"""RL benchmark: PPO and SAC (SB3), parameter-shared and independent, scored against the exact
+equilibrium (issue 12, sections 2-3).
+
+    python -m baselines.experiments.rl_benchmark --measure   # env-steps/s of each algorithm on each env
+    python -m baselines.experiments.rl_benchmark --quick     # smoke run (tiny budgets, 2 seeds, ~1 min)
+    python -m baselines.experiments.rl_benchmark --full      # the benchmark (budgets in FULL; see docs/rl-benchmark.md)
+
+Every training run is one cell of :func:`baselines.sweep.run_sweep` (``runs.jsonl`` in ``--out``),
+so a stopped benchmark resumes where it stopped, and ``--executor ray`` runs it on a cluster.
+
+A run (:func:`train_cell`): one (env, algorithm, sharing, training seed) with a budget of env steps
+(every ``step`` of every env copy counts once, whatever the number of agents):
+
+* ``shared``: one SB3 model for all agents on :class:`~ilqg_envs.wrappers.MultiAgentVecEnv`
+  (agent one-hot index appended to the observation), ``n_copies`` env copies;
+* ``independent``: one model per agent, trained in ``rounds`` alternating rounds, each agent for
+  ``budget / (N * rounds)`` env steps per round against the others' current policies, frozen
+  (deterministic); the budget is the total over the agents;
+* observation and reward normalisation: SB3's ``VecNormalize`` (gamma 1, the games' objective);
+  its observation statistics are saved with the model (as numbers, ``docs/models.md``);
+* a short evaluation during training (``curve_points`` points, ``curve_episodes`` episodes on fixed
+  seeds): the normalised score of the sum of returns and, on the linear envs, the exact Nash gap
+  of the affine fit (relative to the equilibrium's summed cost);
+* the final evaluation: :func:`baselines.scores.score_policy` with ``eval_episodes >= 100``
+  episodes whose seeds come from ``SeedSequence(eval_entropy)``, never a training seed.
+
+Aggregates over training seeds (:func:`aggregate`): interquartile mean (IQM) with 95%
+stratified-bootstrap confidence intervals, performance profiles and the probability of
+improvement between the two best methods, with ``rliable`` when it is installed
+(``pip install 'ilqg-envs[benchmark]'``) and otherwise the same estimators implemented here
+(:func:`iqm`, :func:`stratified_bootstrap_ci`); the result says which.
+
+Outputs in ``--out`` (default ``results/rl_benchmark``): ``runs.jsonl`` (the sweep), ``runs.csv``
+(one row per run and agent), ``aggregate.json``, ``throughput.json`` (with ``--measure``),
+``curves.png``, ``profiles.png``, ``iqm.png``.  Every file records the configuration, the package
+version and the git commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ilqg_envs.errors import ConfigError
+
+__all__ = ["ENVS", "LINEAR_ENVS", "BenchmarkConfig", "BenchmarkResult", "QUICK", "FULL", "train_cell",
+           "measure_throughput", "aggregate", "iqm", "stratified_bootstrap_ci", "run", "main"]
+
+#: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
+#: shared constraints are only reported in ``info``, never in the reward, so the game the agents
+#: optimise (and the equilibrium they are scored against) is the unconstrained one; scored against
+#: the constrained GNE, agents that ignore the constraints show negative regret (measured; see
+#: docs/rl-benchmark.md).
+ENV_KWARGS = {"LinearGaussian": {"constrained": False}}
+ENVS = {
+    "LinearGaussian": "ilqg/LinearGaussian-v0",
+    "RandomLQGame": "ilqg/RandomLQGame-v0",
+    "IntersectionLinear": "ilqg/IntersectionLinear-v0",
+    "IntersectionNonlinear": "ilqg/IntersectionNonlinear-v0",
+    "UnicycleRobots": "ilqg/UnicycleRobots-v0",
+}
+LINEAR_ENVS = ("LinearGaussian", "RandomLQGame", "IntersectionLinear")
+SHARING = ("shared", "independent")
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """Everything the benchmark depends on (recorded in every result file).
+
+    ``budgets``: {algo: {env: env steps per run}}; a missing (algo, env) pair is not run.
+    """
+
+    envs: tuple = tuple(ENVS)
+    algos: tuple = ("PPO", "SAC")
+    sharing: tuple = SHARING
+    seeds: tuple = (0, 1, 2, 3, 4)
+    budgets: dict = field(default_factory=lambda: {"PPO": dict.fromkeys(ENVS, 25_000),
+                                                   "SAC": dict.fromkeys(LINEAR_ENVS, 10_000)})
+    n_copies: int = 4
+    rounds: int = 4
+    normalize: bool = True
+    hyperparameters: dict = field(default_factory=dict)  # {algo: overrides of DEFAULT_HYPERPARAMETERS}
+    eval_episodes: int = 100
+    eval_entropy: int = 20_261_215
+    curve_points: int = 5
+    curve_episodes: int = 20
+    out: str = "results/rl_benchmark"
+    executor: str = "process"
+    workers: int | None = 2
+    address: str | None = None
+    progress: bool = True
+    bootstrap_reps: int = 2000
+
+
+QUICK = dict(envs=("LinearGaussian",), seeds=(0, 1), budgets={"PPO": {"LinearGaussian": 256}, "SAC": {"LinearGaussian": 128}},
+             n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
+             hyperparameters={"PPO": dict(n_steps=64, batch_size=64, n_epochs=1),
+                              "SAC": dict(learning_starts=32, batch_size=32, buffer_size=1000)})
+
+#: The full run (the defaults): env steps per run sized from the throughput measured by ``--measure``
+#: on this 2-core machine under load (PPO 100-180, SAC 40-65 env steps/s, shared, 4 copies) so that
+#: 50 PPO runs (5 envs) and 30 SAC runs (the 3 linear envs only) fit about 3 h on 2 workers
+#: (docs/rl-benchmark.md has the arithmetic).
+FULL: dict = dict(budgets={"PPO": dict.fromkeys(ENVS, 25_000), "SAC": dict.fromkeys(LINEAR_ENVS, 10_000)},
+                  executor="process", workers=2)
+
+
+@dataclass(frozen=True, eq=False)
+class BenchmarkResult:
+    """Rows of every run, their aggregates, and where the files are."""
+
+    config: BenchmarkConfig
+    runs: list
+    aggregate: dict
+    files: dict
+
+
+def check_config(cfg: BenchmarkConfig) -> BenchmarkConfig:
+    from baselines.scores import MIN_EPISODES
+    from baselines.sweep import EXECUTORS
+
+    bad = [e for e in cfg.envs if e not in ENVS]
+    if bad:
+        raise ConfigError(f"envs: expected names from {list(ENVS)}, found {bad}")
+    if not set(cfg.algos) <= {"PPO", "SAC"}:
+        raise ConfigError(f"algos: expected PPO and/or SAC, found {list(cfg.algos)}")
+    if not set(cfg.sharing) <= set(SHARING):
+        raise ConfigError(f"sharing: expected values from {list(SHARING)}, found {list(cfg.sharing)}")
+    if len(cfg.seeds) < 2 or len(set(cfg.seeds)) != len(cfg.seeds):
+        raise ConfigError(f"seeds: expected at least 2 distinct training seeds, found {list(cfg.seeds)}")
+    if cfg.eval_episodes < MIN_EPISODES:
+        raise ConfigError(f"eval_episodes: expected >= {MIN_EPISODES}, found {cfg.eval_episodes}")
+    if cfg.executor not in EXECUTORS:
+        raise ConfigError(f"executor: expected one of {EXECUTORS}, found {cfg.executor!r}")
+    for name in ("n_copies", "rounds", "curve_points", "curve_episodes", "bootstrap_reps"):
+        v = getattr(cfg, name)
+        if not isinstance(v, int) or v < 1:
+            raise ConfigError(f"{name}: expected an int >= 1, found {v!r}")
+    return cfg
+
+
+# ----------------------------------------------------------------------------------------------
+# one run
+
+
+def _env_fn(env_name: str):
+    import ilqg_envs
+
+    env_id, kw = ENVS[env_name], ENV_KWARGS.get(env_name, {})
+    return lambda: ilqg_envs.make(env_id, **kw)
+
+
+def _hyper(algo: str, overrides: dict | None) -> dict:
+    from baselines.sb3_agents import DEFAULT_HYPERPARAMETERS
+
+    kw = dict(DEFAULT_HYPERPARAMETERS[algo])
+    kw.update(overrides or {})
+    return kw
+
+
+class _Learner:
+    """One SB3 model on a (normalised) MultiAgentVecEnv and the TrainedModel acting with it."""
+
+    def __init__(self, env_fn, algo, seed, n_copies, agents, others, normalize, hyper):
+        import torch
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        torch.set_num_threads(1)  # one core per run: runs are parallel cells (2 threads per run thrash 2 cores)
+
+        from baselines.sb3_agents import _algo_class
+        from ilqg_envs.wrappers import MultiAgentVecEnv
+
+        self.raw = MultiAgentVecEnv(env_fn, n_copies, seed=int(seed), agents=agents, others=others)
+        self.norm = VecNormalize(self.raw, norm_obs=True, norm_reward=True, gamma=1.0) if normalize else None
+        self.algo = algo
+        self.model = _algo_class(algo)("MlpPolicy", self.norm or self.raw, seed=int(seed), device="cpu", verbose=0,
+                                       **hyper)
+        self.learned = 0  # SB3 timesteps (slot-steps) so far
+
+    def trained(self):
+        from baselines.sb3_agents import TrainedModel, obs_normalization_from
+
+        return TrainedModel(self.model, self.algo, tuple(self.raw.learners), list(self.raw.action_maps),
+                            self.raw.agent_index, obs_norm=obs_normalization_from(self.norm))
+
+    def learn(self, env_steps: int, callback=None):
+        steps = int(env_steps) * self.raw.n_learners  # SB3 counts slot-steps
+        self.model.learn(steps, reset_num_timesteps=self.learned == 0, callback=callback, progress_bar=False)
+        self.learned += steps
+
+
+class _Curve:
+    """Short evaluations during training: (env steps, normalised total score, relative fit gap)."""
+
+    def __init__(self, env_fn, n_episodes: int, entropy: int):
+        from baselines.metrics import is_linear_env
+        from baselines.scores import episode_seeds, run_seeded_episodes, weak_reference_strategy
+        from ilqg_envs.core.evaluate import expected_costs
+        from ilqg_envs.wrappers.policies import StrategyPolicy, equilibrium_strategy, game_view
+
+        self.env = env_fn()
+        self.view = game_view(self.env)
+        self.linear = is_linear_env(self.env)
+        self.seeds = episode_seeds(entropy, n_episodes)
+        game = self.view.game
+        nash, weak = equilibrium_strategy(game), weak_reference_strategy(game)
+        if self.linear:
+            self.Rn, self.Rw = -expected_costs(game, nash).sum(), -expected_costs(game, weak).sum()
+        else:
+            self.Rn = run_seeded_episodes(self.env, StrategyPolicy(self.view, nash), self.seeds).returns.sum(1).mean()
+            self.Rw = run_seeded_episodes(self.env, StrategyPolicy(self.view, weak), self.seeds).returns.sum(1).mean()
+        self.points: list = []
+
+    def __call__(self, env_steps: int, policy) -> None:
+        from baselines.scores import fit_nash_gap, normalised_score, run_seeded_episodes
+
+        ep = run_seeded_episodes(self.env, policy, self.seeds)
+        score = float(normalised_score(ep.returns.sum(1).mean(), self.Rn, self.Rw))
+        gap = None
+        if self.linear and len(self.seeds) >= self.view.game.n_states + 2:
+            g, _, _ = fit_nash_gap(self.view.game, *ep.game_data(self.view))
+            gap = None if g is None else float(g.sum() / abs(self.Rn))
+        self.points.append([int(env_steps), score, gap])
+
+
+def _curve_callback(learner: _Learner, curve: _Curve, every: int, offset: int = 0):
+    from baselines.sb3_agents import PeriodicEvaluation
+
+    def evaluate(_model):
+        tm = learner.trained()
+        env_steps = offset + learner.model.num_timesteps // learner.raw.n_learners
+        curve(env_steps, tm.policy())
+        return curve.points[-1][1]
+
+    return PeriodicEvaluation(evaluate, max(1, every * learner.raw.n_learners))
+
+
+def train_cell(cell: dict) -> dict:
+    """One training run (a :func:`~baselines.sweep.run_sweep` cell) -> JSON row.
+
+    ``cell``: env, algo, sharing, seed, budget (env steps), n_copies, rounds, normalize,
+    hyperparameters, eval_episodes, eval_entropy, curve_points, curve_episodes, model_dir.
+    """
+    from baselines.scores import score_policy
+
+    env_fn = _env_fn(cell["env"])
+    probe = env_fn()
+    agents = list(probe.possible_agents)
+    budget, algo, seed = int(cell["budget"]), cell["algo"], int(cell["seed"])
+    hyper = _hyper(algo, cell.get("hyperparameters"))
+    curve = _Curve(env_fn, int(cell["curve_episodes"]), int(cell["eval_entropy"]) + 1)
+    every = max(1, budget // int(cell["curve_points"]))
+    model_dir = Path(cell["model_dir"])
+    t0 = time.perf_counter()
+    if cell["sharing"] == "shared":
+        learner = _Learner(env_fn, algo, seed, int(cell["n_copies"]), None, None, cell["normalize"], hyper)
+        learner.learn(budget, callback=_curve_callback(learner, curve, every))
+        tm = learner.trained()
+        files = [str(tm.save(model_dir / "shared"))]
+        policy = tm.policy()
+    else:
+        holders: dict = {}
+        learners = {}
+        for k, a in enumerate(agents):  # the others act through the holders: always their latest snapshot
+            others = {b: (lambda b: lambda ag, obs, t=None: holders[b].act(ag, obs, t))(b) for b in agents if b != a}
+            learners[a] = _Learner(env_fn, algo, seed + 1000 * k, int(cell["n_copies"]), [a], others,
+                                   cell["normalize"], hyper)
+            holders[a] = learners[a].trained()
+        rounds = int(cell["rounds"])
+        per = max(1, budget // (len(agents) * rounds))
+        done = 0
+        curve(0, {a: holders[a].policy() for a in agents})
+        for r in range(rounds):
+            for a in agents:
+                learners[a].learn(per)
+                holders[a] = learners[a].trained()
+                done += per
+            if (r + 1) % max(1, rounds // int(cell["curve_points"])) == 0 or r == rounds - 1:
+                curve(done, {a: holders[a].policy() for a in agents})
+        files = [str(holders[a].save(model_dir / a)) for a in agents]
+        policy = {a: holders[a].policy() for a in agents}
+    train_s = time.perf_counter() - t0
+    score = score_policy(probe, policy, name=f"{algo}-{cell['sharing']}", n_episodes=int(cell["eval_episodes"]),
+                         entropy=int(cell["eval_entropy"]))
+    return {"env": cell["env"], "algo": algo, "sharing": cell["sharing"], "seed": seed, "budget": budget,
+            "train_seconds": train_s, "env_steps_per_s": budget / train_s, "score": score.to_dict(),
+            "curve": curve.points, "models": files}
+
+
+# ----------------------------------------------------------------------------------------------
+# throughput
+
+
+def measure_throughput(envs=tuple(ENVS), algos=("PPO", "SAC"), steps: int = 2048, n_copies: int = 4,
+                       printer=print) -> list[dict]:
+    """Env steps per second of shared training (``steps`` env steps after a short warm-up), per
+    (algo, env), with our default hyperparameters and observation/reward normalisation."""
+    rows = []
+    for algo in algos:
+        for env_name in envs:
+            hyper = _hyper(algo, {"learning_starts": 64} if algo == "SAC" else None)  # the benchmark's defaults
+            learner = _Learner(_env_fn(env_name), algo, 0, n_copies, None, None, True, hyper)
+            learner.learn(128)  # warm-up (SAC: past learning_starts; PPO: one full rollout and update)
+            t0 = time.perf_counter()
+            learner.learn(steps)
+            rate = steps / (time.perf_counter() - t0)
+            rows.append({"algo": algo, "env": env_name, "env_steps_per_s": rate, "n_copies": n_copies,
+                         "n_agents": learner.raw.n_learners, "steps": steps})
+            printer(f"{algo:4s} {env_name:22s} {rate:9.1f} env steps/s  (n_copies={n_copies}, shared)")
+    return rows
+
+
+# ----------------------------------------------------------------------------------------------
+# statistics
+
+
+def iqm(x) -> float:
+    """Interquartile mean: the mean of the middle 50% (scipy's trim_mean with 25% cut each side)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(x, dtype=np.float64).ravel(), 0.25))
+
+
+def stratified_bootstrap_ci(scores, stat=iqm, reps: int = 2000, level: float = 0.95, seed: int = 0):
+    """Percentile CI of ``stat`` over (runs, tasks) scores, resampling runs within each task."""
+    x = np.asarray(scores, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[:, None]
+    rng = np.random.default_rng(seed)
+    n = x.shape[0]
+    vals = np.empty(reps)
+    for r in range(reps):
+        idx = rng.integers(0, n, size=x.shape)
+        vals[r] = stat(np.take_along_axis(x, idx, axis=0))
+    lo, hi = np.quantile(vals, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def _prob_improvement(x, y) -> float:
+    """P(X > Y) + P(X = Y)/2 averaged over tasks (x, y: (runs, tasks))."""
+    x, y = np.atleast_2d(x.T).T, np.atleast_2d(y.T).T
+    out = []
+    for k in range(x.shape[1]):
+        a, b = x[:, k][:, None], y[:, k][None, :]
+        out.append(float(np.mean((a > b) + 0.5 * (a == b))))
+    return float(np.mean(out))
+
+
+def _rliable():
+    try:
+        from rliable import library as rly
+        from rliable import metrics as rmetrics
+    except ImportError:
+        return None
+    return rly, rmetrics
+
+
+def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> dict:
+    """Aggregates over training seeds of the final normalised total score and total regret.
+
+    Per (env, method): IQM and 95% stratified-bootstrap CI; per method over the linear envs
+    (tasks) likewise; performance profiles of the normalised score (fraction of runs above tau);
+    the probability of improvement of the best method over the second best (by IQM on the linear
+    envs) with its CI.  ``backend`` says whether rliable or our implementation computed them.
+    """
+    lib = _rliable() if use_rliable in (None, True) else None
+    if use_rliable and lib is None:
+        raise ConfigError("use_rliable: rliable is not installed (pip install 'ilqg-envs[benchmark]')")
+    methods = sorted({f"{r['algo']}-{r['sharing']}" for r in rows})
+    envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
+
+    def scores(method, env, key):
+        return np.array([r["score"][key] for r in rows if f"{r['algo']}-{r['sharing']}" == method and r["env"] == env])
+
+    def interval(x):
+        if lib is not None:
+            rly, rm = lib
+            pt, ci = rly.get_interval_estimates({"m": x}, lambda s: np.array([rm.aggregate_iqm(s)]), reps=reps)
+            return float(pt["m"][0]), [float(ci["m"][0, 0]), float(ci["m"][1, 0])]
+        return iqm(x), list(stratified_bootstrap_ci(x, reps=reps))
+
+    out = {"backend": "rliable" if lib is not None else "own (rliable not installed)", "per_env": [],
+           "linear": {}, "profiles": {}, "probability_of_improvement": None}
+    for env in envs:
+        for m in methods:
+            for key in ("normalised_total", "regret_total"):
+                x = scores(m, env, key)
+                if len(x) == 0:
+                    continue
+                pt, ci = interval(x[:, None])
+                out["per_env"].append({"env": env, "method": m, "metric": key, "iqm": pt, "ci95": ci, "runs": len(x),
+                                       "median": float(np.median(x)), "min": float(x.min()), "max": float(x.max())})
+    lin = [e for e in envs if e in LINEAR_ENVS]
+    complete = {}
+    for m in methods:  # methods with the same number of runs on every linear env (stratified over envs)
+        cols = [scores(m, e, "normalised_total") for e in lin]
+        if lin and all(len(c) == len(cols[0]) and len(c) for c in cols):
+            complete[m] = np.stack(cols, axis=1)
+            pt, ci = interval(complete[m])
+            out["linear"][m] = {"iqm_normalised": pt, "ci95": ci, "envs": lin, "runs_per_env": len(cols[0])}
+    taus = np.linspace(-1.0, 1.5, 51)
+    for m in methods:
+        x = np.concatenate([scores(m, e, "normalised_total") for e in envs])
+        out["profiles"][m] = {"tau": taus.tolist(), "fraction_above": [float(np.mean(x > t)) for t in taus]}
+    if len(complete) >= 2:
+        best = sorted(complete, key=lambda m: -out["linear"][m]["iqm_normalised"])[:2]
+        x, y = complete[best[0]], complete[best[1]]
+        if lib is not None:
+            rly, rm = lib
+            pt, ci = rly.get_interval_estimates({"p": (x, y)}, rm.probability_of_improvement, reps=reps)
+            p, c = float(np.asarray(pt["p"]).ravel()[0]), [float(v) for v in np.asarray(ci["p"]).ravel()[:2]]
+        else:
+            p = _prob_improvement(x, y)
+            rng = np.random.default_rng(1)
+            boots = []
+            for _ in range(reps):
+                ix, iy = rng.integers(0, len(x), x.shape), rng.integers(0, len(y), y.shape)
+                boots.append(_prob_improvement(np.take_along_axis(x, ix, 0), np.take_along_axis(y, iy, 0)))
+            c = [float(v) for v in np.quantile(boots, [0.025, 0.975])]
+        out["probability_of_improvement"] = {"x": best[0], "y": best[1], "p": p, "ci95": c}
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# figures
+
+
+def plot_curves(rows, path, reps: int = 500):
+    """Normalised total score against env steps: IQM over seeds with a 95% bootstrap band, per env."""
+    from baselines.plotting import _plt, save_figure
+
+    plt = _plt()
+    envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
+    fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.4), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        for m in sorted({f"{r['algo']}-{r['sharing']}" for r in rows if r["env"] == env}):
+            runs = [np.asarray(r["curve"], dtype=object) for r in rows
+                    if r["env"] == env and f"{r['algo']}-{r['sharing']}" == m]
+            k = min(len(c) for c in runs)
+            steps = np.array([float(c[i][0]) for c in runs for i in range(k)]).reshape(len(runs), k).mean(0)
+            val = np.array([[float(c[i][1]) for i in range(k)] for c in runs])
+            mid = [iqm(val[:, i]) for i in range(k)]
+            band = np.array([stratified_bootstrap_ci(val[:, i], reps=reps) for i in range(k)])
+            ax.plot(steps, mid, marker="o", label=m)
+            ax.fill_between(steps, band[:, 0], band[:, 1], alpha=0.2)
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.axhline(0.0, color="gray", lw=0.8, ls=":")
+        ax.set_title(env)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("normalised score (Nash 1, du = 0 is 0)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return save_figure(fig, path)
+
+
+def plot_profiles(agg, path):
+    from baselines.plotting import _plt, save_figure
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    for m, prof in agg["profiles"].items():
+        ax.plot(prof["tau"], prof["fraction_above"], label=m)
+    ax.set_xlabel("normalised score tau")
+    ax.set_ylabel("fraction of runs with score > tau")
+    ax.set_title("performance profiles (all envs)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return save_figure(fig, path)
+
+
+def plot_iqm(agg, path):
+    from baselines.plotting import _plt, save_figure
+
+    plt = _plt()
+    rows = [r for r in agg["per_env"] if r["metric"] == "normalised_total"]
+    labels = [f"{r['env']}\n{r['method']}" for r in rows]
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(rows)), 3.6))
+    y = [r["iqm"] for r in rows]
+    err = np.array([[r["iqm"] - r["ci95"][0], r["ci95"][1] - r["iqm"]] for r in rows]).T
+    ax.bar(range(len(rows)), y, yerr=err, capsize=3)
+    ax.set_xticks(range(len(rows)), labels, fontsize=6, rotation=60)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_ylabel("IQM normalised score (95% CI)")
+    return save_figure(fig, path)
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+def cells_of(cfg: BenchmarkConfig) -> list[dict]:
+    out = []
+    for env in cfg.envs:
+        for algo in cfg.algos:
+            budget = cfg.budgets.get(algo, {}).get(env)
+            if budget is None:
+                continue
+            for sharing in cfg.sharing:
+                for seed in cfg.seeds:
+                    name = f"{env}-{algo}-{sharing}-s{seed}-b{budget}"
+                    out.append(dict(env=env, algo=algo, sharing=sharing, seed=int(seed), budget=int(budget),
+                                    n_copies=cfg.n_copies, rounds=cfg.rounds, normalize=cfg.normalize,
+                                    hyperparameters=cfg.hyperparameters.get(algo, {}), eval_episodes=cfg.eval_episodes,
+                                    eval_entropy=cfg.eval_entropy, curve_points=cfg.curve_points,
+                                    curve_episodes=cfg.curve_episodes,
+                                    model_dir=str(Path(cfg.out) / "models" / name)))
+    return out
+
+
+def run_rows(rows: list) -> list[dict]:
+    """Flat CSV rows: one per run and agent (plus the total)."""
+    flat = []
+    for r in rows:
+        s = r["score"]
+        for k, a in enumerate(list(s["agents"]) + ["total"]):
+            tot = a == "total"
+            flat.append(dict(env=r["env"], algo=r["algo"], sharing=r["sharing"], seed=r["seed"], budget=r["budget"],
+                             agent=a, return_mean=s["return_total"] if tot else s["return_mean"][k],
+                             return_se=s["return_total_se"] if tot else s["return_se"][k],
+                             regret=s["regret_total"] if tot else s["regret"][k],
+                             normalised=s["normalised_total"] if tot else s["normalised"][k],
+                             nash_gap_relative=(None if s["nash_gap_relative"] is None else
+                                                (float(np.sum(s["nash_gap"]) / abs(s["nash_return_total"])) if tot
+                                                 else s["nash_gap_relative"][k])),
+                             fit_residual=s["fit_residual"], env_steps_per_s=r["env_steps_per_s"]))
+    return flat
+
+
+def run(cfg: BenchmarkConfig) -> BenchmarkResult:
+    """Run (or resume) the sweep, aggregate, write files and figures."""
+    from baselines.results import run_metadata, write_csv, write_json
+    from baselines.sweep import run_sweep
+
+    cfg = check_config(cfg)
+    out = Path(cfg.out)
+    rows = run_sweep(train_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor, max_workers=cfg.workers,
+                     address=cfg.address, progress=cfg.progress, desc="rl runs")
+    agg = aggregate(rows, reps=cfg.bootstrap_reps)
+    meta = run_metadata(cfg, seeds=list(cfg.seeds), command="python -m baselines.experiments.rl_benchmark")
+    files = {"runs_csv": write_csv(out / "runs.csv", run_rows(rows), meta),
+             "aggregate": write_json(out / "aggregate.json", agg, meta),
+             "curves": plot_curves(rows, out / "curves.png", reps=min(cfg.bootstrap_reps, 500)),
+             "profiles": plot_profiles(agg, out / "profiles.png"), "iqm": plot_iqm(agg, out / "iqm.png")}
+    return BenchmarkResult(cfg, rows, agg, {k: str(v) for k, v in files.items()})
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="smoke run: LinearGaussian, tiny budgets, 2 seeds")
+    g.add_argument("--full", action="store_true", help="the full benchmark (FULL budgets)")
+    g.add_argument("--measure", action="store_true", help="only measure env-steps/s per algorithm and env")
+    p.add_argument("--out", default=None, help="output folder (default results/rl_benchmark)")
+    p.add_argument("--envs", default=None, help="comma-separated env names (default: all)")
+    p.add_argument("--algos", default=None, help="comma-separated: PPO,SAC")
+    p.add_argument("--sharing", default=None, help="comma-separated: shared,independent")
+    p.add_argument("--seeds", type=int, default=None, help="number of training seeds (0..k-1)")
+    p.add_argument("--budget", type=int, default=None, help="env steps per run for every (algo, env)")
+    p.add_argument("--executor", default=None, help="serial, process (default) or ray")
+    p.add_argument("--workers", type=int, default=None, help="cells at once (default 2)")
+    p.add_argument("--address", default=None, help="Ray cluster address")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    kw: dict = dict(QUICK) if a.quick else {}
+    if a.full:
+        kw.update(FULL)
+    if a.out:
+        kw["out"] = a.out
+    for name, key in (("envs", "envs"), ("algos", "algos"), ("sharing", "sharing")):
+        if getattr(a, name):
+            kw[key] = tuple(s.strip() for s in getattr(a, name).split(",") if s.strip())
+    if a.seeds is not None:
+        kw["seeds"] = tuple(range(a.seeds))
+    if a.budget is not None:
+        kw["budgets"] = {al: dict.fromkeys(kw.get("envs", ENVS), a.budget) for al in kw.get("algos", ("PPO", "SAC"))}
+    for name in ("executor", "workers", "address"):
+        if getattr(a, name) is not None:
+            kw[name] = getattr(a, name)
+    kw["progress"] = not a.no_progress
+    return a, BenchmarkConfig(**kw)
+
+
+def main(argv=None) -> int:
+    a, cfg = parse_args(argv)
+    if a.measure:
+        from baselines.results import run_metadata, write_json
+
+        rows = measure_throughput(cfg.envs, cfg.algos)
+        write_json(Path(cfg.out) / "throughput.json", {"rows": rows}, run_metadata(cfg, command="--measure"))
+        return 0
+    res = run(cfg)
+    for r in res.aggregate["per_env"]:
+        if r["metric"] == "normalised_total":
+            print(f"{r['env']:22s} {r['method']:16s} IQM normalised {r['iqm']:8.3f}  95% CI "
+                  f"[{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]  ({r['runs']} runs)")
+    for r in res.aggregate["per_env"]:
+        if r["metric"] == "regret_total":
+            print(f"{r['env']:22s} {r['method']:16s} IQM regret     {r['iqm']:8.3f}  95% CI "
+                  f"[{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]")
+    print(f"aggregates by {res.aggregate['backend']}; files in {cfg.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
