@@ -39,7 +39,6 @@ version and the git commit.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -80,8 +79,8 @@ class BenchmarkConfig:
     algos: tuple = ("PPO", "SAC")
     sharing: tuple = SHARING
     seeds: tuple = (0, 1, 2, 3, 4)
-    budgets: dict = field(default_factory=lambda: {"PPO": dict.fromkeys(ENVS, 25_000),
-                                                   "SAC": dict.fromkeys(LINEAR_ENVS, 10_000)})
+    budgets: dict = field(default_factory=lambda: {"PPO": dict.fromkeys(ENVS, 150_000),
+                                                   "SAC": dict.fromkeys(LINEAR_ENVS, 20_000)})
     n_copies: int = 4
     rounds: int = 4
     normalize: bool = True
@@ -104,10 +103,10 @@ QUICK = dict(envs=("LinearGaussian",), seeds=(0, 1), budgets={"PPO": {"LinearGau
                               "SAC": dict(learning_starts=32, batch_size=32, buffer_size=1000)})
 
 #: The full run (the defaults): env steps per run sized from the throughput measured by ``--measure``
-#: on this 2-core machine under load (PPO 100-180, SAC 40-65 env steps/s, shared, 4 copies) so that
-#: 50 PPO runs (5 envs) and 30 SAC runs (the 3 linear envs only) fit about 3 h on 2 workers
-#: (docs/rl-benchmark.md has the arithmetic).
-FULL: dict = dict(budgets={"PPO": dict.fromkeys(ENVS, 25_000), "SAC": dict.fromkeys(LINEAR_ENVS, 10_000)},
+#: on the shared 2-core development machine (PPO 316-1527, SAC 95-143 env steps/s, 4 copies) so
+#: that 50 PPO runs (5 envs) and 30 SAC runs (the 3 linear envs only: SAC is 5-10x slower) fit
+#: about 3 h on 2 workers; docs/rl-benchmark.md has the measurements and the arithmetic.
+FULL: dict = dict(budgets={"PPO": dict.fromkeys(ENVS, 150_000), "SAC": dict.fromkeys(LINEAR_ENVS, 20_000)},
                   executor="process", workers=2)
 
 
@@ -298,21 +297,31 @@ def train_cell(cell: dict) -> dict:
 
 
 def measure_throughput(envs=tuple(ENVS), algos=("PPO", "SAC"), steps: int = 2048, n_copies: int = 4,
-                       printer=print) -> list[dict]:
-    """Env steps per second of shared training (``steps`` env steps after a short warm-up), per
-    (algo, env), with our default hyperparameters and observation/reward normalisation."""
+                       sharing=SHARING, printer=print) -> list[dict]:
+    """Env steps per second of training (``steps`` env steps after a warm-up), per (algo, env,
+    sharing), with the benchmark's default hyperparameters and observation/reward normalisation.
+    ``independent`` times one agent's learner, the others acting through untrained models (as in
+    a run, where every step of a learner's env also queries the frozen others)."""
     rows = []
     for algo in algos:
+        hyper = _hyper(algo, {"learning_starts": 64} if algo == "SAC" else None)  # the benchmark's defaults
         for env_name in envs:
-            hyper = _hyper(algo, {"learning_starts": 64} if algo == "SAC" else None)  # the benchmark's defaults
-            learner = _Learner(_env_fn(env_name), algo, 0, n_copies, None, None, True, hyper)
-            learner.learn(128)  # warm-up (SAC: past learning_starts; PPO: one full rollout and update)
-            t0 = time.perf_counter()
-            learner.learn(steps)
-            rate = steps / (time.perf_counter() - t0)
-            rows.append({"algo": algo, "env": env_name, "env_steps_per_s": rate, "n_copies": n_copies,
-                         "n_agents": learner.raw.n_learners, "steps": steps})
-            printer(f"{algo:4s} {env_name:22s} {rate:9.1f} env steps/s  (n_copies={n_copies}, shared)")
+            env_fn = _env_fn(env_name)
+            for mode in sharing:
+                if mode == "shared":
+                    learner = _Learner(env_fn, algo, 0, n_copies, None, None, True, hyper)
+                else:
+                    agents = list(env_fn().possible_agents)
+                    frozen = {b: _Learner(env_fn, algo, 1, 1, [b], None, True, hyper).trained() for b in agents[1:]}
+                    others = {b: frozen[b].policy() for b in agents[1:]}
+                    learner = _Learner(env_fn, algo, 0, n_copies, [agents[0]], others, True, hyper)
+                learner.learn(128)  # warm-up (SAC: past learning_starts; PPO: one full rollout and update)
+                t0 = time.perf_counter()
+                learner.learn(steps)
+                rate = steps / (time.perf_counter() - t0)
+                rows.append({"algo": algo, "env": env_name, "sharing": mode, "env_steps_per_s": rate,
+                             "n_copies": n_copies, "slots": learner.raw.num_envs, "steps": steps})
+                printer(f"{algo:4s} {env_name:22s} {mode:11s} {rate:9.1f} env steps/s  (n_copies={n_copies})")
     return rows
 
 
@@ -431,31 +440,44 @@ def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> 
 # figures
 
 
+def _label(ax, title, xlabel, ylabel):
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
 def plot_curves(rows, path, reps: int = 500):
-    """Normalised total score against env steps: IQM over seeds with a 95% bootstrap band, per env."""
+    """Per env, against env steps: the normalised total score (top) and the relative Nash gap of the
+    affine fit (bottom, linear envs; log scale): IQM over seeds with a 95% bootstrap band."""
     from baselines.plotting import _plt, save_figure
 
     plt = _plt()
     envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
-    fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.4), squeeze=False)
-    for ax, env in zip(axes[0], envs):
+    fig, axes = plt.subplots(2, len(envs), figsize=(4.2 * len(envs), 6.4), squeeze=False)
+    for j, env in enumerate(envs):
         for m in sorted({f"{r['algo']}-{r['sharing']}" for r in rows if r["env"] == env}):
-            runs = [np.asarray(r["curve"], dtype=object) for r in rows
-                    if r["env"] == env and f"{r['algo']}-{r['sharing']}" == m]
+            runs = [r["curve"] for r in rows if r["env"] == env and f"{r['algo']}-{r['sharing']}" == m]
             k = min(len(c) for c in runs)
-            steps = np.array([float(c[i][0]) for c in runs for i in range(k)]).reshape(len(runs), k).mean(0)
-            val = np.array([[float(c[i][1]) for i in range(k)] for c in runs])
-            mid = [iqm(val[:, i]) for i in range(k)]
-            band = np.array([stratified_bootstrap_ci(val[:, i], reps=reps) for i in range(k)])
-            ax.plot(steps, mid, marker="o", label=m)
-            ax.fill_between(steps, band[:, 0], band[:, 1], alpha=0.2)
-        ax.axhline(1.0, color="k", lw=0.8, ls="--")
-        ax.axhline(0.0, color="gray", lw=0.8, ls=":")
-        ax.set_title(env)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("normalised score (Nash 1, du = 0 is 0)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+            steps = np.mean([[float(c[i][0]) for i in range(k)] for c in runs], axis=0)
+            for row, col in ((0, 1), (1, 2)):
+                val = np.array([[np.nan if c[i][col] is None else float(c[i][col]) for i in range(k)] for c in runs])
+                ok = [i for i in range(k) if np.all(np.isfinite(val[:, i]))]
+                if not ok:
+                    continue
+                mid = [iqm(val[:, i]) for i in ok]
+                band = np.array([stratified_bootstrap_ci(val[:, i], reps=reps) for i in ok])
+                ax = axes[row, j]
+                ax.plot(steps[ok], mid, marker="o", label=m)
+                ax.fill_between(steps[ok], band[:, 0], band[:, 1], alpha=0.2)
+        axes[0, j].axhline(1.0, color="k", lw=0.8, ls="--")
+        axes[0, j].axhline(0.0, color="gray", lw=0.8, ls=":")
+        _label(axes[0, j], env, "env steps", "normalised score (Nash 1, du = 0 is 0)")
+        if env in LINEAR_ENVS:
+            axes[1, j].set_yscale("log")
+        _label(axes[1, j], f"{env}: Nash gap of the affine fit", "env steps", "sum of gaps / |sum J_Nash|")
+    fig.tight_layout()
     return save_figure(fig, path)
 
 
@@ -466,11 +488,7 @@ def plot_profiles(agg, path):
     fig, ax = plt.subplots(figsize=(5.2, 3.6))
     for m, prof in agg["profiles"].items():
         ax.plot(prof["tau"], prof["fraction_above"], label=m)
-    ax.set_xlabel("normalised score tau")
-    ax.set_ylabel("fraction of runs with score > tau")
-    ax.set_title("performance profiles (all envs)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _label(ax, "performance profiles (all envs)", "normalised score tau", "fraction of runs with score > tau")
     return save_figure(fig, path)
 
 
