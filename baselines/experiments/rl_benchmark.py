@@ -22,7 +22,9 @@ A run (:func:`train_cell`): one (env, algorithm, sharing, training seed) with a 
   seeds): the normalised score of the sum of returns and, on the linear envs, the exact Nash gap
   of the affine fit (relative to the equilibrium's summed cost);
 * the final evaluation: :func:`baselines.scores.score_policy` with ``eval_episodes >= 100``
-  episodes whose seeds come from ``SeedSequence(eval_entropy)``, never a training seed.
+  episodes whose seeds come from ``SeedSequence(eval_entropy)``, never a training seed;
+* on the nonlinear worlds, the empirical best-response gap of agent_0
+  (:func:`baselines.scores.empirical_best_response_gap`, PPO, ``br_budget`` env steps).
 
 Aggregates over training seeds (:func:`aggregate`): interquartile mean (IQM) with 95%
 stratified-bootstrap confidence intervals, performance profiles and the probability of
@@ -39,6 +41,7 @@ version and the git commit.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -89,6 +92,7 @@ class BenchmarkConfig:
     eval_entropy: int = 20_261_215
     curve_points: int = 5
     curve_episodes: int = 20
+    br_budget: int = 20_000  # nonlinear envs: env steps of agent_0's PPO best response (0: none)
     out: str = "results/rl_benchmark"
     executor: str = "process"
     workers: int | None = 2
@@ -141,6 +145,8 @@ def check_config(cfg: BenchmarkConfig) -> BenchmarkConfig:
         v = getattr(cfg, name)
         if not isinstance(v, int) or v < 1:
             raise ConfigError(f"{name}: expected an int >= 1, found {v!r}")
+    if not isinstance(cfg.br_budget, int) or cfg.br_budget < 0:
+        raise ConfigError(f"br_budget: expected an int >= 0, found {cfg.br_budget!r}")
     return cfg
 
 
@@ -287,9 +293,17 @@ def train_cell(cell: dict) -> dict:
     train_s = time.perf_counter() - t0
     score = score_policy(probe, policy, name=f"{algo}-{cell['sharing']}", n_episodes=int(cell["eval_episodes"]),
                          entropy=int(cell["eval_entropy"]))
+    br = None
+    if int(cell.get("br_budget", 0)) > 0 and not score.exact_references:  # nonlinear: empirical BR gap
+        from baselines.scores import empirical_best_response_gap
+
+        br = dataclasses.asdict(empirical_best_response_gap(
+            env_fn, policy, agents[0], int(cell["br_budget"]), algo="PPO", seed=seed + 7,
+            n_episodes=int(cell["eval_episodes"]), entropy=int(cell["eval_entropy"]) + 2,
+            nash_return=float(score.nash_return[0])))
     return {"env": cell["env"], "algo": algo, "sharing": cell["sharing"], "seed": seed, "budget": budget,
             "train_seconds": train_s, "env_steps_per_s": budget / train_s, "score": score.to_dict(),
-            "curve": curve.points, "models": files}
+            "curve": curve.points, "models": files, "best_response_gap": br}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -525,7 +539,7 @@ def cells_of(cfg: BenchmarkConfig) -> list[dict]:
                                     n_copies=cfg.n_copies, rounds=cfg.rounds, normalize=cfg.normalize,
                                     hyperparameters=cfg.hyperparameters.get(algo, {}), eval_episodes=cfg.eval_episodes,
                                     eval_entropy=cfg.eval_entropy, curve_points=cfg.curve_points,
-                                    curve_episodes=cfg.curve_episodes,
+                                    curve_episodes=cfg.curve_episodes, br_budget=cfg.br_budget,
                                     model_dir=str(Path(cfg.out) / "models" / name)))
     return out
 
@@ -545,7 +559,10 @@ def run_rows(rows: list) -> list[dict]:
                              nash_gap_relative=(None if s["nash_gap_relative"] is None else
                                                 (float(np.sum(s["nash_gap"]) / abs(s["nash_return_total"])) if tot
                                                  else s["nash_gap_relative"][k])),
-                             fit_residual=s["fit_residual"], env_steps_per_s=r["env_steps_per_s"]))
+                             fit_residual=s["fit_residual"], env_steps_per_s=r["env_steps_per_s"],
+                             br_gain_relative=(r["best_response_gap"]["relative"]
+                                               if r.get("best_response_gap") and r["best_response_gap"]["agent"] == a
+                                               else None)))
     return flat
 
 
