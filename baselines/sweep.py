@@ -305,6 +305,7 @@ def _process(fn, todo, max_workers, address):
                     failure = failure or _failure(key, cell, _exit_reason(slot[0].exitcode))
                     slot[2] = None
                     slots.remove(slot)
+                    slot[1].close()
                     continue
                 slot[2] = None
                 if msg[0] == "ok":
