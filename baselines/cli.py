@@ -38,13 +38,19 @@ REPRODUCTIONS = {
     "robots": ("reproduce_robots.py", "Sec. IV.C: robots on four surfaces (Table I, Fig. 7)"),
     "baselines": ("benchmark_reward_recovery.py", "baselines: PPO on true vs identified reward"),
     "transfer-baselines": ("benchmark_transfer.py", "baselines: expert vs RL agents on perturbed envs"),
+    "example1": ("reproduce_example1.py", "Example 1: the chance-constrained intersection, identified"),
+    "authors-fig5": ("authors_fig5.py", "Fig. 5 on the authors' published intersection game and ours"),
+    "rl-benchmark": ("rl_benchmark.py", "RL benchmark: PPO/SAC scored against the exact equilibrium"),
 }
 #: Budgets of the RL baselines in ``ilqg reproduce`` (their scripts' full defaults take ~11 min each):
 #: a few minutes on 2 cores, large enough for PPO to come near the optimum on the linear game.
 DEMO_BUDGETS = {
     "baselines": ["--timesteps", "30000", "--eval-episodes", "100"],
     "transfer-baselines": ["--timesteps", "20000", "--realisations", "3", "--episodes", "30"],
+    "rl-benchmark": ["--quick"],  # the full benchmark takes ~3 h on 2 cores: `ilqg reproduce rl-benchmark --full`
 }
+#: Flags a part needs for ``--full`` (the others run their full size without flags).
+FULL_FLAGS = {"rl-benchmark": ["--full"]}
 BENCHES = ("bench_core.py", "bench_inverse.py", "bench_envs.py", "bench_transfer.py")
 #: a standard error needs two episodes
 MIN_EPISODES = 2
@@ -278,7 +284,7 @@ def cmd_reproduce(args) -> int:
         if args.quick:
             size = ["--quick"]
         elif args.full:
-            size = []
+            size = FULL_FLAGS.get(name, [])
         else:
             size = DEMO_BUDGETS.get(name, [])
         argv = ["--out", str(out_root / name)] + size

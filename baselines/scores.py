@@ -40,7 +40,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from baselines.metrics import Episodes, fit_affine_strategy, is_linear_env, mean_se, run_episodes
-from ilqg_envs.core.evaluate import expected_costs, nash_gap
+from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.core.game import AffineStrategy, LQGame
 from ilqg_envs.errors import ConfigError, InfeasibleConstraintsError, SolverError
 from ilqg_envs.wrappers.policies import StrategyPolicy, equilibrium_strategy, game_view
