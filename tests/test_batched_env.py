@@ -22,13 +22,14 @@ def test_shapes_and_automatic_reset():
     B, T, N = 5, game.T, game.n_players
     env = BatchedLQGameEnv(game, B, seed=0)
     obs, info = env.reset()
-    assert obs.shape == (B, game.n_states + 1) and info == {"t": 0}
+    assert obs.shape == (B, game.n_states + 1) and info["t"] == 0
+    assert sorted(info) == ["clipped", "input_cost", "linear_cost", "state_cost", "t"]
     np.testing.assert_array_equal(obs[:, -1], 0.0)
     zero = [np.zeros((B, m)) for m in game.input_dims]
     for t in range(T):
         obs, rew, term, trunc, info = env.step(zero)
         assert rew.shape == (B, N) and term.shape == (B,) and trunc.shape == (B,)
-        assert not term.any() and trunc.all() == (t == T - 1) and info["t"] == t + 1
+        assert not trunc.any() and term.all() == (t == T - 1) and term.any() == (t == T - 1) and info["t"] == t + 1
         for k in ("state_cost", "linear_cost", "input_cost", "clipped"):
             assert info[k].shape == (B, N)
     # the last step returned the first observation of the next episode, the final one in info
@@ -43,7 +44,7 @@ def test_shapes_and_automatic_reset():
 def test_noise_free_rewards_are_stage_costs_and_returns_minus_realised_costs():
     game = varying_game(noise=False)
     B = 4
-    env = BatchedLQGameEnv(game, B, seed=0)
+    env = BatchedLQGameEnv(game, B, seed=0, action_low=None, action_high=None)  # the exact LQ game
     env.reset()
     rng = np.random.default_rng(1)
     X = np.tile(game.dynamics.mu0, (B, 1))
@@ -71,8 +72,8 @@ def test_monte_carlo_returns_match_expected_costs_under_nash(which):
     env = BatchedLQGameEnv(game, 4000, seed=77)
     obs, _ = env.reset()
     while True:
-        obs, rew, _, trunc, info = env.step(nash_actions(strategy, env, env.states))
-        if trunc.all():
+        obs, rew, term, _, info = env.step(nash_actions(strategy, env, env.states))
+        if term.all():
             break
     returns = info["episode_return"]
     se = returns.std(0, ddof=1) / np.sqrt(len(returns))
@@ -128,9 +129,11 @@ def test_constraint_values_and_clipping():
     np.testing.assert_array_equal(info["clipped"], np.tile([True, False, True], (B, 1)))
     np.testing.assert_array_equal(rew, rew_free)
     x = env.states
-    np.testing.assert_array_equal(info["constraint_rows"], [0, 1])
-    np.testing.assert_allclose(info["constraint_values"], np.stack([0.5 - x[:, 0] + x[:, 1], 0.5 - x[:, 1] + x[:, 2]], 1),
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(np.flatnonzero(info["constraint_due"]), [0, 1])
+    np.testing.assert_allclose(info["constraint_values"][:, :2],
+                               np.stack([0.5 - x[:, 0] + x[:, 1], 0.5 - x[:, 1] + x[:, 2]], 1), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(info["constraint_values"][:, 2:], 0.0)
+    assert info["constraint_complete"].sum() == 2 and info["constraint_values"].shape == (B, 2 * game.T)
 
 
 @pytest.mark.parametrize("actions,match", [
@@ -220,6 +223,6 @@ def test_rows_coupling_several_times_match_the_realised_states():
         *_, info = env.step([np.full((3, 1), 0.2)] * 3)
         infos.append(info)
         X.append(info.get("final_state", env.states))
-    assert [list(i["constraint_rows"]) for i in infos] == [[1], [], [], [], [0], []]
-    np.testing.assert_allclose(infos[0]["constraint_values"][:, 0], 0.25 - X[1][:, 2], rtol=1e-12)
+    assert [list(np.flatnonzero(i["constraint_due"])) for i in infos] == [[1], [], [], [], [0], []]
+    np.testing.assert_allclose(infos[0]["constraint_values"][:, 1], 0.25 - X[1][:, 2], rtol=1e-12)
     np.testing.assert_allclose(infos[4]["constraint_values"][:, 0], X[2][:, 0] + 2 * X[5][:, 1] - 1.0, rtol=1e-12)

@@ -81,14 +81,14 @@ def test_api_test_passes_for_options(kwargs):
         parallel_api_test(make("ilqg/RandomLQGame-v0", **kwargs), num_cycles=50)
 
 
-def test_episode_end_truncates_every_agent_and_empties_agents():
+def test_episode_end_at_the_horizon_terminates_every_agent_and_empties_agents():
     env = make("ilqg/LinearGaussian-v0")
     env.reset(seed=0)
     for t in range(20):
         assert env.agents == env.possible_agents
         _, _, term, trunc, _ = env.step({a: np.zeros(1) for a in env.agents})
-        assert not any(term.values())
-        assert all(trunc.values()) == (t == 19)
+        assert not any(trunc.values())
+        assert all(term.values()) == (t == 19) and any(term.values()) == (t == 19)
     assert env.agents == [] and env.t == 20
     with pytest.raises(InvalidActionError, match=r"episode is over"):
         env.step({a: np.zeros(1) for a in env.possible_agents})
@@ -188,7 +188,7 @@ def test_initial_state_and_noise_have_the_game_distribution():
 def test_noise_free_episode_follows_the_dynamics_and_rewards_are_stage_costs():
     game = varying_game(noise=False)
     dyn, costs = game.dynamics, game.costs
-    env = LQGameParallelEnv(game, dtype=np.float64)
+    env = LQGameParallelEnv(game, dtype=np.float64, action_low=None, action_high=None)  # the exact LQ game
     rng = np.random.default_rng(0)
     acts = [[rng.standard_normal(m) for m in game.input_dims] for _ in range(game.T)]
     env.reset(seed=0)
@@ -235,13 +235,18 @@ def test_constraint_values_of_the_realised_states():
     env = make("ilqg/LinearGaussian-v0")
     _, infos, _ = run_episode(env, seed=3)
     states, _ = env.trajectory()
+    O = 2 * env.T
     for t, info in enumerate(infos):
         x = states[t + 1]
         for a in env.possible_agents:
-            np.testing.assert_array_equal(info[a]["constraint_rows"], [2 * t, 2 * t + 1])
+            vals, due, done = (info[a][k] for k in ("constraint_values", "constraint_due", "constraint_complete"))
+            assert vals.shape == due.shape == done.shape == (O,)
+            np.testing.assert_array_equal(np.flatnonzero(due), [2 * t, 2 * t + 1])
+            np.testing.assert_array_equal(done, np.arange(O) < 2 * t + 2)
             # E[x1 - x2] >= 0.5 and E[x2 - x3] >= 0.5 written as g <= 0
-            np.testing.assert_allclose(info[a]["constraint_values"], [0.5 - (x[0] - x[1]), 0.5 - (x[1] - x[2])],
+            np.testing.assert_allclose(vals[due], [0.5 - (x[0] - x[1]), 0.5 - (x[1] - x[2])],
                                        rtol=1e-12, atol=1e-12)
+            np.testing.assert_array_equal(vals[~done], 0.0)
 
 
 def test_rows_coupling_several_times_are_reported_when_complete():
@@ -253,10 +258,12 @@ def test_rows_coupling_several_times_are_reported_when_complete():
     env = LQGameParallelEnv(game, dtype=np.float64)
     _, infos, _ = run_episode(env, seed=0)
     x = env.trajectory()[0]
-    rows = [list(i["agent_0"]["constraint_rows"]) for i in infos]
+    rows = [list(np.flatnonzero(i["agent_0"]["constraint_due"])) for i in infos]
     assert rows == [[1], [], [], [], [0], []]
-    np.testing.assert_allclose(infos[0]["agent_2"]["constraint_values"], [0.25 - x[1, 2]], rtol=1e-12)
-    np.testing.assert_allclose(infos[4]["agent_1"]["constraint_values"], [x[2, 0] + 2 * x[5, 1] - 1.0], rtol=1e-12)
+    assert [list(i["agent_0"]["constraint_complete"]) for i in infos] == [[False, True]] * 4 + [[True, True]] * 2
+    np.testing.assert_allclose(infos[0]["agent_2"]["constraint_values"], [0.0, 0.25 - x[1, 2]], rtol=1e-12)
+    np.testing.assert_allclose(infos[4]["agent_1"]["constraint_values"], [x[2, 0] + 2 * x[5, 1] - 1.0, 0.25 - x[1, 2]],
+                               rtol=1e-12)
 
 
 def test_unconstrained_infos_carry_no_constraint_keys():

@@ -21,7 +21,6 @@ from ilqg_envs.core.game import LinearGaussianDynamics, LQGame, QuadraticCosts
 from ilqg_envs.envs import LQGameParallelEnv, make_paper_linear_env
 from ilqg_envs.errors import ConfigError
 from ilqg_envs.wrappers import MultiAgentVecEnv, SingleAgentEnv, StrategyPolicy, equilibrium_strategy
-from ilqg_envs.wrappers.sb3 import classify_episode_end
 
 torch.set_num_threads(1)
 
@@ -196,12 +195,8 @@ def test_vecenv_external_time_limit_is_a_truncation():
     assert all(i["terminal_observation"][2] == 3.0 for i in infos)
 
 
-def test_horizon_end_option_reports_truncation():
+def test_single_agent_env_passes_the_env_episode_ends_through():
     game = small_game(T=3)
-    env = SingleAgentEnv(LQGameParallelEnv(game), 0, horizon_end="truncation")
-    env.reset(seed=0)
-    flags = [env.step(np.zeros(1, np.float32))[2:4] for _ in range(3)]
-    assert flags == [(False, False), (False, False), (False, True)]
     env = SingleAgentEnv(LQGameParallelEnv(game), 0)
     env.reset(seed=0)
     flags = [env.step(np.zeros(1, np.float32))[2:4] for _ in range(3)]
@@ -212,16 +207,8 @@ def test_horizon_end_option_reports_truncation():
     assert flags == [(False, False), (False, True)]
 
 
-@pytest.mark.parametrize("args, expected", [
-    ((True, False, 2, 5), (True, False)), ((False, True, 5, 5), (True, False)), ((False, True, 3, 5), (False, True)),
-    ((False, True, 3, None), (False, True)), ((False, False, 5, 5), (False, False)), ((True, True, 5, 5), (True, False)),
-])
-def test_classify_episode_end_table(args, expected):
-    assert classify_episode_end(*args) == expected
-
-
 class EarlyLeaver(ParallelEnv):
-    """Two agents; agent_1 terminates after 2 steps, agent_0 is truncated at the horizon T = 4."""
+    """Two agents; agent_1 terminates after 2 steps, agent_0 at the horizon T = 4."""
 
     metadata = {"name": "early_leaver_v0", "render_modes": []}
     T = 4
@@ -248,8 +235,8 @@ class EarlyLeaver(ParallelEnv):
         self.t += 1
         obs = {a: np.full(1, self.t, np.float32) for a in self.agents}
         rew = {a: 1.0 for a in self.agents}
-        term = {a: a == "agent_1" and self.t == 2 for a in self.agents}
-        trunc = {a: a == "agent_0" and self.t == 4 for a in self.agents}
+        term = {a: (a == "agent_1" and self.t == 2) or (a == "agent_0" and self.t == 4) for a in self.agents}
+        trunc = dict.fromkeys(self.agents, False)
         infos = {a: {"t": self.t} for a in self.agents}
         self.agents = [a for a in self.agents if not (term[a] or trunc[a])]
         return obs, rew, term, trunc, infos
@@ -297,7 +284,7 @@ def test_default_opponents_are_the_equilibrium_monte_carlo():
 
 def test_auto_action_scale_contains_the_equilibrium_inputs():
     game = make_paper_linear_env(constrained=False).game
-    env = SingleAgentEnv(make_paper_linear_env(constrained=False), "agent_2")
+    env = SingleAgentEnv(make_paper_linear_env(constrained=False, action_low=None, action_high=None), "agent_2")
     ro = simulate(game, equilibrium_strategy(game), 4000, seed=0)
     u = ro.inputs[2]
     half = env.action_map.half_range
@@ -317,9 +304,7 @@ def test_bridge_errors():
     with pytest.raises(ConfigError, match=r"others: expected a policy for every other agent"):
         SingleAgentEnv(make_paper_linear_env(), 0, others={"agent_1": lambda a, o, t: 0.0})
     with pytest.raises(ConfigError, match=r"action_scale: expected positive finite values"):
-        SingleAgentEnv(make_paper_linear_env(constrained=False), 0, action_scale=-1.0)
-    with pytest.raises(ConfigError, match=r"horizon_end: expected one of \['terminal', 'truncation'\]"):
-        SingleAgentEnv(make_paper_linear_env(constrained=False), 0, horizon_end="never")
+        SingleAgentEnv(make_paper_linear_env(constrained=False, action_low=None, action_high=None), 0, action_scale=-1.0)
     with pytest.raises(ConfigError, match=r"others: the env \(EarlyLeaver\) has no LQ game view"):
         SingleAgentEnv(EarlyLeaver(), 0)
     env = make_paper_linear_env(constrained=False)

@@ -9,7 +9,8 @@ import numpy as np
 from ..core.evaluate import _psd_sqrt
 from ..core.game import LQGame
 from ..errors import ConfigError, GameDimensionError, InvalidActionError
-from .lq_env import OBSERVATION_LAYOUTS, _check_agent_keys, _constraint_schedule, _parse_bounds
+from .lq_env import (DEFAULT_BOUNDS, OBSERVATION_LAYOUTS, _check_agent_keys, _constraint_schedule, _is_default,
+                     _parse_bounds, _spawn, equilibrium_action_bounds)
 
 __all__ = ["BatchedLQGameEnv"]
 
@@ -35,7 +36,9 @@ class BatchedLQGameEnv:
         game: the :class:`~ilqg_envs.LQGame`.
         num_envs: B >= 1.
         seed: int (or ``numpy.random.SeedSequence``) for the copies' generators.
-        action_low, action_high, clip_actions: as in :class:`LQGameParallelEnv` (bounds per agent).
+        action_low, action_high, clip_actions: as in :class:`LQGameParallelEnv` (bounds per agent;
+            by default ``"default"``: :func:`~ilqg_envs.envs.lq_env.equilibrium_action_bounds`, which
+            contain the equilibrium's inputs with an 8-sigma margin; ``None, None``: unbounded).
         observation: one of ``OBSERVATION_LAYOUTS``; every agent observes the same vector.
         dtype: observation dtype (float32 or float64; default float64, the state's own precision).
 
@@ -44,19 +47,27 @@ class BatchedLQGameEnv:
         ``step(actions) -> (obs (B, d), rewards (B, N), terminated (B,), truncated (B,), info)``
         with ``actions`` a sequence of N arrays (B, m_i) (or a dict {agent: (B, m_i)}).  Rewards
         are minus the stage costs of eq. (2) (see :class:`LQGameParallelEnv`).  ``terminated`` is
-        always False; ``truncated`` is True for every copy on the T-th step, whose returned ``obs``
-        is already the first observation of the next episode (automatic reset); the last
-        observation and state of the finished episode are ``info["final_observation"]`` and
-        ``info["final_state"]``, and ``info["episode_return"]`` (B, N) is its return.
-        ``info`` always has ``t`` (time of the state reached, before the automatic reset),
-        ``state_cost``, ``linear_cost``, ``input_cost`` (B, N), ``clipped`` (B, N) bool and, for
-        constrained games, ``constraint_rows`` (r,) and ``constraint_values`` (B, r) of the rows
-        whose last time is this step, on the realised states.
+        True for every copy on the T-th step (the game ends at T: a termination, as in
+        :class:`LQGameParallelEnv`), ``truncated`` is always False (there is no external limit);
+        the returned ``obs`` of the T-th step is already the first observation of the next
+        episode (automatic reset); the last observation and state of the finished episode are
+        ``info["final_observation"]`` and ``info["final_state"]``, and ``info["episode_return"]``
+        (B, N) is its return.
+        ``info`` has the same keys, shapes and dtypes at reset and at every step except the
+        T-th, which adds the three ``final_``/``episode_`` keys: ``t`` (time of the state
+        reached, before the automatic reset), ``state_cost``, ``linear_cost``, ``input_cost``
+        (B, N) float64 (zeros at reset), ``clipped`` (B, N) bool and, for constrained games,
+        ``constraint_values`` (B, O) (row o's value on the realised states once it is complete,
+        0.0 while not yet due), ``constraint_complete`` (O,) bool (rows already complete) and
+        ``constraint_due`` (O,) bool (the rows that fell due at this step), as in
+        :class:`LQGameParallelEnv`.
+        ``copy.deepcopy``/pickling gives every copy's generator a fresh ``SeedSequence`` child,
+        so a copy never draws the original's noise (its buffered noise is discarded).
         ``states`` (B, n) float64 is the current state of every copy.
     Bad actions raise :class:`~ilqg_envs.errors.InvalidActionError` before any state changes.
     """
 
-    def __init__(self, game: LQGame, num_envs: int, seed=0, *, action_low=None, action_high=None,
+    def __init__(self, game: LQGame, num_envs: int, seed=0, *, action_low=DEFAULT_BOUNDS, action_high=DEFAULT_BOUNDS,
                  clip_actions: bool = True, observation: str = "full_state_time", dtype=np.float64):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
@@ -80,6 +91,10 @@ class BatchedLQGameEnv:
         self._slices = dyn.input_slices
         M = sum(dims)
 
+        if _is_default(action_low) or _is_default(action_high):
+            d_low, d_high = equilibrium_action_bounds(game)
+            action_low = d_low if _is_default(action_low) else action_low
+            action_high = d_high if _is_default(action_high) else action_high
         low = _parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
         high = _parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
         for a, lo, hi in zip(self.possible_agents, low, high):
@@ -110,6 +125,8 @@ class BatchedLQGameEnv:
             self._c_CactT = [np.ascontiguousarray(c.T) for c in Cact]
             self._c_d = np.array(game.constraints.d)
             self._g_run = np.zeros((B, len(self._c_d)))
+            self._g_val = np.zeros((B, len(self._c_d)))
+            self._g_known = np.zeros(len(self._c_d), dtype=bool)
 
         self._X = np.zeros((B, n))
         self._XU = np.zeros((B, n + M))
@@ -173,13 +190,35 @@ class BatchedLQGameEnv:
         self._ret[:] = 0.0
         if self._constrained:
             self._g_run[:] = 0.0
+            self._g_val[:] = 0.0
+            self._g_known[:] = False
+
+    def _info0(self) -> dict:
+        B, N = self.num_envs, self.n_agents
+        info = {"t": 0, "state_cost": np.zeros((B, N)), "linear_cost": np.zeros((B, N)),
+                "input_cost": np.zeros((B, N)), "clipped": np.zeros((B, N), dtype=bool)}
+        if self._constrained:
+            info["constraint_values"] = self._g_val.copy()
+            info["constraint_complete"] = self._g_known.copy()
+            info["constraint_due"] = np.zeros(len(self._c_d), dtype=bool)
+        return info
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["generators"] = [_spawn(g) for g in self.generators]
+        state["_z_buf"] = np.empty_like(self._z_buf)
+        state["_z_next"] = self._z_buf.shape[1]  # the copy draws its next episodes from its own streams
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def reset(self, seed=None):
         """Start a new episode in every copy; ``seed`` (optional) re-seeds all copies first."""
         if seed is not None:
             self._seed_generators(seed)
         self._new_episode()
-        return self._observe(), {"t": 0}
+        return self._observe(), self._info0()
 
     def _gather(self, actions) -> np.ndarray:
         B, N = self.num_envs, self.n_agents
@@ -239,11 +278,16 @@ class BatchedLQGameEnv:
             if rows.size:
                 self._g_run[:, rows] += X1 @ self._c_CactT[t]
             done_rows = self._c_done[t]
-            info["constraint_rows"] = done_rows
-            info["constraint_values"] = self._g_run[:, done_rows] + self._c_d[done_rows]
-        terminated = np.zeros(B, dtype=bool)
+            self._g_val[:, done_rows] = self._g_run[:, done_rows] + self._c_d[done_rows]
+            self._g_known[done_rows] = True
+            due = np.zeros(len(self._c_d), dtype=bool)
+            due[done_rows] = True
+            info["constraint_values"] = self._g_val.copy()
+            info["constraint_complete"] = self._g_known.copy()
+            info["constraint_due"] = due
         done = self._t >= self.T
-        truncated = np.full(B, done)
+        terminated = np.full(B, done)
+        truncated = np.zeros(B, dtype=bool)
         if done:
             info["final_observation"] = self._observe()
             info["final_state"] = X1

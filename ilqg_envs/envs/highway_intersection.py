@@ -193,10 +193,11 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
     ## Spaces, rewards, episode end, errors
 
     As :class:`~ilqg_envs.envs.intersection_env.IntersectionNonlinearEnv`: agents ``agent_0..2``;
-    actions ``Box((2,), float32)`` of absolute (theta_dot, v_dot); observation ``[x_t, t]`` with
+    actions ``Box((2,), float32)`` of absolute (theta_dot, v_dot), within the cars' limits by
+    default (2.5 rad/s, 2.5 m/s^2, i.e. highway-env's +-5 m/s^2 at the default scale); observation ``[x_t, t]`` with
     x_t the highway-env state mapped to our coordinates (12,); ``reward="lq"`` (default): minus
     the intersection game's stage cost at the mapped state's deviation from the reference
-    (``"true"``: the nonlinear stage cost); truncation after T = 50 steps; bad actions raise
+    (``"true"``: the nonlinear stage cost); termination at T = 50 steps; bad actions raise
     :class:`~ilqg_envs.errors.InvalidActionError` before anything moves.
 
     ## Info
@@ -299,6 +300,12 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
         x1 = super()._perturb_transition(t, x, u, x1)
         self._write_state(x1)  # the simulator carries on from the perturbed state
         return x1
+
+    def _reset_info_extras(self) -> list[dict]:
+        out = super()._reset_info_extras()
+        for d, v in zip(out, self.core.controlled_vehicles):
+            d.update(crashed=bool(v.crashed), acceleration=0.0, steering=0.0, saturated=False)
+        return out
 
     def step(self, actions):
         observations, rewards, terminations, truncations, infos = super().step(actions)

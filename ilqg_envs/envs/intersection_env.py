@@ -25,7 +25,30 @@ from .lq_env import LQGameParallelEnv
 from .rendering import Canvas, Viewport, color, lighten
 
 __all__ = ["make_intersection_linear_env", "IntersectionNonlinearEnv", "IntersectionWorldEnv", "IntersectionRenderer",
-           "lq_action_fn"]
+           "lq_action_fn", "HEADING_RATE_LIMIT", "ACCELERATION_LIMIT", "car_input_bounds"]
+
+#: Default actuator limits of every car (the envs' default action bounds): |theta_dot| <= 2.5 rad/s
+#: (about 140 deg/s, a car turning hard at walking pace) and |v_dot| <= 2.5 m/s^2 (highway-env's
+#: +-5 m/s^2 actuator range at the default world scale 2 of ``ilqg/IntersectionHighway-v0``).  The
+#: scenario's reference uses at most 0.61 rad/s and 0.62 m/s^2, and its equilibrium's inputs stay
+#: within about 7 standard deviations of these limits.
+HEADING_RATE_LIMIT = 2.5
+ACCELERATION_LIMIT = 2.5
+
+
+def car_input_bounds(scenario: IntersectionScenario, coordinates: str = "absolute"):
+    """(low, high), lists of N arrays (2,), of the cars' inputs (theta_dot, v_dot) under the limits.
+
+    ``"absolute"``: +-(HEADING_RATE_LIMIT, ACCELERATION_LIMIT).  ``"deviation"`` (the linear env's
+    du_t = u_t - u_bar_t): the largest constant box that keeps u_bar_t + du_t within the limits at
+    every t, i.e. [-lim - min_t u_bar_t, lim - max_t u_bar_t].
+    """
+    lim = np.array([HEADING_RATE_LIMIT, ACCELERATION_LIMIT])
+    N = scenario.config.n_cars
+    if coordinates == "absolute":
+        return [-lim.copy() for _ in range(N)], [lim.copy() for _ in range(N)]
+    ref = np.asarray(scenario.reference_inputs).reshape(-1, N, 2)
+    return [-lim - ref[:, i].min(axis=0) for i in range(N)], [lim - ref[:, i].max(axis=0) for i in range(N)]
 
 #: Keyword arguments that go to the env rather than to the scenario's configuration.
 _ENV_KEYS = tuple(p for p in inspect.signature(LQGameParallelEnv.__init__).parameters
@@ -192,10 +215,17 @@ def make_intersection_linear_env(scenario: IntersectionScenario | None = None, r
         render_size: frame side in pixels.
         **kwargs: :class:`LQGameParallelEnv` options (``seed``, ``render_mode``, ``observation``,
             ``action_low``, ``action_high``, ``clip_actions``, ``max_cycles``, ``dtype``) and
-            scenario options.
+            scenario options.  Default bounds: the deviations that keep the absolute inputs within
+            the cars' limits (:func:`car_input_bounds`, ``"deviation"``); ``None, None``: unbounded.
     """
     env_kw, scen_kw = _split_kwargs(kwargs)
     sc = _scenario(scenario, scen_kw)
+    if env_kw.get("action_low", "default") == "default" or env_kw.get("action_high", "default") == "default":
+        low, high = car_input_bounds(sc, "deviation")
+        if isinstance(env_kw.get("action_low", "default"), str):
+            env_kw["action_low"] = low
+        if isinstance(env_kw.get("action_high", "default"), str):
+            env_kw["action_high"] = high
     env = LQGameParallelEnv(sc.game, renderer=IntersectionRenderer(sc, "deviation", render_size),
                             name="intersection_linear_v0", **env_kw)
     env.scenario = sc
@@ -239,6 +269,17 @@ class IntersectionWorldEnv(LQGameParallelEnv):
 
     def _linear_coords(self, t: int, x: np.ndarray, u: np.ndarray):
         return x - self._ref_x[t], u - self._ref_u[t]
+
+    def default_action_bounds(self):
+        """The cars' actuator limits (:func:`car_input_bounds`, absolute inputs)."""
+        return car_input_bounds(self.scenario, "absolute")
+
+    def _reset_info_extras(self) -> list[dict]:
+        """The keys :meth:`step` adds, at reset: costs 0.0 (none paid yet), distances of x_0."""
+        dmin = stage_costs(self._cfg, 0, self._x.reshape(self._N_cars, 4), np.zeros((self._N_cars, 2)))["min_distance"]
+        cd = self._cfg.collision_distance
+        return [dict(goal_cost=0.0, speed_cost=0.0, wall_cost=0.0, proximity_cost=0.0, true_input_cost=0.0,
+                     true_cost=0.0, min_distance=float(d), collision=bool(d < cd)) for d in dmin]
 
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
         # the game's mu0 and Sigma0 are those of the deviation from the reference: x_0 = x_bar_0 + dx_0
@@ -288,9 +329,10 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
 
     ## Action space
 
-    ``Box(low, high, (2,), float32)``: the *absolute* inputs (theta_dot [rad/s], v_dot [m/s^2]).
-    Unbounded by default; ``action_low``/``action_high`` as in :class:`LQGameParallelEnv`
-    (clipping reported in ``info["clipped"]``).  An LQ strategy of the game (deviation
+    ``Box(low, high, (2,), float32)``: the *absolute* inputs (theta_dot [rad/s], v_dot [m/s^2]),
+    by default within the cars' limits |theta_dot| <= ``HEADING_RATE_LIMIT`` = 2.5 rad/s,
+    |v_dot| <= ``ACCELERATION_LIMIT`` = 2.5 m/s^2; ``action_low``/``action_high`` as in
+    :class:`LQGameParallelEnv` (``None, None``: unbounded; clipping reported in ``info["clipped"]``).  An LQ strategy of the game (deviation
     coordinates) is applied with :func:`lq_action_fn`, which adds the reference inputs.
 
     ## Observation space
@@ -311,8 +353,9 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
 
     ## Episode end
 
-    Truncation of every agent after T = 50 steps (``agents`` emptied); no termination, also
-    not on collisions (they are reported in ``info``).
+    Termination of every agent after T = 50 steps, the game's horizon (``agents`` emptied;
+    truncation only for ``max_cycles`` < T); collisions do not end the episode (they are
+    reported in ``info``).
 
     ## Info
 
@@ -320,7 +363,8 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
     ``input_cost``, ``clipped``; for ``reward="true"`` ``state_cost`` is the whole state-dependent
     cost and ``linear_cost`` 0), plus the true cost terms ``goal_cost``, ``speed_cost``,
     ``wall_cost``, ``proximity_cost``, ``true_input_cost``, ``true_cost``, ``min_distance`` (car i
-    to the nearest other car, m) and ``collision`` (min_distance < collision_distance = 0.8 m).
+    to the nearest other car, m) and ``collision`` (min_distance < collision_distance = 0.8 m);
+    at reset the cost terms are 0.0 and the distances those of x_0.
 
     ## Errors
 

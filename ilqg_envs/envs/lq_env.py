@@ -14,15 +14,64 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from ..core.evaluate import _psd_sqrt
+from ..core.evaluate import _psd_sqrt, propagate
 from ..core.game import LQGame
-from ..errors import ConfigError, GameDimensionError, InvalidActionError
+from ..errors import ConfigError, GameDimensionError, IlqgError, InvalidActionError
 from .rendering import time_series_frame
 
-__all__ = ["LQGameParallelEnv", "OBSERVATION_LAYOUTS", "make_paper_linear_env", "make_random_game_env"]
+__all__ = ["LQGameParallelEnv", "OBSERVATION_LAYOUTS", "DEFAULT_BOUNDS", "EQUILIBRIUM_BOUND_SIGMAS",
+           "equilibrium_action_bounds", "make_paper_linear_env", "make_random_game_env"]
 
 #: Observation layouts of :class:`LQGameParallelEnv` (every agent sees the same vector).
 OBSERVATION_LAYOUTS = ("full_state_time", "full_state", "full_state_onehot_time")
+
+#: The default of ``action_low``/``action_high``: the env's documented bounds
+#: (:meth:`LQGameParallelEnv.default_action_bounds`); ``None`` means unbounded.
+DEFAULT_BOUNDS = "default"
+
+#: Width, in standard deviations, of the default bounds of the abstract linear games.
+EQUILIBRIUM_BOUND_SIGMAS = 8.0
+
+
+def _equilibrium(game: LQGame):
+    """The game's equilibrium strategy: generalized Nash with shared constraints, else feedback Nash.
+
+    A constrained game whose generalized equilibrium cannot be computed falls back to the Nash
+    equilibrium of its unconstrained part (the bounds only need the inputs' scale)."""
+    from ..core.nash import solve_nash
+
+    if game.is_constrained:
+        from ..core.gne import solve_gne
+
+        try:
+            return solve_gne(game).strategy
+        except IlqgError:
+            game = LQGame(game.dynamics, game.costs)
+    return solve_nash(game).strategy
+
+
+def equilibrium_action_bounds(game: LQGame, n_sigma: float = EQUILIBRIUM_BOUND_SIGMAS, strategy=None):
+    """Symmetric action bounds that contain a strategy's inputs with a wide margin.
+
+    Under the affine strategy u_t = -K_t x_t - alpha_t (default: the game's equilibrium, generalized
+    Nash for games with shared constraints) the inputs are Gaussian with the exact mean
+    E u_t = -K_t E x_t - alpha_t and covariance K_t Cov(x_t) K_t' (``propagate``, eq. (1)).  Each
+    input component k gets the bound b_k = max_t (|E u_t,k| + n_sigma sd(u_t,k)) (b_k = 1 where that
+    is 0, e.g. a noise-free game at rest), so with the default 8 sigma a component leaves
+    [-b_k, b_k] with probability below 1e-15 per step: the equilibrium is not clipped in practice.
+
+    Returns:
+        (low, high): two lists of N float64 arrays (m_i,), low = -high.
+    """
+    strategy = _equilibrium(game) if strategy is None else strategy
+    prop = propagate(game, strategy)
+    K, a = strategy.K_all, strategy.alpha_all
+    mean = -np.einsum("tij,tj->ti", K, prop.mean_states[:-1]) - a
+    var = np.einsum("tij,tjk,tik->ti", K, prop.covariances[:-1], K)
+    b = (np.abs(mean) + float(n_sigma) * np.sqrt(np.clip(var, 0.0, None))).max(axis=0)
+    b = np.where(b > 0, b, 1.0)
+    high = [b[s].copy() for s in game.dynamics.input_slices]
+    return [-h for h in high], high
 
 
 def _parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndarray]:
@@ -69,6 +118,33 @@ def _constraint_schedule(game: LQGame):
         [np.flatnonzero(last == t) for t in range(T)]
 
 
+def _is_default(value) -> bool:
+    return isinstance(value, str) and value == DEFAULT_BOUNDS
+
+
+def _spawn(gen: np.random.Generator) -> np.random.Generator:
+    """An independent generator for a copy: the next ``SeedSequence`` child of ``gen``'s (which
+    leaves ``gen``'s own stream unchanged), or, for a generator without one, a child seeded from
+    ``gen``'s stream."""
+    try:
+        return gen.spawn(1)[0]
+    except TypeError:
+        return np.random.Generator(np.random.PCG64(np.random.SeedSequence(gen.integers(2 ** 63, size=4))))
+
+
+def _spawned_spaces(spaces_by_agent: dict) -> dict:
+    """Shallow copies of the spaces whose sampling generator (if created) is a spawned child."""
+    import copy
+
+    out = {}
+    for a, sp in spaces_by_agent.items():
+        sp2 = copy.copy(sp)
+        if getattr(sp, "_np_random", None) is not None:
+            sp2._np_random = _spawn(sp._np_random)
+        out[a] = sp2
+    return out
+
+
 def _check_agent_keys(actions: Mapping, possible_agents, live_agents) -> None:
     """Raise InvalidActionError on the first unknown key of ``actions`` or missing live agent."""
     unknown = [a for a in actions if a not in possible_agents]
@@ -96,16 +172,26 @@ class LQGameParallelEnv(ParallelEnv):
 
     ## Action space
 
-    Agent i's action is its input u_t^i: ``Box(low_i, high_i, (m_i,), float32)``.  Bounds are
-    unbounded by default; ``action_low``/``action_high`` take a scalar, a list of N per-agent
-    arrays (m_i,) or a dict {agent: array}.  Out-of-bounds actions are clipped
-    (``clip_actions=True``, reported in ``info["clipped"]`` and ``info["applied_action"]``) or
-    rejected (``clip_actions=False``).  Actions of shape (m_i,) (or a scalar when m_i = 1) of any
-    float dtype are accepted; they are applied in float64.
+    Agent i's action is its input u_t^i: ``Box(low_i, high_i, (m_i,), float32)``, bounded by
+    default (learners such as SB3 need finite bounds).  The default bounds
+    (``action_low=action_high="default"``, :meth:`default_action_bounds`) are, for the abstract
+    linear games, symmetric bounds containing the equilibrium's inputs with a wide margin:
+    b_k = max_t (|E u_t,k| + 8 sd(u_t,k)) under the equilibrium strategy (generalized Nash for
+    games with shared constraints), from the exact input distribution
+    (:func:`equilibrium_action_bounds`), so the equilibrium is never clipped in practice.  Scenario
+    envs supply physical limits instead (cars: heading-rate and acceleration limits; robots: the
+    motor-command range).  ``action_low=None, action_high=None`` gives the unbounded, exact LQ
+    game; otherwise both take a scalar, a list of N per-agent arrays (m_i,) or a dict
+    {agent: array} (a missing agent or None entry is unbounded).  Out-of-bounds actions are
+    clipped (``clip_actions=True``, reported in ``info["clipped"]`` and
+    ``info["applied_action"]``) or rejected (``clip_actions=False``).  Actions of shape (m_i,) (or
+    a scalar when m_i = 1) of any float dtype are accepted; they are applied in float64.
 
     ## Observation space
 
-    Every agent observes the same vector (``observation=``):
+    Every agent observes the same vector (``observation=``); every observation lies in the
+    declared space and has its dtype.  The state components have infinite bounds: under Gaussian
+    noise no state is bounded; the time components are bounded ([0, T], or a one-hot).
 
     * ``"full_state_time"`` (default): ``[x_t, t]``, shape (n + 1,); finite-horizon Nash
       policies are time-varying, so the time index t (0..T, as a float) is part of it.
@@ -124,18 +210,35 @@ class LQGameParallelEnv(ParallelEnv):
 
     ## Episode end
 
-    After T steps (or ``max_cycles`` < T) every agent is truncated (``truncations`` all True,
-    ``terminations`` all False) and ``agents`` is emptied.  There is no other termination.
+    The game ends at its horizon T by definition (and t is part of the default observation), so
+    the T-th step **terminates** every agent (``terminations`` all True, ``truncations`` all
+    False): no learner should bootstrap a value past x_T.  A limit outside the game,
+    ``max_cycles`` < T, ends the episode after ``max_cycles`` steps with a **truncation**
+    (``truncations`` all True).  ``agents`` is then emptied.  There is no other episode end.
 
     ## Info
 
-    ``reset``: ``{"t": 0}`` per agent.  ``step``: per agent ``t`` (time of the new state),
-    ``cost`` (the stage cost, = -reward), its parts ``state_cost``, ``linear_cost``,
-    ``input_cost``, and ``clipped`` (bool); with bounds also ``applied_action`` (float64).  For
-    games with shared constraints also ``constraint_rows`` (indices o of the rows whose last
-    time is this step) and ``constraint_values`` = sum_k C[o, k] x_{k+1} + d[o] for those rows,
-    evaluated on the *realised* states (<= 0 means satisfied; the game constrains their
-    expectation).  For the per-time rows of the paper this is C[o, t] x_{t+1} + d[o].
+    ``reset()`` and every ``step()`` give each agent the same keys, with the same types, shapes
+    and dtypes for the whole episode (clients such as TorchRL build their specs from the reset
+    info):
+
+    * ``t`` (int): time of the new state (0 at reset);
+    * ``cost`` (float): the stage cost (= -reward), and its parts ``state_cost``,
+      ``linear_cost``, ``input_cost`` (floats; all 0.0 at reset, when no stage has been paid);
+    * ``clipped`` (bool): the agent's action was clipped to its bounds (False at reset);
+    * ``applied_action`` (float64 (m_i,)): the input applied after clipping (zeros at reset);
+    * games with shared constraints only, three arrays with one entry per row o of C:
+      ``constraint_values`` (float64 (O,)): g_o = sum_k C[o, k] x_{k+1} + d[o] evaluated on the
+      *realised* states once row o is complete (its last non-zero time index k has been stepped;
+      an all-zero row is complete after the first step), 0.0 while it is not yet due; <= 0 means
+      satisfied (the game constrains the expectation).  ``constraint_complete`` (bool (O,)): the
+      mask of the rows already complete (all False at reset), so ``values[complete]`` are the
+      known values.  ``constraint_due`` (bool (O,)): the rows that fell due at this step (each
+      row is due exactly once per episode), so ``values[due]`` are this step's new values.  (A
+      mask rather than NaN: equality checks such as PettingZoo's seed test compare infos.)  For the per-time rows of the paper row o is due
+      at its time t and its value is C[o, t] x_{t+1} + d[o].
+
+    Scenario envs add their own keys, present at reset too (see their docstrings).
 
     ## Errors
 
@@ -143,6 +246,16 @@ class LQGameParallelEnv(ParallelEnv):
     out-of-bounds action with ``clip_actions=False``, or stepping before ``reset``/after the
     episode end raise :class:`~ilqg_envs.errors.InvalidActionError` before any state changes;
     the env stays usable.
+
+    ## Copies
+
+    ``copy.deepcopy(env)`` and pickling (``pickle``/``cloudpickle``, as vector-env libraries do to
+    clone an env) give the copy its **own** random stream: the copy's generator is a fresh child
+    ``SeedSequence.spawn`` of the original's (the original's stream is unchanged; each further
+    copy gets the next child), and so are the action spaces' sampling generators.  Copies are
+    therefore reproducible and never draw the same noise as the original or each other.  An
+    episode in progress is copied as it is (its noise was drawn at reset); the copy's next reset
+    without a seed draws from its own stream; ``reset(seed=s)`` seeds it explicitly as always.
 
     ## Rendering
 
@@ -154,7 +267,9 @@ class LQGameParallelEnv(ParallelEnv):
 
     Scenario envs override ``_initial_state``, ``_transition``, ``_cost_terms`` and
     ``_observe`` (for instance a nonlinear model whose rewards are the LQ costs in deviation
-    coordinates); the API, validation, seeding and info handling stay here.
+    coordinates); the API, validation, seeding and info handling stay here.  A scenario that
+    adds info keys in ``step`` returns their reset values from ``_reset_info_extras`` and its
+    physical bounds from ``default_action_bounds``.
 
     ## Version history
 
@@ -164,7 +279,8 @@ class LQGameParallelEnv(ParallelEnv):
     metadata = {"render_modes": ["rgb_array", "human"], "name": "lq_game_v0", "is_parallelizable": True,
                 "render_fps": 5}
 
-    def __init__(self, game: LQGame, *, action_low=None, action_high=None, clip_actions: bool = True,
+    def __init__(self, game: LQGame, *, action_low=DEFAULT_BOUNDS, action_high=DEFAULT_BOUNDS,
+                 clip_actions: bool = True,
                  observation: str = "full_state_time", render_mode: str | None = None,
                  renderer: Callable[["LQGameParallelEnv"], np.ndarray] | None = None, name: str = "lq_game",
                  seed: int | None = None, max_cycles: int | None = None, dtype=np.float32):
@@ -200,6 +316,10 @@ class LQGameParallelEnv(ParallelEnv):
         self._n, self._N, self._dims = n, N, dims
 
         # spaces (built once: observation_space(agent) must return the same object every call)
+        if _is_default(action_low) or _is_default(action_high):
+            d_low, d_high = self.default_action_bounds()
+            action_low = d_low if _is_default(action_low) else action_low
+            action_high = d_high if _is_default(action_high) else action_high
         low = _parse_bounds(action_low, "action_low", self.possible_agents, dims, -np.inf)
         high = _parse_bounds(action_high, "action_high", self.possible_agents, dims, np.inf)
         for a, lo, hi in zip(self.possible_agents, low, high):
@@ -237,6 +357,13 @@ class LQGameParallelEnv(ParallelEnv):
         else:
             low, high = np.r_[np.full(n, -np.inf), np.zeros(T + 1)], np.r_[np.full(n, np.inf), np.ones(T + 1)]
         return spaces.Box(low.astype(self.dtype), high.astype(self.dtype), dtype=self.dtype)
+
+    def default_action_bounds(self):
+        """(low, high) used for ``action_low``/``action_high="default"``: lists of N arrays (m_i,).
+
+        Here :func:`equilibrium_action_bounds` of the env's game (the abstract linear games);
+        scenario envs override it with physical limits.  Called once, in ``__init__``."""
+        return equilibrium_action_bounds(self.game)
 
     def _make_state_space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, (self._n,), self.dtype)
@@ -282,6 +409,8 @@ class LQGameParallelEnv(ParallelEnv):
             self._c_active, self._c_Cact, self._c_done = _constraint_schedule(g)
             self._c_d = np.array(g.constraints.d)
             self._g_run = np.zeros(len(self._c_d))
+            self._g_val = np.zeros(len(self._c_d))
+            self._g_known = np.zeros(len(self._c_d), dtype=bool)
 
     # --- seeding ------------------------------------------------------------------------------
     @property
@@ -393,11 +522,23 @@ class LQGameParallelEnv(ParallelEnv):
         self._states[0] = self._x
         if self._constrained:
             self._g_run[:] = 0.0
+            self._g_val[:] = 0.0
+            self._g_known[:] = False
         self.agents = list(self.possible_agents)
         self._started = True
         obs = self._observe(0, self._x)
         observations = {a: obs.copy() for a in self.agents}
-        infos = {a: {"t": 0} for a in self.agents}
+        extras = self._reset_info_extras()
+        infos = {}
+        for i, (a, s) in enumerate(zip(self.possible_agents, self._slices)):
+            info = {"t": 0, "cost": 0.0, "state_cost": 0.0, "linear_cost": 0.0, "input_cost": 0.0, "clipped": False,
+                    "applied_action": np.zeros(s.stop - s.start)}
+            if self._constrained:
+                info["constraint_values"] = self._g_val.copy()
+                info["constraint_complete"] = self._g_known.copy()
+                info["constraint_due"] = np.zeros(len(self._c_d), dtype=bool)
+            info.update(extras[i])
+            infos[a] = info
         if self.render_mode == "human":
             self.render()
         return observations, infos
@@ -474,29 +615,47 @@ class LQGameParallelEnv(ParallelEnv):
         cl = cost.tolist()
         rewards = {a: -c for a, c in zip(agents, cl)}
         done = t1 >= self.episode_length
-        terminations = dict.fromkeys(agents, False)
-        truncations = dict.fromkeys(agents, done)
+        terminations = dict.fromkeys(agents, t1 >= self.T)  # the game's own end
+        truncations = dict.fromkeys(agents, done and t1 < self.T)  # an external limit (max_cycles)
         scl, lcl, icl = sc.tolist(), lc.tolist(), ic.tolist()
         infos = {a: {"t": t1, "cost": cl[i], "state_cost": scl[i], "linear_cost": lcl[i], "input_cost": icl[i],
-                     "clipped": False if clipped is None else clipped[i]}
-                 for i, a in enumerate(agents)}
-        if self._bounded:
-            for a, s in zip(agents, self._slices):
-                infos[a]["applied_action"] = u[s].copy()
+                     "clipped": False if clipped is None else clipped[i], "applied_action": u[s].copy()}
+                 for i, (a, s) in enumerate(zip(agents, self._slices))}
         if self._constrained:
             rows = self._c_active[t]
             if rows.size:
                 self._g_run[rows] += self._c_Cact[t] @ x1
             done_rows = self._c_done[t]
-            vals = self._g_run[done_rows] + self._c_d[done_rows]
+            self._g_val[done_rows] = self._g_run[done_rows] + self._c_d[done_rows]
+            self._g_known[done_rows] = True
+            due = np.zeros(len(self._c_d), dtype=bool)
+            due[done_rows] = True
             for a in agents:
-                infos[a]["constraint_rows"] = done_rows
-                infos[a]["constraint_values"] = vals
+                infos[a]["constraint_values"] = self._g_val.copy()
+                infos[a]["constraint_complete"] = self._g_known.copy()
+                infos[a]["constraint_due"] = due.copy()
         if done:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _reset_info_extras(self) -> list[dict]:
+        """Per agent, the reset values of the info keys a scenario adds in ``step`` (none here)."""
+        return [{} for _ in self.possible_agents]
+
+    # --- copies: a copy never shares the original's random streams (class docstring, Copies) ----
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_human_fig"] = None
+        state.pop("_human_img", None)
+        state["_np_random"] = _spawn(self.np_random)
+        state["_np_random_seed"] = -1
+        state["action_spaces"] = _spawned_spaces(self.action_spaces)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def state(self) -> np.ndarray:
         """The global state x_t, shape (n,), in the env's dtype (``state_space``)."""

@@ -1,13 +1,21 @@
-"""Env ids of the suite and their registration with PettingZoo's registry (pettingzoo >= 1.28).
+"""Env ids of the suite and their registration with PettingZoo's registry.
 
 Entry points are ``module:attr`` strings, so registering imports nothing heavy (highway-env is
 imported only when its env is made).  ``ilqg_envs.make(env_id, **kwargs)`` is a thin wrapper
-around ``pettingzoo.make("parallel", env_id, **kwargs)``.
+around ``pettingzoo.make("parallel", env_id, **kwargs)`` when the installed PettingZoo has a
+registry (``pettingzoo.register``/``parallel_registry``, from 1.27 on); on older versions (the
+package supports ``pettingzoo>=1.24``) it loads the entry point itself with the same kwargs, and
+:func:`register_all` does nothing.
 """
 
 from __future__ import annotations
 
+import importlib
+
 import pettingzoo
+
+#: True when the installed PettingZoo has a registry (pettingzoo >= 1.27).
+HAS_PETTINGZOO_REGISTRY = hasattr(pettingzoo, "parallel_registry") and hasattr(pettingzoo, "register")
 
 #: id -> (entry point, default kwargs, one-line description)
 ENV_SPECS: dict[str, tuple[str, dict, str]] = {
@@ -39,7 +47,9 @@ ENV_SPECS: dict[str, tuple[str, dict, str]] = {
 
 
 def register_all() -> None:
-    """Register every env of the suite (idempotent)."""
+    """Register every env of the suite with PettingZoo's registry (idempotent; a no-op without one)."""
+    if not HAS_PETTINGZOO_REGISTRY:
+        return
     for env_id, (entry, kwargs, _) in ENV_SPECS.items():
         if env_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", env_id, entry_point=entry, kwargs=dict(kwargs))
@@ -56,5 +66,12 @@ def make(env_id: str, **kwargs):
 
     if env_id not in ENV_SPECS:
         raise ConfigError(f"env_id: expected one of {sorted(ENV_SPECS)}, found {env_id!r}")
+    if not HAS_PETTINGZOO_REGISTRY:
+        return _load_entry_point(ENV_SPECS[env_id][0])(**dict(ENV_SPECS[env_id][1], **kwargs))
     register_all()
     return pettingzoo.make("parallel", env_id, **kwargs)
+
+
+def _load_entry_point(entry: str):
+    module, _, attr = entry.partition(":")
+    return getattr(importlib.import_module(module), attr)

@@ -59,11 +59,12 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
 
     ## Episode end
 
-    After T = 25 steps (5 s) by default: all agents truncated, ``agents`` emptied.
+    After T = 25 steps (5 s) by default, the game's horizon: all agents terminated, ``agents``
+    emptied (truncated only for ``max_cycles`` < T).
 
     ## Info
 
-    As :class:`LQGameParallelEnv`, plus ``distance_to_goal`` (m) per robot.
+    As :class:`LQGameParallelEnv`, plus ``distance_to_goal`` (m) per robot (at reset: of x_0).
 
     ## Rendering
 
@@ -123,6 +124,10 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
 
     def _observe(self, t, x):
         return super()._observe(t, self._deviation(t, x) if self.coordinates == "deviation" else x)
+
+    def _reset_info_extras(self) -> list[dict]:
+        dist = np.linalg.norm(self._x.reshape(-1, 3)[:, :2] - self._goals, axis=1)
+        return [{"distance_to_goal": float(d)} for d in dist]
 
     def step(self, actions):
         out = super().step(actions)

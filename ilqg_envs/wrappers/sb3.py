@@ -5,23 +5,19 @@
 * :class:`MultiAgentVecEnv`: an SB3 ``VecEnv`` whose slots are the agents of ``n_copies`` env
   copies, for parameter-shared training (agent index appended to the observation).
 
-Why our own bridges (DESIGN.md): SuperSuit's ``pettingzoo_env_to_vec_env_v1`` +
-``concat_vec_envs_v1`` breaks ``PPO(seed=...)``, lets cloned copies share one RNG state, and
-turns time-limit truncation into termination.
+Why our own bridges: SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``
+(which also works, see ``docs/clients.md``) has no ``seed`` method, so ``PPO(seed=...)`` fails on
+it, and it cannot hold the other players on fixed policies.
 
-Episode ends: the game's horizon versus an external time limit
-----------------------------------------------------------------
-The games are finite-horizon: an episode is the T steps of eq. (2), nothing is earned after
-x_T, and the envs' default observation carries t.  So when an env truncates at its game's own
-horizon (the new state's time t = T, read from ``info["t"]``, else counted by the bridge, and
-T = ``env.unwrapped.T``), the bridges report a **termination**: ``SingleAgentEnv.step`` returns
-``terminated=True, truncated=False`` and the VecEnv ``done=True`` with
-``info["TimeLimit.truncated"] = False``, so SB3 does not bootstrap a value after T.  An episode
-cut *before* T by a limit outside the game (``max_cycles < T``, an env truncation at t < T) is
-reported as a **truncation** (``truncated=True`` / ``TimeLimit.truncated = True``, SB3 bootstraps
-V(terminal_observation)).  Env terminations stay terminations.  ``horizon_end="truncation"``
-reports the game's horizon as a truncation instead.  An env without a ``T`` attribute has no
-known horizon: its truncations stay truncations.
+Episode ends
+------------
+The envs end an episode at their game's horizon T with a **termination** (nothing is earned
+after x_T and t is observed) and cut it earlier with a **truncation** only for a limit outside
+the game (``max_cycles < T``).  The bridges pass both on unchanged: ``SingleAgentEnv.step``
+returns the agent's ``terminated``/``truncated``; the VecEnv reports ``done`` with
+``info["TimeLimit.truncated"]`` = truncated and not terminated, so SB3 bootstraps
+V(terminal_observation) only after an external limit.  An agent removed from ``env.agents``
+without either flag is reported as terminated.
 
 Actions
 -------
@@ -51,10 +47,8 @@ from ..core.game import AffineStrategy
 from ..errors import ConfigError
 from .policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 
-__all__ = ["SingleAgentEnv", "MultiAgentVecEnv", "ActionMap", "make_action_map", "classify_episode_end",
-           "HORIZON_END_MODES", "resolve_others"]
+__all__ = ["SingleAgentEnv", "MultiAgentVecEnv", "ActionMap", "make_action_map", "resolve_others"]
 
-HORIZON_END_MODES = ("terminal", "truncation")
 Policy = Callable[..., Any]
 
 
@@ -132,23 +126,6 @@ def make_action_map(space: spaces.Box, action_scale="auto", view: GameView | Non
     return ActionMap(center, half)
 
 
-def classify_episode_end(terminated: bool, truncated: bool, t_new, horizon, horizon_end: str = "terminal"):
-    """(terminated, truncated) as the bridges report them (module docstring, 'Episode ends')."""
-    if terminated:
-        return True, False
-    if truncated:
-        if horizon is not None and t_new is not None and t_new >= horizon:
-            return (True, False) if horizon_end == "terminal" else (False, True)
-        return False, True
-    return False, False
-
-
-def _check_horizon_end(value):
-    if value not in HORIZON_END_MODES:
-        raise ConfigError(f"horizon_end: expected one of {list(HORIZON_END_MODES)}, found {value!r}")
-    return value
-
-
 def _try_view(env) -> GameView | None:
     try:
         return game_view(env)
@@ -195,11 +172,6 @@ def resolve_others(env, learners: Sequence[str], others, view: GameView | None) 
                       f"found {type(others).__name__}")
 
 
-def _horizon(env):
-    T = getattr(env.unwrapped, "T", None)
-    return int(T) if isinstance(T, (int, np.integer)) else None
-
-
 # ----------------------------------------------------------------------------------------------
 
 
@@ -215,8 +187,6 @@ class SingleAgentEnv(gymnasium.Env):
             ``policy(agent, obs, t) -> action`` (env coordinates) for all of them, or a dict
             {agent: callable or AffineStrategy}.
         action_scale: see the module docstring (default ``"auto"``).
-        horizon_end: ``"terminal"`` (default) or ``"truncation"``: how the game's own horizon is
-            reported (module docstring).
 
     Spaces: ``observation_space`` is the agent's observation space of the env (same object);
     ``action_space`` is ``Box(-1, 1, (m,), float32)`` (or the env's with ``action_scale=None``).
@@ -226,7 +196,7 @@ class SingleAgentEnv(gymnasium.Env):
     ``t``.  After the agent's episode ends, call ``reset()``.
     """
 
-    def __init__(self, parallel_env, agent, others=None, *, action_scale="auto", horizon_end: str = "terminal"):
+    def __init__(self, parallel_env, agent, others=None, *, action_scale="auto"):
         if not hasattr(parallel_env, "possible_agents") or not callable(getattr(parallel_env, "step", None)):
             raise ConfigError(f"parallel_env: expected a PettingZoo ParallelEnv, found {type(parallel_env).__name__}")
         agents = list(parallel_env.possible_agents)
@@ -239,7 +209,6 @@ class SingleAgentEnv(gymnasium.Env):
         self.env = parallel_env
         self.agent = agent
         self.agent_index = agents.index(agent)
-        self.horizon_end = _check_horizon_end(horizon_end)
         self.view = _try_view(parallel_env)
         ref = others if isinstance(others, AffineStrategy) else None
         if others is None and self.view is not None and len(agents) > 1:
@@ -254,7 +223,6 @@ class SingleAgentEnv(gymnasium.Env):
         else:
             self.action_space = env_space
         self._env_dtype = env_space.dtype
-        self.horizon = _horizon(parallel_env)
         self.render_mode = getattr(parallel_env, "render_mode", None)
         self.metadata = {"render_modes": list(getattr(parallel_env, "metadata", {}).get("render_modes", [])),
                          "render_fps": getattr(parallel_env, "metadata", {}).get("render_fps", 5)}
@@ -282,9 +250,8 @@ class SingleAgentEnv(gymnasium.Env):
         self._t += 1
         info = dict(infos.get(self.agent, {}))
         t_new = info.get("t", self._t)
-        terminated, truncated = classify_episode_end(bool(terms.get(self.agent, False)),
-                                                     bool(truncs.get(self.agent, False)),
-                                                     t_new, self.horizon, self.horizon_end)
+        terminated = bool(terms.get(self.agent, False))
+        truncated = bool(truncs.get(self.agent, False)) and not terminated
         if not (terminated or truncated) and self.agent not in self.env.agents:
             terminated = True  # removed without a flag: nothing more to earn
         self._obs = obs
@@ -323,10 +290,10 @@ class MultiAgentVecEnv(VecEnv):
             copy, so the default equilibrium strategy is that of each copy's game).
         agent_index: append the one-hot index k of the slot's agent (L entries) to its
             observation (default: True when L > 1).
-        action_scale, horizon_end: as in :class:`SingleAgentEnv`.
+        action_scale: as in :class:`SingleAgentEnv`.
 
-    Episode ends: a slot is done when its agent's episode ends (classified as in the module
-    docstring: ``info["TimeLimit.truncated"]`` is True only for an external limit), with
+    Episode ends: a slot is done when its agent's episode ends (module docstring:
+    ``info["TimeLimit.truncated"]`` is True only for an external limit), with
     ``info["terminal_observation"]`` (the agent's last observation, index appended) and
     ``info["episode"] = {"r": return, "l": length, "t": seconds}`` (as SB3's Monitor, so
     ``rollout/ep_rew_mean`` is logged).  A copy is reset automatically when all its agents are
@@ -338,14 +305,13 @@ class MultiAgentVecEnv(VecEnv):
     """
 
     def __init__(self, env_fn: Callable[[], Any], n_copies: int, seed: int = 0, *, agents=None, others=None,
-                 agent_index: bool | None = None, action_scale="auto", horizon_end: str = "terminal"):
+                 agent_index: bool | None = None, action_scale="auto"):
         if not callable(env_fn):
             raise ConfigError(f"env_fn: expected a callable returning a ParallelEnv, found {type(env_fn).__name__}")
         if not isinstance(n_copies, (int, np.integer)) or isinstance(n_copies, bool) or n_copies < 1:
             raise ConfigError(f"n_copies: expected an integer >= 1, found {n_copies!r}")
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise ConfigError(f"seed: expected an int, found {seed!r}")
-        self.horizon_end = _check_horizon_end(horizon_end)
         self.envs = [env_fn() for _ in range(int(n_copies))]
         if len({id(e) for e in self.envs}) != len(self.envs):
             raise ConfigError("env_fn: returned the same env object twice; it must build a new env at every call")
@@ -388,7 +354,6 @@ class MultiAgentVecEnv(VecEnv):
             act_space = spaces.Box(-1.0, 1.0, act0.shape, np.float32)
         else:
             act_space = act0
-        self._horizons = [_horizon(e) for e in self.envs]
         self._base_seed = int(seed)
         super().__init__(self.n_copies * self.n_learners, obs_space, act_space)
         self._copy_seeds: list[int | None] = [self._base_seed + c for c in range(self.n_copies)]
@@ -468,9 +433,8 @@ class MultiAgentVecEnv(VecEnv):
                     infos[s] = {"inactive": True, "TimeLimit.truncated": False}
                     continue
                 info = dict(env_infos.get(a, {}))
-                t_new = info.get("t", int(self._t[c]))
-                term, trunc = classify_episode_end(bool(terms.get(a, False)), bool(truncs.get(a, False)),
-                                                   t_new, self._horizons[c], self.horizon_end)
+                term = bool(terms.get(a, False))
+                trunc = bool(truncs.get(a, False)) and not term
                 if not (term or trunc) and a not in env.agents:
                     term = True
                 r = float(rewards.get(a, 0.0))
