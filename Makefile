@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip >/dev/null
 	$(BIN)/python -m pip install torch==2.13.0
-	$(BIN)/python -m pip install -e ".[test,ray,tensorboard]"
+	$(BIN)/python -m pip install -e ".[test,ray,tensorboard,clients]"
 	touch $(STAMP)
 
 demo: $(STAMP)
