@@ -77,11 +77,12 @@ def test_an_external_limit_truncates(env_id):
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
-def test_default_action_bounds_are_finite(env_id):
+def test_default_action_bounds_are_finite_and_shared_by_the_agents(env_id):
     env = make(env_id)
     for a in env.possible_agents:
         sp = env.action_space(a)
         assert np.isfinite(sp.low).all() and np.isfinite(sp.high).all() and (sp.low < sp.high).all()
+        assert sp == env.action_space(env.possible_agents[0])  # Tianshou requires identical spaces
     env.close()
 
 
@@ -106,11 +107,13 @@ def test_car_bounds_are_the_actuator_limits_in_either_coordinates():
     lin = make("ilqg/IntersectionLinear-v0")
     ref = lin.scenario.reference_inputs.reshape(lin.T, 3, 2)
     low, high = car_input_bounds(lin.scenario, "deviation")
+    # reference + deviation bound stays within the actuator limits for every car at every t, and touches them
+    assert np.all(ref + high[0] <= lim + 1e-12) and np.all(ref + low[0] >= -lim - 1e-12)
+    np.testing.assert_allclose((ref + high[0]).max((0, 1)), lim)
+    np.testing.assert_allclose((ref + low[0]).min((0, 1)), -lim)
     for i, a in enumerate(lin.possible_agents):
-        # reference + deviation bound stays within the actuator limits at every t, and touches them
-        assert np.all(ref[:, i] + high[i] <= lim + 1e-12) and np.all(ref[:, i] + low[i] >= -lim - 1e-12)
-        np.testing.assert_allclose((ref[:, i] + high[i]).max(0), lim)
         np.testing.assert_allclose(lin.action_space(a).high, high[i].astype(np.float32))
+        assert lin.action_space(a) == lin.action_space("agent_0")
 
 
 # --- the equilibrium is never clipped by the default bounds --------------------------------------------------

@@ -40,15 +40,17 @@ def car_input_bounds(scenario: IntersectionScenario, coordinates: str = "absolut
     """(low, high), lists of N arrays (2,), of the cars' inputs (theta_dot, v_dot) under the limits.
 
     ``"absolute"``: +-(HEADING_RATE_LIMIT, ACCELERATION_LIMIT).  ``"deviation"`` (the linear env's
-    du_t = u_t - u_bar_t): the largest constant box that keeps u_bar_t + du_t within the limits at
-    every t, i.e. [-lim - min_t u_bar_t, lim - max_t u_bar_t].
+    du_t = u_t - u_bar_t): the largest constant box, the same for every car (so the agents share one
+    action space), that keeps every car's u_bar_t + du_t within the limits at every t, i.e.
+    [-lim - min_{t,i} u_bar_t^i, lim - max_{t,i} u_bar_t^i].
     """
     lim = np.array([HEADING_RATE_LIMIT, ACCELERATION_LIMIT])
     N = scenario.config.n_cars
     if coordinates == "absolute":
         return [-lim.copy() for _ in range(N)], [lim.copy() for _ in range(N)]
     ref = np.asarray(scenario.reference_inputs).reshape(-1, N, 2)
-    return [-lim - ref[:, i].min(axis=0) for i in range(N)], [lim - ref[:, i].max(axis=0) for i in range(N)]
+    low, high = -lim - ref.min(axis=(0, 1)), lim - ref.max(axis=(0, 1))
+    return [low.copy() for _ in range(N)], [high.copy() for _ in range(N)]
 
 #: Keyword arguments that go to the env rather than to the scenario's configuration.
 _ENV_KEYS = tuple(p for p in inspect.signature(LQGameParallelEnv.__init__).parameters

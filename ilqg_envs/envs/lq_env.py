@@ -55,22 +55,24 @@ def equilibrium_action_bounds(game: LQGame, n_sigma: float = EQUILIBRIUM_BOUND_S
 
     Under the affine strategy u_t = -K_t x_t - alpha_t (default: the game's equilibrium, generalized
     Nash for games with shared constraints) the inputs are Gaussian with the exact mean
-    E u_t = -K_t E x_t - alpha_t and covariance K_t Cov(x_t) K_t' (``propagate``, eq. (1)).  Each
-    input component k gets the bound b_k = max_t (|E u_t,k| + n_sigma sd(u_t,k)) (b_k = 1 where that
-    is 0, e.g. a noise-free game at rest), so with the default 8 sigma a component leaves
-    [-b_k, b_k] with probability below 1e-15 per step: the equilibrium is not clipped in practice.
+    E u_t = -K_t E x_t - alpha_t and covariance K_t Cov(x_t) K_t' (``propagate``, eq. (1)).  The
+    bound is one number for every component of every player's input,
+    b = max_{t, k} (|E u_t,k| + n_sigma sd(u_t,k)) (b = 1 if that is 0, e.g. a noise-free game at
+    rest), so that all agents share one action space (Tianshou and TorchRL's agent groups require
+    it) and each component leaves [-b, b] with probability below 1e-15 per step with the default
+    8 sigma: the equilibrium is not clipped in practice.
 
     Returns:
-        (low, high): two lists of N float64 arrays (m_i,), low = -high.
+        (low, high): two lists of N float64 arrays (m_i,) filled with -b and b.
     """
     strategy = _equilibrium(game) if strategy is None else strategy
     prop = propagate(game, strategy)
     K, a = strategy.K_all, strategy.alpha_all
     mean = -np.einsum("tij,tj->ti", K, prop.mean_states[:-1]) - a
     var = np.einsum("tij,tjk,tik->ti", K, prop.covariances[:-1], K)
-    b = (np.abs(mean) + float(n_sigma) * np.sqrt(np.clip(var, 0.0, None))).max(axis=0)
-    b = np.where(b > 0, b, 1.0)
-    high = [b[s].copy() for s in game.dynamics.input_slices]
+    b = float((np.abs(mean) + float(n_sigma) * np.sqrt(np.clip(var, 0.0, None))).max())
+    b = b if b > 0 else 1.0
+    high = [np.full(m, b) for m in game.input_dims]
     return [-h for h in high], high
 
 
@@ -175,10 +177,11 @@ class LQGameParallelEnv(ParallelEnv):
     Agent i's action is its input u_t^i: ``Box(low_i, high_i, (m_i,), float32)``, bounded by
     default (learners such as SB3 need finite bounds).  The default bounds
     (``action_low=action_high="default"``, :meth:`default_action_bounds`) are, for the abstract
-    linear games, symmetric bounds containing the equilibrium's inputs with a wide margin:
-    b_k = max_t (|E u_t,k| + 8 sd(u_t,k)) under the equilibrium strategy (generalized Nash for
-    games with shared constraints), from the exact input distribution
-    (:func:`equilibrium_action_bounds`), so the equilibrium is never clipped in practice.  Scenario
+    linear games, one symmetric bound [-b, b] for every input, containing the equilibrium's inputs
+    with a wide margin: b = max_{t,k} (|E u_t,k| + 8 sd(u_t,k)) under the equilibrium strategy
+    (generalized Nash for games with shared constraints), from the exact input distribution
+    (:func:`equilibrium_action_bounds`), so the equilibrium is never clipped in practice and all
+    agents with the same input size share one action space.  Scenario
     envs supply physical limits instead (cars: heading-rate and acceleration limits; robots: the
     motor-command range).  ``action_low=None, action_high=None`` gives the unbounded, exact LQ
     game; otherwise both take a scalar, a list of N per-agent arrays (m_i,) or a dict
