@@ -12,6 +12,7 @@ The clients come with ``pip install -e '.[clients]'`` (``make`` installs the ext
 skipped, with the reason, only when its client cannot be imported.
 """
 
+import fcntl
 import hashlib
 import os
 import re
@@ -144,6 +145,13 @@ def _side_venv(name: str, packages: list[str]) -> Path:
     root = Path("/tmp") / name
     py = root / "bin" / "python"
     stamp = root / (".installed-" + hashlib.sha1(" ".join(packages).encode()).hexdigest()[:16])
+    with open(f"/tmp/{name}.lock", "w") as lock:  # pytest-xdist workers build it once
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        _build_side_venv(root, py, stamp, packages)
+    return py
+
+
+def _build_side_venv(root: Path, py: Path, stamp: Path, packages: list[str]) -> None:
     if not stamp.exists():
         base = getattr(sys, "_base_executable", None) or sys.executable
         subprocess.run([base, "-m", "venv", "--clear", str(root)], check=True, capture_output=True, timeout=300)
@@ -155,7 +163,6 @@ def _side_venv(name: str, packages: list[str]) -> Path:
         if res.returncode != 0:
             pytest.skip(f"cannot install {packages} into a side venv: {res.stderr.strip()[-500:]}")
         stamp.touch()
-    return py
 
 
 def _run_in(py: Path, code: str, timeout: int = 600):

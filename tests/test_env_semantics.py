@@ -155,7 +155,7 @@ def test_nonlinear_envs_equilibrium_is_never_clipped(env_id, episodes):
 # --- copies draw their own noise -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("how", ["deepcopy", "cloudpickle"])
-@pytest.mark.parametrize("env_id", LIGHT_IDS)
+@pytest.mark.parametrize("env_id", ALL_IDS)
 def test_copies_do_not_share_random_streams(env_id, how):
     clone = copy.deepcopy if how == "deepcopy" else (lambda e: cloudpickle.loads(cloudpickle.dumps(e)))
     env, twin = make(env_id), make(env_id)
