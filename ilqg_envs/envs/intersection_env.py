@@ -334,8 +334,9 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
     ``Box(low, high, (2,), float32)``: the *absolute* inputs (theta_dot [rad/s], v_dot [m/s^2]),
     by default within the cars' limits |theta_dot| <= ``HEADING_RATE_LIMIT`` = 2.5 rad/s,
     |v_dot| <= ``ACCELERATION_LIMIT`` = 2.5 m/s^2; ``action_low``/``action_high`` as in
-    :class:`LQGameParallelEnv` (``None, None``: unbounded; clipping reported in ``info["clipped"]``).  An LQ strategy of the game (deviation
-    coordinates) is applied with :func:`lq_action_fn`, which adds the reference inputs.
+    :class:`LQGameParallelEnv` (``None, None``: unbounded; clipping reported in
+    ``info["clipped"]``).  An LQ strategy of the game (deviation coordinates) is applied with
+    :func:`lq_action_fn`, which adds the reference inputs.
 
     ## Observation space
 

@@ -238,8 +238,9 @@ class LQGameParallelEnv(ParallelEnv):
       mask of the rows already complete (all False at reset), so ``values[complete]`` are the
       known values.  ``constraint_due`` (bool (O,)): the rows that fell due at this step (each
       row is due exactly once per episode), so ``values[due]`` are this step's new values.  (A
-      mask rather than NaN: equality checks such as PettingZoo's seed test compare infos.)  For the per-time rows of the paper row o is due
-      at its time t and its value is C[o, t] x_{t+1} + d[o].
+      mask rather than NaN: equality checks such as PettingZoo's seed test compare infos.)  For
+      the per-time rows of the paper row o is due at its time t and its value is
+      C[o, t] x_{t+1} + d[o].
 
     Scenario envs add their own keys, present at reset too (see their docstrings).
 
@@ -259,6 +260,8 @@ class LQGameParallelEnv(ParallelEnv):
     therefore reproducible and never draw the same noise as the original or each other.  An
     episode in progress is copied as it is (its noise was drawn at reset); the copy's next reset
     without a seed draws from its own stream; ``reset(seed=s)`` seeds it explicitly as always.
+    (So a pickle round trip used as a checkpoint does not continue the original's stream: reseed
+    after restoring if that matters.)
 
     ## Rendering
 
