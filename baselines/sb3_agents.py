@@ -77,7 +77,7 @@ def read_training_curve(log_dir) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(ts), np.asarray(rew)
 
 
-def _algo_class(algo: str):
+def algo_class(algo: str):
     if algo not in ALGORITHMS:
         raise ConfigError(f"algo: expected one of {list(ALGORITHMS)}, found {algo!r}")
     import stable_baselines3 as sb3
@@ -300,7 +300,7 @@ class TrainedModel:
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise FileFormatError(f"path: expected the sidecar {side_path} written by TrainedModel.save "
                                   f"(format {SIDECAR_FORMAT}), found an unreadable file ({e!r})") from None
-        algo_cls = _algo_class(algo)
+        algo_cls = algo_class(algo)
         try:
             with zipfile.ZipFile(zip_path) as zf:
                 data = json.loads(zf.read("data"))
@@ -406,7 +406,7 @@ def train_single_agent(env_fn: Callable, agent, others=None, algo: str = "PPO", 
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    cls = _algo_class(algo)
+    cls = algo_class(algo)
     _check_budget(total_timesteps, seed)
     if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
         raise ConfigError(f"n_envs: expected an integer >= 1, found {n_envs!r}")
@@ -454,7 +454,7 @@ def train_shared(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 20_
     learning agents their observations carry the agent's one-hot index.  Other arguments as
     :func:`train_single_agent`.
     """
-    cls = _algo_class(algo)
+    cls = algo_class(algo)
     _check_budget(total_timesteps, seed)
     wrap = env_wrapper or (lambda e: e)
     venv = MultiAgentVecEnv(lambda: wrap(env_fn()), n_copies, seed=int(seed), agents=agents, others=others,

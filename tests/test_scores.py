@@ -5,7 +5,8 @@ import pytest
 
 from baselines.scores import (MIN_EPISODES, empirical_best_response_gap, episode_seeds, exact_scores,
                               normalised_score, relative_regret, score_policy, weak_reference_strategy)
-from ilqg_envs.core.evaluate import expected_costs, nash_gap
+from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.core.game import AffineStrategy
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.envs import LQGameParallelEnv

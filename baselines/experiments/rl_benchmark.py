@@ -178,13 +178,13 @@ class _Learner:
 
         torch.set_num_threads(1)  # one core per run: runs are parallel cells (2 threads per run thrash 2 cores)
 
-        from baselines.sb3_agents import _algo_class
+        from baselines.sb3_agents import algo_class
         from ilqg_envs.wrappers import MultiAgentVecEnv
 
         self.raw = MultiAgentVecEnv(env_fn, n_copies, seed=int(seed), agents=agents, others=others)
         self.norm = VecNormalize(self.raw, norm_obs=True, norm_reward=True, gamma=1.0) if normalize else None
         self.algo = algo
-        self.model = _algo_class(algo)("MlpPolicy", self.norm or self.raw, seed=int(seed), device="cpu", verbose=0,
+        self.model = algo_class(algo)("MlpPolicy", self.norm or self.raw, seed=int(seed), device="cpu", verbose=0,
                                        **hyper)
         self.learned = 0  # SB3 timesteps (slot-steps) so far
 
@@ -465,9 +465,9 @@ def _label(ax, title, xlabel, ylabel):
 def plot_curves(rows, path, reps: int = 500):
     """Per env, against env steps: the normalised total score (top) and the relative Nash gap of the
     affine fit (bottom, linear envs; log scale): IQM over seeds with a 95% bootstrap band."""
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
     fig, axes = plt.subplots(2, len(envs), figsize=(4.2 * len(envs), 6.4), squeeze=False)
     for j, env in enumerate(envs):
@@ -496,9 +496,9 @@ def plot_curves(rows, path, reps: int = 500):
 
 
 def plot_profiles(agg, path):
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.2, 3.6))
     for m, prof in agg["profiles"].items():
         ax.plot(prof["tau"], prof["fraction_above"], label=m)
@@ -507,9 +507,9 @@ def plot_profiles(agg, path):
 
 
 def plot_iqm(agg, path):
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     rows = [r for r in agg["per_env"] if r["metric"] == "normalised_total"]
     labels = [f"{r['env']}\n{r['method']}" for r in rows]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(rows)), 3.6))
