@@ -1,12 +1,16 @@
 """RL benchmark: PPO and SAC (SB3), parameter-shared and independent, scored against the exact
-equilibrium (issue 12, sections 2-3).
+equilibrium, with the exact equilibrium and the inverse-LQG expert as reference rows (issue 12,
+sections 2-3).
 
     python -m baselines.experiments.rl_benchmark --measure   # env-steps/s of each algorithm on each env
-    python -m baselines.experiments.rl_benchmark --quick     # smoke run (tiny budgets, 2 seeds, ~1 min)
-    python -m baselines.experiments.rl_benchmark --full      # the benchmark (budgets in FULL; see docs/rl-benchmark.md)
+    python -m baselines.experiments.rl_benchmark --quick     # smoke run (tiny budgets, 2 seeds, ~1-2 min)
+    python -m baselines.experiments.rl_benchmark --full      # the benchmark (the defaults; see docs/rl-benchmark.md)
 
-Every training run is one cell of :func:`baselines.sweep.run_sweep` (``runs.jsonl`` in ``--out``),
-so a stopped benchmark resumes where it stopped, and ``--executor ray`` runs it on a cluster.
+The configuration is :class:`Config` (:mod:`baselines.config`: frozen, validated, ``--help``
+shows every default and the ``--quick`` value).  Every training run is one cell of
+:func:`baselines.sweep.run_sweep` (``runs.jsonl`` in ``--out``), so a stopped benchmark resumes
+where it stopped, and ``--executor ray`` runs it on a cluster.  The reference rows are cells of a
+second sweep (``references.jsonl``).
 
 A run (:func:`train_cell`): one (env, algorithm, sharing, training seed) with a budget of env steps
 (every ``step`` of every env copy counts once, whatever the number of agents):
@@ -26,33 +30,51 @@ A run (:func:`train_cell`): one (env, algorithm, sharing, training seed) with a 
 * on the nonlinear worlds, the empirical best-response gap of agent_0
   (:func:`baselines.scores.empirical_best_response_gap`, PPO, ``br_budget`` env steps).
 
+Reference rows (:func:`reference_cell`, no training), per env, scored by the same
+:func:`~baselines.scores.score_policy` on the same evaluation seeds as the learned policies:
+
+* ``Nash``: the exact equilibrium of the env's game,
+  ``StrategyPolicy(game_view(env))`` (normalised score 1 up to Monte Carlo error, regret 0);
+* ``expert``: the inverse-LQG expert, :meth:`baselines.expert.InverseLQGExpert.from_demonstrations`
+  (``expert_demos`` episodes of the equilibrium, reset seeds ``seed + e``: the paper's
+  Algorithm 1 on estimated behaviour, then the identified game's equilibrium).
+
 Aggregates over training seeds (:func:`aggregate`): interquartile mean (IQM) with 95%
 stratified-bootstrap confidence intervals, performance profiles and the probability of
 improvement between the two best methods, with ``rliable`` when it is installed
 (``pip install 'ilqg-envs[benchmark]'``) and otherwise the same estimators implemented here
-(:func:`iqm`, :func:`stratified_bootstrap_ci`); the result says which.
+(:func:`iqm`, :func:`stratified_bootstrap_ci`); the result says which.  The reference rows are one
+evaluation each: their interval is +- 1.96 standard errors over the evaluation episodes.
 
-Outputs in ``--out`` (default ``results/rl_benchmark``): ``runs.jsonl`` (the sweep), ``runs.csv``
-(one row per run and agent), ``aggregate.json``, ``throughput.json`` (with ``--measure``),
-``curves.png``, ``profiles.png``, ``iqm.png``.  Every file records the configuration, the package
-version and the git commit.
+Outputs in ``--out`` (default ``results/rl_benchmark``): written by :func:`run` (the resumable
+state): ``runs.jsonl``, ``references.jsonl``, ``models/``; by :func:`write_files`: ``runs.csv``
+(one row per run or reference and agent), ``aggregate.json`` (with the headline table),
+``throughput.json`` (with ``--measure``); by :func:`make_figures`: ``curves.png``,
+``profiles.png``, ``iqm.png``.  Every file records the configuration, the package version and the
+git commit.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
+import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from baselines.config import ExperimentConfig, param
+from baselines.scores import MIN_EPISODES
+from baselines.sweep import EXECUTORS
 from ilqg_envs.errors import ConfigError
 
-__all__ = ["ENVS", "LINEAR_ENVS", "BenchmarkConfig", "BenchmarkResult", "QUICK", "FULL", "train_cell",
-           "measure_throughput", "aggregate", "iqm", "stratified_bootstrap_ci", "run", "main"]
+__all__ = ["ENVS", "LINEAR_ENVS", "ALGOS", "SHARING", "REFERENCES", "Config", "Result", "train_cell",
+           "reference_cell", "cells_of", "reference_cells", "budgets_of", "hyperparameters_of",
+           "measure_throughput", "aggregate", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
+           "make_figures", "write_files", "headline", "parse_args", "main"]
 
 #: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
 #: shared constraints are only reported in ``info``, never in the reward, so the game the agents
@@ -68,86 +90,101 @@ ENVS = {
     "UnicycleRobots": "ilqg/UnicycleRobots-v0",
 }
 LINEAR_ENVS = ("LinearGaussian", "RandomLQGame", "IntersectionLinear")
+ALGOS = ("PPO", "SAC")
 SHARING = ("shared", "independent")
+#: The reference rows: the exact equilibrium and the inverse-LQG expert (no training).
+REFERENCES = ("Nash", "expert")
 
 
 @dataclass(frozen=True)
-class BenchmarkConfig:
+class Config(ExperimentConfig):
     """Everything the benchmark depends on (recorded in every result file).
 
-    ``budgets``: {algo: {env: env steps per run}}; a missing (algo, env) pair is not run.
+    The budget of a run: ``budget`` env steps for every (algorithm, env) when given; otherwise
+    ``ppo_budget`` for PPO on every env and ``sac_budget`` for SAC on ``sac_envs`` only (SAC is
+    5-10x slower; the full sizes are chosen from the throughput measured by ``--measure`` on the
+    shared 2-core development machine, PPO 316-1527, SAC 95-143 env steps/s with 4 copies, so that
+    50 PPO runs and 30 SAC runs fit about 3 h on 2 workers: docs/rl-benchmark.md).
     """
 
-    envs: tuple = tuple(ENVS)
-    algos: tuple = ("PPO", "SAC")
-    sharing: tuple = SHARING
-    seeds: tuple = (0, 1, 2, 3, 4)
-    budgets: dict = field(default_factory=lambda: {"PPO": dict.fromkeys(ENVS, 150_000),
-                                                   "SAC": dict.fromkeys(LINEAR_ENVS, 20_000)})
-    n_copies: int = 4
-    rounds: int = 4
-    normalize: bool = True
-    hyperparameters: dict = field(default_factory=dict)  # {algo: overrides of DEFAULT_HYPERPARAMETERS}
-    eval_episodes: int = 100
-    eval_entropy: int = 20_261_215
-    curve_points: int = 5
-    curve_episodes: int = 20
-    br_budget: int = 20_000  # nonlinear envs: env steps of agent_0's PPO best response (0: none)
-    out: str = "results/rl_benchmark"
-    executor: str = "process"
-    workers: int | None = 2
-    address: str | None = None
-    progress: bool = True
-    bootstrap_reps: int = 2000
+    QUICK: ClassVar[dict] = dict(
+        envs=("LinearGaussian",), seeds=2, ppo_budget=256, sac_budget=128, sac_envs=("LinearGaussian",),
+        n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
+        hyperparameters=("PPO.n_steps=64", "PPO.batch_size=64", "PPO.n_epochs=1", "SAC.learning_starts=32",
+                         "SAC.batch_size=32", "SAC.buffer_size=1000"))
+    DESCRIPTION: ClassVar[str] = __doc__
+
+    out: str = param("results/rl_benchmark", "output folder (the sweep files, models, tables, figures)")
+    seed: int = param(0, "first training seed (runs use seed .. seed + seeds - 1) and the expert's "
+                         "demonstration seed", min=0)
+    measure: bool = param(False, "only measure env-steps/s per algorithm, env and sharing (throughput.json)")
+    envs: tuple[str, ...] = param(tuple(ENVS), "envs (comma-separated)", choices=tuple(ENVS))
+    algos: tuple[str, ...] = param(ALGOS, "algorithms (comma-separated)", choices=ALGOS)
+    sharing: tuple[str, ...] = param(SHARING, "parameter sharing modes (comma-separated)", choices=SHARING)
+    seeds: int = param(5, "number of training seeds per (env, algorithm, sharing)", min=2)
+    budget: int | None = param(None, "env steps per run for every (algorithm, env); default: --ppo-budget "
+                                     "on every env, --sac-budget on --sac-envs", min=1)
+    ppo_budget: int = param(150_000, "PPO: env steps per run (when --budget is not given)", min=1)
+    sac_budget: int = param(20_000, "SAC: env steps per run (when --budget is not given)", min=1)
+    sac_envs: tuple[str, ...] = param(LINEAR_ENVS, "envs SAC runs on (when --budget is not given)",
+                                      choices=tuple(ENVS))
+    n_copies: int = param(4, "env copies per learner", min=1)
+    rounds: int = param(4, "independent: alternating training rounds", min=1)
+    normalize: bool = param(True, "observation and reward normalisation (VecNormalize)", flag="--no-normalize")
+    hyperparameters: tuple[str, ...] = param((), "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value "
+                                                 "(value as JSON or a bare string), e.g. PPO.n_steps=64")
+    eval_episodes: int = param(100, "final evaluation episodes per run and reference", min=MIN_EPISODES)
+    eval_entropy: int = param(20_261_215, "SeedSequence entropy of the evaluation seeds", min=0)
+    curve_points: int = param(5, "evaluations during training", min=1)
+    curve_episodes: int = param(20, "episodes per evaluation during training", min=1)
+    br_budget: int = param(20_000, "nonlinear envs: env steps of agent_0's PPO best response (0: none)", min=0)
+    references: bool = param(True, "the Nash and inverse-LQG expert reference rows", flag="--no-references")
+    expert_demos: int = param(200, "demonstration episodes of the inverse-LQG expert", min=2)
+    executor: str = param("process", "sweep executor", choices=EXECUTORS)
+    workers: int = param(2, "cells at once", min=1)
+    address: str | None = param(None, "Ray cluster address (with --executor ray)")
+    bootstrap_reps: int = param(2000, "bootstrap resamples of the confidence intervals", min=1)
+
+    def check(self) -> None:
+        hyperparameters_of(self)  # each override parses
 
 
-QUICK = dict(envs=("LinearGaussian",), seeds=(0, 1), budgets={"PPO": {"LinearGaussian": 256}, "SAC": {"LinearGaussian": 128}},
-             n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
-             hyperparameters={"PPO": dict(n_steps=64, batch_size=64, n_epochs=1),
-                              "SAC": dict(learning_starts=32, batch_size=32, buffer_size=1000)})
+def budgets_of(cfg: Config) -> dict:
+    """{algo: {env: env steps per run}} of the configuration; a missing (algo, env) pair is not run."""
+    if cfg.budget is not None:
+        return {a: dict.fromkeys(cfg.envs, cfg.budget) for a in cfg.algos}
+    table = {"PPO": dict.fromkeys(cfg.envs, cfg.ppo_budget),
+             "SAC": {e: cfg.sac_budget for e in cfg.envs if e in cfg.sac_envs}}
+    return {a: table[a] for a in cfg.algos}
 
-#: The full run (the defaults): env steps per run sized from the throughput measured by ``--measure``
-#: on the shared 2-core development machine (PPO 316-1527, SAC 95-143 env steps/s, 4 copies) so
-#: that 50 PPO runs (5 envs) and 30 SAC runs (the 3 linear envs only: SAC is 5-10x slower) fit
-#: about 3 h on 2 workers; docs/rl-benchmark.md has the measurements and the arithmetic.
-FULL: dict = dict(budgets={"PPO": dict.fromkeys(ENVS, 150_000), "SAC": dict.fromkeys(LINEAR_ENVS, 20_000)},
-                  executor="process", workers=2)
+
+def hyperparameters_of(cfg: Config) -> dict:
+    """{algo: {name: value}} from ``cfg.hyperparameters`` (``ALGO.name=value``; the value parsed as
+    JSON, else kept as a string); a ConfigError names the entry that does not parse."""
+    out: dict = {}
+    for entry in cfg.hyperparameters:
+        head, sep, raw = entry.partition("=")
+        algo, dot, name = head.partition(".")
+        if not sep or not dot or algo not in ALGOS or not name.isidentifier():
+            raise ConfigError(f"hyperparameters: expected entries ALGO.name=value with ALGO in {list(ALGOS)}, "
+                              f"found {entry!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out.setdefault(algo, {})[name] = value
+    return out
 
 
 @dataclass(frozen=True, eq=False)
-class BenchmarkResult:
-    """Rows of every run, their aggregates, and where the files are."""
+class Result:
+    """What :func:`run` computed: the rows of every run and reference, their aggregates, the headline."""
 
-    config: BenchmarkConfig
+    config: Config
     runs: list
+    references: list
     aggregate: dict
-    files: dict
-
-
-def check_config(cfg: BenchmarkConfig) -> BenchmarkConfig:
-    from baselines.scores import MIN_EPISODES
-    from baselines.sweep import EXECUTORS
-
-    bad = [e for e in cfg.envs if e not in ENVS]
-    if bad:
-        raise ConfigError(f"envs: expected names from {list(ENVS)}, found {bad}")
-    if not set(cfg.algos) <= {"PPO", "SAC"}:
-        raise ConfigError(f"algos: expected PPO and/or SAC, found {list(cfg.algos)}")
-    if not set(cfg.sharing) <= set(SHARING):
-        raise ConfigError(f"sharing: expected values from {list(SHARING)}, found {list(cfg.sharing)}")
-    if len(cfg.seeds) < 2 or len(set(cfg.seeds)) != len(cfg.seeds):
-        raise ConfigError(f"seeds: expected at least 2 distinct training seeds, found {list(cfg.seeds)}")
-    if cfg.eval_episodes < MIN_EPISODES:
-        raise ConfigError(f"eval_episodes: expected >= {MIN_EPISODES}, found {cfg.eval_episodes}")
-    if cfg.executor not in EXECUTORS:
-        raise ConfigError(f"executor: expected one of {EXECUTORS}, found {cfg.executor!r}")
-    for name in ("n_copies", "rounds", "curve_points", "curve_episodes", "bootstrap_reps"):
-        v = getattr(cfg, name)
-        if not isinstance(v, int) or v < 1:
-            raise ConfigError(f"{name}: expected an int >= 1, found {v!r}")
-    if not isinstance(cfg.br_budget, int) or cfg.br_budget < 0:
-        raise ConfigError(f"br_budget: expected an int >= 0, found {cfg.br_budget!r}")
-    return cfg
+    headline: dict
 
 
 # ----------------------------------------------------------------------------------------------
@@ -507,48 +544,108 @@ def plot_profiles(agg, path):
 
 
 def plot_iqm(agg, path):
+    """Per (env, method): the IQM normalised score with its 95% CI (bars), and the reference rows
+    (Nash, expert: one evaluation, +- 1.96 SE) beside them in grey."""
     from baselines.plotting import pyplot, save_figure
 
     plt = pyplot()
-    rows = [r for r in agg["per_env"] if r["metric"] == "normalised_total"]
-    labels = [f"{r['env']}\n{r['method']}" for r in rows]
+    rows = [(r["env"], r["method"], r["iqm"], r["ci95"], "tab:blue")
+            for r in agg["per_env"] if r["metric"] == "normalised_total"]
+    rows += [(r["env"], r["method"], r["normalised"], r["normalised_ci95"], "tab:gray")
+             for r in agg.get("references", []) if "normalised" in r]
+    rows.sort(key=lambda r: list(ENVS).index(r[0]))
+    labels = [f"{env}\n{m}" for env, m, *_ in rows]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(rows)), 3.6))
-    y = [r["iqm"] for r in rows]
-    err = np.array([[r["iqm"] - r["ci95"][0], r["ci95"][1] - r["iqm"]] for r in rows]).T
-    ax.bar(range(len(rows)), y, yerr=err, capsize=3)
+    y = [r[2] for r in rows]
+    err = np.array([[r[2] - r[3][0], r[3][1] - r[2]] for r in rows]).T.reshape(2, len(rows))
+    ax.bar(range(len(rows)), y, yerr=err, capsize=3, color=[r[4] for r in rows])
     ax.set_xticks(range(len(rows)), labels, fontsize=6, rotation=60)
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
-    ax.set_ylabel("IQM normalised score (95% CI)")
+    ax.set_ylabel("normalised score (95% CI)")
+    ax.set_title("learned: IQM over seeds (blue); references: Nash, expert (grey)", fontsize=8)
+    fig.tight_layout()
     return save_figure(fig, path)
 
 
 # ----------------------------------------------------------------------------------------------
+# the sweep's cells
 
 
-def cells_of(cfg: BenchmarkConfig) -> list[dict]:
+def cells_of(cfg: Config) -> list[dict]:
+    """The training runs of ``cfg``: one :func:`train_cell` cell per (env, algo, sharing, seed)."""
+    budgets, hyper = budgets_of(cfg), hyperparameters_of(cfg)
     out = []
     for env in cfg.envs:
         for algo in cfg.algos:
-            budget = cfg.budgets.get(algo, {}).get(env)
+            budget = budgets.get(algo, {}).get(env)
             if budget is None:
                 continue
             for sharing in cfg.sharing:
-                for seed in cfg.seeds:
+                for seed in range(cfg.seed, cfg.seed + cfg.seeds):
                     name = f"{env}-{algo}-{sharing}-s{seed}-b{budget}"
                     out.append(dict(env=env, algo=algo, sharing=sharing, seed=int(seed), budget=int(budget),
                                     n_copies=cfg.n_copies, rounds=cfg.rounds, normalize=cfg.normalize,
-                                    hyperparameters=cfg.hyperparameters.get(algo, {}), eval_episodes=cfg.eval_episodes,
+                                    hyperparameters=hyper.get(algo, {}), eval_episodes=cfg.eval_episodes,
                                     eval_entropy=cfg.eval_entropy, curve_points=cfg.curve_points,
                                     curve_episodes=cfg.curve_episodes, br_budget=cfg.br_budget,
                                     model_dir=str(Path(cfg.out) / "models" / name)))
     return out
 
 
+def reference_cells(cfg: Config) -> list[dict]:
+    """The reference rows of ``cfg``: one :func:`reference_cell` cell per (env, reference)."""
+    if not cfg.references:
+        return []
+    return [dict(env=env, reference=ref, eval_episodes=cfg.eval_episodes, eval_entropy=cfg.eval_entropy,
+                 expert_demos=cfg.expert_demos, demo_seed=cfg.seed) for env in cfg.envs for ref in REFERENCES]
+
+
+def reference_cell(cell: dict) -> dict:
+    """One reference row (a :func:`~baselines.sweep.run_sweep` cell) -> JSON row shaped as a run's.
+
+    ``cell``: env, reference (``"Nash"`` or ``"expert"``), eval_episodes, eval_entropy (the learned
+    runs' evaluation), expert_demos, demo_seed.  The score is None (and ``error`` says why) when the
+    expert's identified game has no equilibrium.
+    """
+    from baselines.expert import InverseLQGExpert
+    from baselines.scores import score_policy
+    from ilqg_envs.errors import InfeasibleConstraintsError, SolverError
+    from ilqg_envs.wrappers.policies import StrategyPolicy, game_view
+
+    env = _env_fn(cell["env"])()
+    t0 = time.perf_counter()
+    info: dict = {}
+    policy, error = None, ""
+    if cell["reference"] == "Nash":
+        policy = StrategyPolicy(game_view(env))
+    else:
+        try:
+            expert = InverseLQGExpert.from_demonstrations(env, n_episodes=int(cell["expert_demos"]),
+                                                          seed=int(cell["demo_seed"]), require_success=False)
+        except (SolverError, InfeasibleConstraintsError) as e:
+            error = f"{type(e).__name__}: {e}"
+        else:
+            policy = expert.policy
+            ident = expert.identification
+            info = {"identified": bool(ident.success), "max_qp_residual": float(ident.max_qp_residual),
+                    "demonstrations": int(cell["expert_demos"]),
+                    "demo_fit_residual": float(np.mean(expert.estimate.relative_residual))}
+    score = None
+    if policy is not None:
+        score = score_policy(env, policy, name=cell["reference"], n_episodes=int(cell["eval_episodes"]),
+                             entropy=int(cell["eval_entropy"])).to_dict()
+    return {"env": cell["env"], "algo": cell["reference"], "sharing": "reference", "seed": None, "budget": 0,
+            "seconds": time.perf_counter() - t0, "score": score, "error": error, "expert": info}
+
+
 def run_rows(rows: list) -> list[dict]:
-    """Flat CSV rows: one per run and agent (plus the total)."""
+    """Flat CSV rows: one per run (or reference) and agent, plus the total."""
     flat = []
     for r in rows:
         s = r["score"]
+        if s is None:
+            continue
+        br = r.get("best_response_gap")
         for k, a in enumerate(list(s["agents"]) + ["total"]):
             tot = a == "total"
             flat.append(dict(env=r["env"], algo=r["algo"], sharing=r["sharing"], seed=r["seed"], budget=r["budget"],
@@ -556,91 +653,151 @@ def run_rows(rows: list) -> list[dict]:
                              return_se=s["return_total_se"] if tot else s["return_se"][k],
                              regret=s["regret_total"] if tot else s["regret"][k],
                              normalised=s["normalised_total"] if tot else s["normalised"][k],
+                             normalised_se=s["normalised_total_se"] if tot else s["normalised_se"][k],
                              nash_gap_relative=(None if s["nash_gap_relative"] is None else
                                                 (float(np.sum(s["nash_gap"]) / abs(s["nash_return_total"])) if tot
                                                  else s["nash_gap_relative"][k])),
-                             fit_residual=s["fit_residual"], env_steps_per_s=r["env_steps_per_s"],
-                             br_gain_relative=(r["best_response_gap"]["relative"]
-                                               if r.get("best_response_gap") and r["best_response_gap"]["agent"] == a
-                                               else None)))
+                             fit_residual=s["fit_residual"], env_steps_per_s=r.get("env_steps_per_s"),
+                             br_gain_relative=br["relative"] if br and br["agent"] == a else None))
     return flat
 
 
-def run(cfg: BenchmarkConfig) -> BenchmarkResult:
-    """Run (or resume) the sweep, aggregate, write files and figures."""
-    from baselines.results import run_metadata, write_csv, write_json
+def reference_summary(refs: list) -> list[dict]:
+    """Per (env, reference): summed normalised score and regret with +- 1.96 SE over the evaluation
+    episodes, the summed Nash gap of the affine fit relative to |J_Nash| (linear envs), and notes."""
+    out = []
+    for r in refs:
+        s = r["score"]
+        row = {"env": r["env"], "method": r["algo"], "error": r.get("error", "")}
+        if s is not None:
+            n, n_se, g, g_se = s["normalised_total"], s["normalised_total_se"], s["regret_total"], s["regret_total_se"]
+            row.update(normalised=n, normalised_se=n_se, normalised_ci95=[n - 1.96 * n_se, n + 1.96 * n_se],
+                       regret=g, regret_se=g_se, regret_ci95=[g - 1.96 * g_se, g + 1.96 * g_se],
+                       nash_gap_relative=(None if s["nash_gap"] is None else
+                                          float(np.sum(s["nash_gap"]) / abs(s["nash_return_total"]))),
+                       exact_references=s["exact_references"], n_episodes=s["n_episodes"])
+        row.update({k: v for k, v in (r.get("expert") or {}).items()})
+        out.append(row)
+    return out
+
+
+def _headline(cfg: Config, agg: dict) -> dict:
+    """The results table: per env, the learned methods (IQM over seeds, 95% bootstrap CI) and the
+    references (one evaluation, +- 1.96 SE)."""
+    table = []
+    by = {(r["env"], r["method"], r["metric"]): r for r in agg["per_env"]}
+    for env in cfg.envs:
+        for (e, m, metric), r in by.items():
+            if e != env or metric != "normalised_total":
+                continue
+            g = by[(e, m, "regret_total")]
+            table.append({"env": env, "method": m, "runs": r["runs"], "normalised": r["iqm"],
+                          "normalised_lo": r["ci95"][0], "normalised_hi": r["ci95"][1], "regret": g["iqm"],
+                          "regret_lo": g["ci95"][0], "regret_hi": g["ci95"][1], "interval": "IQM, bootstrap over seeds"})
+        for r in agg["references"]:
+            if r["env"] != env:
+                continue
+            if "normalised" not in r:
+                table.append({"env": env, "method": r["method"], "runs": 0, "error": r["error"]})
+                continue
+            table.append({"env": env, "method": r["method"], "runs": 1, "normalised": r["normalised"],
+                          "normalised_lo": r["normalised_ci95"][0], "normalised_hi": r["normalised_ci95"][1],
+                          "regret": r["regret"], "regret_lo": r["regret_ci95"][0], "regret_hi": r["regret_ci95"][1],
+                          "interval": "+- 1.96 SE over episodes"})
+    return {"table": table, "backend": agg["backend"], "eval_episodes": cfg.eval_episodes,
+            "eval_entropy": cfg.eval_entropy}
+
+
+def run(cfg: Config) -> Result:
+    """Run (or resume) the training sweep and the reference rows, then aggregate.
+
+    Writes only the sweeps' resumable state in ``cfg.out`` (``runs.jsonl``, ``references.jsonl``,
+    ``models/``); the tables and figures are :func:`write_files` and :func:`make_figures`.
+    """
     from baselines.sweep import run_sweep
 
-    cfg = check_config(cfg)
     out = Path(cfg.out)
     rows = run_sweep(train_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor, max_workers=cfg.workers,
                      address=cfg.address, progress=cfg.progress, desc="rl runs")
-    agg = aggregate(rows, reps=cfg.bootstrap_reps)
-    meta = run_metadata(cfg, seeds=list(cfg.seeds), command="python -m baselines.experiments.rl_benchmark")
-    files = {"runs_csv": write_csv(out / "runs.csv", run_rows(rows), meta),
-             "aggregate": write_json(out / "aggregate.json", agg, meta),
-             "curves": plot_curves(rows, out / "curves.png", reps=min(cfg.bootstrap_reps, 500)),
-             "profiles": plot_profiles(agg, out / "profiles.png"), "iqm": plot_iqm(agg, out / "iqm.png")}
-    return BenchmarkResult(cfg, rows, agg, {k: str(v) for k, v in files.items()})
+    refs = run_sweep(reference_cell, reference_cells(cfg), out / "references.jsonl", executor=cfg.executor,
+                     max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="references")
+    agg = aggregate(rows, reps=cfg.bootstrap_reps) if rows else {"backend": "none (no runs)", "per_env": [],
+                                                                "linear": {}, "profiles": {},
+                                                                "probability_of_improvement": None}
+    agg["references"] = reference_summary(refs)
+    return Result(cfg, rows, refs, agg, _headline(cfg, agg))
 
 
-def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="smoke run: LinearGaussian, tiny budgets, 2 seeds")
-    g.add_argument("--full", action="store_true", help="the full benchmark (FULL budgets)")
-    g.add_argument("--measure", action="store_true", help="only measure env-steps/s per algorithm and env")
-    p.add_argument("--out", default=None, help="output folder (default results/rl_benchmark)")
-    p.add_argument("--envs", default=None, help="comma-separated env names (default: all)")
-    p.add_argument("--algos", default=None, help="comma-separated: PPO,SAC")
-    p.add_argument("--sharing", default=None, help="comma-separated: shared,independent")
-    p.add_argument("--seeds", type=int, default=None, help="number of training seeds (0..k-1)")
-    p.add_argument("--budget", type=int, default=None, help="env steps per run for every (algo, env)")
-    p.add_argument("--executor", default=None, help="serial, process (default) or ray")
-    p.add_argument("--workers", type=int, default=None, help="cells at once (default 2)")
-    p.add_argument("--address", default=None, help="Ray cluster address")
-    p.add_argument("--no-progress", action="store_true")
-    a = p.parse_args(argv)
-    kw: dict = dict(QUICK) if a.quick else {}
-    if a.full:
-        kw.update(FULL)
-    if a.out:
-        kw["out"] = a.out
-    for name, key in (("envs", "envs"), ("algos", "algos"), ("sharing", "sharing")):
-        if getattr(a, name):
-            kw[key] = tuple(s.strip() for s in getattr(a, name).split(",") if s.strip())
-    if a.seeds is not None:
-        kw["seeds"] = tuple(range(a.seeds))
-    if a.budget is not None:
-        kw["budgets"] = {al: dict.fromkeys(kw.get("envs", ENVS), a.budget) for al in kw.get("algos", ("PPO", "SAC"))}
-    for name in ("executor", "workers", "address"):
-        if getattr(a, name) is not None:
-            kw[name] = getattr(a, name)
-    kw["progress"] = not a.no_progress
-    return a, BenchmarkConfig(**kw)
+def _metadata(cfg: Config, command: str | None = None) -> dict:
+    from baselines.results import run_metadata
+
+    return run_metadata(cfg, seeds={"training": list(range(cfg.seed, cfg.seed + cfg.seeds)),
+                                    "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
+                                    "expert_demonstrations": f"{cfg.seed} + e, e < {cfg.expert_demos}"},
+                        command=command)
 
 
-def main(argv=None) -> int:
-    a, cfg = parse_args(argv)
-    if a.measure:
-        from baselines.results import run_metadata, write_json
+def make_figures(result: Result, out) -> dict:
+    """``curves.png``, ``profiles.png`` and ``iqm.png`` in ``out`` (none without learned runs); {name: path}."""
+    out = Path(out)
+    if not result.runs:
+        return {}
+    return {"curves": plot_curves(result.runs, out / "curves.png", reps=min(result.config.bootstrap_reps, 500)),
+            "profiles": plot_profiles(result.aggregate, out / "profiles.png"),
+            "iqm": plot_iqm(result.aggregate, out / "iqm.png")}
 
-        rows = measure_throughput(cfg.envs, cfg.algos)
-        write_json(Path(cfg.out) / "throughput.json", {"rows": rows}, run_metadata(cfg, command="--measure"))
-        return 0
-    res = run(cfg)
-    for r in res.aggregate["per_env"]:
-        if r["metric"] == "normalised_total":
-            print(f"{r['env']:22s} {r['method']:16s} IQM normalised {r['iqm']:8.3f}  95% CI "
-                  f"[{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]  ({r['runs']} runs)")
-    for r in res.aggregate["per_env"]:
-        if r["metric"] == "regret_total":
-            print(f"{r['env']:22s} {r['method']:16s} IQM regret     {r['iqm']:8.3f}  95% CI "
-                  f"[{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]")
-    print(f"aggregates by {res.aggregate['backend']}; files in {cfg.out}")
-    return 0
+
+def write_files(result: Result, out) -> dict:
+    """``runs.csv`` (runs and references) and ``aggregate.json`` (with ``headline``) in ``out``; {name: path}."""
+    from baselines.results import write_csv, write_json
+
+    out = Path(out)
+    meta = _metadata(result.config)
+    return {"runs_csv": write_csv(out / "runs.csv", run_rows(result.runs + result.references), meta),
+            "aggregate": write_json(out / "aggregate.json", {"headline": result.headline, **result.aggregate}, meta)}
+
+
+def _interval(v, lo, hi) -> str:
+    return f"{v:9.4f} [{lo:.4f}, {hi:.4f}]"
+
+
+def headline(h: dict) -> str:
+    """The results table as printed lines: IQM normalised score and regret per env and method,
+    the reference rows beside them."""
+    lines = [f"{'env':22s} {'method':16s} {'runs':>4s}  {'IQM normalised [95% CI]':30s} {'IQM regret [95% CI]':30s}"]
+    for r in h["table"]:
+        if "normalised" not in r:
+            lines.append(f"{r['env']:22s} {r['method']:16s} {r['runs']:>4}  not available: {r['error']}")
+            continue
+        lines.append(f"{r['env']:22s} {r['method']:16s} {r['runs']:>4}  "
+                     f"{_interval(r['normalised'], r['normalised_lo'], r['normalised_hi']):30s} "
+                     f"{_interval(r['regret'], r['regret_lo'], r['regret_hi']):30s}")
+    lines.append(f"learned: IQM over training seeds, stratified bootstrap ({h['backend']}); references (Nash, "
+                 f"expert): one evaluation, +- 1.96 SE; {h['eval_episodes']} evaluation episodes, "
+                 f"SeedSequence({h['eval_entropy']})")
+    return "\n".join(lines)
+
+
+def parse_args(argv=None) -> Config:
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
+
+
+def main(argv=None) -> dict:
+    """Parse ``argv``; with ``--measure`` measure the throughput (``throughput.json``), otherwise
+    run, write the files and figures and print the results table.  Returns the headline numbers
+    (or the throughput rows) with ``files``: {name: path}."""
+    cfg = parse_args(argv)
+    if cfg.measure:
+        from baselines.results import write_json
+
+        rows = measure_throughput(cfg.envs, cfg.algos, n_copies=cfg.n_copies, sharing=cfg.sharing)
+        path = write_json(Path(cfg.out) / "throughput.json", {"rows": rows}, _metadata(cfg))
+        return {"throughput": rows, "files": {"throughput": str(path)}}
+    from baselines.experiments import run_main
+
+    return run_main(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
