@@ -10,7 +10,7 @@ from baselines.config import BenchConfig, ConfigBase, ExperimentConfig, build_pa
 from ilqg_envs.errors import ConfigError
 
 MODULES = ["reproduce_constrained", "reproduce_intersection", "reproduce_robots", "benchmark_reward_recovery",
-           "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs"]
+           "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs", "rl_benchmark"]
 
 
 @pytest.mark.parametrize("name", MODULES)
