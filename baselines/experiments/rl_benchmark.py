@@ -3,7 +3,7 @@ equilibrium, with the exact equilibrium and the inverse-LQG expert as reference 
 sections 2-3).
 
     python -m baselines.experiments.rl_benchmark --measure   # env-steps/s of each algorithm on each env
-    python -m baselines.experiments.rl_benchmark --quick     # smoke run (tiny budgets, 2 seeds, ~1-2 min)
+    python -m baselines.experiments.rl_benchmark --quick     # smoke run (tiny budgets, 2 seeds, about 35 s)
     python -m baselines.experiments.rl_benchmark --full      # the benchmark (the defaults; see docs/rl-benchmark.md)
 
 The configuration is :class:`Config` (:mod:`baselines.config`: frozen, validated, ``--help``
@@ -67,7 +67,6 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.config import ExperimentConfig, param
-from baselines.scores import MIN_EPISODES
 from baselines.sweep import EXECUTORS
 from ilqg_envs.errors import ConfigError
 
@@ -94,6 +93,7 @@ ALGOS = ("PPO", "SAC")
 SHARING = ("shared", "independent")
 #: The reference rows: the exact equilibrium and the inverse-LQG expert (no training).
 REFERENCES = ("Nash", "expert")
+_USAGE = __doc__
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ class Config(ExperimentConfig):
         n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
         hyperparameters=("PPO.n_steps=64", "PPO.batch_size=64", "PPO.n_epochs=1", "SAC.learning_starts=32",
                          "SAC.batch_size=32", "SAC.buffer_size=1000"))
-    DESCRIPTION: ClassVar[str] = __doc__
+    DESCRIPTION: ClassVar[str] = _USAGE
 
     out: str = param("results/rl_benchmark", "output folder (the sweep files, models, tables, figures)")
     seed: int = param(0, "first training seed (runs use seed .. seed + seeds - 1) and the expert's "
@@ -133,7 +133,8 @@ class Config(ExperimentConfig):
     normalize: bool = param(True, "observation and reward normalisation (VecNormalize)", flag="--no-normalize")
     hyperparameters: tuple[str, ...] = param((), "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value "
                                                  "(value as JSON or a bare string), e.g. PPO.n_steps=64")
-    eval_episodes: int = param(100, "final evaluation episodes per run and reference", min=MIN_EPISODES)
+    eval_episodes: int = param(100, "final evaluation episodes per run and reference (at least "
+                                    "baselines.scores.MIN_EPISODES, 100)", min=1)
     eval_entropy: int = param(20_261_215, "SeedSequence entropy of the evaluation seeds", min=0)
     curve_points: int = param(5, "evaluations during training", min=1)
     curve_episodes: int = param(20, "episodes per evaluation during training", min=1)
@@ -146,6 +147,10 @@ class Config(ExperimentConfig):
     bootstrap_reps: int = param(2000, "bootstrap resamples of the confidence intervals", min=1)
 
     def check(self) -> None:
+        from baselines.scores import MIN_EPISODES  # here, not at import: it loads the RL stack
+
+        if self.eval_episodes < MIN_EPISODES:
+            raise ConfigError(f"eval_episodes: expected an int >= {MIN_EPISODES}, found {self.eval_episodes}")
         hyperparameters_of(self)  # each override parses
 
 
