@@ -109,7 +109,7 @@ def load_rows(path) -> dict[str, dict]:
     return rows
 
 
-class _Writer:
+class ResultsWriter:
     """Exclusive appender of whole, fsync'd lines; repairs a torn tail before the first append."""
 
     def __init__(self, path: Path):
@@ -195,7 +195,7 @@ def run_sweep(fn: Callable[[dict], dict], cells: Iterable[dict], path, executor:
     if len(set(keys)) != len(keys):
         raise ConfigError("cells: expected distinct cells, found duplicates (give each cell its own seed or index)")
     path = Path(path)
-    writer = _Writer(path)  # lock first, then read: no other sweep can append in between
+    writer = ResultsWriter(path)  # lock first, then read: no other sweep can append in between
     try:
         done = load_rows(path)
         todo = [(k, c) for k, c in zip(keys, cells) if k not in done]

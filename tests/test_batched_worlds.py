@@ -39,12 +39,12 @@ def test_each_copy_steps_like_the_single_env(env_id):
         if BATCHED_KINDS[env_id] != "linear":  # absolute inputs near the reference
             ref = benv.scenario.reference_inputs[benv.t]
             acts = [a + ref[s] for a, s in zip(acts, benv.game.dynamics.input_slices)]
-        obs_b, rew_b, _, trunc_b, info = benv.step(acts)
+        obs_b, rew_b, term_b, _, info = benv.step(acts)  # the game ends at T: a termination
         for b, e in enumerate(singles):
-            o, r, _, tr, _ = e.step({a: acts[i][b] for i, a in enumerate(e.possible_agents)})
+            o, r, te, _, _ = e.step({a: acts[i][b] for i, a in enumerate(e.possible_agents)})
             np.testing.assert_allclose([r[a] for a in e.possible_agents], rew_b[b], rtol=1e-9, atol=1e-9)
-            assert tr["agent_0"] == trunc_b[b]
-            if tr["agent_0"]:
+            assert te["agent_0"] == term_b[b]
+            if te["agent_0"]:
                 np.testing.assert_allclose(info["final_observation"][b], o["agent_0"], rtol=1e-10, atol=1e-10)
                 o = e.reset()[0]
             np.testing.assert_allclose(obs_b[b], o["agent_0"], rtol=1e-10, atol=1e-10)

@@ -209,7 +209,8 @@ def test_reproduce_all_quick_writes_a_report_linking_every_figure(tmp_path, caps
     linked = set(re.findall(r"\]\(([^)]+)\)", report))
     assert set(pngs) <= linked and set(csvs) <= linked
     sections = re.split(r"^## ", report, flags=re.M)[1:]
-    parts = ("constrained", "intersection", "robots", "baselines", "transfer-baselines")
+    parts = ("constrained", "intersection", "robots", "baselines", "transfer-baselines", "example1", "authors-fig5",
+             "rl-benchmark")
     assert [s.split(":")[0] for s in sections] == list(parts)
     for s in sections:
         assert "Headline numbers" in s, s[:200]

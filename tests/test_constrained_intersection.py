@@ -137,8 +137,8 @@ def test_linear_env_reports_the_constraint_values(sc, gne):
     vals = np.full(150, np.nan)
     while env.agents:
         obs, rew, term, trunc, info = env.step(act(obs))
-        rows = info["agent_0"]["constraint_rows"]
-        vals[rows] = info["agent_0"]["constraint_values"]
+        due = info["agent_0"]["constraint_due"]  # rows that fell due at this step
+        vals[due] = info["agent_0"]["constraint_values"][due]
     z = env.trajectory()[0]
     np.testing.assert_allclose(vals, sc.game.constraints.values(z), atol=1e-9)
 
@@ -150,7 +150,8 @@ def test_nonlinear_env_reports_the_same_constraints_on_game_coordinates(sc):
     vals = np.full(150, np.nan)
     while env.agents:
         obs, rew, term, trunc, info = env.step(act(obs))
-        vals[info["agent_0"]["constraint_rows"]] = info["agent_0"]["constraint_values"]
+        due = info["agent_0"]["constraint_due"]
+        vals[due] = info["agent_0"]["constraint_values"][due]
     x = env.trajectory()[0]  # absolute
     np.testing.assert_allclose(vals, sc.game.constraints.values(sc.to_deviation(slice(None), x)), atol=1e-9)
     # and they are the tightened halfplane margins of the realised positions

@@ -128,7 +128,8 @@ def test_constrained_highway_world_reports_the_chance_constraints_on_game_coordi
     got = {}
     for _ in range(5):
         obs, rew, term, trunc, info = env.step(act(obs))
-        for o, v in zip(info["agent_0"]["constraint_rows"], info["agent_0"]["constraint_values"]):
+        due = info["agent_0"]["constraint_due"]
+        for o, v in zip(np.flatnonzero(due), info["agent_0"]["constraint_values"][due]):
             got[int(o)] = float(v)
     x = env.trajectory()[0]
     z = sc.to_deviation(slice(0, x.shape[0]), x)

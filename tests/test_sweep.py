@@ -143,9 +143,9 @@ def test_malformed_middle_line_is_an_error_not_silently_dropped(tmp_path):
 
 
 def test_second_sweep_on_the_same_file_is_refused(tmp_path):
-    from baselines.sweep import _Writer
+    from baselines.sweep import ResultsWriter
 
-    writer = _Writer(tmp_path / "s.jsonl")
+    writer = ResultsWriter(tmp_path / "s.jsonl")
     try:
         with pytest.raises(ConfigError, match=r"is being written by another running sweep"):
             run_sweep(fault_cell, fault_cells(tmp_path, 1), tmp_path / "s.jsonl", executor="serial", progress=False)

@@ -142,7 +142,12 @@ def main(argv=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     results = {name: run_game(name, cfg) for name in GAMES}
     files = {"figure": str(figure(results, out / "authors_fig5.png", cfg.realisations))}
-    files["json"] = str(write_json(out / "authors_fig5.json", {"games": results, "files": files},
+    headline = {name: {"expert cost": r["expert_total_cost"],
+                       "log-log slope (epsilon <= 0.01)": r["regime"]["loglog_slope"],
+                       **{f"median |sum| at epsilon = {e:g}": m for e, m in zip(r["epsilons"], r["median_abs_total"])
+                          if e in (0.001, 0.01, 0.1)}}
+                for name, r in results.items()}
+    files["json"] = str(write_json(out / "authors_fig5.json", {"headline": headline, "games": results, "files": files},
                                    run_metadata(cfg, seeds={"base": cfg.seed})))
     for name, r in results.items():
         cells = ", ".join(f"{e:g}: {m:.3g}" for e, m in zip(r["epsilons"], r["median_abs_total"]))

@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..scenarios.intersection import pair_distances
 from ..scenarios.lane_change import LANE_CENTRES, LANE_WIDTH, LaneChangeScenario, lane_change_scenario
-from .intersection_env import IntersectionRenderer
+from .intersection_env import ACCELERATION_LIMIT, HEADING_RATE_LIMIT, IntersectionRenderer
 from .lq_env import LQGameParallelEnv
 from .rendering import Canvas, color, lighten
 
@@ -148,12 +148,25 @@ class LaneChangeEnv(LQGameParallelEnv):
     def _cost_terms(self, t: int, x1: np.ndarray, u: np.ndarray):
         return self._lq_cost_terms(t, x1 - self._ref_x[t + 1], u - self._ref_u[t])
 
-    def step(self, actions):
-        observations, rewards, terminations, truncations, infos = super().step(actions)
+    def default_action_bounds(self):
+        """The cars' actuator limits on the absolute inputs: |theta_dot| <= HEADING_RATE_LIMIT [rad/s],
+        |v_dot| <= ACCELERATION_LIMIT [m/s^2] (as the intersection's cars)."""
+        lim = np.array([HEADING_RATE_LIMIT, ACCELERATION_LIMIT])
+        return [-lim.copy() for _ in self.possible_agents], [lim.copy() for _ in self.possible_agents]
+
+    def _distance_infos(self) -> list[dict]:
         d = pair_distances(self._x.reshape(3, 4))  # pairs (0,1), (0,2), (1,2)
         dmin = [min(d[0], d[1]), min(d[0], d[2]), min(d[1], d[2])]
-        for i, a in enumerate(self.possible_agents):
-            infos[a].update(min_distance=float(dmin[i]), collision=bool(dmin[i] < self._collision))
+        return [dict(min_distance=float(m), collision=bool(m < self._collision)) for m in dmin]
+
+    def _reset_info_extras(self) -> list[dict]:
+        """The keys :meth:`step` adds, at reset: the distances of x_0."""
+        return self._distance_infos()
+
+    def step(self, actions):
+        observations, rewards, terminations, truncations, infos = super().step(actions)
+        for a, extra in zip(self.possible_agents, self._distance_infos()):
+            infos[a].update(extra)
         return observations, rewards, terminations, truncations, infos
 
     def deviation(self) -> np.ndarray:
