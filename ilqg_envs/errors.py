@@ -63,3 +63,7 @@ class SingularSystemError(SolverError):
         super().__init__(message)
         self.t = t
         self.condition_number = condition_number
+
+
+class DatasetError(IlqgError, ValueError):
+    """A demonstration dataset does not fit what it is used with (another scenario, regime or horizon)."""
