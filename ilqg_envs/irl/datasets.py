@@ -19,8 +19,8 @@ Noise levels are *relative*: the standard deviation on coordinate j is ``noise``
 sqrt(mean_t (mu_t[j]^2 + Sigma_t[j, j])) (exact, from :func:`~ilqg_envs.core.evaluate.propagate`),
 so one number means the same on every scenario.  ``C`` is: the (p_x, p_y) rows of every car
 (intersection, 4 states per car) or robot (robots, 3 states per robot); for abstract games (the
-paper's linear game, random games, any other :class:`LQGame`) the first ceil(n/2) state
-coordinates.
+paper's linear game, random games, any other :class:`LQGame`) ceil(n/2) fixed orthonormal mixtures
+of the state coordinates (:func:`observation_matrix`).
 
 Scenarios (``game_or_scenario``): ``"paper_linear_game"`` (Section IV.A, unconstrained,
 ``paper_linear_game(seed=game_seed, constrained=False)``), ``"random_game"``
@@ -102,13 +102,18 @@ def resolve_scenario(game_or_scenario, game_seed: int = 0) -> tuple[str, LQGame]
 
 
 def observation_matrix(name: str, n: int) -> np.ndarray:
-    """The ``partial`` regime's C (p, n): positions of cars/robots, else the first ceil(n/2) coordinates."""
+    """The ``partial`` regime's C (p, n): positions of cars/robots, else ceil(n/2) fixed mixtures.
+
+    For abstract games: the first ceil(n/2) rows of the orthogonal factor of the QR decomposition
+    of ``numpy.random.default_rng(0).standard_normal((n, n))`` (a fixed, seed-0 matrix), so every
+    state coordinate is seen only through mixtures, with half of the dimensions missing.
+    """
     block = {"intersection": 4, "robots": 3}.get(name)
     if block is not None and n % block == 0:
         rows = [b * block + a for b in range(n // block) for a in (0, 1)]
-    else:
-        rows = list(range((n + 1) // 2))
-    return np.eye(n)[rows]
+        return np.eye(n)[rows]
+    Qm, _ = np.linalg.qr(np.random.default_rng(0).standard_normal((n, n)))
+    return np.ascontiguousarray(Qm[: (n + 1) // 2])
 
 
 def fingerprint(dynamics: LinearGaussianDynamics) -> str:
@@ -267,7 +272,7 @@ def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, 
         sx, su = noise * xs, noise * us
     if regime == "partial":
         C = observation_matrix(name, n)
-        sx = noise * (C @ xs)
+        sx = noise * np.sqrt((C ** 2) @ (xs ** 2))  # the RMS of each observed mixture, coordinates independent
     if regime == "incomplete":
         T_obs = game.T // 2
         if T_obs < 1:

@@ -86,6 +86,8 @@ def quadratic_rewards(costs: QuadraticCosts) -> list:
 
         def reward(x, u, x_next, t):
             ui = u[:, s]
+            if Q.shape[0] == 1:  # time-invariant costs without a fixed horizon
+                t = np.zeros_like(t)
             return -(np.einsum("bn,bnk,bk->b", x_next, Q[t], x_next) + np.einsum("bn,bn->b", l[t], x_next)
                      + np.einsum("bm,bmk,bk->b", ui, R[t], ui))
 

@@ -19,7 +19,9 @@ J_i(sigma*_h)) / |J_i(sigma*_h)|, where sigma*_h is the true costs' equilibrium 
 sigma_hat_h the recovered costs' equilibrium on D_h (or the kept policy); the total is
 sum_i (J_i(sigma_hat_h) - J_i(sigma*_h)) / sum_i |J_i(sigma*_h)|.  The paper's Definition 2 bounds
 the same difference of expected costs.  A single player's regret can be negative in a game (the
-others' changes can help it); the total is what the leaderboard ranks.  If the recovered costs
+others' changes can help it), and so can the total; the leaderboard ranks the magnitude
+``transfer_error`` = sum_i |J_i(sigma_hat_h) - J_i(sigma*_h)| / sum_i |J_i(sigma*_h)| (the quantity
+Definition 2 bounds, per player), through its median over h, ``Score.transfer_regret``.  If the recovered costs
 have no equilibrium on D_h (singular stacked system), that system's regret is ``inf``.
 ``nominal_regret`` is the same total on the nominal dynamics (epsilon = 0).
 """
@@ -49,6 +51,7 @@ class Score:
         policy_deviation, mean_state_deviation, mean_input_deviation: reproduction (floats).
         regret: (H, N) relative per-agent transfer regret; regret_total: (H,) relative summed regret.
         epsilons: (H,) the held-out perturbation sizes.
+        transfer_error: (H,) sum_i |J_i(sigma_hat) - J_i(sigma*)| / sum_i |J_i(sigma*)|.
         nominal_regret: summed relative regret on the nominal dynamics (epsilon = 0).
         fit_r2: (N,) R^2 of the quadratic fit (rewards only), else None.
     """
@@ -63,10 +66,15 @@ class Score:
     nominal_regret: float
     fit_r2: np.ndarray | None = None
 
+    transfer_error: np.ndarray | None = None
+
     @property
     def transfer_regret(self) -> float:
-        """Median over the held-out systems of the summed relative regret (the leaderboard number)."""
-        return float(np.median(self.regret_total))
+        """Median over the held-out systems of sum_i |J_i(sigma_hat) - J_i(sigma*)| / sum_i |J_i(sigma*)|.
+
+        The leaderboard number (signed totals can cancel between players, so it ranks magnitudes).
+        """
+        return float(np.median(self.transfer_error))
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -154,7 +162,7 @@ def score(dataset: Dataset, recovered, held_out: HeldOut | None = None) -> Score
         J_star, J_hat = expected_costs(game, truth), expected_costs(game, hat)
         nom = float(np.sum(J_hat - J_star) / np.sum(np.abs(J_star)))
     H, N = len(held), dataset.n_players
-    regret, total = np.full((H, N), np.inf), np.full(H, np.inf)
+    regret, total, err = np.full((H, N), np.inf), np.full(H, np.inf), np.full(H, np.inf)
     for h, dyn in enumerate(held.dynamics):
         g = LQGame(dyn, dataset.true_costs)
         J_star = expected_costs(g, solve_nash(g).strategy)
@@ -164,4 +172,5 @@ def score(dataset: Dataset, recovered, held_out: HeldOut | None = None) -> Score
             continue
         regret[h] = (J_hat - J_star) / np.abs(J_star)
         total[h] = np.sum(J_hat - J_star) / np.sum(np.abs(J_star))
-    return Score(kind, pol, ms, mi, regret, total, np.asarray(held.epsilons, float), nom, r2)
+        err[h] = np.sum(np.abs(J_hat - J_star)) / np.sum(np.abs(J_star))
+    return Score(kind, pol, ms, mi, regret, total, np.asarray(held.epsilons, float), nom, r2, err)

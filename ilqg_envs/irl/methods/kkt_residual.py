@@ -65,6 +65,35 @@ def residual_matrix(dyn, X: np.ndarray, U: np.ndarray, basis: CostBasis, i: int,
     return np.einsum("erp,erq->pq", PG, PG)
 
 
+def _polish(Gram, th, lo, rf):
+    """The exact equality-constrained least-squares solution on the weights not held at a bound.
+
+    Kept only if it stays within the bounds and does not raise the residual (the conic solver's
+    answer is accurate to its tolerance, ~1e-6; this step makes it exact on the active set).
+    """
+    fin = np.isfinite(lo)
+    free = ~(fin & (th <= lo + 1e-7 * max(1.0, np.abs(th).max())))
+    if not free[rf].any():
+        return th
+    a = np.zeros(th.size)
+    a[rf] = 1.0
+    idx = np.flatnonzero(free)
+    Gf = Gram[np.ix_(idx, idx)]
+    K = np.block([[Gf, a[idx, None]], [a[None, idx], np.zeros((1, 1))]])
+    fixed = th.copy()
+    fixed[idx] = 0.0
+    rhs = np.concatenate([-Gram[idx] @ fixed, [len(rf) - a @ fixed]])
+    try:
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0][:-1]
+    except np.linalg.LinAlgError:
+        return th
+    cand = fixed.copy()
+    cand[idx] = sol
+    if np.any(cand[fin] < lo[fin] - 1e-12) or cand @ Gram @ cand > th @ Gram @ th + 1e-15:
+        return th
+    return cand
+
+
 def fit_theta(dataset, basis: str = "auto") -> tuple[np.ndarray, CostBasis]:
     """(the fitted weights theta, the :class:`~ilqg_envs.irl.basis.CostBasis`)."""
     import cvxpy as cp
@@ -88,7 +117,7 @@ def fit_theta(dataset, basis: str = "auto") -> tuple[np.ndarray, CostBasis]:
         prob.solve(solver="CLARABEL")
         if prob.status not in ("optimal", "optimal_inaccurate") or th.value is None:
             raise SolverError(f"kkt_residual: the QP of player {i} ended with status {prob.status!r}")
-        out.append(np.maximum(np.asarray(th.value, float), lo))
+        out.append(_polish(Gram, np.maximum(np.asarray(th.value, float), lo), lo, rf))
     return np.concatenate(out), B
 
 

@@ -1,0 +1,323 @@
+"""The reward-recovery benchmark for inverse games: every method x regime x scenario x dataset seed.
+
+    python -m baselines.experiments.irl_benchmark --quick     # every scenario/regime/method, 1 seed, n = 30
+    python -m baselines.experiments.irl_benchmark             # the benchmark: 5 seeds, n = 100, curves
+    python -m baselines.experiments.irl_benchmark --full      # the same (the default is the full size)
+
+Each cell (:func:`irl_cell`) builds a dataset with :func:`ilqg_envs.irl.make_dataset`, fits one
+method of :data:`ilqg_envs.irl.METHODS`, scores it with :func:`ilqg_envs.irl.score` on the fixed
+held-out dynamics, and computes the EPIC distance of reward outputs to the true costs on a
+coverage set of 50 episodes of the true equilibrium.  Cells run through
+:func:`baselines.sweep.run_sweep` into ``cells.jsonl`` (resumable: finished cells are not redone).
+
+Outputs in ``--out`` (default ``results/irl``): ``cells.jsonl``, ``leaderboard.csv`` and
+``leaderboard.md`` (median and 95% percentile-bootstrap CI over dataset seeds of every score, at
+n = ``n_episodes``), ``results.json`` (the leaderboard, the goal checks, per-cell timings and the
+extrapolated time of the full benchmark, with provenance), ``sample_complexity.png`` (transfer
+regret against n per method) and ``epic_vs_regret.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from baselines.results import run_metadata, write_csv, write_json
+from baselines.sweep import run_sweep
+
+METRICS = ("transfer_regret", "nominal_regret", "policy_deviation", "mean_state_deviation", "mean_input_deviation",
+           "epic")
+GOAL_SCENARIOS = ("intersection", "robots")
+GOAL_REGIMES = ("partial", "incomplete")
+
+
+@dataclass
+class IRLBenchmarkConfig:
+    """What to run.  ``seeds`` are the dataset seeds; ``method_options`` go to each method's ``fit``."""
+
+    scenarios: tuple = ("paper_linear_game", "random_game", "intersection", "robots")
+    regimes: tuple = ("policy", "full_state", "noisy", "partial", "incomplete")
+    methods: tuple = ("algorithm1", "behaviour_cloning", "kkt_residual", "max_likelihood")
+    seeds: tuple = (0, 1, 2, 3, 4)
+    n_episodes: int = 100
+    sample_sizes: tuple = (10, 30, 100, 300, 1000)
+    sample_regime: str = "noisy"
+    sample_scenarios: tuple = ("paper_linear_game", "robots")
+    method_options: dict = field(default_factory=lambda: {"max_likelihood": {"maxiter": 50}})
+    epic_episodes: int = 50
+    bootstrap: int = 2000
+    executor: str = "process"
+    max_workers: int = 2
+
+    @classmethod
+    def quick(cls) -> "IRLBenchmarkConfig":
+        return cls(seeds=(0,), n_episodes=30, sample_sizes=(10, 30), sample_scenarios=("paper_linear_game",))
+
+
+@dataclass
+class IRLBenchmarkResult:
+    config: IRLBenchmarkConfig
+    rows: list
+    leaderboard: list
+    goals: dict
+    timing: dict
+
+
+def cells_of(cfg: IRLBenchmarkConfig) -> list[dict]:
+    """The sweep's cells: the leaderboard grid at n_episodes plus the sample-complexity grid (deduplicated)."""
+    cells, seen = [], set()
+
+    def add(sc, reg, m, n, s):
+        key = (sc, reg, m, n, s)
+        if key not in seen:
+            seen.add(key)
+            cells.append({"scenario": sc, "regime": reg, "method": m, "n_episodes": int(n), "seed": int(s),
+                          "options": cfg.method_options.get(m, {}), "epic_episodes": cfg.epic_episodes})
+
+    for sc in cfg.scenarios:
+        for reg in cfg.regimes:
+            for m in cfg.methods:
+                for s in cfg.seeds:
+                    add(sc, reg, m, cfg.n_episodes, s)
+    for sc in cfg.sample_scenarios:
+        for n in cfg.sample_sizes:
+            for m in cfg.methods:
+                for s in cfg.seeds:
+                    add(sc, cfg.sample_regime, m, n, s)
+    return cells
+
+
+def irl_cell(cell: dict) -> dict:
+    """One dataset, one method: fit, score, EPIC (a top-level function, so every executor can run it)."""
+    import warnings
+
+    import ilqg_envs.irl as irl
+    from ilqg_envs.core.game import QuadraticCosts
+    from ilqg_envs.irl.rewards import coverage_of
+
+    out = {k: float("nan") for k in METRICS}
+    t0 = time.perf_counter()
+    ds = irl.make_dataset(cell["scenario"], cell["regime"], cell["n_episodes"], seed=cell["seed"])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            rec = irl.METHODS[cell["method"]](ds, **cell.get("options", {}))
+        out["fit_seconds"] = time.perf_counter() - t0
+        s = irl.score(ds, rec)
+        out.update(transfer_regret=s.transfer_regret, nominal_regret=s.nominal_regret,
+                   policy_deviation=s.policy_deviation, mean_state_deviation=s.mean_state_deviation,
+                   mean_input_deviation=s.mean_input_deviation)
+        if isinstance(rec, QuadraticCosts) or not hasattr(rec, "K"):
+            cov = coverage_of(ds, n_episodes=cell.get("epic_episodes", 50), seed=10_000 + cell["seed"])
+            d = irl.epic_distance(ds.true_costs, rec, cov)
+            out["epic"] = float(np.mean(d))
+            out["epic_per_agent"] = d.tolist()
+        out["error"] = ""
+    except Exception as exc:  # noqa: BLE001 -- a failed fit is a result of the benchmark
+        out["error"] = f"{type(exc).__name__}: {exc}"[:300]
+        out.setdefault("fit_seconds", time.perf_counter() - t0)
+    out["seconds"] = time.perf_counter() - t0
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) and k != "transfer_regret" else v)
+            for k, v in out.items()}
+
+
+def bootstrap_median(values, n_boot: int, seed: int = 0) -> tuple[float, float, float]:
+    """(median, 2.5% and 97.5% percentiles of the bootstrap medians); inf/None values count as inf."""
+    v = np.array([np.inf if x is None else x for x in values], float)
+    if v.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    meds = np.median(v[rng.integers(v.size, size=(n_boot, v.size))], axis=1)
+    return float(np.median(v)), float(np.percentile(meds, 2.5)), float(np.percentile(meds, 97.5))
+
+
+def leaderboard(cells: list, rows: list, cfg: IRLBenchmarkConfig) -> list[dict]:
+    groups: dict = {}
+    for c, r in zip(cells, rows):
+        if c["n_episodes"] != cfg.n_episodes:
+            continue
+        groups.setdefault((c["scenario"], c["regime"], c["method"]), []).append(r)
+    out = []
+    for (sc, reg, m), rs in groups.items():
+        row = {"scenario": sc, "regime": reg, "method": m, "n_episodes": cfg.n_episodes, "seeds": len(rs),
+               "failures": sum(1 for r in rs if r.get("error"))}
+        for k in METRICS:
+            vals = [r.get(k) for r in rs]
+            if k == "epic" and all(v is None for v in vals):
+                continue
+            if k in ("nominal_regret",):
+                vals = [None if v is None else abs(v) for v in vals]
+            med, lo, hi = bootstrap_median(vals, cfg.bootstrap)
+            row[k], row[f"{k}_lo"], row[f"{k}_hi"] = med, lo, hi
+        row["fit_seconds"] = float(np.median([r.get("fit_seconds") or 0.0 for r in rs]))
+        out.append(row)
+    return out
+
+
+def check_goals(board: list, cfg: IRLBenchmarkConfig) -> dict:
+    """Issue 13's goals, measured: Algorithm 1 on exact data; max likelihood vs the rest on partial/incomplete."""
+    by = {(r["scenario"], r["regime"], r["method"]): r for r in board}
+    goals = {"algorithm1_exact": {}, "max_likelihood_wins": {}}
+    for sc in ("paper_linear_game", "random_game"):
+        for reg in ("policy", "full_state"):
+            r = by.get((sc, reg, "algorithm1"))
+            if r:
+                goals["algorithm1_exact"][f"{sc}/{reg}"] = {"nominal_regret": r["nominal_regret"],
+                                                           "transfer_regret": r["transfer_regret"],
+                                                           "policy_deviation": r["policy_deviation"]}
+    for sc in GOAL_SCENARIOS:
+        for reg in GOAL_REGIMES:
+            ml = by.get((sc, reg, "max_likelihood"))
+            if not ml:
+                continue
+            others = {m: by[(sc, reg, m)] for m in cfg.methods if m != "max_likelihood" and (sc, reg, m) in by}
+            wins = {m: bool(ml["transfer_regret_hi"] < o["transfer_regret_lo"]) for m, o in others.items()}
+            goals["max_likelihood_wins"][f"{sc}/{reg}"] = {
+                "max_likelihood": [ml["transfer_regret"], ml["transfer_regret_lo"], ml["transfer_regret_hi"]],
+                "others": {m: [o["transfer_regret"], o["transfer_regret_lo"], o["transfer_regret_hi"]]
+                           for m, o in others.items()},
+                "non_overlapping_win": wins, "all": bool(wins) and all(wins.values())}
+    return goals
+
+
+def timing(cells: list, rows: list, cfg: IRLBenchmarkConfig, workers: int) -> dict:
+    """Measured per-cell times and the full benchmark's time extrapolated from them.
+
+    Per (scenario, regime, method) the median measured cell time at its measured n, scaled linearly
+    in n to each cell of the full configuration (an upper bound for Algorithm 1, whose cost barely
+    depends on n), summed and divided by ``workers``.
+    """
+    per: dict = {}
+    for c, r in zip(cells, rows):
+        per.setdefault((c["scenario"], c["regime"], c["method"]), []).append((c["n_episodes"], r.get("seconds") or 0.0))
+    med = {k: (float(np.median([n for n, _ in v])), float(np.median([s for _, s in v]))) for k, v in per.items()}
+    full = IRLBenchmarkConfig()
+    est, missing = 0.0, 0
+    for c in cells_of(full):
+        k = (c["scenario"], c["regime"], c["method"])
+        if k not in med:
+            missing += 1
+            continue
+        n0, s0 = med[k]
+        est += s0 * c["n_episodes"] / n0
+    total = float(sum(r.get("seconds") or 0.0 for r in rows))
+    by_method = {m: float(np.median([r.get("seconds") or 0.0 for c, r in zip(cells, rows) if c["method"] == m]))
+                 for m in cfg.methods}
+    return {"cells": len(rows), "cell_seconds_total": total, "median_cell_seconds_by_method": by_method,
+            "full_benchmark_cells": len(cells_of(full)), "full_benchmark_estimate_seconds": est / workers,
+            "full_benchmark_cells_without_measurement": missing, "workers": workers}
+
+
+def run(cfg: IRLBenchmarkConfig, out: Path, progress: bool = True) -> IRLBenchmarkResult:
+    cells = cells_of(cfg)
+    rows = run_sweep(irl_cell, cells, out / "cells.jsonl", executor=cfg.executor, max_workers=cfg.max_workers,
+                     progress=progress, desc="irl-benchmark")
+    board = leaderboard(cells, rows, cfg)
+    goals = check_goals(board, cfg)
+    tm = timing(cells, rows, cfg, cfg.max_workers if cfg.executor != "serial" else 1)
+    return IRLBenchmarkResult(cfg, [dict(cell=c, **r) for c, r in zip(cells, rows)], board, goals, tm)
+
+
+def _fmt(v) -> str:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "-"
+    return f"{v:.3g}"
+
+
+def leaderboard_markdown(board: list) -> str:
+    lines = ["| scenario | regime | method | transfer regret [95% CI] | policy dev. | EPIC | fails |",
+             "|---|---|---|---|---|---|---|"]
+    for r in sorted(board, key=lambda r: (r["scenario"], r["regime"], r.get("transfer_regret", np.inf))):
+        ci = f"{_fmt(r['transfer_regret'])} [{_fmt(r['transfer_regret_lo'])}, {_fmt(r['transfer_regret_hi'])}]"
+        lines.append(f"| {r['scenario']} | {r['regime']} | {r['method']} | {ci} | {_fmt(r['policy_deviation'])} | "
+                     f"{_fmt(r.get('epic'))} | {r['failures']}/{r['seeds']} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(res: IRLBenchmarkResult, out: Path, command: str | None = None) -> list[Path]:
+    from ilqg_envs.core.io import atomic_write_bytes
+
+    meta = run_metadata(res.config, seeds=list(res.config.seeds), command=command)
+    paths = [write_csv(out / "leaderboard.csv", res.leaderboard, meta),
+             write_json(out / "results.json", {"leaderboard": res.leaderboard, "goals": res.goals,
+                                               "timing": res.timing}, meta)]
+    md = out / "leaderboard.md"
+    atomic_write_bytes(md, leaderboard_markdown(res.leaderboard).encode())
+    paths.append(md)
+    paths += plot(res, out)
+    return paths
+
+
+def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
+    from baselines.plotting import _plt, save_figure
+
+    plt = _plt()
+    cfg = res.config
+    paths = []
+    scs = list(cfg.sample_scenarios)
+    if scs:
+        fig, axes = plt.subplots(1, len(scs), figsize=(5 * len(scs), 3.6), squeeze=False)
+        for ax, sc in zip(axes[0], scs):
+            for m in cfg.methods:
+                xs, med, lo, hi = [], [], [], []
+                for n in cfg.sample_sizes:
+                    vals = [r["transfer_regret"] for r in res.rows if r["cell"]["scenario"] == sc and r["cell"]["method"] == m
+                            and r["cell"]["regime"] == cfg.sample_regime and r["cell"]["n_episodes"] == n]
+                    if vals:
+                        a, b, c = bootstrap_median(vals, cfg.bootstrap)
+                        if np.isfinite(a):
+                            xs.append(n), med.append(a), lo.append(b), hi.append(c)
+                if xs:
+                    ax.plot(xs, med, "o-", label=m)
+                    ax.fill_between(xs, np.minimum(lo, 1e6), np.minimum(hi, 1e6), alpha=0.2)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("episodes n")
+            ax.set_ylabel("transfer regret (median, 95% CI)")
+            ax.set_title(f"{sc}, {cfg.sample_regime}")
+        axes[0][0].legend(fontsize=7)
+        paths.append(save_figure(fig, out / "sample_complexity.png"))
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for m in cfg.methods:
+        pts = [(r["epic"], r["transfer_regret"]) for r in res.rows if r["cell"]["method"] == m
+               and r.get("epic") is not None and r.get("transfer_regret") is not None and np.isfinite(r["transfer_regret"])]
+        if pts:
+            e, t = zip(*pts)
+            ax.scatter(e, np.maximum(t, 1e-16), s=10, label=m, alpha=0.6)
+    ax.set_yscale("log")
+    ax.set_xlabel("EPIC distance to the true reward (mean over agents)")
+    ax.set_ylabel("transfer regret")
+    ax.legend(fontsize=7)
+    paths.append(save_figure(fig, out / "epic_vs_regret.png"))
+    return paths
+
+
+def main(argv=None) -> IRLBenchmarkResult:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="1 seed, n = 30, every scenario/regime/method (~10 min)")
+    g.add_argument("--full", action="store_true", help="the full benchmark (the default size)")
+    p.add_argument("--out", type=Path, default=Path("results/irl"), help="output folder")
+    p.add_argument("--executor", default="process", choices=("serial", "process", "ray"))
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args(argv)
+    cfg = IRLBenchmarkConfig.quick() if args.quick else IRLBenchmarkConfig()
+    cfg = dataclasses.replace(cfg, executor=args.executor, max_workers=args.workers)
+    t0 = time.perf_counter()
+    res = run(cfg, args.out)
+    paths = write_outputs(res, args.out, command="python -m baselines.experiments.irl_benchmark " + " ".join(argv or []))
+    print(leaderboard_markdown(res.leaderboard))
+    print(f"wall time {time.perf_counter() - t0:.1f} s; estimated full benchmark "
+          f"{res.timing['full_benchmark_estimate_seconds'] / 60:.1f} min on {res.timing['workers']} workers")
+    for path in paths:
+        print(path)
+    return res
+
+
+if __name__ == "__main__":
+    main()
