@@ -72,6 +72,13 @@ HELD_OUT_SEEDS = (90001, 90002, 90003)
 _OPTIONS = ("noise", "game_seed")
 
 
+def _version() -> str:
+    """The package version (the package root is imported before any of its submodules)."""
+    import sys
+
+    return str(getattr(sys.modules.get("ilqg_envs"), "__version__", "unknown"))
+
+
 def resolve_scenario(game_or_scenario, game_seed: int = 0) -> tuple[str, LQGame]:
     """(scenario name, unconstrained :class:`LQGame`) of a scenario name, scenario object or game."""
     from ..scenarios import intersection_game, paper_linear_game, random_game, unicycle_game
@@ -201,9 +208,7 @@ class Dataset:
         return [self.inputs[..., s] for s in self.dynamics.input_slices]
 
     def provenance(self) -> dict:
-        import ilqg_envs
-
-        return {"format": FORMAT_TAG, "format_version": FORMAT_VERSION, "package_version": ilqg_envs.__version__,
+        return {"format": FORMAT_TAG, "format_version": FORMAT_VERSION, "package_version": _version(),
                 "scenario": self.scenario, "regime": self.regime, "seed": int(self.seed),
                 "n_episodes": int(self.n_episodes), "T": int(self.T), "T_obs": int(self.T_obs),
                 "input_dims": list(self.input_dims), "options": dict(self.options), "fingerprint": self.fingerprint,
@@ -283,12 +288,10 @@ def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, 
     if regime != "partial":
         inputs = U[:, :T_obs] + su * rng.standard_normal(U[:, :T_obs].shape)
     opts = {"noise": float(noise), "game_seed": int(game_seed)}
-    import ilqg_envs
-
     return Dataset(scenario=name, regime=regime, seed=int(seed), dynamics=game.dynamics, observation_matrix=C,
                    obs_noise_std=sx, input_noise_std=su, observations=Y, inputs=inputs,
                    strategy=strategy if regime == "policy" else None, true_costs=game.costs,
-                   true_strategy=strategy, options=opts, version=ilqg_envs.__version__)
+                   true_strategy=strategy, options=opts, version=_version())
 
 
 # ----------------------------------------------------------------------------------------------
