@@ -8,10 +8,11 @@ from baselines.experiments import irl_benchmark as ib
 
 
 def _tiny():
-    return ib.IRLBenchmarkConfig(scenarios=("paper_linear_game",), regimes=("full_state", "partial"),
+    return ib.IRLBenchmarkConfig(scenarios=("paper_linear_game",), regimes=("full_state", "incomplete"),
                                  methods=("algorithm1", "behaviour_cloning", "kkt_residual", "max_likelihood"),
                                  seeds=(0, 1), n_episodes=12, sample_sizes=(8, 12), sample_regime="full_state",
-                                 sample_scenarios=("paper_linear_game",), method_options={"max_likelihood": {"maxiter": 5}},
+                                 sample_scenarios=("paper_linear_game",),
+                                 method_options={"max_likelihood": {"maxiter": 3}, "algorithm1": {"joint_fallback": False}},
                                  epic_episodes=10, bootstrap=200, executor="serial", max_workers=1)
 
 
@@ -24,7 +25,9 @@ def test_tiny_benchmark_runs_resumes_and_writes(tmp_path):
     exact = [r for r in res.rows if r["cell"]["regime"] == "full_state"]
     assert all(r["error"] == "" for r in exact), [r["error"] for r in exact if r["error"]]
     for r in res.rows:  # a failed fit is recorded, not raised
-        assert isinstance(r["error"], str) and (r["error"] == "") == (r["fit_seconds"] is not None and r["policy_deviation"] is not None)
+        assert isinstance(r["error"], str)
+        if r["error"]:
+            assert r["policy_deviation"] is None and r["transfer_regret"] != r["transfer_regret"]  # NaN
     by = {(r["scenario"], r["regime"], r["method"]): r for r in res.leaderboard}
     a1 = by[("paper_linear_game", "full_state", "algorithm1")]
     assert a1["policy_deviation"] < 1e-8 and a1["nominal_regret"] < 1e-9

@@ -10,6 +10,11 @@ held-out dynamics, and computes the EPIC distance of reward outputs to the true 
 coverage set of 50 episodes of the true equilibrium.  Cells run through
 :func:`baselines.sweep.run_sweep` into ``cells.jsonl`` (resumable: finished cells are not redone).
 
+``--scenarios``, ``--regimes`` and ``--no-curves`` run a part of the grid.  Algorithm 1 runs
+with ``joint_fallback=False`` (its all-stages fallback problem takes minutes on the
+intersection's reconstructed partial-data policies; without it a failed stage is reported in the
+identification and the costs are scored as they are), max likelihood with ``maxiter=50``.
+
 Outputs in ``--out`` (default ``results/irl``): ``cells.jsonl``, ``leaderboard.csv`` and
 ``leaderboard.md`` (median and 95% percentile-bootstrap CI over dataset seeds of every score, at
 n = ``n_episodes``), ``results.json`` (the leaderboard, the goal checks, per-cell timings and the
@@ -48,7 +53,8 @@ class IRLBenchmarkConfig:
     sample_sizes: tuple = (10, 30, 100, 300, 1000)
     sample_regime: str = "noisy"
     sample_scenarios: tuple = ("paper_linear_game", "robots")
-    method_options: dict = field(default_factory=lambda: {"max_likelihood": {"maxiter": 50}})
+    method_options: dict = field(default_factory=lambda: {"max_likelihood": {"maxiter": 50},
+                                                          "algorithm1": {"joint_fallback": False}})
     epic_episodes: int = 50
     bootstrap: int = 2000
     executor: str = "process"
@@ -305,9 +311,18 @@ def main(argv=None) -> IRLBenchmarkResult:
     p.add_argument("--out", type=Path, default=Path("results/irl"), help="output folder")
     p.add_argument("--executor", default="process", choices=("serial", "process", "ray"))
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--scenarios", help="comma-separated subset of the scenarios (default: all four)")
+    p.add_argument("--regimes", help="comma-separated subset of the regimes (default: all five)")
+    p.add_argument("--no-curves", action="store_true", help="skip the sample-complexity grid")
     args = p.parse_args(argv)
     cfg = IRLBenchmarkConfig.quick() if args.quick else IRLBenchmarkConfig()
     cfg = dataclasses.replace(cfg, executor=args.executor, max_workers=args.workers)
+    if args.scenarios:
+        cfg = dataclasses.replace(cfg, scenarios=tuple(args.scenarios.split(",")))
+    if args.regimes:
+        cfg = dataclasses.replace(cfg, regimes=tuple(args.regimes.split(",")))
+    if args.no_curves:
+        cfg = dataclasses.replace(cfg, sample_scenarios=())
     t0 = time.perf_counter()
     res = run(cfg, args.out)
     paths = write_outputs(res, args.out, command="python -m baselines.experiments.irl_benchmark " + " ".join(argv or []))

@@ -187,11 +187,16 @@ class Dataset:
         return self.dynamics.input_dims
 
     @property
-    def full_state(self) -> bool:
-        """States observed exactly (C = I, no noise) with their inputs over the whole horizon."""
-        return (self.inputs is not None and self.T_obs == self.T and self.observation_matrix.shape[0] == self.n_states
+    def exact_observations(self) -> bool:
+        """States observed exactly (C = I, no noise) with their exact inputs (over the observed steps)."""
+        return (self.inputs is not None and self.observation_matrix.shape[0] == self.n_states
                 and np.array_equal(self.observation_matrix, np.eye(self.n_states))
                 and not np.any(self.obs_noise_std) and not np.any(self.input_noise_std))
+
+    @property
+    def full_state(self) -> bool:
+        """Exact states and inputs over the whole horizon."""
+        return self.exact_observations and self.T_obs == self.T
 
     @property
     def fingerprint(self) -> str:

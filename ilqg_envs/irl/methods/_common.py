@@ -75,10 +75,7 @@ def reconstruct(dataset: Dataset):
     """States (E, T_obs+1, n) and joint inputs (E, T_obs, M) for methods that need them (module docstring)."""
     ds = dataset
     n, T_obs, M = ds.n_states, ds.T_obs, sum(ds.input_dims)
-    exact = (ds.inputs is not None and ds.observation_matrix.shape[0] == n
-             and np.array_equal(ds.observation_matrix, np.eye(n))
-             and not np.any(ds.obs_noise_std) and not np.any(ds.input_noise_std))
-    if exact:
+    if ds.exact_observations:
         return ds.observations, ds.inputs
     dyn, C = ds.dynamics, ds.observation_matrix
     sy, su = noise_levels(ds)
