@@ -8,7 +8,7 @@ import pytest
 import ilqg_envs.irl as irl
 from ilqg_envs.core.game import LinearGaussianDynamics, LQGame, QuadraticCosts
 from ilqg_envs.core.nash import solve_nash
-from ilqg_envs.errors import DatasetError
+from ilqg_envs.errors import DatasetError, GameDimensionError, InvalidGameError
 from ilqg_envs.irl.basis import cost_basis, diagonal_basis, scenario_basis
 from ilqg_envs.irl.methods import kkt_residual, max_likelihood
 from ilqg_envs.scenarios import random_game
@@ -19,6 +19,19 @@ def test_method_names():
     for fit in irl.METHODS.values():
         with pytest.raises(DatasetError, match="Dataset"):
             fit("not a dataset")
+
+
+def test_hand_edited_datasets_are_checked():
+    ds = irl.make_dataset("paper_linear_game", "full_state", 6, seed=0)
+    bad = ds.observations.copy()
+    bad[2, 3, 1] = np.nan
+    for fit in irl.METHODS.values():
+        with pytest.raises(InvalidGameError, match="observations"):
+            fit(dataclasses.replace(ds, observations=bad))
+    with pytest.raises(GameDimensionError, match="inputs"):
+        irl.METHODS["behaviour_cloning"](dataclasses.replace(ds, inputs=ds.inputs[:, :-1]))
+    with pytest.raises(GameDimensionError, match="observations"):
+        irl.score(dataclasses.replace(ds, observations=ds.observations[0]), ds.true_costs)
 
 
 @pytest.mark.parametrize("regime", ["policy", "full_state"])

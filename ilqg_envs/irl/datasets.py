@@ -202,6 +202,24 @@ class Dataset:
     def fingerprint(self) -> str:
         return fingerprint(self.dynamics)
 
+    def validate(self) -> "Dataset":
+        """Raise unless the arrays fit together and are finite (a hand-edited dataset); return self."""
+        E, T1, p = np.shape(self.observations) if np.ndim(self.observations) == 3 else (None, None, None)
+        if E is None or T1 < 2 or T1 - 1 > self.T:
+            raise GameDimensionError(f"observations: expected shape (E, T_obs + 1, p) with 1 <= T_obs <= {self.T}, "
+                                     f"found {np.shape(self.observations)}")
+        if np.shape(self.observation_matrix) != (p, self.n_states) or np.shape(self.obs_noise_std) != (p,):
+            raise GameDimensionError(f"observation_matrix: expected shape ({p}, {self.n_states}) and obs_noise_std "
+                                     f"({p},), found {np.shape(self.observation_matrix)} and {np.shape(self.obs_noise_std)}")
+        M = sum(self.input_dims)
+        if self.inputs is not None and np.shape(self.inputs) != (E, T1 - 1, M):
+            raise GameDimensionError(f"inputs: expected shape ({E}, {T1 - 1}, {M}), found {np.shape(self.inputs)}")
+        for name in ("observations", "inputs", "observation_matrix", "obs_noise_std", "input_noise_std"):
+            a = getattr(self, name)
+            if a is not None and not np.all(np.isfinite(a)):
+                raise InvalidGameError(f"{name}: expected finite values, found NaN or inf")
+        return self
+
     def true_game(self) -> LQGame:
         """The ground-truth game (scoring only)."""
         return LQGame(self.dynamics, self.true_costs)

@@ -139,6 +139,7 @@ def score(dataset: Dataset, recovered, held_out: HeldOut | None = None) -> Score
     """
     if not isinstance(dataset, Dataset):
         raise DatasetError(f"dataset: expected a Dataset, found {type(dataset).__name__}")
+    dataset.validate()
     held = held_out_dynamics(dataset) if held_out is None else held_out
     if not isinstance(held, HeldOut):
         raise DatasetError(f"held_out: expected a HeldOut (held_out_dynamics), found {type(held).__name__}")

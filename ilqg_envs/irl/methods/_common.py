@@ -27,7 +27,7 @@ def require_dataset(dataset) -> Dataset:
     if not isinstance(dataset, Dataset):
         raise DatasetError(f"dataset: expected an ilqg_envs.irl Dataset (make_dataset / load_dataset), found "
                            f"{type(dataset).__name__}")
-    return dataset
+    return dataset.validate()
 
 
 def extend_strategy(K: np.ndarray, alpha: np.ndarray, T: int, dims) -> AffineStrategy:
