@@ -13,7 +13,8 @@ coverage set of 50 episodes of the true equilibrium.  Cells run through
 ``--scenarios``, ``--regimes`` and ``--no-curves`` run a part of the grid.  Algorithm 1 runs
 with ``joint_fallback=False`` (its all-stages fallback problem takes minutes on the
 intersection's reconstructed partial-data policies; without it a failed stage is reported in the
-identification and the costs are scored as they are), max likelihood with ``maxiter=50``.
+identification and the costs are scored as they are), max likelihood with ``maxiter=200``
+(``--quick``: 50).
 
 Outputs in ``--out`` (default ``results/irl``): ``cells.jsonl``, ``leaderboard.csv`` and
 ``leaderboard.md`` (median and 95% percentile-bootstrap CI over dataset seeds of every score, at
@@ -53,7 +54,7 @@ class IRLBenchmarkConfig:
     sample_sizes: tuple = (10, 30, 100, 300, 1000)
     sample_regime: str = "noisy"
     sample_scenarios: tuple = ("paper_linear_game", "robots")
-    method_options: dict = field(default_factory=lambda: {"max_likelihood": {"maxiter": 50},
+    method_options: dict = field(default_factory=lambda: {"max_likelihood": {"maxiter": 200},
                                                           "algorithm1": {"joint_fallback": False}})
     epic_episodes: int = 50
     bootstrap: int = 2000
@@ -62,7 +63,8 @@ class IRLBenchmarkConfig:
 
     @classmethod
     def quick(cls) -> "IRLBenchmarkConfig":
-        return cls(seeds=(0,), n_episodes=30, sample_sizes=(10, 30), sample_scenarios=("paper_linear_game",))
+        return cls(seeds=(0,), n_episodes=30, sample_sizes=(10, 30), sample_scenarios=("paper_linear_game",),
+                   method_options={"max_likelihood": {"maxiter": 50}, "algorithm1": {"joint_fallback": False}})
 
 
 @dataclass
