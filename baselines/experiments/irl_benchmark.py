@@ -327,7 +327,10 @@ def main(argv=None) -> IRLBenchmarkResult:
         cfg = dataclasses.replace(cfg, sample_scenarios=())
     t0 = time.perf_counter()
     res = run(cfg, args.out)
-    paths = write_outputs(res, args.out, command="python -m baselines.experiments.irl_benchmark " + " ".join(argv or []))
+    import sys
+
+    given = sys.argv[1:] if argv is None else list(argv)
+    paths = write_outputs(res, args.out, command="python -m baselines.experiments.irl_benchmark " + " ".join(given))
     print(leaderboard_markdown(res.leaderboard))
     print(f"wall time {time.perf_counter() - t0:.1f} s; estimated full benchmark "
           f"{res.timing['full_benchmark_estimate_seconds'] / 60:.1f} min on {res.timing['workers']} workers")
