@@ -140,8 +140,10 @@ def bootstrap_median(values, n_boot: int, seed: int = 0) -> tuple[float, float, 
     if v.size == 0:
         return float("nan"), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
-    meds = np.median(v[rng.integers(v.size, size=(n_boot, v.size))], axis=1)
-    return float(np.median(v)), float(np.percentile(meds, 2.5)), float(np.percentile(meds, 97.5))
+    meds = np.sort(np.median(v[rng.integers(v.size, size=(n_boot, v.size))], axis=1))
+    # percentiles by order statistics (np.percentile interpolates, and inf - inf is NaN)
+    lo, hi = meds[int(np.floor(0.025 * (n_boot - 1)))], meds[int(np.ceil(0.975 * (n_boot - 1)))]
+    return float(np.median(v)), float(lo), float(hi)
 
 
 def leaderboard(cells: list, rows: list, cfg: IRLBenchmarkConfig) -> list[dict]:
