@@ -41,16 +41,18 @@ REPRODUCTIONS = {
     "example1": ("reproduce_example1.py", "Example 1: the chance-constrained intersection, identified"),
     "authors-fig5": ("authors_fig5.py", "Fig. 5 on the authors' published intersection game and ours"),
     "rl-benchmark": ("rl_benchmark.py", "RL benchmark: PPO/SAC scored against the exact equilibrium"),
+    "irl-benchmark": ("irl_benchmark.py", "Reward-recovery benchmark: inverse methods on exact ground truth"),
 }
 #: Budgets of the RL baselines in ``ilqg reproduce`` (their scripts' full defaults take ~11 min each):
 #: a few minutes on 2 cores, large enough for PPO to come near the optimum on the linear game.
 DEMO_BUDGETS = {
     "baselines": ["--timesteps", "30000", "--eval-episodes", "100"],
     "transfer-baselines": ["--timesteps", "20000", "--realisations", "3", "--episodes", "30"],
-    "rl-benchmark": ["--quick"],  # the full benchmark takes ~3 h on 2 cores: `ilqg reproduce rl-benchmark --full`
+    "rl-benchmark": ["--quick"],
+    "irl-benchmark": ["--quick"],  # the full benchmark takes 1-2 h on 2 cores: `ilqg reproduce irl-benchmark --full`  # the full benchmark takes ~3 h on 2 cores: `ilqg reproduce rl-benchmark --full`
 }
 #: Flags a part needs for ``--full`` (the others run their full size without flags).
-FULL_FLAGS = {"rl-benchmark": ["--full"]}
+FULL_FLAGS = {"rl-benchmark": ["--full"], "irl-benchmark": ["--full"]}
 BENCHES = ("bench_core.py", "bench_inverse.py", "bench_envs.py", "bench_transfer.py")
 #: a standard error needs two episodes
 MIN_EPISODES = 2

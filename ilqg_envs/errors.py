@@ -80,3 +80,7 @@ class CellFailedError(IlqgError, RuntimeError):
 
 class TornLineWarning(UserWarning):
     """A sweep file ended in a half-written line (its writer was killed mid-write); it was dropped."""
+
+
+class DatasetError(IlqgError, ValueError):
+    """A demonstration dataset does not fit what it is used with (another scenario, regime or horizon)."""
