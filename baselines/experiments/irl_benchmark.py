@@ -264,9 +264,9 @@ def write_outputs(res: IRLBenchmarkResult, out: Path, command: str | None = None
 
 
 def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
-    from baselines.plotting import _plt, save_figure
+    from baselines.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     cfg = res.config
     paths = []
     scs = list(cfg.sample_scenarios)

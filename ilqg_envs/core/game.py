@@ -166,7 +166,7 @@ def _resolve_horizon(candidates: list[tuple[str, np.ndarray, bool]], horizon: in
     return None if T is None else int(T)
 
 
-def _input_slices(input_dims: Sequence[int]) -> tuple[slice, ...]:
+def input_slices_of(input_dims: Sequence[int]) -> tuple[slice, ...]:
     offs = np.concatenate([[0], np.cumsum(input_dims)]).astype(int)
     return tuple(slice(int(offs[i]), int(offs[i + 1])) for i in range(len(input_dims)))
 
@@ -261,7 +261,7 @@ class LinearGaussianDynamics:
     @cached_property
     def input_slices(self) -> tuple[slice, ...]:
         """Slices of the stacked input vector (length M) owned by each player."""
-        return _input_slices(self.input_dims)
+        return input_slices_of(self.input_dims)
 
     def with_horizon(self, T: int) -> "LinearGaussianDynamics":
         """Return these dynamics broadcast to horizon T (self when T already matches)."""
@@ -364,7 +364,7 @@ class QuadraticCosts:
         """
         M = sum(self.input_dims)
         out = np.zeros((self.R[0].shape[0], M, M))
-        for r, s in zip(self.R, _input_slices(self.input_dims)):
+        for r, s in zip(self.R, input_slices_of(self.input_dims)):
             out[:, s, s] = r
         return _readonly(out)
 
@@ -556,7 +556,7 @@ class AffineStrategy:
 
     @cached_property
     def input_slices(self) -> tuple[slice, ...]:
-        return _input_slices(self.input_dims)
+        return input_slices_of(self.input_dims)
 
     def act(self, t: int, x) -> list[np.ndarray]:
         """Every player's input at time t for a state x (n,) or a batch of states (b, n).

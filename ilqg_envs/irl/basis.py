@@ -163,20 +163,27 @@ def _stack(expansions, base):
 
 
 def _intersection_features():
-    from ..scenarios.intersection import cost_expansion, intersection_scenario
+    from ..scenarios.intersection import intersection_scenario, lq_game_along
 
+    # the game is the re-centred expansion along the linearisation trajectory (its costs Q, l + 2 Q s,
+    # R are linear in the weights: the shift s depends on the dynamics and reference inputs only)
     sc = intersection_scenario()
-    cfg, xs, us = sc.config, sc.reference_states, sc.reference_inputs
+    cfg, xs, us = sc.config, sc.linearisation_car_states, sc.linearisation_car_inputs
     zero = dataclasses.replace(cfg, goal_weights=(0.0, 0.0, 0.0, 0.0), input_weight=1.0, speed_weight=0.0,
                                wall_weight=0.0, proximity_weight=0.0)
-    base = cost_expansion(zero, xs, us)
+
+    def exp(c):
+        g = lq_game_along(c, xs, us).costs
+        return np.stack(g.Q), np.stack(g.l), np.stack(g.R)
+
+    base = exp(zero)
     exps = []
     for c, nm in enumerate(("goal_px", "goal_py", "goal_theta", "goal_v")):
         gw = [0.0] * 4
         gw[c] = 1.0
-        exps.append((nm, cost_expansion(dataclasses.replace(zero, goal_weights=tuple(gw)), xs, us)))
+        exps.append((nm, exp(dataclasses.replace(zero, goal_weights=tuple(gw)))))
     for nm in ("speed_weight", "wall_weight", "proximity_weight"):
-        exps.append((nm.replace("_weight", ""), cost_expansion(dataclasses.replace(zero, **{nm: 1.0}), xs, us)))
+        exps.append((nm.replace("_weight", ""), exp(dataclasses.replace(zero, **{nm: 1.0}))))
     names = tuple(e[0] for e in exps) + ("input",)
     return sc.game.dynamics, _stack(exps, base), names
 

@@ -51,7 +51,7 @@ import numpy as np
 from ..core.evaluate import propagate, simulate
 from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..core.io import atomic_write_bytes
-from ..core.nash import _blockdiag_R, solve_nash
+from ..core.nash import solve_nash
 from ..core.transfer import perturb_dynamics
 from ..errors import ConfigError, DatasetError, FileFormatError, GameDimensionError, InvalidGameError
 
@@ -326,7 +326,7 @@ def _arrays(ds: Dataset) -> dict:
     out = {"A": d.A, "B_all": d.B_all, "W": d.W, "mu0": d.mu0, "Sigma0": d.Sigma0,
            "observation_matrix": ds.observation_matrix, "obs_noise_std": ds.obs_noise_std,
            "input_noise_std": ds.input_noise_std, "observations": ds.observations,
-           "true_Q": np.stack(c.Q), "true_l": np.stack(c.l), "true_R_all": _blockdiag_R(list(c.R), d.input_slices),
+           "true_Q": np.stack(c.Q), "true_l": np.stack(c.l), "true_R_all": np.array(c.R_all),
            "true_K_all": st.K_all, "true_alpha_all": st.alpha_all}
     if ds.inputs is not None:
         out["inputs"] = ds.inputs

@@ -20,7 +20,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..core.evaluate import simulate
-from ..core.game import QuadraticCosts, _input_slices
+from ..core.game import QuadraticCosts, input_slices_of
 from ..errors import GameDimensionError, InvalidGameError
 
 __all__ = ["Coverage", "coverage_of", "quadratic_rewards", "as_rewards", "evaluate_rewards", "fit_quadratic"]
@@ -79,7 +79,7 @@ def coverage_of(source, n_episodes: int | None = None, seed: int | None = None) 
 
 def quadratic_rewards(costs: QuadraticCosts) -> list:
     """The N reward callables r_i = -(x'Q^i_t x' + l^i_t'x' + u^i'R^i_t u^i) of ``costs``."""
-    slices = _input_slices(costs.input_dims)
+    slices = input_slices_of(costs.input_dims)
 
     def make(i):
         Q, l, R, s = costs.Q[i], costs.l[i], costs.R[i], slices[i]
@@ -155,7 +155,7 @@ def fit_quadratic(rewards, coverage: Coverage, input_dims) -> tuple[QuadraticCos
     """
     x, u, xn, t = coverage.flat()
     rw = evaluate_rewards(as_rewards(rewards, len(input_dims)), x, u, xn, t)
-    slices = _input_slices(input_dims)
+    slices = input_slices_of(input_dims)
     T, n = coverage.T, coverage.n_states
     onehot = np.eye(T)[t]
     Q, l, R, r2 = [], [], [], np.empty(len(input_dims))
