@@ -133,3 +133,134 @@ def test_input_validation():
         lcp_milp(np.array([[np.inf, 0], [0, 1]]), np.ones(2))
     with pytest.raises(ConfigError, match="method: expected 'lemke', 'milp' or 'auto', found 'pivot'"):
         solve_lcp(np.eye(2), np.ones(2), method="pivot")
+
+
+# ---- the fast path against the implementation it replaced ------------------------------------------
+# The Lemke of ilqg_envs before the speed work (tableau pivots on every row, the lexicographic keys
+# as a list of tableau columns, the final basis re-solved as one n x n system), kept verbatim here
+# as the oracle: the fast path must pivot the same way and return the same z.
+
+def _reference_lexmin_rows(cand, col, keys, tie, prefer=None):
+    for k, key in enumerate(keys):
+        ratios = key[cand] / col[cand]
+        mn = ratios.min()
+        cand = cand[ratios <= mn + tie * max(1.0, abs(mn))]
+        if k == 0 and prefer is not None and prefer in cand:
+            return int(prefer)
+        if cand.size == 1:
+            return int(cand[0])
+    return int(cand[0])
+
+
+def _reference_pivot(tab, r, c):
+    tab[r] /= tab[r, c]
+    col = tab[:, c].copy()
+    col[r] = 0.0
+    tab -= np.outer(col, tab[r])
+
+
+def _reference_lemke(M, q, pivot_tol=1e-11, tie_tol=1e-10):
+    """(status, z, basis, pivots) of the previous implementation."""
+    n = q.size
+    if n == 0 or np.all(q >= 0):
+        return "solved", np.zeros(n), None, 0
+    max_iter = 50 * (n + 1)
+    scale = max(1.0, float(np.abs(M).max()), float(np.abs(q).max()))
+    tab = np.zeros((n, 2 * n + 2))
+    tab[:, :n] = np.eye(n)
+    tab[:, n: 2 * n] = -M / scale
+    tab[:, 2 * n] = -1.0
+    tab[:, 2 * n + 1] = q / scale
+    basis = np.arange(n)
+    z0 = 2 * n
+    r = _reference_lexmin_rows(np.arange(n), np.ones(n), [tab[:, 2 * n + 1]] + [tab[:, k] for k in range(n)], tie_tol)
+    leaving = basis[r]
+    _reference_pivot(tab, r, z0)
+    basis[r] = z0
+    status, it = "max_iterations", 1
+    while it < max_iter:
+        entering = leaving + n if leaving < n else leaving - n
+        col = tab[:, entering]
+        cand = np.flatnonzero(col > pivot_tol * max(np.abs(col).max(), 1e-300))
+        if cand.size == 0:
+            status = "ray_termination"
+            break
+        z0_row = np.flatnonzero(basis == z0)
+        prefer = int(z0_row[0]) if z0_row.size else None
+        keys = [tab[:, 2 * n + 1]] + [tab[:, k] for k in range(n)]
+        r = _reference_lexmin_rows(cand, col, keys, tie_tol, prefer)
+        leaving = basis[r]
+        _reference_pivot(tab, r, entering)
+        basis[r] = entering
+        it += 1
+        if leaving == z0:
+            status = "solved"
+            break
+    z = np.zeros(n)
+    zmask = (basis >= n) & (basis < 2 * n)
+    if status == "solved":
+        full = np.hstack([np.eye(n), -M])
+        xB = np.linalg.solve(full[:, basis], q)
+        z[basis[zmask] - n] = xB[zmask]
+        z = np.maximum(z, 0.0)
+    else:
+        z[basis[zmask] - n] = np.maximum(tab[zmask, 2 * n + 1] * scale, 0.0)
+    return status, z, tuple(int(b) for b in basis), it
+
+
+def _degenerate_lcps(rng, count):
+    """Random LCPs built to tie: small integer M (general, P-matrix or copositive), integer q with zeros
+    and repeats, and planted solutions with degenerate pairs (z_i = w_i = 0)."""
+    for k in range(count):
+        n = int(rng.integers(1, 16))
+        kind = k % 4
+        if kind == 0:  # general integer matrix, ties everywhere
+            M = rng.integers(-2, 3, (n, n)).astype(float)
+            q = rng.integers(-2, 2, n).astype(float)
+        elif kind == 1:  # P-matrix, q in {-1, 0}
+            M = np.eye(n) + np.triu(rng.integers(-2, 3, (n, n)), 1).astype(float)
+            p = rng.permutation(n)
+            M = M[np.ix_(p, p)]
+            q = -rng.integers(0, 2, n).astype(float)
+        elif kind == 2:  # nonnegative (copositive) integer matrix, repeated q
+            M = rng.integers(0, 3, (n, n)).astype(float)
+            q = -np.repeat(rng.integers(0, 3, 1), n).astype(float)
+        else:  # planted degenerate solution of a PSD matrix
+            A = rng.integers(-1, 2, (n, n)).astype(float)
+            M = A @ A.T + np.eye(n)
+            z = np.where(rng.random(n) < 0.4, rng.integers(1, 3, n), 0).astype(float)
+            w = np.where((z == 0) & (rng.random(n) < 0.5), rng.integers(1, 3, n), 0).astype(float)
+            q = w - M @ z
+        yield M, q
+
+
+def test_lemke_fast_path_matches_the_previous_implementation_on_degenerate_lcps():
+    rng = np.random.default_rng(20)
+    seen = set()
+    for M, q in _degenerate_lcps(rng, 240):
+        status, z_ref, basis_ref, it_ref = _reference_lemke(M, q)
+        r = lemke(M, q)
+        seen.add(status)
+        assert r.status == status
+        if status == "solved" and basis_ref is None:
+            assert r.method == "trivial" and np.all(r.z == 0)
+            continue
+        assert r.basis == basis_ref and r.iterations == it_ref  # the same pivots
+        np.testing.assert_allclose(r.z, z_ref, rtol=1e-12, atol=1e-12 * (1 + np.abs(z_ref).max()))
+        if status == "solved":
+            check_solution(M, q, r.z)
+    assert {"solved", "ray_termination"} <= seen
+
+
+def test_lemke_fast_path_matches_milp_on_degenerate_p_matrices():
+    """Independent oracle: a P-matrix LCP has one solution, which the MILP finds by branch and bound."""
+    rng = np.random.default_rng(21)
+    for _ in range(12):
+        n = int(rng.integers(2, 9))
+        M = np.eye(n) + np.triu(rng.integers(-2, 3, (n, n)), 1).astype(float)
+        p = rng.permutation(n)
+        M = M[np.ix_(p, p)]
+        q = -rng.integers(0, 2, n).astype(float)
+        a, b = lemke(M, q), lcp_milp(M, q)
+        assert a.status == b.status == "solved"
+        np.testing.assert_allclose(a.z, b.z, atol=1e-8 * (1 + np.abs(b.z).max()))

@@ -16,8 +16,11 @@ methods:
   every basis stays lexicographically feasible, and no basis repeats: the method terminates in
   finitely many pivots even on degenerate problems.  When the artificial variable z0 ties for
   leaving it is chosen (the usual rule, which ends the run).  The final basis is then re-solved
-  from the original data (one n x n solve), so the returned z is exact to round-off rather
-  than carrying the tableau's accumulated error.
+  from the original data, so the returned z is exact to round-off rather than carrying the
+  tableau's accumulated error; that solve is reduced exactly to the |S| x |S| block of M on
+  the basic z's (S), since the basic w's enter B x_B = q as identity columns.  Cost: each pivot
+  is one rank-one update of the n x (2n + 2) tableau, O(n^2); the ratio test reads the tableau
+  (B^{-1} is its w-block), and no n x n system is solved anywhere.
   Lemke ends either with a solution or on a secondary ray.  For copositive-plus M (e.g. positive
   semidefinite) a ray proves that no solution exists; for a general M it proves nothing, so
   callers such as :func:`ilqg_envs.core.gne.solve_gne` fall back to ``"milp"``.
@@ -108,14 +111,16 @@ def _result(M, q, z, status, method, iterations, basis=None) -> LCPResult:
     return LCPResult(z, w, status, method, int(iterations), comp, feas, basis)
 
 
-def _lexmin_rows(cand: np.ndarray, col: np.ndarray, keys: list, tie: float, prefer: int | None = None) -> int:
+def _lexmin_rows(cand: np.ndarray, col: np.ndarray, tab: np.ndarray, key_cols, tie: float,
+                 prefer: int | None = None) -> int:
     """Lexicographic minimum ratio test over rows ``cand`` (all with col > 0).
 
-    ``keys`` is the list of columns [rhs, B^{-1}[:, 0], ...]; ties in a key (within ``tie``
-    relative) are broken by the next.  ``prefer`` (the row of z0) wins any tie in the first key.
+    The keys are the tableau columns ``key_cols`` in order, [rhs, B^{-1}[:, 0], ...] (read from the
+    tableau, no solve); ties in a key (within ``tie`` relative) are broken by the next, so a key is
+    only read while rows still tie.  ``prefer`` (the row of z0) wins any tie in the first key.
     """
-    for k, key in enumerate(keys):
-        ratios = key[cand] / col[cand]
+    for k, c in enumerate(key_cols):
+        ratios = tab[cand, c] / col[cand]
         mn = ratios.min()
         cand = cand[ratios <= mn + tie * max(1.0, abs(mn))]
         if k == 0 and prefer is not None and prefer in cand:
@@ -126,10 +131,43 @@ def _lexmin_rows(cand: np.ndarray, col: np.ndarray, keys: list, tie: float, pref
 
 
 def _pivot(tab: np.ndarray, r: int, c: int) -> None:
+    """One Gauss-Jordan pivot on (r, c), in place: O(rows x columns), touching only the rows that change."""
     tab[r] /= tab[r, c]
     col = tab[:, c].copy()
     col[r] = 0.0
-    tab -= np.outer(col, tab[r])
+    rows = np.flatnonzero(col)
+    if rows.size == col.size:
+        tab -= np.outer(col, tab[r])
+    elif rows.size:
+        tab[rows] -= np.outer(col[rows], tab[r])
+
+
+def _resolve_basis(M: np.ndarray, q: np.ndarray, basis: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """z of the final basis recomputed from the original data (z0 nonbasic), on the z-part only.
+
+    The basis matrix B has the columns e_j of the basic w_j (j in W) and -M[:, s] of the basic z_s
+    (s in S), so B x_B = q splits: the rows outside W give the |S| x |S| system
+    M[R, S] z_S = -q_R (R = the rows outside W), and w_W = q_W + M[W, S] z_S needs no solve.  This
+    is the full n x n solve B x_B = q reduced exactly, at the cost of |S|^3 instead of n^3 (and no
+    multithreaded BLAS call on a large matrix).  ``rhs`` (the tableau's, unscaled) is the fallback
+    if that block is singular.
+    """
+    n = q.size
+    zmask = (basis >= n) & (basis < 2 * n)
+    S = basis[zmask] - n
+    z = np.zeros(n)
+    if S.size == 0:
+        return z
+    in_w = np.zeros(n, dtype=bool)
+    in_w[basis[basis < n]] = True
+    R = np.flatnonzero(~in_w)
+    try:
+        if R.size != S.size:
+            raise np.linalg.LinAlgError
+        z[S] = np.linalg.solve(M[np.ix_(R, S)], -q[R])
+    except np.linalg.LinAlgError:
+        z[S] = rhs[zmask]
+    return np.maximum(z, 0.0)
 
 
 def lemke(M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: float = 1e-10) -> LCPResult:
@@ -162,7 +200,8 @@ def lemke(M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: 
 
     # z0 enters; the leaving row is the lexicographic minimum of the rows of [q, I]
     rows = np.arange(n)
-    r = _lexmin_rows(rows, np.ones(n), [tab[:, 2 * n + 1]] + [tab[:, k] for k in range(n)], tie_tol)
+    key_cols = [2 * n + 1, *range(n)]
+    r = _lexmin_rows(rows, np.ones(n), tab, key_cols, tie_tol)
     leaving = basis[r]
     _pivot(tab, r, z0)
     basis[r] = z0
@@ -178,8 +217,7 @@ def lemke(M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: 
             break
         z0_row = np.flatnonzero(basis == z0)
         prefer = int(z0_row[0]) if z0_row.size else None
-        keys = [tab[:, 2 * n + 1]] + [tab[:, k] for k in range(n)]
-        r = _lexmin_rows(cand, col, keys, tie_tol, prefer)
+        r = _lexmin_rows(cand, col, tab, key_cols, tie_tol, prefer)
         leaving = basis[r]
         _pivot(tab, r, entering)
         basis[r] = entering
@@ -190,15 +228,7 @@ def lemke(M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: 
 
     z = np.zeros(n)
     if status == "solved":
-        # re-solve the final basis from the original data: B x_B = q with B the basic columns of [I, -M]
-        full = np.hstack([np.eye(n), -M])
-        try:
-            xB = np.linalg.solve(full[:, basis], q)
-        except np.linalg.LinAlgError:
-            xB = tab[:, 2 * n + 1] * scale
-        zmask = (basis >= n) & (basis < 2 * n)
-        z[basis[zmask] - n] = xB[zmask]
-        z = np.maximum(z, 0.0)
+        z = _resolve_basis(M, q, basis, tab[:, 2 * n + 1] * scale)
     else:
         zmask = (basis >= n) & (basis < 2 * n)
         z[basis[zmask] - n] = np.maximum(tab[zmask, 2 * n + 1] * scale, 0.0)
