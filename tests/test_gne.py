@@ -206,3 +206,29 @@ def test_exact_best_response_agrees_with_an_interior_point_solve(seed, monkeypat
     monkeypatch.setattr(G, "_convex_qp_value", lambda *a, **k: None)  # force the interior-point route
     ipm = G.constrained_best_response_costs(game, s)
     np.testing.assert_allclose(exact, ipm, rtol=1e-7, atol=1e-9)
+
+
+def test_linearization_of_the_constrained_intersection_matches_re_solved_games():
+    """The vectorised column recursion and the time-sparse constraint sum on the game they were sped up
+    for (rows that weigh one time step each, several players with 2 inputs): C~ columns and d~ against
+    re-solved augmented games (g is affine in lambda, so unit steps are exact to round-off), and the
+    GNE's lambda meets the KKT conditions."""
+    from ilqg_envs.scenarios.intersection import intersection_game
+
+    game = intersection_game(constrained=True)
+    lin = gne_linearization(game)
+    cons = game.constraints
+
+    def g_of(lam):
+        aug = game.replace(costs=game.costs.replace(l=augmented_linear_terms(game.costs, cons, lam)),
+                           constraints=None)
+        return cons.values(propagate(game, solve_nash(aug).strategy).mean_states)
+
+    g0 = g_of(np.zeros(cons.n_constraints))
+    np.testing.assert_allclose(lin.d_tilde, g0, atol=1e-10 * (1 + np.abs(g0).max()))
+    rows = np.random.default_rng(0).choice(cons.n_constraints, 8, replace=False)
+    C_fd = np.stack([g_of(np.eye(cons.n_constraints)[o]) - g0 for o in rows], axis=1)
+    np.testing.assert_allclose(lin.C_tilde[:, rows], C_fd, atol=1e-9 * (1 + np.abs(C_fd).max()))
+    sol = solve_gne(game)
+    assert sol.lcp.method == "lemke" and sol.lcp.status == "solved"
+    assert_kkt(game, sol, tol=1e-8)

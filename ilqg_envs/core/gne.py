@@ -66,16 +66,13 @@ def augmented_linear_terms(costs: QuadraticCosts, constraints, lam: np.ndarray) 
     return tuple(l + shift for l in costs.l)
 
 
-def _phi_t(B_t, Pn, R_all_t, slices):
-    """Phi_t (M, M): block rows B^i' P^i_{t+1} B_t plus blkdiag(R_t)."""
-    BtP = np.concatenate([B_t[:, s].T @ Pn[i] for i, s in enumerate(slices)])
-    return BtP @ B_t + R_all_t
-
-
 def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarray, mu0_cols: np.ndarray):
     """Offsets and mean trajectories for r sets of linear terms with the gains fixed.
 
     The column recursion of docs/derivations.md, "The generalized Nash equilibrium: C~, d~ and the LCP".
+    Everything that does not depend on the columns (Phi_t, F_t' and the masks that pick a player's
+    input rows) is computed for all t before the loop; the loop body is a few (n x n) @ (n x r)
+    products for all players at once and one (M x M) LAPACK solve with r right-hand sides per t.
 
     Args:
         K_all: (T, M, n) the gains (independent of linear terms).  P: (N, T+1, n, n) value matrices.
@@ -85,33 +82,51 @@ def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarr
     Returns:
         (a (T, M, r) offsets, mu (T+1, n, r) mean states) of each column.
     """
+    from scipy.linalg.lapack import dgesv
+
     dyn, costs = game.dynamics, game.costs
-    T, n, sl = dyn.T, dyn.n_states, dyn.input_slices
+    T, n, dims = dyn.T, dyn.n_states, dyn.input_dims
     B, M = dyn.B_all, dyn.B_all.shape[-1]
+    N = len(dims)
     F = dyn.A - B @ K_all
+    FT = np.swapaxes(F, -1, -2)
     R_all = costs.R_all
     r = L.shape[-1]
-    Z = L[:, T - 1].copy()
+    own = np.repeat(np.eye(N), dims, axis=1)[:, :, None]  # (N, M, 1): input row j belongs to player i
+    BT = np.swapaxes(B, -1, -2)  # (T, M, n)
+    # Phi_t = [B^i' P^i_{t+1} B_t]_i (block rows) + blkdiag(R_t), for every t at once
+    BtP = np.concatenate([BT[:, s] @ P[i, 1:] for i, s in enumerate(dyn.input_slices)], axis=1)  # (T, M, n)
+    Phi = BtP @ B + R_all
+    KT = np.swapaxes(K_all, -1, -2)  # (T, n, M)
+    Z = L[:, T - 1].copy()  # (N, n, r)
     a = np.empty((T, M, r))
     for t in range(T - 1, -1, -1):
         Pn = P[:, t + 1]
-        Phi = _phi_t(B[t], Pn, R_all[t], sl)
-        rhs = 0.5 * np.concatenate([B[t][:, s].T @ Z[i] for i, s in enumerate(sl)])
-        at = np.linalg.solve(Phi, rhs)
+        rhs = 0.5 * np.sum(own * (BT[t] @ Z), axis=0)  # (M, r): player i's rows from B^i' Z^i
+        at = dgesv(Phi[t], rhs)[2]  # Phi_t is nonsingular: solve_nash checked it for these gains
         a[t] = at
         beta = B[t] @ at
-        RA = R_all[t] @ at
-        Zn = np.empty_like(Z)
-        for i, s in enumerate(sl):
-            Zn[i] = F[t].T @ (Z[i] - 2.0 * Pn[i] @ beta) + 2.0 * K_all[t][s].T @ RA[s]
-            if t >= 1:
-                Zn[i] += L[i, t - 1]
-        Z = Zn
+        RA = own * (R_all[t] @ at)  # (N, M, r), player i's rows only
+        Z = FT[t] @ (Z - 2.0 * (Pn @ beta)) + 2.0 * (KT[t] @ RA)
+        if t >= 1:
+            Z += L[:, t - 1]
     mu = np.empty((T + 1, n, r))
     mu[0] = mu0_cols
     for t in range(T):
         mu[t + 1] = F[t] @ mu[t] - B[t] @ a[t]
     return a, mu
+
+
+def _constraint_response(C: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """sum_k C[:, k] mu[k]: (O, T, n) with (T, n, r) -> (O, r), over the (row, time) blocks of C that
+    are not zero only (a shared constraint usually weighs one or a few time steps)."""
+    O, r = C.shape[0], mu.shape[-1]
+    g = np.zeros((O, r))
+    used = np.any(C != 0.0, axis=2)  # (O, T)
+    for k in np.flatnonzero(used.any(axis=0)):
+        rows = np.flatnonzero(used[:, k])
+        g[rows] += C[rows, k] @ mu[k]
+    return g
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,7 +157,7 @@ def gne_linearization(game: LQGame) -> GNELinearization:
     mu0 = np.zeros((n, 1 + O))
     mu0[:, 0] = dyn.mu0
     a, mu = _offset_response(game, base.strategy.K_all, np.stack(base.P), L, mu0)
-    g = np.einsum("otn,tnr->or", cons.C, mu[1:])
+    g = _constraint_response(cons.C, mu[1:])
     return GNELinearization(g[:, 1:], g[:, 0] + cons.d, base, a[:, :, 1:], mu[:, :, 1:])
 
 
