@@ -51,6 +51,7 @@ from .evaluate import expected_costs, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
 from .lcp import LCPResult, infeasible_rows, solve_lcp
 from .nash import NashSolution, solve_nash
+from .threads import with_single_blas_thread
 from .validation import require_constrained
 
 __all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "augmented_linear_terms", "ACTIVE_TOL"]
@@ -204,6 +205,7 @@ def active_mask(constraints, mean_states, g, tol):
     return g >= -tol * row_scale(constraints, mean_states)
 
 
+@with_single_blas_thread
 def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL,
               milp_time_limit: float = 10.0) -> GNESolution:
     """Generalized Nash equilibrium of a game with shared constraints (exact LCP on C~, d~).

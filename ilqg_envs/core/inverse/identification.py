@@ -16,6 +16,7 @@ import numpy as np
 from ...errors import ConfigError, GameDimensionError, SolverError
 from ..evaluate import propagate
 from ..game import AffineStrategy, LQGame, LinearGaussianDynamics, QuadraticCosts, SharedConstraints
+from ..threads import with_single_blas_thread
 from .dual import dual_step
 from .joint import solve_joint
 from .options import DUAL_METHODS, IdentifyOptions
@@ -119,6 +120,7 @@ def _check_inputs(dynamics, strategy, constraints):
             raise GameDimensionError(f"constraints.C: expected n = {dynamics.n_states} states, found {constraints.n_states}")
 
 
+@with_single_blas_thread
 def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constraints: SharedConstraints | None = None,
              **options) -> Identification:
     """Identify costs (and the shared dual) that make ``strategy`` the (generalized) Nash equilibrium.

@@ -1,0 +1,42 @@
+"""One BLAS thread for the core's solvers, whose dense operations are all small.
+
+The matrices the core works on are a few dozen rows at most (stage matrices, Phi_t, the PSD cones of
+the identifier's conic problems), so BLAS threads buy nothing; on a machine whose cores are busy
+with other processes, OpenBLAS's threads wait for a core at every call and a call costs many times
+its work (measured: a 150 x 150 ``numpy.linalg.solve`` took ~0.2 ms on one thread and ~260 ms
+with two threads at load 5 on 2 cores; ``identify`` on the constrained intersection took 2.9 s
+against 1.8 s).  :func:`single_blas_thread` limits every loaded BLAS library to one thread for the
+duration of a ``with`` block and restores the previous setting afterwards; results do not depend
+on it (checked bitwise on that identification).  The limit is process-wide while the block runs,
+so other Python threads calling BLAS at the same time run single-threaded too.
+"""
+
+from __future__ import annotations
+
+import functools
+
+__all__ = ["single_blas_thread", "with_single_blas_thread"]
+
+_CONTROLLER = None
+
+
+def single_blas_thread():
+    """Context manager: BLAS limited to one thread inside (threadpoolctl; the controller, which scans
+    the loaded libraries, is built once per process)."""
+    global _CONTROLLER
+    from threadpoolctl import ThreadpoolController
+
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def with_single_blas_thread(fn):
+    """Decorator: run ``fn`` inside :func:`single_blas_thread` (signature and docstring kept)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with single_blas_thread():
+            return fn(*args, **kwargs)
+
+    return wrapper
