@@ -308,3 +308,38 @@ def test_cached_stage_problems_solve_cold():
 
     assert solve_options(None) == {"warm_start": False}
     assert solve_options({"max_iter": 50, "warm_start": True}) == {"max_iter": 50, "warm_start": False}
+
+
+def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(monkeypatch):
+    """The speed measure of ilqg_envs.core.threads: inside identify (its stage pass) and solve_gne (its
+    LCP), every BLAS library threadpoolctl sees runs one thread, and the caller's setting (2 here)
+    is back afterwards."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import ilqg_envs.core.gne as gne_module
+    import ilqg_envs.core.inverse.identification as ident
+
+    def blas_threads():  # {library path: threads}
+        return {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    seen = []
+
+    def spy(fn):
+        def wrapped(*a, **k):
+            seen.append((fn.__name__, max(blas_threads().values())))
+            return fn(*a, **k)
+        return wrapped
+
+    monkeypatch.setattr(ident, "solve_stages", spy(ident.solve_stages))
+    monkeypatch.setattr(gne_module, "solve_lcp", spy(gne_module.solve_lcp))
+    game = random_game(2, 3, 1, 4, seed=3, constrained=True, n_constraints=3)
+    with threadpool_limits(2, user_api="blas"):
+        before = blas_threads()
+        sol = solve_gne(game)
+        ident_result = identify(game.dynamics, sol.strategy, game.constraints, constraint_set="psd")
+        after = blas_threads()
+    assert set(before.values()) == {2}
+    assert {lib: after[lib] for lib in before} == before  # libraries loaded during the call are new, not restored
+    assert {name for name, _ in seen} == {"solve_stages", "solve_lcp"}
+    assert all(threads == 1 for _, threads in seen), seen
+    assert ident_result.success

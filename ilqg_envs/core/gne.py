@@ -212,7 +212,8 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
 
     When -C~ is not a P-matrix the LCP, hence the generalized equilibrium with a shared dual, need
     not be unique; the one Lemke's method reaches is returned.  In degenerate games a row can be
-    active with lambda_o = 0 (a tie); ``active`` marks it active all the same.
+    active with lambda_o = 0 (a tie); ``active`` marks it active all the same.  BLAS runs on one
+    thread during the call (:mod:`ilqg_envs.core.threads`).
 
     Args:
         game: an :class:`LQGame`; without constraints the result is its Nash equilibrium with an

@@ -20,13 +20,17 @@ __all__ = ["single_blas_thread", "with_single_blas_thread"]
 _CONTROLLER = None
 
 
-def single_blas_thread():
-    """Context manager: BLAS limited to one thread inside (threadpoolctl; the controller, which scans
-    the loaded libraries, is built once per process)."""
+def single_blas_thread(refresh: bool = False):
+    """Context manager: BLAS limited to one thread inside (threadpoolctl).
+
+    The controller scans the loaded libraries (~10 ms), so it is built once and reused; it only
+    knows the libraries loaded when it was built, so callers that may have loaded new ones (the
+    conic solvers' BLAS, loaded with cvxpy) pass ``refresh=True`` to rebuild it.
+    """
     global _CONTROLLER
     from threadpoolctl import ThreadpoolController
 
-    if _CONTROLLER is None:
+    if _CONTROLLER is None or refresh:
         _CONTROLLER = ThreadpoolController()
     return _CONTROLLER.limit(limits=1, user_api="blas")
 

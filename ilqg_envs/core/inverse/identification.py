@@ -16,7 +16,7 @@ import numpy as np
 from ...errors import ConfigError, GameDimensionError, SolverError
 from ..evaluate import propagate
 from ..game import AffineStrategy, LQGame, LinearGaussianDynamics, QuadraticCosts, SharedConstraints
-from ..threads import with_single_blas_thread
+from ..threads import single_blas_thread
 from .dual import dual_step
 from .joint import solve_joint
 from .options import DUAL_METHODS, IdentifyOptions
@@ -120,7 +120,6 @@ def _check_inputs(dynamics, strategy, constraints):
             raise GameDimensionError(f"constraints.C: expected n = {dynamics.n_states} states, found {constraints.n_states}")
 
 
-@with_single_blas_thread
 def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constraints: SharedConstraints | None = None,
              **options) -> Identification:
     """Identify costs (and the shared dual) that make ``strategy`` the (generalized) Nash equilibrium.
@@ -142,7 +141,17 @@ def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constra
         GameDimensionError: shapes of dynamics, strategy and constraints disagree.
         ConfigError: an unknown option or a bad option value.
         SolverError: a stage QP ended without a solution (status named, with t).
+
+    BLAS runs on one thread during the call (:mod:`ilqg_envs.core.threads`: the matrices are small,
+    and threads waiting for busy cores cost far more than they save).
     """
+    import cvxpy  # noqa: F401  (loads the conic solvers' BLAS, so that the thread limit covers it)
+
+    with single_blas_thread(refresh=True):
+        return _identify(dynamics, strategy, constraints, options)
+
+
+def _identify(dynamics, strategy, constraints, options: dict) -> Identification:
     opts = IdentifyOptions.from_kwargs(options)
     _check_inputs(dynamics, strategy, constraints)
     kinds = ["box", "psd"] if opts.constraint_set == "auto" else [opts.constraint_set]
