@@ -338,7 +338,7 @@ def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(m
         sol = solve_gne(game)
         ident_result = identify(game.dynamics, sol.strategy, game.constraints, constraint_set="psd")
         after = blas_threads()
-    assert set(before.values()) == {2}
+    assert max(before.values()) == 2  # (a single-threaded build stays at 1)
     assert {lib: after[lib] for lib in before} == before  # libraries loaded during the call are new, not restored
     assert {name for name, _ in seen} == {"solve_stages", "solve_lcp"}
     assert all(threads == 1 for _, threads in seen), seen
