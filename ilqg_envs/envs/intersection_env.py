@@ -21,6 +21,7 @@ import numpy as np
 from ..core.game import AffineStrategy
 from ..errors import ConfigError, GameDimensionError
 from ..scenarios.intersection import IntersectionScenario, intersection_scenario, pair_distances, stage_costs
+from .batched_worlds import unicycle_rk4_batched
 from .lq_env import LQGameParallelEnv
 from .rendering import Canvas, Viewport, color, lighten
 
@@ -411,22 +412,10 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
         super().__init__(scenario, reward=reward, render_size=render_size, name="intersection_nonlinear_v0", **kwargs)
         dt = self._cfg.dt
         self._dt = dt
-        self._c = np.array([0.0, 0.5 * dt, dt])  # RK4 stage times (stages 2 and 3 coincide)
-        self._simpson = np.array([1.0, 4.0, 1.0]) * (dt / 6.0)
 
     def _transition(self, t: int, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        # RK4 for the unicycle: theta and v are linear in time within the step and the right-hand
-        # side does not depend on the position, so RK4's stages 2 and 3 coincide and the position
-        # update is Simpson's rule on v(s) (cos theta(s), sin theta(s)) at s = 0, dt/2, dt.
-        s = x.reshape(self._N_cars, 4)
-        u = u.reshape(self._N_cars, 2)
-        th = s[:, 2:3] + u[:, 0:1] * self._c
-        vv = (s[:, 3:4] + u[:, 1:2] * self._c) * self._simpson
-        out = np.empty((self._N_cars, 4))
-        out[:, 0] = s[:, 0] + (vv * np.cos(th)).sum(axis=1)
-        out[:, 1] = s[:, 1] + (vv * np.sin(th)).sum(axis=1)
-        out[:, 2:] = s[:, 2:] + self._dt * u
-        return out.reshape(-1) + w
+        # the same RK4 step as the batched world (one implementation: Simpson's rule, see there)
+        return unicycle_rk4_batched(x[None], u[None], self._dt, self._N_cars)[0] + w
 
 
 # ----------------------------------------------------------------------------------------------
