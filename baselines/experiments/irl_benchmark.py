@@ -10,11 +10,13 @@ held-out dynamics, and computes the EPIC distance of reward outputs to the true 
 coverage set of 50 episodes of the true equilibrium.  Cells run through
 :func:`baselines.sweep.run_sweep` into ``cells.jsonl`` (resumable: finished cells are not redone).
 
-``--scenarios``, ``--regimes`` and ``--no-curves`` run a part of the grid.  Algorithm 1 runs
-with ``joint_fallback=False`` (its all-stages fallback problem takes minutes on the
-intersection's reconstructed partial-data policies; without it a failed stage is reported in the
-identification and the costs are scored as they are), max likelihood with ``maxiter=200``
-(``--quick``: 50).
+The configuration is :class:`Config` (:mod:`baselines.config`; ``--help`` lists every option
+with its default and its ``--quick`` value).  ``--scenarios``, ``--regimes``, ``--methods`` and
+``--no-curves`` run a part of the grid.  Algorithm 1 runs with ``joint_fallback=False`` (its
+all-stages fallback problem takes minutes on the intersection's reconstructed partial-data
+policies; without it a failed stage is reported in the identification and the costs are scored
+as they are; ``--joint-fallback`` turns it on), max likelihood with ``maxiter=200``
+(``--ml-maxiter``; ``--quick``: 50).
 
 Outputs in ``--out`` (default ``results/irl``): ``cells.jsonl``, ``leaderboard.csv`` and
 ``leaderboard.md`` (median and 95% percentile-bootstrap CI over dataset seeds of every score, at
@@ -25,58 +27,80 @@ regret against n per method) and ``epic_vs_regret.png``.
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from baselines.config import ExperimentConfig, param
 from baselines.results import run_metadata, write_csv, write_json
-from baselines.sweep import run_sweep
+from baselines.sweep import EXECUTORS, run_sweep
+from ilqg_envs.irl import METHODS, REGIMES, SCENARIOS
 
 METRICS = ("transfer_regret", "nominal_regret", "policy_deviation", "mean_state_deviation", "mean_input_deviation",
            "epic")
 GOAL_SCENARIOS = ("intersection", "robots")
 GOAL_REGIMES = ("partial", "incomplete")
+_USAGE = __doc__
 
 
-@dataclass
-class IRLBenchmarkConfig:
-    """What to run.  ``seeds`` are the dataset seeds; ``method_options`` go to each method's ``fit``."""
+@dataclass(frozen=True)
+class Config(ExperimentConfig):
+    """What to run (:mod:`baselines.config`: frozen, validated; ``--help`` shows every default and the
+    ``--quick`` value).  The dataset seeds are ``seed .. seed + seeds - 1``; :attr:`method_options`
+    go to each method's ``fit``; ``--no-curves`` drops the sample-complexity grid."""
 
-    scenarios: tuple = ("paper_linear_game", "random_game", "intersection", "robots")
-    regimes: tuple = ("policy", "full_state", "noisy", "partial", "incomplete")
-    methods: tuple = ("algorithm1", "behaviour_cloning", "kkt_residual", "max_likelihood")
-    seeds: tuple = (0, 1, 2, 3, 4)
-    n_episodes: int = 100
-    sample_sizes: tuple = (10, 30, 100, 300, 1000)
-    sample_regime: str = "noisy"
-    sample_scenarios: tuple = ("paper_linear_game", "robots")
-    method_options: dict = field(default_factory=lambda: {"max_likelihood": {"maxiter": 200},
-                                                          "algorithm1": {"joint_fallback": False}})
-    epic_episodes: int = 50
-    bootstrap: int = 2000
-    executor: str = "process"
-    max_workers: int = 2
+    QUICK: ClassVar[dict] = dict(seeds=1, n_episodes=30, sample_sizes=(10, 30), sample_scenarios=("paper_linear_game",),
+                                 ml_maxiter=50)
+    DESCRIPTION: ClassVar[str] = _USAGE
 
-    @classmethod
-    def quick(cls) -> "IRLBenchmarkConfig":
-        return cls(seeds=(0,), n_episodes=30, sample_sizes=(10, 30), sample_scenarios=("paper_linear_game",),
-                   method_options={"max_likelihood": {"maxiter": 50}, "algorithm1": {"joint_fallback": False}})
+    out: str = param("results/irl", "output folder (cells.jsonl, leaderboard, results.json, figures)")
+    seed: int = param(0, "first dataset seed (the cells use seed .. seed + seeds - 1)", min=0)
+    scenarios: tuple[str, ...] = param(SCENARIOS, "scenarios of the leaderboard (comma-separated)", choices=SCENARIOS)
+    regimes: tuple[str, ...] = param(REGIMES, "regimes of the leaderboard (comma-separated)", choices=REGIMES)
+    methods: tuple[str, ...] = param(tuple(METHODS), "methods (comma-separated)", choices=tuple(METHODS))
+    seeds: int = param(5, "dataset seeds per (scenario, regime, method, n)", min=1)
+    n_episodes: int = param(100, "episodes n of a leaderboard dataset", min=1)
+    sample_sizes: tuple[int, ...] = param((10, 30, 100, 300, 1000), "episodes n of the sample-complexity grid", min=1)
+    sample_regime: str = param("noisy", "regime of the sample-complexity grid", choices=REGIMES)
+    sample_scenarios: tuple[str, ...] = param(("paper_linear_game", "robots"), "scenarios of the sample-complexity "
+                                              "grid (comma-separated)", choices=SCENARIOS)
+    curves: bool = param(True, "sample-complexity grid", flag="--no-curves")
+    ml_maxiter: int = param(200, "max likelihood: maxiter of its optimiser", min=1)
+    joint_fallback: bool = param(False, "Algorithm 1's all-stages fallback problem for a failed stage (minutes on "
+                                        "the intersection's partial-data policies)")
+    epic_episodes: int = param(50, "episodes of the true equilibrium in the EPIC coverage set", min=1)
+    bootstrap: int = param(2000, "bootstrap resamples of the confidence intervals", min=1)
+    executor: str = param("process", "sweep executor", choices=EXECUTORS)
+    workers: int = param(2, "cells at once", min=1)
+
+    @property
+    def dataset_seeds(self) -> tuple[int, ...]:
+        return tuple(range(self.seed, self.seed + self.seeds))
+
+    @property
+    def curve_scenarios(self) -> tuple[str, ...]:
+        """The scenarios of the sample-complexity grid (none under ``--no-curves``)."""
+        return self.sample_scenarios if self.curves else ()
+
+    @property
+    def method_options(self) -> dict:
+        """{method: keyword options of its fit} (the methods not named take none)."""
+        return {"max_likelihood": {"maxiter": self.ml_maxiter}, "algorithm1": {"joint_fallback": self.joint_fallback}}
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class IRLBenchmarkResult:
-    config: IRLBenchmarkConfig
+    config: Config
     rows: list
     leaderboard: list
     goals: dict
     timing: dict
 
 
-def cells_of(cfg: IRLBenchmarkConfig) -> list[dict]:
+def cells_of(cfg: Config) -> list[dict]:
     """The sweep's cells: the leaderboard grid at n_episodes plus the sample-complexity grid (deduplicated)."""
     cells, seen = [], set()
 
@@ -90,12 +114,12 @@ def cells_of(cfg: IRLBenchmarkConfig) -> list[dict]:
     for sc in cfg.scenarios:
         for reg in cfg.regimes:
             for m in cfg.methods:
-                for s in cfg.seeds:
+                for s in cfg.dataset_seeds:
                     add(sc, reg, m, cfg.n_episodes, s)
-    for sc in cfg.sample_scenarios:
+    for sc in cfg.curve_scenarios:
         for n in cfg.sample_sizes:
             for m in cfg.methods:
-                for s in cfg.seeds:
+                for s in cfg.dataset_seeds:
                     add(sc, cfg.sample_regime, m, n, s)
     return cells
 
@@ -146,7 +170,7 @@ def bootstrap_median(values, n_boot: int, seed: int = 0) -> tuple[float, float, 
     return float(np.median(v)), float(lo), float(hi)
 
 
-def leaderboard(cells: list, rows: list, cfg: IRLBenchmarkConfig) -> list[dict]:
+def leaderboard(cells: list, rows: list, cfg: Config) -> list[dict]:
     groups: dict = {}
     for c, r in zip(cells, rows):
         if c["n_episodes"] != cfg.n_episodes:
@@ -169,7 +193,7 @@ def leaderboard(cells: list, rows: list, cfg: IRLBenchmarkConfig) -> list[dict]:
     return out
 
 
-def check_goals(board: list, cfg: IRLBenchmarkConfig) -> dict:
+def check_goals(board: list, cfg: Config) -> dict:
     """Issue 13's goals, measured: Algorithm 1 on exact data; max likelihood vs the rest on partial/incomplete."""
     by = {(r["scenario"], r["regime"], r["method"]): r for r in board}
     goals = {"algorithm1_exact": {}, "max_likelihood_wins": {}}
@@ -195,7 +219,7 @@ def check_goals(board: list, cfg: IRLBenchmarkConfig) -> dict:
     return goals
 
 
-def timing(cells: list, rows: list, cfg: IRLBenchmarkConfig, workers: int) -> dict:
+def timing(cells: list, rows: list, cfg: Config, workers: int) -> dict:
     """Measured per-cell times and the full benchmark's time extrapolated from them.
 
     Per (scenario, regime, method) the median measured cell time at its measured n, scaled linearly
@@ -206,7 +230,7 @@ def timing(cells: list, rows: list, cfg: IRLBenchmarkConfig, workers: int) -> di
     for c, r in zip(cells, rows):
         per.setdefault((c["scenario"], c["regime"], c["method"]), []).append((c["n_episodes"], r.get("seconds") or 0.0))
     med = {k: (float(np.median([n for n, _ in v])), float(np.median([s for _, s in v]))) for k, v in per.items()}
-    full = IRLBenchmarkConfig()
+    full = Config()
     est, missing = 0.0, 0
     for c in cells_of(full):
         k = (c["scenario"], c["regime"], c["method"])
@@ -223,13 +247,15 @@ def timing(cells: list, rows: list, cfg: IRLBenchmarkConfig, workers: int) -> di
             "full_benchmark_cells_without_measurement": missing, "workers": workers}
 
 
-def run(cfg: IRLBenchmarkConfig, out: Path, progress: bool = True) -> IRLBenchmarkResult:
+def run(cfg: Config) -> IRLBenchmarkResult:
+    """Every cell of :func:`cells_of` through the resumable sweep (``cfg.out/cells.jsonl``), then the
+    leaderboard, the goal checks and the timings."""
     cells = cells_of(cfg)
-    rows = run_sweep(irl_cell, cells, out / "cells.jsonl", executor=cfg.executor, max_workers=cfg.max_workers,
-                     progress=progress, desc="irl-benchmark")
+    rows = run_sweep(irl_cell, cells, Path(cfg.out) / "cells.jsonl", executor=cfg.executor, max_workers=cfg.workers,
+                     progress=cfg.progress, desc="irl-benchmark")
     board = leaderboard(cells, rows, cfg)
     goals = check_goals(board, cfg)
-    tm = timing(cells, rows, cfg, cfg.max_workers if cfg.executor != "serial" else 1)
+    tm = timing(cells, rows, cfg, cfg.workers if cfg.executor != "serial" else 1)
     return IRLBenchmarkResult(cfg, [dict(cell=c, **r) for c, r in zip(cells, rows)], board, goals, tm)
 
 
@@ -252,7 +278,7 @@ def leaderboard_markdown(board: list) -> str:
 def write_outputs(res: IRLBenchmarkResult, out: Path, command: str | None = None) -> list[Path]:
     from ilqg_envs.core.io import atomic_write_bytes
 
-    meta = run_metadata(res.config, seeds=list(res.config.seeds), command=command)
+    meta = run_metadata(res.config, seeds=list(res.config.dataset_seeds), command=command)
     paths = [write_csv(out / "leaderboard.csv", res.leaderboard, meta),
              write_json(out / "results.json", {"leaderboard": res.leaderboard, "goals": res.goals,
                                                "timing": res.timing}, meta)]
@@ -269,7 +295,7 @@ def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
     plt = pyplot()
     cfg = res.config
     paths = []
-    scs = list(cfg.sample_scenarios)
+    scs = list(cfg.curve_scenarios)
     if scs:
         fig, axes = plt.subplots(1, len(scs), figsize=(5 * len(scs), 3.6), squeeze=False)
         for ax, sc in zip(axes[0], scs):
@@ -307,32 +333,21 @@ def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
     return paths
 
 
+def parse_args(argv=None) -> Config:
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
+
+
 def main(argv=None) -> IRLBenchmarkResult:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="1 seed, n = 30, every scenario/regime/method (~10 min)")
-    g.add_argument("--full", action="store_true", help="the full benchmark (the default size)")
-    p.add_argument("--out", type=Path, default=Path("results/irl"), help="output folder")
-    p.add_argument("--executor", default="process", choices=("serial", "process", "ray"))
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--scenarios", help="comma-separated subset of the scenarios (default: all four)")
-    p.add_argument("--regimes", help="comma-separated subset of the regimes (default: all five)")
-    p.add_argument("--no-curves", action="store_true", help="skip the sample-complexity grid")
-    args = p.parse_args(argv)
-    cfg = IRLBenchmarkConfig.quick() if args.quick else IRLBenchmarkConfig()
-    cfg = dataclasses.replace(cfg, executor=args.executor, max_workers=args.workers)
-    if args.scenarios:
-        cfg = dataclasses.replace(cfg, scenarios=tuple(args.scenarios.split(",")))
-    if args.regimes:
-        cfg = dataclasses.replace(cfg, regimes=tuple(args.regimes.split(",")))
-    if args.no_curves:
-        cfg = dataclasses.replace(cfg, sample_scenarios=())
+    """Parse ``argv``, run the sweep, write the files and figures in ``--out``, print the leaderboard."""
+    cfg = parse_args(argv)
     t0 = time.perf_counter()
-    res = run(cfg, args.out)
+    res = run(cfg)
     import sys
 
     given = sys.argv[1:] if argv is None else list(argv)
-    paths = write_outputs(res, args.out, command="python -m baselines.experiments.irl_benchmark " + " ".join(given))
+    paths = write_outputs(res, Path(cfg.out),
+                          command="python -m baselines.experiments.irl_benchmark " + " ".join(given))
     print(leaderboard_markdown(res.leaderboard))
     print(f"wall time {time.perf_counter() - t0:.1f} s; estimated full benchmark "
           f"{res.timing['full_benchmark_estimate_seconds'] / 60:.1f} min on {res.timing['workers']} workers")
