@@ -53,7 +53,7 @@ DEMO_BUDGETS = {
 }
 #: Flags a part needs for ``--full`` (the others run their full size without flags).
 FULL_FLAGS = {"rl-benchmark": ["--full"], "irl-benchmark": ["--full"]}
-BENCHES = ("bench_core.py", "bench_inverse.py", "bench_envs.py", "bench_transfer.py")
+BENCHES = ("bench_core.py", "bench_inverse.py", "bench_envs.py", "bench_transfer.py", "bench_clients.py")
 #: a standard error needs two episodes
 MIN_EPISODES = 2
 POLICY_CHOICES = "nash, expert, or comma-separated MODEL.zip files saved by `ilqg train`"
@@ -445,7 +445,7 @@ def cmd_bench(args) -> int:
     summary = []
     for script in BENCHES:
         print(f"== {script}")
-        argv = ["--quick"] if args.quick and script in ("bench_envs.py", "bench_transfer.py") else []
+        argv = ["--quick"] if args.quick and script in ("bench_envs.py", "bench_transfer.py", "bench_clients.py") else []
         if args.quick and script in ("bench_core.py", "bench_inverse.py"):
             argv = ["--repeats", "3"]
         t0 = time.perf_counter()

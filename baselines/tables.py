@@ -42,6 +42,8 @@ SOURCES = {
                       "python -m baselines.experiments.bench_inverse --json docs/results/bench/bench_inverse.json"),
     "bench_envs": ("bench/bench_envs.json",
                    "python -m baselines.experiments.bench_envs --json docs/results/bench/bench_envs.json"),
+    "bench_clients": ("bench/bench_clients.json",
+                      "python -m baselines.experiments.bench_clients --json docs/results/bench/bench_clients.json"),
     "bench_transfer": ("bench/bench_transfer.json",
                        "python -m baselines.experiments.bench_transfer --json docs/results/bench/bench_transfer.json"),
     "reward_recovery": ("baselines/reward_recovery.json",
@@ -58,6 +60,7 @@ TITLES = {
     "bench_core": "Speed: the math core",
     "bench_inverse": "Speed: the constrained solver and the identifier",
     "bench_envs": "Speed: the environments (env-steps/s)",
+    "bench_clients": "Speed: the envs through TorchRL's PettingZooWrapper",
     "bench_transfer": "Speed: the transferability math",
     "reward_recovery": "Baselines: PPO on the true vs the identified reward",
     "transfer": "Baselines: expert vs PPO on perturbed worlds",
@@ -216,7 +219,8 @@ def _transfer(d: dict) -> str:
 
 RENDER = {"constrained": _constrained, "intersection": _intersection,
           "intersection_perturbed": _intersection_perturbed, "robots": _robots,
-          "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_transfer": _bench,
+          "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_clients": _bench,
+          "bench_transfer": _bench,
           "reward_recovery": _reward_recovery, "transfer": _transfer}
 
 
@@ -245,7 +249,7 @@ def render_sections(results_dir) -> dict[str, str]:
 
 #: what the README shows (the rest is in docs/benchmarks.md)
 README_SECTIONS = ("constrained", "intersection", "intersection_perturbed", "robots", "bench_core", "bench_inverse",
-                   "bench_envs")
+                   "bench_envs", "bench_clients")
 
 
 def benchmarks_markdown(results_dir) -> str:

@@ -10,7 +10,8 @@ from baselines.config import BenchConfig, ConfigBase, ExperimentConfig, build_pa
 from ilqg_envs.errors import ConfigError
 
 MODULES = ["reproduce_constrained", "reproduce_intersection", "reproduce_robots", "benchmark_reward_recovery",
-           "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs", "rl_benchmark"]
+           "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs", "rl_benchmark",
+           "irl_benchmark", "bench_clients"]
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -46,3 +47,23 @@ def test_values_are_checked_and_kept():
     with pytest.raises(ConfigError, match=r"identify_tau: expected a finite number, found nan"):
         Config.from_kwargs(identify_tau=float("nan"))
     assert issubclass(Config, ConfigBase)
+
+
+def test_bench_clients_writes_a_bench_results_file_the_tables_render(tmp_path):
+    pytest.importorskip("torchrl")
+    from baselines import tables
+    from baselines.experiments import bench_clients
+
+    path = tmp_path / "bench_clients.json"
+    env_id = "ilqg/LinearGaussian-v0"
+    res = bench_clients.main(["--env", env_id, "--repeats", "1", "--steps", "5", "--json", str(path)])
+    assert set(res) == {f"{env_id} bare", f"{env_id} TorchRL", f"{env_id} TorchRL / bare"}
+    assert res[f"{env_id} TorchRL / bare"] == pytest.approx(res[f"{env_id} TorchRL"] / res[f"{env_id} bare"])
+    import json
+
+    data = json.loads(path.read_text())
+    assert {"metadata", "title", "header", "results"} <= set(data) and data["results"] == res
+    assert data["metadata"]["config"]["steps"] == 5 and data["metadata"]["config"]["env"] == [env_id]
+    assert f"| {env_id} TorchRL |" in tables.RENDER["bench_clients"](data)
+    with pytest.raises(ConfigError, match="env: expected one of"):
+        bench_clients.main(["--env", "ilqg/NoSuchEnv-v0"])

@@ -1,22 +1,34 @@
 """Env-steps/s of every registered env, bare and through TorchRL's PettingZooWrapper.
 
-    python -m baselines.experiments.bench_clients [--repeats 5] [--steps 200] [--env ID ...]
+    python -m baselines.experiments.bench_clients [--repeats 5] [--steps 200] [--env ID ...] [--quick]
+        [--json docs/results/bench/bench_clients.json]
 
 For each env (default arguments): the bare ParallelEnv stepped with fixed mid-range actions
 (resetting at the episode end), and ``PettingZooWrapper(env=..., use_mask=False)`` stepped with
 ``rollout(steps, break_when_any_done=False)`` (fixed zero-mean actions from the action spec,
 automatic resets included).  One env-step advances every agent once.  Each figure is the
-median over ``--repeats`` timed runs of ``--steps`` steps, after one warm-up run.
+median over ``--repeats`` timed runs of ``--steps`` steps, after one warm-up run; the ratio is
+TorchRL's median over the bare env's.  An env that fails to construct or to wrap is skipped, with
+the reason; without TorchRL (``pip install 'ilqg-envs[clients]'``) nothing is measured and the
+results say so.
 """
 
 from __future__ import annotations
 
-import argparse
+import os
+import platform
 import time
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
+from baselines.bench import run_benchmark
+from baselines.config import BenchConfig, param
+from baselines.results import run_metadata, write_json
 from ilqg_envs.envs.registry import ENV_SPECS, make
+
+_USAGE = __doc__
 
 
 def _bare_run(env, steps: int) -> float:
@@ -41,40 +53,74 @@ def _torchrl_run(wrapped, steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def measure(env_ids, steps: int, repeats: int) -> dict:
-    """{env id: (bare steps/s, TorchRL steps/s)}, medians of ``repeats`` runs."""
+def measure_env(env_id: str, steps: int, repeats: int) -> tuple[float, float]:
+    """(bare env-steps/s, TorchRL env-steps/s) of ``env_id``, medians of ``repeats`` runs."""
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-    out = {}
-    for env_id in env_ids:
-        bare = make(env_id)
-        wrapped = PettingZooWrapper(env=make(env_id), use_mask=False, seed=0)
+    bare = make(env_id)
+    wrapped = PettingZooWrapper(env=make(env_id), use_mask=False, seed=0)
+    try:
         _bare_run(bare, steps)
         _torchrl_run(wrapped, steps)
         tb = [_bare_run(bare, steps) for _ in range(repeats)]
         tw = [_torchrl_run(wrapped, steps) for _ in range(repeats)]
-        out[env_id] = (steps / float(np.median(tb)), steps / float(np.median(tw)))
+    finally:
         bare.close()
         wrapped.close()
-    return out
+    return steps / float(np.median(tb)), steps / float(np.median(tw))
+
+
+def measure(env_ids, steps: int, repeats: int) -> dict:
+    """{env id: (bare steps/s, TorchRL steps/s)}, medians of ``repeats`` runs."""
+    return {env_id: measure_env(env_id, steps, repeats) for env_id in env_ids}
+
+
+@dataclass(frozen=True)
+class Config(BenchConfig):
+    QUICK: ClassVar[dict] = dict(repeats=2, steps=50)
+    DESCRIPTION: ClassVar[str] = _USAGE
+
+    repeats: int = param(5, "timed runs per figure (the median is reported)", min=1)
+    steps: int = param(200, "env-steps per timed run", min=1)
+    env: tuple[str, ...] | None = param(None, "env ids (default: every registered env)", choices=tuple(ENV_SPECS))
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
-    ap.add_argument("--steps", type=int, default=200, help="env-steps per timed run")
-    ap.add_argument("--env", nargs="*", default=None, help="env ids (default: every registered env)")
-    args = ap.parse_args(argv)
-    ids = args.env or list(ENV_SPECS)
-    res = measure(ids, args.steps, args.repeats)
-    import torchrl
+    """Parse ``argv``, measure, print; returns {label: env-steps/s, ratio, or the reason it was skipped}."""
+    return run_benchmark(Config, _measure, argv)
 
-    print(f"env-steps/s, median of {args.repeats} runs of {args.steps} steps (torchrl {torchrl.__version__})")
-    width = max(map(len, res))
-    print(f"  {'env':<{width}}  {'bare':>10}  {'TorchRL':>10}  {'ratio':>6}")
-    for env_id, (b, w) in res.items():
-        print(f"  {env_id:<{width}}  {b:10.0f}  {w:10.0f}  {w / b:6.2f}")
-    return res
+
+def _measure(cfg: Config) -> dict:
+    results: dict[str, float | str] = {}
+    try:
+        import torchrl
+    except ImportError as exc:
+        header = "env-steps/s through TorchRL: not measured (TorchRL is not installed)"
+        results["torchrl"] = f"skipped: {type(exc).__name__}: {exc} (pip install 'ilqg-envs[clients]')"
+        print(f"{header}: {results['torchrl']}")
+    else:
+        ids = list(ENV_SPECS) if cfg.env is None else list(cfg.env)
+        header = (f"env-steps/s, median of {cfg.repeats} runs of {cfg.steps} steps, bare env and TorchRL "
+                  f"{torchrl.__version__} PettingZooWrapper ({platform.processor() or platform.machine()}, "
+                  f"{os.cpu_count()} cores, numpy {np.__version__})")
+        print(header)
+        width = max(map(len, ids))
+        print(f"  {'env':<{width}}  {'bare':>10}  {'TorchRL':>10}  {'ratio':>6}")
+        for env_id in ids:
+            try:
+                b, w = measure_env(env_id, cfg.steps, cfg.repeats)
+            except Exception as exc:  # an env that lacks a dependency, or that TorchRL cannot wrap
+                results[env_id] = f"skipped: {type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
+                print(f"  {env_id:<{width}}  skipped ({results[env_id][9:]})")
+                continue
+            results[f"{env_id} bare"] = b
+            results[f"{env_id} TorchRL"] = w
+            results[f"{env_id} TorchRL / bare"] = w / b
+            print(f"  {env_id:<{width}}  {b:10.0f}  {w:10.0f}  {w / b:6.2f}")
+    if cfg.json:
+        write_json(cfg.json, {"title": "env-steps/s through TorchRL's PettingZooWrapper", "header": header,
+                              "results": results}, run_metadata(cfg))
+    return results
 
 
 if __name__ == "__main__":
