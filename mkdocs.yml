@@ -42,14 +42,24 @@ markdown_extensions:
   - pymdownx.highlight
 exclude_docs: |
   gen_pages.py
-  results/
 nav:
   - Overview: index.md
   - Installation: installation.md
   - Environments: envs/index.md
+  - MARL clients: clients.md
+  - Scenarios: scenarios.md
+  - The authors' games: authors-games.md
   - Math:
       - Conventions and the game model: conventions.md
       - Derivations: derivations.md
   - Inverse identifier: inverse.md
   - Transferability: transferability.md
+  - Benchmarks:
+      - Measured results: benchmarks.md
+      - Reward recovery (IRL): irl.md
+      - RL benchmark: rl-benchmark.md
+  - Experiments:
+      - The experiment layer: experiments.md
+      - Sweeps: sweep.md
+      - Saved models: models.md
   - API reference: api/index.md

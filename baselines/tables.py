@@ -44,6 +44,10 @@ SOURCES = {
                    "python -m baselines.experiments.bench_envs --json docs/results/bench/bench_envs.json"),
     "bench_transfer": ("bench/bench_transfer.json",
                        "python -m baselines.experiments.bench_transfer --json docs/results/bench/bench_transfer.json"),
+    "example1": ("example1/example1.json",
+                 "python -m baselines.experiments.reproduce_example1 --out docs/results/example1"),
+    "authors_fig5": ("authors_fig5/authors_fig5.json",
+                     "python -m baselines.experiments.authors_fig5 --out docs/results/authors_fig5"),
     "reward_recovery": ("baselines/reward_recovery.json",
                         "python -m baselines.experiments.benchmark_reward_recovery --out docs/results/baselines"),
     "transfer": ("baselines/transfer.json",
@@ -59,6 +63,8 @@ TITLES = {
     "bench_inverse": "Speed: the constrained solver and the identifier",
     "bench_envs": "Speed: the environments (env-steps/s)",
     "bench_transfer": "Speed: the transferability math",
+    "example1": "Example 1: the chance-constrained intersection, identified",
+    "authors_fig5": "Fig. 5 on the authors' published intersection game and on ours",
     "reward_recovery": "Baselines: PPO on the true vs the identified reward",
     "transfer": "Baselines: expert vs PPO on perturbed worlds",
 }
@@ -196,6 +202,34 @@ def _bench(d: dict) -> str:
     return "\n".join(head + [_table(["measurement", "median"], rows)])
 
 
+def _example1(d: dict) -> str:
+    s = d["summary"]
+    cars = range(len(s["true_lambda"]))
+    rows = [[f"row {o}", s["true_lambda"][k], s["structured_lambda"][k], s["identify_lambda"][k]]
+            for k, o in enumerate(s["active_rows"])]
+    turned = [[f"car {i}", _g(s["displacement_true"][i]), str(s["turned_by_constraint_true"][i]),
+               _g(s["displacement_structured"][i]), _g(s["displacement_identify"][i])] for i in cars]
+    return "\n".join([
+        f"Active constraint rows: {s['active_rows']} (recovered by the structured identification: "
+        f"{s['structured_active_rows']}; by `identify`: {s['identify_active_rows']}). Lambda of the active rows, "
+        f"true against recovered (relative error of the structured fit {_g(s['lambda_rel_error'], 2)}):", "",
+        _table(["row", "true lambda", "structured (known features)", "identify (general costs)"], rows), "",
+        "How far each car's mean path moves because of the constraints (m; the constraint's share of the "
+        "turn), under the true, the structured and the `identify` costs:", "",
+        _table(["car", "true", "turned by a constraint", "structured", "identify"], turned)])
+
+
+def _authors_fig5(d: dict) -> str:
+    games = d["games"]
+    eps = games["ours"]["epsilons"]
+    rows = [[f"{name} (expert cost {_g(g['expert_total_cost'], 4)})"] + list(g["median_abs_total"])
+            for name, g in games.items()]
+    slopes = ", ".join(f"{name} {g['regime']['loglog_slope']:.2f}" for name, g in games.items())
+    return "\n".join(["Median over the draws of |summed cost value perturbation| (eq. (16)):", "",
+                      _table(["epsilon"] + [_g(e) for e in eps], rows), "",
+                      f"Log-log slopes on the smallest epsilons: {slopes}."])
+
+
 def _reward_recovery(d: dict) -> str:
     rows = [[r["agent"], r["method"], f"{r['return_mean']:.3f} +- {r['return_se']:.3f}", f"{r['optimum']:.3f}",
              f"{r['gap_to_optimum']:.3f}"] for r in d["rows"]]
@@ -217,6 +251,7 @@ def _transfer(d: dict) -> str:
 RENDER = {"constrained": _constrained, "intersection": _intersection,
           "intersection_perturbed": _intersection_perturbed, "robots": _robots,
           "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_transfer": _bench,
+          "example1": _example1, "authors_fig5": _authors_fig5,
           "reward_recovery": _reward_recovery, "transfer": _transfer}
 
 
@@ -244,8 +279,8 @@ def render_sections(results_dir) -> dict[str, str]:
 
 
 #: what the README shows (the rest is in docs/benchmarks.md)
-README_SECTIONS = ("constrained", "intersection", "intersection_perturbed", "robots", "bench_core", "bench_inverse",
-                   "bench_envs")
+README_SECTIONS = ("constrained", "intersection", "intersection_perturbed", "robots", "example1", "authors_fig5",
+                   "bench_core", "bench_inverse", "bench_envs")
 
 
 def benchmarks_markdown(results_dir) -> str:
