@@ -275,13 +275,24 @@ def leaderboard_markdown(board: list) -> str:
     return "\n".join(lines) + "\n"
 
 
+def headline(leaderboard: list[dict]) -> dict:
+    """{scenario / regime: {best method, its median transfer regret and CI}}: the leaderboard's top rows."""
+    best: dict = {}
+    for r in leaderboard:
+        key = f"{r['scenario']} / {r['regime']}"
+        if key not in best or r["transfer_regret"] < best[key]["median transfer regret"]:
+            best[key] = {"best method": r["method"], "median transfer regret": r["transfer_regret"],
+                         "CI low": r["transfer_regret_lo"], "CI high": r["transfer_regret_hi"]}
+    return best
+
+
 def write_outputs(res: IRLBenchmarkResult, out: Path, command: str | None = None) -> list[Path]:
     from ilqg_envs.core.io import atomic_write_bytes
 
     meta = run_metadata(res.config, seeds=list(res.config.dataset_seeds), command=command)
     paths = [write_csv(out / "leaderboard.csv", res.leaderboard, meta),
-             write_json(out / "results.json", {"leaderboard": res.leaderboard, "goals": res.goals,
-                                               "timing": res.timing}, meta)]
+             write_json(out / "results.json", {"headline": headline(res.leaderboard), "leaderboard": res.leaderboard,
+                                               "goals": res.goals, "timing": res.timing}, meta)]
     md = out / "leaderboard.md"
     atomic_write_bytes(md, leaderboard_markdown(res.leaderboard).encode())
     paths.append(md)
