@@ -125,14 +125,16 @@ class IntersectionRenderer:
         h = self.scenario.config.wall_half_size
         bx, by = v([-h, h, h, -h, -h], [-h, -h, h, h, -h])
         c.polyline(bx, by, (150, 60, 60), 1)
-        # reference paths and goals
-        ref = self.scenario.linearisation_car_states
+        self._draw_paths_and_goals(c, v, ppm, self.scenario.linearisation_car_states)
+        return c.image
+
+    def _draw_paths_and_goals(self, c: Canvas, v, ppm: float, ref: np.ndarray) -> None:
+        """Each car's reference path ``ref`` (T+1, N, 4) in a light colour and its goal as a cross."""
         for i in range(self.scenario.n_cars):
             px, py = v(ref[:, i, 0], ref[:, i, 1])
             c.polyline(px, py, lighten(color(i), 0.65), 1)
             gx, gy = v(*np.asarray(self.scenario.config.goals[i][:2]))
             c.cross(float(gx), float(gy), 0.15 * ppm, color(i), 2)
-        return c.image
 
     def _car(self, c: Canvas, s: np.ndarray, rgb) -> None:
         """A filled rotated rectangle (CAR_LENGTH x CAR_WIDTH) at s = (p_x, p_y, theta, v), nose darker."""

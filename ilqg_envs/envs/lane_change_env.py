@@ -13,7 +13,7 @@ from ..scenarios.intersection import pair_distances
 from ..scenarios.lane_change import LANE_CENTRES, LANE_WIDTH, LaneChangeScenario, lane_change_scenario
 from .intersection_env import ACCELERATION_LIMIT, HEADING_RATE_LIMIT, IntersectionRenderer
 from .lq_env import LQGameParallelEnv
-from .rendering import Canvas, color, lighten
+from .rendering import Canvas
 
 __all__ = ["LaneChangeEnv", "LaneChangeRenderer", "nash_episode_frames", "save_picture"]
 
@@ -47,12 +47,7 @@ class LaneChangeRenderer(IntersectionRenderer):
             for a in np.arange(-e, e, 0.5)[::2]:
                 p, q = v(a, yl), v(a + 0.25, yl)
                 c.line(p[0], p[1], q[0], q[1], (235, 235, 235), lw)
-        ref = self.scenario.reference_car_states
-        for i in range(self.scenario.n_cars):
-            px, py = v(ref[:, i, 0], ref[:, i, 1])
-            c.polyline(px, py, lighten(color(i), 0.65), 1)
-            gx, gy = v(*np.asarray(self.scenario.config.goals[i][:2]))
-            c.cross(float(gx), float(gy), 0.15 * ppm, color(i), 2)
+        self._draw_paths_and_goals(c, v, ppm, self.scenario.reference_car_states)
         return c.image
 
 
