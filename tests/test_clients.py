@@ -264,7 +264,8 @@ def test_bench_clients_prints_a_table(capsys):
     from baselines.experiments import bench_clients
 
     res = bench_clients.main(["--repeats", "1", "--steps", "25", "--env", "ilqg/LinearGaussian-v0"])
-    bare, wrapped = res["ilqg/LinearGaussian-v0"]
+    bare, wrapped = res["ilqg/LinearGaussian-v0 bare"], res["ilqg/LinearGaussian-v0 TorchRL"]
     assert bare > 0 and wrapped > 0
+    assert res["ilqg/LinearGaussian-v0 TorchRL / bare"] == pytest.approx(wrapped / bare)
     out = capsys.readouterr().out
     assert "ilqg/LinearGaussian-v0" in out and "TorchRL" in out
