@@ -529,8 +529,9 @@ def build_parser() -> argparse.ArgumentParser:
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="smoke-test sizes for every part")
     size.add_argument("--full", action="store_true",
-                      help="the RL baselines at their scripts' full budgets (~11 min each) instead of the "
-                           "demo budgets (a few minutes; the paper reproductions always run at full size)")
+                      help="every part at its full size instead of the demo budgets: the RL baselines ~6-12 min "
+                           "each, rl-benchmark ~3 h, irl-benchmark ~1-2 h on 2 cores (the paper reproductions "
+                           "always run at full size)")
     p.add_argument("--out", default="results", help="output root")
     p.set_defaults(func=cmd_reproduce)
 
