@@ -11,7 +11,7 @@ from ilqg_envs.errors import ConfigError
 
 MODULES = ["reproduce_constrained", "reproduce_intersection", "reproduce_robots", "benchmark_reward_recovery",
            "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs", "rl_benchmark",
-           "irl_benchmark", "bench_clients"]
+           "irl_benchmark", "bench_clients", "reproduce_example1", "authors_fig5"]
 
 
 @pytest.mark.parametrize("name", MODULES)

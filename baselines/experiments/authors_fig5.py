@@ -20,9 +20,10 @@ Outputs in ``--out`` (default ``results/authors_fig5/``): ``authors_fig5.png`` a
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
@@ -30,10 +31,10 @@ import numpy as np
 from ilqg_envs.core.inverse import identify, reproduction_errors
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.core.transfer import cost_value_perturbation
-from ilqg_envs.errors import ConfigError
 from ilqg_envs.scenarios.authors import authors_game
 from ilqg_envs.scenarios.intersection import intersection_scenario
 from baselines.experiments.reproduce_intersection import Draws, linear_regime
+from baselines.config import ExperimentConfig, param
 from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_json
 
@@ -41,39 +42,28 @@ GAMES = ("authors", "ours")
 
 
 @dataclass(frozen=True)
-class Config:
-    seed: int = 0
-    out: str = "results/authors_fig5"
-    epsilons: tuple = (0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2)
-    realisations: int = 30
-    jitter: float = 1e-4  # read by Draws
-    fit_max_epsilon: float = 0.01
-    linear_tolerance: float = 1.5
-    quick: bool = False
+class Config(ExperimentConfig):
+    """Everything the run depends on (recorded in the result file)."""
 
+    QUICK: ClassVar[dict] = dict(epsilons=(0.001, 0.01, 0.1), realisations=3)
+    DESCRIPTION: ClassVar[str] = __doc__
 
-QUICK = dict(epsilons=(0.001, 0.01, 0.1), realisations=3)
+    out: str = param("results/authors_fig5", "output folder")
+    seed: int = param(0, "base seed of every draw", min=0)
+    epsilons: tuple[float, ...] = param((0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2),
+                                        "perturbation sizes (comma-separated)", gt=0.0)
+    realisations: int = param(30, "noise realisations per epsilon", min=1)
+    jitter: float = param(1e-4, "jitter of each epsilon (read by the draws)", min=0.0)
+    fit_max_epsilon: float = param(0.01, "largest epsilon of the linear fit", gt=0.0)
+    linear_tolerance: float = param(1.5, "the linear regime ends where the median exceeds this x c epsilon", gt=1.0)
+
+    def check(self) -> None:
+        object.__setattr__(self, "epsilons", tuple(sorted(self.epsilons)))
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="smoke run: 3 epsilons x 3 realisations")
-    p.add_argument("--out", default=None, help="output folder (default results/authors_fig5)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of every draw (default 0)")
-    p.add_argument("--realisations", type=int, default=None, help="noise realisations per epsilon (default 30)")
-    a = p.parse_args(argv)
-    kw = dict(QUICK) if a.quick else {}
-    kw.update(quick=a.quick, seed=a.seed)
-    if a.out is not None:
-        kw["out"] = a.out
-    if a.realisations is not None:
-        kw["realisations"] = a.realisations
-    cfg = Config(**kw)
-    if cfg.seed < 0:
-        raise ConfigError(f"--seed: expected an int >= 0, found {cfg.seed}")
-    if cfg.realisations < 1:
-        raise ConfigError(f"--realisations: expected an int >= 1, found {cfg.realisations}")
-    return replace(cfg, epsilons=tuple(sorted(cfg.epsilons)))
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 def expert_game(name: str):

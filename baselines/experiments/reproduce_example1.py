@@ -34,15 +34,16 @@ goal-only paths, the active constraint times; the recovered lambda against the t
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import nnls
 
+from baselines.config import ExperimentConfig, param
 from baselines.plotting import pyplot, save_figure
 from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs import identify, solve_gne
@@ -58,34 +59,25 @@ DISPLACEMENT_THRESHOLD = 0.05
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(ExperimentConfig):
     """Everything the run depends on (recorded in the result file)."""
 
-    delta: float = 0.05
-    radius: float = 1.0
-    constraint_set: str = "psd"
-    mc_rollouts: int = 20000
-    world_rollouts: int = 2000
-    seed: int = 0
-    out: str = "results/example1"
-    quick: bool = False
+    QUICK: ClassVar[dict] = dict(mc_rollouts=2000, world_rollouts=200)
+    DESCRIPTION: ClassVar[str] = __doc__
 
-    def __post_init__(self):
-        if not isinstance(self.delta, (int, float)) or not 0 < self.delta < 0.5:
+    out: str = param("results/example1", "output folder")
+    seed: int = param(0, "Monte Carlo seed", min=0)
+    delta: float = param(0.05, "violation probability per constraint row", gt=0.0)
+    radius: float = param(1.0, "distance the chance constraint keeps [m]", gt=0.0)
+    constraint_set: str = param("psd", "identify's constraint set", choices=("auto", "box", "psd"))
+    mc_rollouts: int = param(20000, "Monte Carlo rollouts of the linear game", min=100)
+    world_rollouts: int = param(2000, "rollouts of the nonlinear RK4 world", min=100)
+
+    def check(self) -> None:
+        if not self.delta < 0.5:
             raise ConfigError(f"delta: expected a number in (0, 0.5), found {self.delta!r}")
-        if not isinstance(self.radius, (int, float)) or not np.isfinite(self.radius) or self.radius <= 0:
+        if not np.isfinite(self.radius):
             raise ConfigError(f"radius: expected a finite number > 0, found {self.radius!r}")
-        if self.constraint_set not in ("auto", "box", "psd"):
-            raise ConfigError(f"constraint_set: expected 'auto', 'box' or 'psd', found {self.constraint_set!r}")
-        for name in ("mc_rollouts", "world_rollouts"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 100:
-                raise ConfigError(f"{name}: expected an int >= 100, found {v!r}")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ConfigError(f"seed: expected an int >= 0, found {self.seed!r}")
-
-
-QUICK = dict(mc_rollouts=2000, world_rollouts=200)
 
 
 @dataclass(frozen=True, eq=False)
@@ -383,20 +375,8 @@ def write_outputs(res: Result, out) -> dict:
 
 
 def parse_args(argv=None) -> Config:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="smoke run: 2000 linear and 200 world rollouts")
-    p.add_argument("--out", default=None, help="output folder (default results/example1)")
-    p.add_argument("--seed", type=int, default=None, help="Monte Carlo seed (default 0)")
-    p.add_argument("--delta", type=float, default=None, help="violation probability per row (default 0.05)")
-    p.add_argument("--radius", type=float, default=None, help="distance the chance constraint keeps, m (default 1.0)")
-    a = p.parse_args(argv)
-    kw = dict(QUICK) if a.quick else {}
-    kw["quick"] = a.quick
-    for name in ("out", "seed", "delta", "radius"):
-        if getattr(a, name) is not None:
-            kw[name] = getattr(a, name)
-    return Config(**kw)
+    """The configuration of ``argv`` (``--help`` lists every option with its default)."""
+    return Config.from_argv(argv)
 
 
 def main(argv=None) -> dict:
