@@ -343,3 +343,80 @@ def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(m
     assert {name for name, _ in seen} == {"solve_stages", "solve_lcp"}
     assert all(threads == 1 for _, threads in seen), seen
     assert ident_result.success
+
+
+# ---- the direct PSD stage problems (ilqg_envs.core.inverse.direct_psd) ----------------------------
+
+
+def _stage_one_matrices(game, strategy):
+    """The N stage matrices M_T^i of the last stage (no later stage involved)."""
+    from ilqg_envs.core.inverse import stage_matrix as sm
+
+    dyn = game.dynamics
+    F, beta = closed_loop(dyn, strategy)
+    n, T = dyn.n_states, dyn.T
+    return [sm(F[T - 1], beta[T - 1], strategy.K[i][T - 1], strategy.alpha[i][T - 1], dyn.B[i][T - 1],
+               np.zeros((n, n)), np.zeros(n)) for i in range(dyn.n_players)]
+
+
+@pytest.mark.parametrize("N,n,m,T,seed", UNCONSTRAINED[:8])
+def test_direct_psd_stage_problem_matches_an_independent_cvxpy_formulation(N, n, m, T, seed):
+    """The direct Clarabel problem and a cvxpy one written here from the definition (min ||theta||
+    s.t. M [theta; 1] = 0, Q >= 0, R >= tau I) reach the same optimal value; the direct solution
+    is feasible (exactly symmetric, in the cones, M theta ~ 0)."""
+    import cvxpy as cp
+
+    from ilqg_envs.core.inverse.direct_psd import solve_exact_psd
+
+    game = random_game(N, n, m, T, seed=seed)
+    Ms = _stage_one_matrices(game, solve_nash(game).strategy)
+    sols, status = solve_exact_psd(Ms, n, m, 1.0, threads=1)
+    assert status == "optimal"
+    for M, mi, (Q, lb, R) in zip(Ms, m, sols):
+        M = M / np.linalg.norm(M)
+        Qv, lv, Rv = cp.Variable((n, n), symmetric=True), cp.Variable(n), cp.Variable((mi, mi), symmetric=True)
+        th = cp.hstack([cp.vec(Qv, order="F"), lv, cp.vec(Rv, order="F")])
+        ref = cp.Problem(cp.Minimize(cp.norm(th)), [M[:, :-1] @ th + M[:, -1] == 0, Qv >> 0, Rv - np.eye(mi) >> 0])
+        ref.solve(solver="SCS", eps=1e-9, max_iters=200_000)  # another solver, too
+        assert ref.status == "optimal"
+        theta = np.concatenate([Q.ravel("F"), lb, R.ravel("F")])
+        assert abs(np.linalg.norm(theta) - ref.value) <= 1e-5 * ref.value
+        assert np.array_equal(Q, Q.T) and np.array_equal(R, R.T)
+        assert np.linalg.eigvalsh(Q).min() >= -1e-7 and np.linalg.eigvalsh(R).min() >= 1.0 - 1e-7
+        assert np.linalg.norm(M @ np.append(theta, 1.0)) <= 1e-7
+
+
+def test_identify_gives_the_same_costs_on_one_thread_and_on_several():
+    """Players solved in parallel threads or one after the other: bitwise the same identification."""
+    game = random_game(3, 4, [2, 1, 2], 6, seed=5, constrained=True, n_constraints=2)
+    st = solve_gne(game).strategy
+    a = identify(game.dynamics, st, game.constraints, constraint_set="psd", threads=1)
+    b = identify(game.dynamics, st, game.constraints, constraint_set="psd", threads=3)
+    assert a.success and b.success
+    for x, y in zip(a.costs.Q + a.costs.l + a.costs.R, b.costs.Q + b.costs.l + b.costs.R):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.lam, b.lam)
+
+
+def test_solver_options_send_the_psd_stage_problems_through_cvxpy(monkeypatch):
+    """Caller-given solver options must reach the solver, so the direct path (which takes none) is
+    not used; without options it is."""
+    import ilqg_envs.core.inverse.stage_problems as sp_module
+
+    calls = []
+    real = sp_module.solve_exact_psd
+    monkeypatch.setattr(sp_module, "solve_exact_psd", lambda *a, **k: calls.append(1) or real(*a, **k))
+    game = random_game(2, 3, [1, 1], 3, seed=2)
+    st = solve_nash(game).strategy
+    with_opts = identify(game.dynamics, st, constraint_set="psd", solver_options={"max_iter": 300})
+    assert with_opts.success and not calls
+    plain = identify(game.dynamics, st, constraint_set="psd")
+    assert plain.success and len(calls) == 3  # one call per stage
+    assert_reproduces(with_opts) and assert_reproduces(plain)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_identify_rejects_a_bad_thread_count(bad):
+    game = random_game(1, 2, [1], 2, seed=0)
+    with pytest.raises(ConfigError, match="threads"):
+        identify(game.dynamics, solve_nash(game).strategy, threads=bad)

@@ -67,8 +67,9 @@ def constrained_intersection_timings(repeats: int) -> dict:
     """The chance-constrained intersection (the paper's Example 1; ``intersection_game(constrained=True)``:
     N = 3, n = 12, T = 50, O = 3 x 50 rows): median ms of ``solve_gne`` (``repeats`` runs) and of
     ``identify`` on its GNE (PSD stage QPs, the mode this time-varying game needs; repeats // 10
-    runs, 1 to 3, after a first call that compiles the stage problems: it takes seconds).
-    Goals: solve_gne <= 50 ms, identify <= 1 s."""
+    runs, 1 to 3, after a first call that compiles the stage problems: it takes seconds), with the
+    players' stage problems in parallel threads (the default) and one after the other
+    (``threads=1``).  Goals: solve_gne <= 50 ms, identify <= 1 s."""
     from ilqg_envs.scenarios.intersection import intersection_game
 
     game = intersection_game(constrained=True)
@@ -80,6 +81,8 @@ def constrained_intersection_timings(repeats: int) -> dict:
         "solve_gne intersection (N=3, n=12, T=50, O=150) [ms]": 1e3 * median_time(lambda: solve_gne(game), repeats),
         f"identify intersection, psd [ms] ({runs} runs)":
             1e3 * median_time(lambda: identify(dyn, st, cons, constraint_set="psd"), runs, 0),
+        f"identify intersection, psd, threads=1 [ms] ({runs} runs)":
+            1e3 * median_time(lambda: identify(dyn, st, cons, constraint_set="psd", threads=1), runs, 0),
     }
 
 

@@ -54,7 +54,12 @@ class IdentifyOptions:
             several generalized equilibria); otherwise use lambda = 0 (l = lbar), which always
             reproduces it, and say so in ``dual_status`` (``"zero_fallback"``).  Default on.
         solver: cvxpy solver name, default ``"CLARABEL"`` (``"SCS"`` also handles the SDP).
-        solver_options: extra keyword arguments of ``Problem.solve``.
+        solver_options: extra keyword arguments of ``Problem.solve``.  With the PSD set, the default
+            solver and no solver options, the exact stage problems are solved directly with
+            Clarabel, each player's in its own thread (:mod:`~ilqg_envs.core.inverse.direct_psd`);
+            giving solver options (or another solver) sends them through cvxpy instead.
+        threads: players' exact PSD problems solved at once per stage; default None: one per
+            player, at most the cores available.  1 solves them one after the other.
     """
 
     constraint_set: str = "auto"
@@ -69,6 +74,7 @@ class IdentifyOptions:
     joint_fallback: bool = True
     solver: str = "CLARABEL"
     solver_options: dict | None = None
+    threads: int | None = None
 
     def __post_init__(self):
         if self.constraint_set not in CONSTRAINT_SETS:
@@ -95,6 +101,9 @@ class IdentifyOptions:
                               f"found {self.solver!r}")
         if self.solver_options is not None and not isinstance(self.solver_options, dict):
             raise ConfigError(f"solver_options: expected a dict or None, found {type(self.solver_options).__name__}")
+        if self.threads is not None and (isinstance(self.threads, bool) or not isinstance(self.threads, int)
+                                         or self.threads < 1):
+            raise ConfigError(f"threads: expected None or an int >= 1, found {self.threads!r}")
 
     @classmethod
     def from_kwargs(cls, options: dict) -> "IdentifyOptions":

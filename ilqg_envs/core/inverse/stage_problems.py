@@ -3,7 +3,8 @@
 
 At each stage t = T..1 the N players' problems are separable and solved as one cvxpy problem
 (:class:`StageProblem`, DPP with ``cp.Parameter`` data, compiled once per shape by
-:func:`stage_problem`): first the smallest exact explanation, min ||theta|| s.t. M_t^i theta = 0
+:func:`stage_problem`; the exact PSD problems by default directly with Clarabel, the players in
+parallel, :mod:`.direct_psd`): first the smallest exact explanation, min ||theta|| s.t. M_t^i theta = 0
 and the constraint set; if there is none, the paper's QP with a tie-break,
 min ||M theta|| + eps ||theta|| on M scaled to unit norm.  :func:`solve_stages` runs the pass,
 polishes each stage (:mod:`.polish`) and folds it into the earlier stages' Delta, Omega.
@@ -18,11 +19,12 @@ import numpy as np
 from ...errors import SolverError
 from ..evaluate import closed_loop
 from ..game import AffineStrategy, LinearGaussianDynamics
+from .direct_psd import default_threads, solve_exact_psd
 from .options import IdentifyOptions
 from .polish import clean_stage, polish_stage
 from .stage_matrix import relative_residual, stage_matrices, theta_vector
 
-__all__ = ["stage_problem", "solve_stages"]
+__all__ = ["stage_problem", "solve_stages", "uses_direct_psd"]
 
 
 #: The compiled stage problems, one per (n, input sizes, constraint set).  Only the compilation
@@ -109,6 +111,12 @@ def solve_options(solver_options) -> dict:
     return {**(solver_options or {}), "warm_start": False}
 
 
+def uses_direct_psd(opts: IdentifyOptions, kind: str) -> bool:
+    """Whether the exact PSD problems go to :mod:`.direct_psd` (Clarabel without cvxpy, players in
+    parallel): for the PSD set with the default solver and no caller-given solver options."""
+    return kind == "psd" and opts.solver.upper() == "CLARABEL" and not opts.solver_options
+
+
 def stage_problem(n, dims, kind) -> StageProblem:
     key = (n, tuple(dims), kind)
     if key not in _PROBLEMS:
@@ -127,6 +135,8 @@ def solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identify
     tau = float(opts.tau)
     tau_bar = float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
     problem = stage_problem(n, dims, kind)
+    direct = uses_direct_psd(opts, kind)
+    threads = default_threads(N) if opts.threads is None else opts.threads
     Q = [np.zeros((T, n, n)) for _ in range(N)]
     lbar = [np.zeros((T, n)) for _ in range(N)]
     R = [np.zeros((T, m, m)) for m in dims]
@@ -145,7 +155,11 @@ def solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identify
         best = [None] * N  # per player: (rel, res, Q, lbar, R, status)
         # first the smallest exact explanation; if there is none, the paper's QP with the tie-break
         for exact in (True, False):
-            sol, stat = problem.solve(Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options, exact)
+            if exact and direct:
+                sol, stat = solve_exact_psd(Ms, n, dims, tau, threads)
+            else:
+                sol, stat = problem.solve(Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options,
+                                          exact)
             if sol is None:
                 if exact:
                     continue
