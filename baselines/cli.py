@@ -40,7 +40,9 @@ REPRODUCTIONS = {
     "transfer-baselines": ("benchmark_transfer.py", "baselines: expert vs RL agents on perturbed envs"),
     "example1": ("reproduce_example1.py", "Example 1: the chance-constrained intersection, identified"),
     "authors-fig5": ("authors_fig5.py", "Fig. 5 on the authors' published intersection game and ours"),
+    "rl-search": ("rl_search.py", "RL benchmark's hyperparameter search (training seeds only)"),
     "rl-benchmark": ("rl_benchmark.py", "RL benchmark: PPO/SAC scored against the exact equilibrium"),
+    "rl-transfer": ("rl_transfer.py", "RL benchmark's agents and the expert on perturbed worlds"),
     "irl-benchmark": ("irl_benchmark.py", "Reward-recovery benchmark: inverse methods on exact ground truth"),
 }
 #: Budgets of the RL baselines in ``ilqg reproduce`` (their scripts' full defaults take ~11 min each):
@@ -48,11 +50,15 @@ REPRODUCTIONS = {
 DEMO_BUDGETS = {
     "baselines": ["--timesteps", "30000", "--eval-episodes", "100"],
     "transfer-baselines": ["--timesteps", "20000", "--realisations", "3", "--episodes", "30"],
+    "rl-search": ["--quick"],
     "rl-benchmark": ["--quick"],
+    "rl-transfer": ["--quick"],
     "irl-benchmark": ["--quick"],  # the full benchmark takes 1-2 h on 2 cores: `ilqg reproduce irl-benchmark --full`  # the full benchmark takes ~3 h on 2 cores: `ilqg reproduce rl-benchmark --full`
 }
 #: Flags a part needs for ``--full`` (the others run their full size without flags).
 FULL_FLAGS = {"rl-benchmark": ["--full"], "irl-benchmark": ["--full"]}
+#: Parts that read another part's output (``ilqg reproduce`` runs them after it, in this order).
+SOURCES = {"rl-transfer": "rl-benchmark"}
 BENCHES = ("bench_core.py", "bench_inverse.py", "bench_envs.py", "bench_transfer.py", "bench_clients.py")
 #: a standard error needs two episodes
 MIN_EPISODES = 2
@@ -290,6 +296,8 @@ def cmd_reproduce(args) -> int:
         else:
             size = DEMO_BUDGETS.get(name, [])
         argv = ["--out", str(out_root / name)] + size
+        if name in SOURCES:
+            argv += ["--source", str(out_root / SOURCES[name])]
         print(f"== {name}: {what}")
         t0 = time.perf_counter()
         _script(script).main(argv)

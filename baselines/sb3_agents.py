@@ -36,7 +36,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from ilqg_envs.errors import ConfigError, FileFormatError
 from ilqg_envs.wrappers.sb3 import ActionMap, MultiAgentVecEnv, SingleAgentEnv
 
-__all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "TrainedModel", "obs_normalization_from", "SIDECAR_FORMAT", "train_single_agent", "train_per_agent",
+__all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "LinearSchedule", "parse_schedule", "TrainedModel", "obs_normalization_from", "SIDECAR_FORMAT", "train_single_agent", "train_per_agent",
            "train_shared", "joint_policy", "make_logger", "tensorboard_available", "read_training_curve",
            "PeriodicEvaluation"]
 
@@ -48,6 +48,46 @@ DEFAULT_HYPERPARAMETERS = {
                 policy_kwargs=dict(log_std_init=-1.0)),
     "SAC": dict(learning_rate=1e-3, gamma=1.0, buffer_size=100_000, learning_starts=500, batch_size=256),
 }
+
+
+class LinearSchedule:
+    """A learning rate decaying linearly from ``start`` to 0 over one ``learn`` call.
+
+    SB3 calls a schedule with the remaining progress (1 at the start of ``learn``, 0 at its end).
+    Written ``"linear:<start>"`` in configurations (:func:`parse_schedule`).  A model file saves
+    it, but :meth:`TrainedModel.load` never unpickles it (it is rebuilt from the sidecar as the
+    float it starts from).
+    """
+
+    def __init__(self, start: float):
+        self.start = float(start)
+
+    def __call__(self, progress_remaining: float) -> float:
+        # SB3 overshoots the requested timesteps by up to one rollout, where its progress_remaining
+        # goes negative: unclamped, the last update would be gradient ascent (measured: a policy at
+        # normalised score 0.9999 fell to 0.07 in that one update)
+        return self.start * max(float(progress_remaining), 0.0)
+
+    def __repr__(self) -> str:
+        return f"linear:{self.start:g}"
+
+
+def parse_schedule(name: str, value):
+    """A hyperparameter value: numbers unchanged, ``"linear:<start>"`` -> :class:`LinearSchedule`.
+
+    Raises ConfigError (naming ``name``) for any other string or a start that is not a positive
+    finite number.
+    """
+    if not isinstance(value, str):
+        return value
+    kind, sep, raw = value.partition(":")
+    try:
+        start = float(raw)
+    except ValueError:
+        start = float("nan")
+    if kind != "linear" or not sep or not np.isfinite(start) or start <= 0:
+        raise ConfigError(f"{name}: expected a number or 'linear:<start>' with start > 0, found {value!r}")
+    return LinearSchedule(start)
 
 
 def tensorboard_available() -> bool:

@@ -93,16 +93,17 @@ def test_options_of_the_command_line():
     assert [c["seed"] for c in cells] == [0, 1, 2] * 2
     # a cell is what the sweep files of earlier versions hold, so their finished runs are kept
     assert cells[0] == dict(env="LinearGaussian", algo="PPO", sharing="shared", seed=0, budget=1000, n_copies=4,
-                            rounds=4, normalize=True, hyperparameters={}, eval_episodes=100, eval_entropy=20_261_215,
+                            rounds=4, normalize=True, hyperparameters=rb.TUNED["PPO"], eval_episodes=100, eval_entropy=20_261_215,
                             curve_points=5, curve_episodes=20, br_budget=20_000,
                             model_dir=str(Path("somewhere") / "models" / "LinearGaussian-PPO-shared-s0-b1000"))
     full = rb.Config.from_argv(["--full"])  # PPO on every env, SAC on the linear ones only
-    assert rb.budgets_of(full) == {"PPO": dict.fromkeys(rb.ENVS, 150_000), "SAC": dict.fromkeys(rb.LINEAR_ENVS, 20_000)}
+    assert rb.budgets_of(full) == {"PPO": dict.fromkeys(rb.ENVS, 250_000), "SAC": dict.fromkeys(rb.LINEAR_ENVS, 20_000)}
     assert len(rb.cells_of(full)) == 5 * 2 * 5 + 3 * 2 * 5 and len(rb.reference_cells(full)) == 10
     assert rb.reference_cells(rb.Config(references=False)) == []
     quick = rb.Config.from_argv(["--quick", "--seed", "3"])
     assert [c["seed"] for c in rb.cells_of(quick) if c["algo"] == "PPO" and c["sharing"] == "shared"] == [3, 4]
-    assert rb.hyperparameters_of(quick)["PPO"] == {"n_steps": 64, "batch_size": 64, "n_epochs": 1}
+    assert rb.hyperparameters_of(quick)["PPO"] == {"learning_rate": "linear:1e-3", "n_steps": 64, "batch_size": 64,
+                                                   "n_epochs": 1}  # the tuned schedule, quick sizes
     with pytest.raises(SystemExit):
         rb.main(["--quick", "--full"])
 

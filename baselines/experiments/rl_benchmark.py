@@ -95,6 +95,20 @@ SHARING = ("shared", "independent")
 REFERENCES = ("Nash", "expert")
 _USAGE = __doc__
 
+#: The hyperparameters the search chose (:mod:`baselines.experiments.rl_search`, committed in
+#: docs/rl-benchmark/search: lowest IQM regret on LinearGaussian, training seeds 100-101), as
+#: overrides of :data:`baselines.sb3_agents.DEFAULT_HYPERPARAMETERS`; the benchmark's default
+#: ``--hyperparameters``.  A test checks them against the committed search.
+TUNED = {
+    "PPO": {"learning_rate": "linear:1e-3", "n_steps": 1024, "batch_size": 512},
+    "SAC": {"learning_rate": 3e-4},
+}
+
+
+def _override_entries(tuned: dict) -> tuple[str, ...]:
+    return tuple(f"{a}.{k}={v if isinstance(v, str) else json.dumps(v)}" for a, kw in tuned.items()
+                 for k, v in kw.items())
+
 
 @dataclass(frozen=True)
 class Config(ExperimentConfig):
@@ -102,16 +116,18 @@ class Config(ExperimentConfig):
 
     The budget of a run: ``budget`` env steps for every (algorithm, env) when given; otherwise
     ``ppo_budget`` for PPO on every env and ``sac_budget`` for SAC on ``sac_envs`` only (SAC is
-    5-10x slower; the full sizes are chosen from the throughput measured by ``--measure`` on the
-    shared 2-core development machine, PPO 316-1527, SAC 95-143 env steps/s with 4 copies, so that
-    50 PPO runs and 30 SAC runs fit about 3 h on 2 workers: docs/rl-benchmark.md).
+    ~10x slower).  The full sizes come from the throughput the search measured with the tuned
+    hyperparameters on this 2-core machine (PPO ~3,300, SAC ~330 env steps/s, parameter-shared,
+    4 copies), so that 50 PPO runs of 250k steps and 30 SAC runs of 20k steps fit about 1.5-2 h
+    on 2 workers (docs/rl-benchmark.md).
     """
 
     QUICK: ClassVar[dict] = dict(
         envs=("LinearGaussian",), seeds=2, ppo_budget=256, sac_budget=128, sac_envs=("LinearGaussian",),
         n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
-        hyperparameters=("PPO.n_steps=64", "PPO.batch_size=64", "PPO.n_epochs=1", "SAC.learning_starts=32",
-                         "SAC.batch_size=32", "SAC.buffer_size=1000"))
+        hyperparameters=_override_entries(TUNED) + (
+            "PPO.n_steps=64", "PPO.batch_size=64", "PPO.n_epochs=1", "SAC.learning_starts=32",
+            "SAC.batch_size=32", "SAC.buffer_size=1000"))
     DESCRIPTION: ClassVar[str] = _USAGE
 
     out: str = param("results/rl_benchmark", "output folder (the sweep files, models, tables, figures)")
@@ -124,15 +140,17 @@ class Config(ExperimentConfig):
     seeds: int = param(5, "number of training seeds per (env, algorithm, sharing)", min=2)
     budget: int | None = param(None, "env steps per run for every (algorithm, env); default: --ppo-budget "
                                      "on every env, --sac-budget on --sac-envs", min=1)
-    ppo_budget: int = param(150_000, "PPO: env steps per run (when --budget is not given)", min=1)
+    ppo_budget: int = param(250_000, "PPO: env steps per run (when --budget is not given)", min=1)
     sac_budget: int = param(20_000, "SAC: env steps per run (when --budget is not given)", min=1)
     sac_envs: tuple[str, ...] = param(LINEAR_ENVS, "envs SAC runs on (when --budget is not given)",
                                       choices=tuple(ENVS))
     n_copies: int = param(4, "env copies per learner", min=1)
     rounds: int = param(4, "independent: alternating training rounds", min=1)
     normalize: bool = param(True, "observation and reward normalisation (VecNormalize)", flag="--no-normalize")
-    hyperparameters: tuple[str, ...] = param((), "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value "
-                                                 "(value as JSON or a bare string), e.g. PPO.n_steps=64")
+    hyperparameters: tuple[str, ...] = param(_override_entries(TUNED),
+                                             "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value (value as "
+                                             "JSON or a bare string, 'linear:<start>' a decaying learning "
+                                             "rate); default: TUNED, the search's choice")
     eval_episodes: int = param(100, "final evaluation episodes per run and reference (at least "
                                     "baselines.scores.MIN_EPISODES, 100)", min=1)
     eval_entropy: int = param(20_261_215, "SeedSequence entropy of the evaluation seeds", min=0)
@@ -151,7 +169,11 @@ class Config(ExperimentConfig):
 
         if self.eval_episodes < MIN_EPISODES:
             raise ConfigError(f"eval_episodes: expected an int >= {MIN_EPISODES}, found {self.eval_episodes}")
-        hyperparameters_of(self)  # each override parses
+        from baselines.sb3_agents import parse_schedule
+
+        for algo, kw in hyperparameters_of(self).items():  # each override parses, schedules too
+            if "learning_rate" in kw:
+                parse_schedule(f"hyperparameters {algo}.learning_rate", kw["learning_rate"])
 
 
 def budgets_of(cfg: Config) -> dict:
@@ -204,10 +226,14 @@ def _env_fn(env_name: str):
 
 
 def _hyper(algo: str, overrides: dict | None) -> dict:
-    from baselines.sb3_agents import DEFAULT_HYPERPARAMETERS
+    """SB3 keyword arguments: our defaults, the overrides, ``"linear:<start>"`` learning rates as
+    :class:`~baselines.sb3_agents.LinearSchedule`."""
+    from baselines.sb3_agents import DEFAULT_HYPERPARAMETERS, parse_schedule
 
     kw = dict(DEFAULT_HYPERPARAMETERS[algo])
     kw.update(overrides or {})
+    if "learning_rate" in kw:
+        kw["learning_rate"] = parse_schedule(f"hyperparameters {algo}.learning_rate", kw["learning_rate"])
     return kw
 
 
