@@ -7,21 +7,24 @@ Every number comes from a JSON file under ``docs/results/`` written by an experi
 module (with its metadata: version, commit, command, configuration); every table names the command
 that wrote its file.  A file that is not there gives a line saying how to produce it instead of a
 table.  The README region lies between ``<!-- BEGIN GENERATED: benchmarks -->`` and
-``<!-- END GENERATED: benchmarks -->``; ``tests/test_tables.py`` checks that it equals what this
-module generates from the committed files, so text and results cannot drift.
+``<!-- END GENERATED: benchmarks -->``, that of ``docs/rl-benchmark.md`` between
+``<!-- BEGIN GENERATED: rl -->`` and ``<!-- END GENERATED: rl -->``; ``tests/test_tables.py``
+checks that they equal what this module generates from the committed files, so text and results
+cannot drift.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from ilqg_envs.core.io import atomic_write_bytes
 from ilqg_envs.errors import ConfigError, FileFormatError
 
-__all__ = ["SOURCES", "render_sections", "benchmarks_markdown", "readme_region", "replace_region", "main"]
+__all__ = ["SOURCES", "render_sections", "benchmarks_markdown", "readme_region", "rl_region", "replace_region", "main"]
 
 BEGIN = "<!-- BEGIN GENERATED: benchmarks -->"
 END = "<!-- END GENERATED: benchmarks -->"
@@ -54,6 +57,14 @@ SOURCES = {
                         "python -m baselines.experiments.benchmark_reward_recovery --out docs/results/baselines"),
     "transfer": ("baselines/transfer.json",
                  "python -m baselines.experiments.benchmark_transfer --out docs/results/baselines"),
+    # the RL benchmark keeps its resumable sweep (and models) in docs/rl-benchmark/
+    "rl_search": ("../rl-benchmark/search/search.json",
+                  "python -m baselines.experiments.rl_search --out docs/rl-benchmark/search"),
+    "rl_benchmark": ("../rl-benchmark/full/aggregate.json",
+                     "python -m baselines.experiments.rl_benchmark --full --out docs/rl-benchmark/full"),
+    "rl_transfer": ("../rl-benchmark/transfer/transfer.json",
+                    "python -m baselines.experiments.rl_transfer --source docs/rl-benchmark/full "
+                    "--out docs/rl-benchmark/transfer"),
 }
 
 TITLES = {
@@ -70,6 +81,9 @@ TITLES = {
     "authors_fig5": "Fig. 5 on the authors' published intersection game and on ours",
     "reward_recovery": "Baselines: PPO on the true vs the identified reward",
     "transfer": "Baselines: expert vs PPO on perturbed worlds",
+    "rl_search": "RL benchmark: the hyperparameter search (training seeds 100-101)",
+    "rl_benchmark": "RL benchmark: learned baselines against the exact equilibrium",
+    "rl_transfer": "RL benchmark: transfer to perturbed worlds (normalised score, world's Nash = 1)",
 }
 
 
@@ -251,11 +265,94 @@ def _transfer(d: dict) -> str:
     return _table(["part", "world", "epsilon", "method", "summed return", "degradation"], rows)
 
 
+def _ci(v, lo, hi, digits: int = 4) -> str:
+    return f"{v:.{digits}g} [{lo:.{digits}g}, {hi:.{digits}g}]"
+
+
+def _rl_search(d: dict) -> str:
+    rows = []
+    for r in d["candidates"]:
+        win = d["winners"][r["algo"]]["candidate"] == r["candidate"]
+        over = ", ".join(f"{k}={v}" for k, v in r["hyperparameters"].items()) or "(our defaults)"
+        rows.append([r["algo"], f"**{r['candidate']}**" if win else r["candidate"], over, f"{r['budget']:,}",
+                     r["iqm_regret"], ", ".join(f"{v:.3g}" for v in r["regret"]), f"{r['iqm_normalised']:.4f}"])
+    return ("Winner per algorithm (bold): the lowest IQM of the summed relative regret.\n\n" +
+            _table(["algo", "candidate", "overrides", "env steps", "IQM regret", "per seed", "IQM normalised"], rows))
+
+
+def _rl_benchmark(d: dict) -> str:
+    from baselines.experiments.rl_benchmark import LINEAR_ENVS, REGRET_TARGET
+
+    cells = d.get("cells", {})
+    lines = []
+    if cells and cells["runs_finished"] < cells["runs_planned"]:
+        lines.append(f"**Partial run: {cells['runs_finished']} of {cells['runs_planned']} training runs finished**; "
+                     f"the table shows the finished cells. `{SOURCES['rl_benchmark'][1]}` resumes the sweep.")
+    rows = []
+    for r in d["headline"]["table"]:
+        if "normalised" not in r:
+            rows.append([r["env"], r["method"], "0", "not available", r.get("error", "")])
+            continue
+        budget = "-" if r.get("budget") is None else f"{r['budget']:,}"
+        speed = "-" if r.get("env_steps_per_s") is None else f"{r['env_steps_per_s']:,.0f}"
+        rows.append([r["env"], r["method"], str(r["runs"]), _ci(r["normalised"], r["normalised_lo"], r["normalised_hi"]),
+                     _ci(r["regret"], r["regret_lo"], r["regret_hi"], 3), budget, speed])
+    lines.append(_table(["env", "method", "runs", "normalised score, IQM [95% CI]",
+                         "summed relative regret, IQM [95% CI]", "env steps per run", "training env-steps/s (median)"],
+                        rows))
+    lines.append("Learned methods: IQM over training seeds with a 95% stratified-bootstrap interval "
+                 f"({d['backend']}); Nash and expert: one evaluation, +- 1.96 SE over the "
+                 f"{d['headline']['eval_episodes']} episodes.")
+    best = {}
+    for r in d["headline"]["table"]:
+        if r["env"] in LINEAR_ENVS and r["method"] not in ("Nash", "expert") and "regret" in r:
+            if r["env"] not in best or r["regret"] < best[r["env"]]["regret"]:
+                best[r["env"]] = r
+    if best:
+        goal = "; ".join(f"{e}: {b['method']} {b['regret']:.3g} ({'met' if b['regret'] <= REGRET_TARGET else 'not met'})"
+                         for e, b in best.items())
+        lines.append(f"Goal: best IQM regret <= {REGRET_TARGET:g} on the linear envs. {goal}.")
+    poi = d.get("probability_of_improvement")
+    if poi:
+        lines.append(f"Probability of improvement of {poi['x']} over {poi['y']} (normalised score, linear envs): "
+                     f"{poi['p']:.3f} [{poi['ci95'][0]:.3f}, {poi['ci95'][1]:.3f}].")
+    return "\n\n".join(lines)
+
+
+def _rl_transfer(d: dict) -> str:
+    agg = d["aggregate"]
+    out = []
+    for kind in ("dynamics", "surface"):
+        mine = [a for a in agg if a["world"] == kind]
+        if not mine:
+            continue
+        wheres = sorted({a["where"] for a in mine}, key=lambda w: (str(type(w)), w))
+        if kind == "surface":
+            from ilqg_envs.scenarios.unicycle import SURFACES
+
+            wheres = [w for w in SURFACES if w in wheres]
+        by = {(a["env"], a["method"], a["where"]): a for a in mine}
+        rows = []
+        for env, method in dict.fromkeys((a["env"], a["method"]) for a in mine):
+            cells = []
+            for w in wheres:
+                a = by.get((env, method, w))
+                cells.append("-" if a is None else f"{a['iqm_normalised']:.4g} [{a['normalised_ci95'][0]:.4g}, "
+                                                   f"{a['normalised_ci95'][1]:.4g}] (n={a['samples']})")
+            rows.append([env, method] + cells)
+        head = [f"epsilon {w:g}" for w in wheres] if kind == "dynamics" else list(wheres)
+        out.append(_table(["env", "method"] + head, rows))
+    out.append("IQM over the (perturbation draw x training seed) samples n, 95% bootstrap interval; "
+               "1 is the perturbed world's own equilibrium, 0 its weak reference (du = 0).")
+    return "\n\n".join(out)
+
+
 RENDER = {"constrained": _constrained, "intersection": _intersection,
           "intersection_perturbed": _intersection_perturbed, "robots": _robots,
           "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_clients": _bench,
           "bench_transfer": _bench, "example1": _example1, "authors_fig5": _authors_fig5,
-          "reward_recovery": _reward_recovery, "transfer": _transfer}
+          "reward_recovery": _reward_recovery, "transfer": _transfer, "rl_search": _rl_search,
+          "rl_benchmark": _rl_benchmark, "rl_transfer": _rl_transfer}
 
 
 def _load(path: Path):
@@ -275,7 +372,8 @@ def render_sections(results_dir) -> dict[str, str]:
         data = _load(root / rel)
         head = f"### {TITLES[name]}"
         if data is None:
-            sections[name] = f"{head}\n\nNot in the committed results yet: `{command}` writes `docs/results/{rel}`."
+            where = os.path.normpath(f"docs/results/{rel}")
+            sections[name] = f"{head}\n\nNot in the committed results yet: `{command}` writes `{where}`."
         else:
             sections[name] = f"{head}\n\n{_provenance(data)}\n\n{RENDER[name](data)}"
     return sections
@@ -283,7 +381,7 @@ def render_sections(results_dir) -> dict[str, str]:
 
 #: what the README shows (the rest is in docs/benchmarks.md)
 README_SECTIONS = ("constrained", "intersection", "intersection_perturbed", "robots", "example1", "authors_fig5",
-                   "bench_core", "bench_inverse", "bench_envs", "bench_clients")
+                   "rl_benchmark", "rl_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_clients")
 
 
 def benchmarks_markdown(results_dir) -> str:
@@ -304,12 +402,24 @@ def readme_region(results_dir) -> str:
     return "\n\n".join(body)
 
 
-def replace_region(text: str, region: str) -> str:
-    """``text`` with the part between the BEGIN/END markers replaced by ``region``."""
-    i, j = text.find(BEGIN), text.find(END)
+def replace_region(text: str, region: str, begin: str = BEGIN, end: str = END, what: str = "README") -> str:
+    """``text`` with the part between the ``begin``/``end`` markers replaced by ``region``."""
+    i, j = text.find(begin), text.find(end)
     if i < 0 or j < i:
-        raise FileFormatError(f"README: expected the markers {BEGIN!r} ... {END!r}, found none")
-    return text[: i + len(BEGIN)] + "\n" + region + "\n" + text[j:]
+        raise FileFormatError(f"{what}: expected the markers {begin!r} ... {end!r}, found none")
+    return text[: i + len(begin)] + "\n" + region + "\n" + text[j:]
+
+
+RL_BEGIN = "<!-- BEGIN GENERATED: rl -->"
+RL_END = "<!-- END GENERATED: rl -->"
+#: the sections of the generated region of docs/rl-benchmark.md
+RL_SECTIONS = ("rl_search", "rl_benchmark", "rl_transfer")
+
+
+def rl_region(results_dir) -> str:
+    sections = render_sections(results_dir)
+    return "\n\n".join(["Generated by `python -m baselines.tables` from the committed files in "
+                         "`docs/rl-benchmark/`; do not edit by hand."] + [sections[n] for n in RL_SECTIONS])
 
 
 def main(argv=None) -> int:
@@ -319,23 +429,28 @@ def main(argv=None) -> int:
     ap.add_argument("--results", default="docs/results", help="folder of the results JSON files (default docs/results)")
     ap.add_argument("--benchmarks", default="docs/benchmarks.md", help="file to write (default docs/benchmarks.md)")
     ap.add_argument("--readme", default="README.md", help="README whose generated region is replaced (default README.md)")
+    ap.add_argument("--rl-doc", default="docs/rl-benchmark.md",
+                    help="RL benchmark page whose generated region is replaced (default docs/rl-benchmark.md)")
     ap.add_argument("--check", action="store_true", help="write nothing; exit 1 when a file is not up to date")
     args = ap.parse_args(argv)
     if not Path(args.results).is_dir():
         raise ConfigError(f"--results: expected a folder of results, found {args.results!r}")
-    bench_path, readme_path = Path(args.benchmarks), Path(args.readme)
+    bench_path, readme_path, rl_path = Path(args.benchmarks), Path(args.readme), Path(args.rl_doc)
     new_bench = benchmarks_markdown(args.results)
     old_readme = readme_path.read_text()
     new_readme = replace_region(old_readme, readme_region(args.results))
     old_bench = bench_path.read_text() if bench_path.is_file() else None
+    files = [(bench_path, old_bench, new_bench), (readme_path, old_readme, new_readme)]
+    if rl_path.is_file():
+        old_rl = rl_path.read_text()
+        files.append((rl_path, old_rl, replace_region(old_rl, rl_region(args.results), RL_BEGIN, RL_END, str(rl_path))))
     if args.check:
-        stale = [str(p) for p, old, new in ((bench_path, old_bench, new_bench), (readme_path, old_readme, new_readme))
-                 if old != new]
+        stale = [str(p) for p, old, new in files if old != new]
         print("up to date" if not stale else f"not up to date: {', '.join(stale)} (run python -m baselines.tables)")
         return 1 if stale else 0
-    atomic_write_bytes(bench_path, new_bench.encode())
-    atomic_write_bytes(readme_path, new_readme.encode())
-    print(f"wrote {bench_path} and the generated region of {readme_path}")
+    for path, _, new in files:
+        atomic_write_bytes(path, new.encode())
+    print(f"wrote {bench_path} and the generated regions of {', '.join(str(p) for p, _, _ in files[1:])}")
     return 0
 
 

@@ -210,7 +210,7 @@ def test_reproduce_all_quick_writes_a_report_linking_every_figure(tmp_path, caps
     assert set(pngs) <= linked and set(csvs) <= linked
     sections = re.split(r"^## ", report, flags=re.M)[1:]
     parts = ("constrained", "intersection", "robots", "baselines", "transfer-baselines", "example1", "authors-fig5",
-             "rl-benchmark", "irl-benchmark")
+             "rl-search", "rl-benchmark", "rl-transfer", "irl-benchmark")
     assert [s.split(":")[0] for s in sections] == list(parts)
     for s in sections:
         assert "Headline numbers" in s, s[:200]

@@ -72,7 +72,7 @@ from ilqg_envs.errors import ConfigError
 
 __all__ = ["ENVS", "LINEAR_ENVS", "ALGOS", "SHARING", "REFERENCES", "Config", "Result", "train_cell",
            "reference_cell", "cells_of", "reference_cells", "budgets_of", "hyperparameters_of",
-           "measure_throughput", "aggregate", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
+           "measure_throughput", "aggregate", "finished", "TUNED", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
            "make_figures", "write_files", "headline", "parse_args", "main"]
 
 #: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
@@ -94,6 +94,9 @@ SHARING = ("shared", "independent")
 #: The reference rows: the exact equilibrium and the inverse-LQG expert (no training).
 REFERENCES = ("Nash", "expert")
 _USAGE = __doc__
+
+#: The issue's goal for the best RL baseline on the linear envs: IQM summed relative regret <= this.
+REGRET_TARGET = 0.10
 
 #: The hyperparameters the search chose (:mod:`baselines.experiments.rl_search`, committed in
 #: docs/rl-benchmark/search: lowest IQM regret on LinearGaussian, training seeds 100-101), as
@@ -134,6 +137,8 @@ class Config(ExperimentConfig):
     seed: int = param(0, "first training seed (runs use seed .. seed + seeds - 1) and the expert's "
                          "demonstration seed", min=0)
     measure: bool = param(False, "only measure env-steps/s per algorithm, env and sharing (throughput.json)")
+    report_only: bool = param(False, "train nothing: aggregate the finished cells in --out (a stopped run's "
+                                     "tables and figures; its files say how many cells are finished)")
     envs: tuple[str, ...] = param(tuple(ENVS), "envs (comma-separated)", choices=tuple(ENVS))
     algos: tuple[str, ...] = param(ALGOS, "algorithms (comma-separated)", choices=ALGOS)
     sharing: tuple[str, ...] = param(SHARING, "parameter sharing modes (comma-separated)", choices=SHARING)
@@ -530,22 +535,31 @@ def _label(ax, title, xlabel, ylabel):
     ax.legend(fontsize=7)
 
 
-def plot_curves(rows, path, reps: int = 500):
-    """Per env, against env steps: the normalised total score (top) and the relative Nash gap of the
-    affine fit (bottom, linear envs; log scale): IQM over seeds with a 95% bootstrap band."""
+def plot_curves(rows, path, reps: int = 500, target: float = REGRET_TARGET):
+    """Per env, against env steps, IQM over seeds with a 95% bootstrap band: the normalised total
+    score (top); on the linear envs the summed relative regret (middle, log scale, the target
+    dashed), (1 - score) (R_Nash - R_weak) / |R_Nash| with the exact references; and the relative
+    Nash gap of the affine fit (bottom, log scale)."""
     from baselines.plotting import pyplot, save_figure
 
     plt = pyplot()
     envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
-    fig, axes = plt.subplots(2, len(envs), figsize=(4.2 * len(envs), 6.4), squeeze=False)
+    fig, axes = plt.subplots(3, len(envs), figsize=(4.2 * len(envs), 9.2), squeeze=False)
     for j, env in enumerate(envs):
         for m in sorted({f"{r['algo']}-{r['sharing']}" for r in rows if r["env"] == env}):
-            runs = [r["curve"] for r in rows if r["env"] == env and f"{r['algo']}-{r['sharing']}" == m]
+            mine = [r for r in rows if r["env"] == env and f"{r['algo']}-{r['sharing']}" == m]
+            runs = [r["curve"] for r in mine]
             k = min(len(c) for c in runs)
             steps = np.mean([[float(c[i][0]) for i in range(k)] for c in runs], axis=0)
-            for row, col in ((0, 1), (1, 2)):
-                val = np.array([[np.nan if c[i][col] is None else float(c[i][col]) for i in range(k)] for c in runs])
-                ok = [i for i in range(k) if np.all(np.isfinite(val[:, i]))]
+            score = np.array([[float(c[i][1]) for i in range(k)] for c in runs])
+            scale = np.array([(r["score"]["nash_return_total"] - r["score"]["weak_return_total"])
+                              / abs(r["score"]["nash_return_total"]) for r in mine])[:, None]
+            gap = np.array([[np.nan if c[i][2] is None else float(c[i][2]) for i in range(k)] for c in runs])
+            panels = [(0, score)]
+            if env in LINEAR_ENVS:
+                panels += [(1, (1.0 - score) * scale), (2, gap)]
+            for row, val in panels:
+                ok = [i for i in range(k) if np.all(np.isfinite(val[:, i])) and (row != 1 or steps[i] > 0)]
                 if not ok:
                     continue
                 mid = [iqm(val[:, i]) for i in ok]
@@ -557,8 +571,18 @@ def plot_curves(rows, path, reps: int = 500):
         axes[0, j].axhline(0.0, color="gray", lw=0.8, ls=":")
         _label(axes[0, j], env, "env steps", "normalised score (Nash 1, du = 0 is 0)")
         if env in LINEAR_ENVS:
-            axes[1, j].set_yscale("log")
-        _label(axes[1, j], f"{env}: Nash gap of the affine fit", "env steps", "sum of gaps / |sum J_Nash|")
+            axes[1, j].axhline(target, color="k", lw=0.8, ls="--")
+            axes[1, j].set_yscale("symlog", linthresh=1e-2)
+            _label(axes[1, j], f"{env}: relative regret (target {target:g} dashed)", "env steps",
+                   "(J - J_Nash) / |J_Nash|, summed")
+            axes[2, j].set_yscale("log")
+            _label(axes[2, j], f"{env}: Nash gap of the affine fit", "env steps", "sum of gaps / |sum J_Nash|")
+        else:
+            for row in (1, 2):
+                axes[row, j].axis("off")
+            axes[1, j].text(0.5, 0.5, "no exact regret or Nash gap\nduring training (nonlinear world)",
+                            ha="center", va="center", transform=axes[1, j].transAxes)
+    axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     return save_figure(fig, path)
 
@@ -712,9 +736,13 @@ def reference_summary(refs: list) -> list[dict]:
     return out
 
 
-def _headline(cfg: Config, agg: dict) -> dict:
-    """The results table: per env, the learned methods (IQM over seeds, 95% bootstrap CI) and the
-    references (one evaluation, +- 1.96 SE)."""
+def _headline(cfg: Config, agg: dict, rows: list | None = None) -> dict:
+    """The results table: per env, the learned methods (IQM over seeds, 95% bootstrap CI, with the
+    median training throughput and wall time of their runs) and the references (one evaluation,
+    +- 1.96 SE)."""
+    speed: dict = {}
+    for r in rows or []:
+        speed.setdefault((r["env"], f"{r['algo']}-{r['sharing']}"), []).append(r)
     table = []
     by = {(r["env"], r["method"], r["metric"]): r for r in agg["per_env"]}
     for env in cfg.envs:
@@ -722,9 +750,13 @@ def _headline(cfg: Config, agg: dict) -> dict:
             if e != env or metric != "normalised_total":
                 continue
             g = by[(e, m, "regret_total")]
+            mine = speed.get((e, m), [])
             table.append({"env": env, "method": m, "runs": r["runs"], "normalised": r["iqm"],
                           "normalised_lo": r["ci95"][0], "normalised_hi": r["ci95"][1], "regret": g["iqm"],
-                          "regret_lo": g["ci95"][0], "regret_hi": g["ci95"][1], "interval": "IQM, bootstrap over seeds"})
+                          "regret_lo": g["ci95"][0], "regret_hi": g["ci95"][1], "interval": "IQM, bootstrap over seeds",
+                          "budget": mine[0]["budget"] if mine else None,
+                          "env_steps_per_s": float(np.median([x["env_steps_per_s"] for x in mine])) if mine else None,
+                          "train_seconds": float(np.median([x["train_seconds"] for x in mine])) if mine else None})
         for r in agg["references"]:
             if r["env"] != env:
                 continue
@@ -748,15 +780,28 @@ def run(cfg: Config) -> Result:
     from baselines.sweep import run_sweep
 
     out = Path(cfg.out)
-    rows = run_sweep(train_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor, max_workers=cfg.workers,
-                     address=cfg.address, progress=cfg.progress, desc="rl runs")
-    refs = run_sweep(reference_cell, reference_cells(cfg), out / "references.jsonl", executor=cfg.executor,
-                     max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="references")
+    if cfg.report_only:
+        rows, refs = finished(cells_of(cfg), out / "runs.jsonl"), finished(reference_cells(cfg), out / "references.jsonl")
+    else:
+        rows = run_sweep(train_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor,
+                         max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="rl runs")
+        refs = run_sweep(reference_cell, reference_cells(cfg), out / "references.jsonl", executor=cfg.executor,
+                         max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="references")
     agg = aggregate(rows, reps=cfg.bootstrap_reps) if rows else {"backend": "none (no runs)", "per_env": [],
                                                                 "linear": {}, "profiles": {},
                                                                 "probability_of_improvement": None}
     agg["references"] = reference_summary(refs)
-    return Result(cfg, rows, refs, agg, _headline(cfg, agg))
+    agg["cells"] = {"runs_finished": len(rows), "runs_planned": len(cells_of(cfg)),
+                    "references_finished": len(refs), "references_planned": len(reference_cells(cfg))}
+    return Result(cfg, rows, refs, agg, _headline(cfg, agg, rows))
+
+
+def finished(cells: list, path) -> list[dict]:
+    """The results of the ``cells`` already in the sweep file ``path``, in the cells' order (no training)."""
+    from baselines.sweep import cell_key, load_rows
+
+    done = load_rows(path) if Path(path).is_file() else {}
+    return [done[k]["result"] for k in map(cell_key, cells) if k in done]
 
 
 def _metadata(cfg: Config, command: str | None = None) -> dict:

@@ -151,7 +151,10 @@ def run(cfg: Config) -> dict:
                      max_workers=cfg.workers, progress=cfg.progress, desc="search runs")
     summary = summarise(rows)
     meta = run_metadata(cfg, seeds={"training": list(range(cfg.seed, cfg.seed + cfg.seeds))})
-    write_json(out / "search.json", {**summary, "rows": rows}, meta)
+    headline = [{"algo": c["algo"], "candidate": c["candidate"], "iqm_regret": c["iqm_regret"],
+                 "iqm_normalised": c["iqm_normalised"],
+                 "chosen": summary["winners"][c["algo"]]["candidate"] == c["candidate"]} for c in summary["candidates"]]
+    write_json(out / "search.json", {"headline": headline, **summary, "rows": rows}, meta)
     atomic_write_bytes(out / "search.md", markdown(summary, cfg.env).encode())
     return summary
 

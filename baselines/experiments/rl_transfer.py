@@ -229,7 +229,10 @@ def run(cfg: Config) -> dict:
                                     "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
                                     "training": sorted({r['seed'] for r in learned_runs(cfg.source)})})
     files = {"csv": write_csv(out / "transfer.csv", rows, meta),
-             "json": write_json(out / "transfer.json", {"aggregate": agg, "source": str(cfg.source)}, meta)}
+             "json": write_json(out / "transfer.json", {"headline": [
+                 {"env": a["env"], "where": a["where"], "method": a["method"], "samples": a["samples"],
+                  "iqm_normalised": a["iqm_normalised"], "ci95_lo": a["normalised_ci95"][0],
+                  "ci95_hi": a["normalised_ci95"][1]} for a in agg], "aggregate": agg, "source": str(cfg.source)}, meta)}
     files["figure"] = plot(agg, out / "transfer_scores.png")
     return {"aggregate": agg, "rows": rows, "files": {k: str(v) for k, v in files.items()}}
 
