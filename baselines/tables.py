@@ -295,23 +295,34 @@ def _rl_benchmark(d: dict) -> str:
             continue
         budget = "-" if r.get("budget") is None else f"{r['budget']:,}"
         speed = "-" if r.get("env_steps_per_s") is None else f"{r['env_steps_per_s']:,.0f}"
+        worst = (_ci(r["worst_agent_regret"], r["worst_agent_regret_lo"], r["worst_agent_regret_hi"], 3)
+                 if "worst_agent_regret" in r else "-")
+        gap = _ci(r["nash_gap"], r["nash_gap_lo"], r["nash_gap_hi"], 3) if "nash_gap" in r else "-"
         rows.append([r["env"], r["method"], str(r["runs"]), _ci(r["normalised"], r["normalised_lo"], r["normalised_hi"]),
-                     _ci(r["regret"], r["regret_lo"], r["regret_hi"], 3), budget, speed])
-    lines.append(_table(["env", "method", "runs", "normalised score, IQM [95% CI]",
-                         "summed relative regret, IQM [95% CI]", "env steps per run", "training env-steps/s (median)"],
-                        rows))
-    lines.append("Learned methods: IQM over training seeds with a 95% stratified-bootstrap interval "
+                     _ci(r["regret"], r["regret_lo"], r["regret_hi"], 3), worst, gap, budget, speed])
+    lines.append(_table(["env", "method", "runs", "normalised score", "summed relative regret",
+                         "worst agent's regret", "Nash gap of the fit / \\|J_Nash\\|", "env steps per run",
+                         "training env-steps/s (median)"], rows))
+    lines.append("Learned methods: IQM over training seeds [95% stratified-bootstrap interval] "
                  f"({d['backend']}); Nash and expert: one evaluation, +- 1.96 SE over the "
-                 f"{d['headline']['eval_episodes']} episodes.")
+                 f"{d['headline']['eval_episodes']} episodes. Regrets are (J - J_Nash) / |J_Nash| (negative: cheaper "
+                 "than at the equilibrium, possible in a general-sum game for some players); the Nash gap of the "
+                 "affine fit (each player's cost minus its exact best-response cost, the others at the fit, summed, "
+                 "relative to |sum J_Nash|; linear envs) is 0 only at an equilibrium.")
     best = {}
     for r in d["headline"]["table"]:
         if r["env"] in LINEAR_ENVS and r["method"] not in ("Nash", "expert") and "regret" in r:
             if r["env"] not in best or r["regret"] < best[r["env"]]["regret"]:
                 best[r["env"]] = r
     if best:
-        goal = "; ".join(f"{e}: {b['method']} {b['regret']:.3g} ({'met' if b['regret'] <= REGRET_TARGET else 'not met'})"
-                         for e, b in best.items())
-        lines.append(f"Goal: best IQM regret <= {REGRET_TARGET:g} on the linear envs. {goal}.")
+        def verdict(b):
+            text = "met" if b["regret"] <= REGRET_TARGET else "not met"
+            if "nash_gap" in b:
+                text += f"; worst agent's regret {b['worst_agent_regret']:.3g}, Nash gap of the fit {b['nash_gap']:.3g}"
+            return text
+
+        goal = "; ".join(f"{e}: {b['method']} {b['regret']:.3g} ({verdict(b)})" for e, b in best.items())
+        lines.append(f"Goal: best IQM summed regret <= {REGRET_TARGET:g} on the linear envs. {goal}.")
     poi = d.get("probability_of_improvement")
     if poi:
         lines.append(f"Probability of improvement of {poi['x']} over {poi['y']} (normalised score, linear envs): "

@@ -153,3 +153,12 @@ def test_bad_config():
         rb.Config.from_kwargs(hyperparameters=("DQN.lr=1",))
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['budgets'\]"):
         rb.Config.from_kwargs(budgets={})
+
+
+def test_certificates_of_the_headline_are_the_summed_fit_gap_and_the_worst_agents_regret():
+    runs = [{"score": {"nash_gap": [0.1, 0.2], "nash_return_total": -3.0, "regret": [-0.5, 0.4]}} for _ in range(4)]
+    c = rb._certificates(runs, reps=50)
+    assert c["nash_gap"] == pytest.approx(0.1) and c["nash_gap_lo"] == pytest.approx(0.1)
+    assert c["worst_agent_regret"] == pytest.approx(0.4)  # the summed regret, -0.1, would hide it
+    nonlinear = [{"score": {"nash_gap": None, "nash_return_total": -3.0, "regret": [0.2, 0.1]}}]
+    assert "nash_gap" not in rb._certificates(nonlinear, reps=50)

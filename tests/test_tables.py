@@ -76,5 +76,6 @@ def test_rl_benchmark_table_says_when_the_run_is_partial_and_which_goals_are_met
     assert "Partial run: 30 of 80 training runs finished" in text and "resumes the sweep" in text
     # the reference row (regret -0.5) is not a learned baseline: it must not count for the goal
     assert "LinearGaussian: PPO-shared 0.08 (met)" in text and "RandomLQGame: PPO-shared 0.3 (not met)" in text
+    assert "summed regret <= 0.1" in text
     full = RENDER["rl_benchmark"](_rl_aggregate(80, {"LinearGaussian": 0.08}))
     assert "Partial" not in full

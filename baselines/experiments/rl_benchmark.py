@@ -736,6 +736,23 @@ def reference_summary(refs: list) -> list[dict]:
     return out
 
 
+def _certificates(runs: list, reps: int) -> dict:
+    """IQM over runs (95% bootstrap CI) of the summed Nash gap of the affine fit relative to
+    |sum J_Nash| (linear envs) and of the worst agent's relative regret: what the summed regret can
+    hide in a general-sum game (some players better off than at Nash, others worse)."""
+    out: dict = {}
+    gaps = [float(np.sum(r["score"]["nash_gap"]) / abs(r["score"]["nash_return_total"])) for r in runs
+            if r["score"].get("nash_gap") is not None]
+    if runs and len(gaps) == len(runs):
+        lo, hi = stratified_bootstrap_ci(np.array(gaps), reps=reps)
+        out.update(nash_gap=iqm(gaps), nash_gap_lo=lo, nash_gap_hi=hi)
+    if runs:
+        worst = [float(np.max(r["score"]["regret"])) for r in runs]
+        lo, hi = stratified_bootstrap_ci(np.array(worst), reps=reps)
+        out.update(worst_agent_regret=iqm(worst), worst_agent_regret_lo=lo, worst_agent_regret_hi=hi)
+    return out
+
+
 def _headline(cfg: Config, agg: dict, rows: list | None = None) -> dict:
     """The results table: per env, the learned methods (IQM over seeds, 95% bootstrap CI, with the
     median training throughput and wall time of their runs) and the references (one evaluation,
@@ -751,7 +768,8 @@ def _headline(cfg: Config, agg: dict, rows: list | None = None) -> dict:
                 continue
             g = by[(e, m, "regret_total")]
             mine = speed.get((e, m), [])
-            table.append({"env": env, "method": m, "runs": r["runs"], "normalised": r["iqm"],
+            extra = _certificates(mine, cfg.bootstrap_reps)
+            table.append({**extra, "env": env, "method": m, "runs": r["runs"], "normalised": r["iqm"],
                           "normalised_lo": r["ci95"][0], "normalised_hi": r["ci95"][1], "regret": g["iqm"],
                           "regret_lo": g["ci95"][0], "regret_hi": g["ci95"][1], "interval": "IQM, bootstrap over seeds",
                           "budget": mine[0]["budget"] if mine else None,
