@@ -573,10 +573,10 @@ def plot_curves(rows, path, reps: int = 500, target: float = REGRET_TARGET):
         if env in LINEAR_ENVS:
             axes[1, j].axhline(target, color="k", lw=0.8, ls="--")
             axes[1, j].set_yscale("symlog", linthresh=1e-2)
-            _label(axes[1, j], f"{env}: relative regret (target {target:g} dashed)", "env steps",
+            _label(axes[1, j], f"{env}: regret (target {target:g})", "env steps",
                    "(J - J_Nash) / |J_Nash|, summed")
             axes[2, j].set_yscale("log")
-            _label(axes[2, j], f"{env}: Nash gap of the affine fit", "env steps", "sum of gaps / |sum J_Nash|")
+            _label(axes[2, j], f"{env}: Nash gap of the fit", "env steps", "sum of gaps / |sum J_Nash|")
         else:
             for row in (1, 2):
                 axes[row, j].axis("off")

@@ -69,7 +69,7 @@ class Config(ExperimentConfig):
     out: str = param("results/rl_transfer", "output folder (worlds.jsonl, transfer.csv, transfer.json, figure)")
     envs: tuple[str, ...] = param(LINEAR_WORLDS + SURFACE_ENVS, "envs (comma-separated)",
                                   choices=LINEAR_WORLDS + SURFACE_ENVS)
-    epsilons: tuple[float, ...] = param((0.01, 0.05, 0.1, 0.2), "perturbation sizes of the linear worlds "
+    epsilons: tuple[float, ...] = param((0.05, 0.2), "perturbation sizes of the linear worlds "
                                                                   "(epsilon 0 is always added)", min=0.0)
     draws: int = param(5, "perturbation seeds per epsilon", min=1)
     eval_episodes: int = param(100, "Monte Carlo episodes per evaluation (at least 100)", min=100)
