@@ -244,6 +244,8 @@ def plot(agg: list, path) -> Path:
 
     plt = pyplot()
     envs = list(dict.fromkeys(a["env"] for a in agg))
+    every = list(dict.fromkeys(a["method"] for a in agg))
+    color = {m: f"C{k % 10}" for k, m in enumerate(every)}  # one colour per method in every panel
     fig, axes = plt.subplots(1, max(1, len(envs)), figsize=(4.6 * max(1, len(envs)), 3.8), squeeze=False)
     for ax, env in zip(axes[0], envs):
         mine = [a for a in agg if a["env"] == env]
@@ -257,16 +259,17 @@ def plot(agg: list, path) -> Path:
                 ys = [pts[w]["iqm_normalised"] for w in wheres if w in pts]
                 err = np.array([[pts[w]["iqm_normalised"] - pts[w]["normalised_ci95"][0],
                                  pts[w]["normalised_ci95"][1] - pts[w]["iqm_normalised"]] for w in wheres if w in pts]).T
-                ax.bar(xs, ys, width, yerr=err, label=m, capsize=2)
+                ax.bar(xs, ys, width, yerr=err, label=m, capsize=2, color=color[m])
             ax.set_xticks([j + 0.4 - width / 2 for j in range(len(wheres))], wheres, rotation=20)
             ax.set_xlabel("floor surface")
+            ax.set_yscale("symlog", linthresh=1.0)
         else:
             for m in methods:
                 pts = sorted((a for a in mine if a["method"] == m), key=lambda a: a["where"])
                 x = [a["where"] for a in pts]
-                ax.plot(x, [a["iqm_normalised"] for a in pts], marker="o", label=m)
+                ax.plot(x, [a["iqm_normalised"] for a in pts], marker="o", label=m, color=color[m])
                 ax.fill_between(x, [a["normalised_ci95"][0] for a in pts], [a["normalised_ci95"][1] for a in pts],
-                                alpha=0.2)
+                                alpha=0.2, color=color[m])
             ax.set_xlabel("perturbation size epsilon")
         ax.set_title(env)
         ax.set_ylabel("normalised score (world's Nash = 1)")
