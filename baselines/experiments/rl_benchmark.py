@@ -72,7 +72,7 @@ from ilqg_envs.errors import ConfigError
 
 __all__ = ["ENVS", "LINEAR_ENVS", "ALGOS", "SHARING", "REFERENCES", "Config", "Result", "train_cell",
            "reference_cell", "cells_of", "reference_cells", "budgets_of", "hyperparameters_of",
-           "measure_throughput", "aggregate", "finished", "TUNED", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
+           "measure_throughput", "aggregate", "finished", "TUNED", "env_factory", "REGRET_TARGET", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
            "make_figures", "write_files", "headline", "parse_args", "main"]
 
 #: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
@@ -223,7 +223,9 @@ class Result:
 # one run
 
 
-def _env_fn(env_name: str):
+def env_factory(env_name: str):
+    """A zero-argument constructor of the benchmark's env ``env_name`` (a key of :data:`ENVS`, with
+    its :data:`ENV_KWARGS`)."""
     import ilqg_envs
 
     env_id, kw = ENVS[env_name], ENV_KWARGS.get(env_name, {})
@@ -327,7 +329,7 @@ def train_cell(cell: dict) -> dict:
     """
     from baselines.scores import score_policy
 
-    env_fn = _env_fn(cell["env"])
+    env_fn = env_factory(cell["env"])
     probe = env_fn()
     agents = list(probe.possible_agents)
     budget, algo, seed = int(cell["budget"]), cell["algo"], int(cell["seed"])
@@ -393,7 +395,7 @@ def measure_throughput(envs=tuple(ENVS), algos=("PPO", "SAC"), steps: int = 2048
     for algo in algos:
         hyper = _hyper(algo, {"learning_starts": 64} if algo == "SAC" else None)  # the benchmark's defaults
         for env_name in envs:
-            env_fn = _env_fn(env_name)
+            env_fn = env_factory(env_name)
             for mode in sharing:
                 if mode == "shared":
                     learner = _Learner(env_fn, algo, 0, n_copies, None, None, True, hyper)
@@ -667,7 +669,7 @@ def reference_cell(cell: dict) -> dict:
     from ilqg_envs.errors import InfeasibleConstraintsError, SolverError
     from ilqg_envs.wrappers.policies import StrategyPolicy, game_view
 
-    env = _env_fn(cell["env"])()
+    env = env_factory(cell["env"])()
     t0 = time.perf_counter()
     info: dict = {}
     policy, error = None, ""

@@ -124,16 +124,16 @@ def cells_of(cfg: Config) -> list[dict]:
 def _expert(env: str, demos: int, seed: int):
     """The inverse-LQG expert of an env's nominal world (one per process and env)."""
     from baselines.expert import InverseLQGExpert
-    from baselines.experiments.rl_benchmark import _env_fn
+    from baselines.experiments.rl_benchmark import env_factory
 
-    return InverseLQGExpert.from_demonstrations(_env_fn(env)(), n_episodes=demos, seed=seed, require_success=False)
+    return InverseLQGExpert.from_demonstrations(env_factory(env)(), n_episodes=demos, seed=seed, require_success=False)
 
 
 def _world_env(cell: dict):
-    from baselines.experiments.rl_benchmark import _env_fn
+    from baselines.experiments.rl_benchmark import env_factory
     from ilqg_envs.wrappers import DynamicsPerturbation, SurfaceSwitch
 
-    base = _env_fn(cell["env"])()
+    base = env_factory(cell["env"])()
     if cell["world"] == "surface":
         return SurfaceSwitch(base, cell["surface"])
     return DynamicsPerturbation(base, float(cell["epsilon"]), seed=int(cell["draw"]))
