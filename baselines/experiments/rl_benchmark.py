@@ -72,7 +72,7 @@ from ilqg_envs.errors import ConfigError
 
 __all__ = ["ENVS", "LINEAR_ENVS", "ALGOS", "SHARING", "REFERENCES", "Config", "Result", "train_cell",
            "reference_cell", "cells_of", "reference_cells", "budgets_of", "hyperparameters_of",
-           "measure_throughput", "aggregate", "finished", "TUNED", "env_factory", "REGRET_TARGET", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
+           "measure_throughput", "aggregate", "finished", "TUNED", "override_entries", "env_factory", "REGRET_TARGET", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
            "make_figures", "write_files", "headline", "parse_args", "main"]
 
 #: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
@@ -108,7 +108,9 @@ TUNED = {
 }
 
 
-def _override_entries(tuned: dict) -> tuple[str, ...]:
+def override_entries(tuned: dict) -> tuple[str, ...]:
+    """``--hyperparameters`` entries ``ALGO.name=value`` of {algo: {name: value}} (the inverse of
+    :func:`hyperparameters_of`)."""
     return tuple(f"{a}.{k}={v if isinstance(v, str) else json.dumps(v)}" for a, kw in tuned.items()
                  for k, v in kw.items())
 
@@ -128,7 +130,7 @@ class Config(ExperimentConfig):
     QUICK: ClassVar[dict] = dict(
         envs=("LinearGaussian",), seeds=2, ppo_budget=256, sac_budget=128, sac_envs=("LinearGaussian",),
         n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
-        hyperparameters=_override_entries(TUNED) + (
+        hyperparameters=override_entries(TUNED) + (
             "PPO.n_steps=64", "PPO.batch_size=64", "PPO.n_epochs=1", "SAC.learning_starts=32",
             "SAC.batch_size=32", "SAC.buffer_size=1000"))
     DESCRIPTION: ClassVar[str] = _USAGE
@@ -152,7 +154,7 @@ class Config(ExperimentConfig):
     n_copies: int = param(4, "env copies per learner", min=1)
     rounds: int = param(4, "independent: alternating training rounds", min=1)
     normalize: bool = param(True, "observation and reward normalisation (VecNormalize)", flag="--no-normalize")
-    hyperparameters: tuple[str, ...] = param(_override_entries(TUNED),
+    hyperparameters: tuple[str, ...] = param(override_entries(TUNED),
                                              "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value (value as "
                                              "JSON or a bare string, 'linear:<start>' a decaying learning "
                                              "rate); default: TUNED, the search's choice")

@@ -72,7 +72,7 @@ class Config(ExperimentConfig):
 def _benchmark_config(cfg: Config, algo: str, overrides: dict):
     from baselines.experiments import rl_benchmark as rb
 
-    hyper = tuple(f"{algo}.{k}={v if isinstance(v, str) else repr(v)}" for k, v in overrides.items())
+    hyper = rb.override_entries({algo: overrides})
     return rb.Config(envs=(cfg.env,), algos=(algo,), sharing=("shared",), seed=cfg.seed, seeds=max(2, cfg.seeds),
                      ppo_budget=cfg.ppo_budget, sac_budget=cfg.sac_budget, sac_envs=(cfg.env,),
                      n_copies=cfg.n_copies, hyperparameters=hyper, eval_episodes=cfg.eval_episodes,

@@ -107,9 +107,10 @@ def _worlds(cfg: Config, env: str) -> list[dict]:
             for e in eps for d in (range(cfg.draws) if e > 0 else [0])]
 
 
-def cells_of(cfg: Config) -> list[dict]:
-    """One cell per (env, world): the learned runs of ``cfg.source`` on that env travel with it."""
-    runs = learned_runs(cfg.source)
+def cells_of(cfg: Config, runs: list | None = None) -> list[dict]:
+    """One cell per (env, world): the learned runs (default: those of ``cfg.source``) on that env
+    travel with it."""
+    runs = learned_runs(cfg.source) if runs is None else runs
     cells = []
     for env in cfg.envs:
         mine = [r for r in runs if r["env"] == env]
@@ -139,7 +140,10 @@ def _world_env(cell: dict):
     return DynamicsPerturbation(base, float(cell["epsilon"]), seed=int(cell["draw"]))
 
 
-def _learned_policy(models: list):
+@lru_cache(maxsize=64)
+def _learned_policy(models: tuple):
+    """The joint policy of a run's model files, loaded once per process (every world of an env
+    evaluates the same runs)."""
     from baselines.sb3_agents import TrainedModel, joint_policy
 
     loaded = [TrainedModel.load(p) for p in models]
@@ -184,7 +188,7 @@ def world_cell(cell: dict) -> dict:
                               fit_affine=False))
         add(method, None, score)
     for run in cell["runs"]:
-        policy = _learned_policy(run["models"])
+        policy = _learned_policy(tuple(run["models"]))
         add(run["method"], run["seed"], score_policy(env, policy, name=run["method"], n_episodes=n_ep,
                                                      entropy=entropy, fit_affine=False))
     return {"world": world, "rows": rows}
@@ -220,14 +224,15 @@ def run(cfg: Config) -> dict:
     from baselines.sweep import run_sweep
 
     out = Path(cfg.out)
-    cells = cells_of(cfg)
+    runs = learned_runs(cfg.source)
+    cells = cells_of(cfg, runs)
     results = run_sweep(world_cell, cells, out / "worlds.jsonl", executor=cfg.executor, max_workers=cfg.workers,
                         progress=cfg.progress, desc="transfer worlds")
     rows = [r for res in results for r in res["rows"]]
     agg = aggregate(rows, reps=cfg.bootstrap_reps)
     meta = run_metadata(cfg, seeds={"perturbations": f"DynamicsPerturbation(seed=draw), draw < {cfg.draws}",
                                     "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
-                                    "training": sorted({r['seed'] for r in learned_runs(cfg.source)})})
+                                    "training": sorted({r['seed'] for r in runs})})
     files = {"csv": write_csv(out / "transfer.csv", rows, meta),
              "json": write_json(out / "transfer.json", {"headline": [
                  {"env": a["env"], "where": a["where"], "method": a["method"], "samples": a["samples"],

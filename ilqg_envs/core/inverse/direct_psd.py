@@ -29,6 +29,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .stage_matrix import theta_basis
+
 __all__ = ["solve_exact_psd", "default_threads", "CLARABEL_STATUS"]
 
 #: Clarabel's statuses, as cvxpy names them (the names ``identify`` reports in ``qp_status``).
@@ -45,40 +47,25 @@ def default_threads(n_players: int) -> int:
 
 
 @lru_cache(maxsize=None)
-def _svec_map(k: int):
-    """(S, pairs): vec(X) = S svec(X) for symmetric X (k, k), Clarabel's svec order and scaling."""
-    pairs = [(i, j) for j in range(k) for i in range(j + 1)]
-    S = np.zeros((k * k, len(pairs)))
-    for c, (i, j) in enumerate(pairs):
-        w = 1.0 if i == j else 1.0 / np.sqrt(2.0)
-        S[i + j * k, c] = w
-        S[j + i * k, c] = w
-    S.flags.writeable = False
-    return S, tuple(pairs)
-
-
-@lru_cache(maxsize=None)
 def _template(n: int, m: int):
-    """The data of one player's problem that does not depend on M: P, the cone rows, the cones' b."""
+    """The data of one player's problem that does not depend on M: T with theta = T x (without the
+    trailing 1), P, the cone rows, the cones' b.
+
+    T is :func:`~.stage_matrix.theta_basis` (the same upper-triangle order) with the off-diagonal
+    columns divided by sqrt 2: Clarabel's svec holds sqrt 2 X_ij off the diagonal.
+    """
     import scipy.sparse as sp
 
-    Sn, _ = _svec_map(n)
-    Sm, pm = _svec_map(m)
-    sq, sr = Sn.shape[1], Sm.shape[1]
+    D, pn, pm = theta_basis(n, m)
+    sq, sr = len(pn), len(pm)
     nx = sq + n + sr
-    T = np.zeros((n * n + n + m * m, nx))  # theta (without the trailing 1) = T x
-    T[: n * n, :sq] = Sn
-    T[n * n : n * n + n, sq : sq + n] = np.eye(n)
-    T[n * n + n :, sq + n :] = Sm
-    A_cones = sp.lil_matrix((sq + sr, nx))
-    for c in range(sq):
-        A_cones[c, c] = -1.0
-    for c in range(sr):
-        A_cones[sq + c, sq + n + c] = -1.0
-    svec_eye = np.array([1.0 if i == j else 0.0 for i, j in pm])
+    off = np.array([i != j for i, j in pn] + [False] * n + [i != j for i, j in pm])
+    T = D * np.where(off, 1.0 / np.sqrt(2.0), 1.0)
     T.flags.writeable = False
-    return dict(T=T, P=sp.identity(nx, format="csc"), A_cones=A_cones.tocsc(), svec_eye=svec_eye,
-                sq=sq, sr=sr, nx=nx)
+    cone_coords = np.r_[0:sq, sq + n : nx]  # svec Q and svec R: s = -(-x) on those coordinates
+    A_cones = -sp.identity(nx, format="csr")[cone_coords].tocsc()
+    svec_eye = np.array([1.0 if i == j else 0.0 for i, j in pm])
+    return dict(T=T, P=sp.identity(nx, format="csc"), A_cones=A_cones, svec_eye=svec_eye, sq=sq, sr=sr, nx=nx)
 
 
 def _unpack(x, n: int, m: int, tpl):
