@@ -60,8 +60,16 @@ SOURCES = {
     # the RL benchmark keeps its resumable sweep (and models) in docs/rl-benchmark/
     "rl_search": ("../rl-benchmark/search/search.json",
                   "python -m baselines.experiments.rl_search --out docs/rl-benchmark/search"),
+    "rl_search_stage2": ("../rl-benchmark/search-stage2/search.json",
+                         "python -m baselines.experiments.rl_search --stage 2 --algos PPO --seeds 3 "
+                         "--ppo-budget 250000 --out docs/rl-benchmark/search-stage2"),
     "rl_benchmark": ("../rl-benchmark/full/aggregate.json",
                      "python -m baselines.experiments.rl_benchmark --full --out docs/rl-benchmark/full"),
+    "rl_stage2_linear": ("../rl-benchmark/stage2-linear/aggregate.json",
+                     "python -m baselines.experiments.rl_benchmark --envs LinearGaussian,RandomLQGame,IntersectionLinear --algos PPO "
+                     "--sharing shared,independent --seeds 5 --hyperparameters "
+                     "PPO.learning_rate=linear:1e-3,PPO.n_steps=1024,PPO.batch_size=512,PPO.n_epochs=5 "
+                     "--br-budget 0 --out docs/rl-benchmark/stage2-linear"),
     "rl_transfer": ("../rl-benchmark/transfer/transfer.json",
                     "python -m baselines.experiments.rl_transfer --source docs/rl-benchmark/full "
                     "--out docs/rl-benchmark/transfer"),
@@ -82,7 +90,9 @@ TITLES = {
     "reward_recovery": "Baselines: PPO on the true vs the identified reward",
     "transfer": "Baselines: expert vs PPO on perturbed worlds",
     "rl_search": "RL benchmark: the hyperparameter search (training seeds 100-101)",
+    "rl_search_stage2": "RL benchmark: the search's second stage, at 250k env steps (training seeds 100-102)",
     "rl_benchmark": "RL benchmark: learned baselines against the exact equilibrium",
+    "rl_stage2_linear": "RL benchmark: the linear envs with the search's stage-2 setting (PPO, 5 epochs per rollout)",
     "rl_transfer": "RL benchmark: transfer to perturbed worlds (normalised score, world's Nash = 1)",
 }
 
@@ -270,14 +280,10 @@ def _ci(v, lo, hi, digits: int = 4) -> str:
 
 
 def _rl_search(d: dict) -> str:
-    rows = []
-    for r in d["candidates"]:
-        win = d["winners"][r["algo"]]["candidate"] == r["candidate"]
-        over = ", ".join(f"{k}={v}" for k, v in r["hyperparameters"].items()) or "(our defaults)"
-        rows.append([r["algo"], f"**{r['candidate']}**" if win else r["candidate"], over, f"{r['budget']:,}",
-                     r["iqm_regret"], ", ".join(f"{v:.3g}" for v in r["regret"]), f"{r['iqm_normalised']:.4f}"])
-    return ("Winner per algorithm (bold): the lowest IQM of the summed relative regret.\n\n" +
-            _table(["algo", "candidate", "overrides", "env steps", "IQM regret", "per seed", "IQM normalised"], rows))
+    from baselines.experiments.rl_search import summary_table
+
+    (caption, *header), rows = summary_table(d)
+    return caption + "\n\n" + _table(header, rows)
 
 
 def _rl_benchmark(d: dict) -> str:
@@ -287,7 +293,7 @@ def _rl_benchmark(d: dict) -> str:
     lines = []
     if cells and cells["runs_finished"] < cells["runs_planned"]:
         lines.append(f"**Partial run: {cells['runs_finished']} of {cells['runs_planned']} training runs finished**; "
-                     f"the table shows the finished cells. `{SOURCES['rl_benchmark'][1]}` resumes the sweep.")
+                     "the table shows the finished cells; the command that wrote the file resumes the sweep.")
     rows = []
     for r in d["headline"]["table"]:
         if "normalised" not in r:
@@ -362,7 +368,7 @@ RENDER = {"constrained": _constrained, "intersection": _intersection,
           "intersection_perturbed": _intersection_perturbed, "robots": _robots,
           "bench_core": _bench, "bench_inverse": _bench, "bench_envs": _bench, "bench_clients": _bench,
           "bench_transfer": _bench, "example1": _example1, "authors_fig5": _authors_fig5,
-          "reward_recovery": _reward_recovery, "transfer": _transfer, "rl_search": _rl_search,
+          "reward_recovery": _reward_recovery, "transfer": _transfer, "rl_search": _rl_search, "rl_search_stage2": _rl_search, "rl_stage2_linear": _rl_benchmark,
           "rl_benchmark": _rl_benchmark, "rl_transfer": _rl_transfer}
 
 
@@ -392,7 +398,7 @@ def render_sections(results_dir) -> dict[str, str]:
 
 #: what the README shows (the rest is in docs/benchmarks.md)
 README_SECTIONS = ("constrained", "intersection", "intersection_perturbed", "robots", "example1", "authors_fig5",
-                   "rl_benchmark", "rl_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_clients")
+                   "rl_benchmark", "rl_stage2_linear", "rl_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_clients")
 
 
 def benchmarks_markdown(results_dir) -> str:
@@ -424,7 +430,7 @@ def replace_region(text: str, region: str, begin: str = BEGIN, end: str = END, w
 RL_BEGIN = "<!-- BEGIN GENERATED: rl -->"
 RL_END = "<!-- END GENERATED: rl -->"
 #: the sections of the generated region of docs/rl-benchmark.md
-RL_SECTIONS = ("rl_search", "rl_benchmark", "rl_transfer")
+RL_SECTIONS = ("rl_search", "rl_search_stage2", "rl_benchmark", "rl_stage2_linear", "rl_transfer")
 
 
 def rl_region(results_dir) -> str:

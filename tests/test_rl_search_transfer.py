@@ -55,6 +55,39 @@ def test_benchmark_uses_the_committed_search_winners():
     assert rb.hyperparameters_of(cfg) == {a: kw for a, kw in rb.TUNED.items() if kw}
 
 
+def test_search_summary_by_nash_gap_uses_the_fit_gap_relative_to_the_equilibrium_cost():
+    def row(cand, seed, regret, gaps):
+        return {"algo": "PPO", "candidate": cand, "seed": seed, "budget": 10, "env_steps_per_s": 1.0,
+                "score": {"regret_total": regret, "normalised_total": 1 - regret, "nash_gap": gaps,
+                          "nash_return_total": -4.0}}
+
+    cands = {"PPO": {"a": {}, "b": {"n_epochs": 5}}}
+    rows = [row("a", 0, 0.1, [0.2, 0.2]), row("a", 1, 0.1, [0.4, 0.4]),
+            row("b", 0, 0.3, [0.1, 0.0]), row("b", 1, 0.3, [0.1, 0.2])]
+    by_regret = rl_search.summarise(rows, cands, "regret")
+    by_gap = rl_search.summarise(rows, cands, "nash_gap")
+    assert by_regret["winners"]["PPO"]["candidate"] == "a"
+    assert by_gap["winners"]["PPO"] == {"candidate": "b", "hyperparameters": {"n_epochs": 5}}
+    assert {c["candidate"]: c["iqm_nash_gap"] for c in by_gap["candidates"]} == pytest.approx({"a": 0.15, "b": 0.05})
+    with pytest.raises(ConfigError, match="criterion"):
+        rl_search.summarise(rows, cands, "return")
+
+
+def test_stage_two_varies_the_committed_stage_one_winner_one_setting_at_a_time():
+    committed = json.loads((ROOT / "docs/rl-benchmark/search/search.json").read_text())
+    base = committed["winners"]["PPO"]["hyperparameters"]
+    cfg = rl_search.Config(stage=2, algos=("PPO",), seeds=3, out="unused")
+    cells = rl_search.cells_of(cfg)
+    assert {c["candidate"] for c in cells} == set(rl_search.REFINEMENTS["PPO"])
+    assert {c["seed"] for c in cells} == {100, 101, 102}
+    for c in cells:
+        extra = {k: v for k, v in c["hyperparameters"].items() if base.get(k) != v}
+        assert {k: c["hyperparameters"][k] for k in base} == base
+        assert len(extra) == (0 if c["candidate"] == "stage1" else 1), c["candidate"]
+    with pytest.raises(ConfigError, match="stage"):
+        rl_search.Config(stage=3)
+
+
 @pytest.mark.slow
 def test_quick_search_runs_every_candidate_on_its_own_seeds(tmp_path):
     summary = rl_search.main(["--quick", "--out", str(tmp_path), "--no-progress"])

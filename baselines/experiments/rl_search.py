@@ -26,7 +26,7 @@ import numpy as np
 from baselines.config import ExperimentConfig, param
 from baselines.sweep import EXECUTORS
 
-__all__ = ["CANDIDATES", "Config", "cells_of", "summarise", "run", "main"]
+__all__ = ["CANDIDATES", "REFINEMENTS", "STAGES", "CRITERIA", "STAGE_CRITERIA", "Config", "summary_table", "cells_of", "summarise", "run", "main"]
 
 #: {algo: {candidate name: hyperparameter overrides of DEFAULT_HYPERPARAMETERS}}.
 CANDIDATES = {
@@ -43,6 +43,28 @@ CANDIDATES = {
         "lr3e-4": {"learning_rate": 3e-4},
     },
 }
+
+_STAGE1_PPO = {"learning_rate": "linear:1e-3", "n_steps": 1024, "batch_size": 512}
+
+#: Stage 2 (``--stage 2``): variations of stage 1's PPO winner at the benchmark's budget.  At
+#: 250k steps the stage-1 winner's learning curves peak near 100-150k steps and then drift back
+#: while its exploration noise collapses (log std about -4.3 at the end), so the candidates keep the
+#: exploration up (an entropy bonus), remove the critic's bias from the advantages (GAE lambda 1)
+#: or take smaller policy steps (fewer epochs, a KL stop).
+REFINEMENTS = {
+    "PPO": {
+        "stage1": dict(_STAGE1_PPO),
+        "ent1e-3": {**_STAGE1_PPO, "ent_coef": 1e-3},
+        "ent1e-2": {**_STAGE1_PPO, "ent_coef": 1e-2},
+        "gae1": {**_STAGE1_PPO, "gae_lambda": 1.0},
+        "epochs5": {**_STAGE1_PPO, "n_epochs": 5},
+        "kl0.02": {**_STAGE1_PPO, "target_kl": 0.02},
+    },
+    "SAC": {},
+}
+
+#: {stage: its candidates}
+STAGES = {1: CANDIDATES, 2: REFINEMENTS}
 
 
 @dataclass(frozen=True)
@@ -67,6 +89,12 @@ class Config(ExperimentConfig):
     curve_episodes: int = param(20, "episodes per evaluation during training", min=1)
     executor: str = param("process", "sweep executor", choices=EXECUTORS)
     workers: int = param(2, "cells at once", min=1)
+    stage: int = param(1, "1: the candidate settings (CANDIDATES); 2: variations of stage 1's PPO winner "
+                          "(REFINEMENTS), meant for the benchmark's budget", choices=(1, 2))
+
+    @property
+    def candidates(self) -> dict:
+        return STAGES[self.stage]
 
 
 def _benchmark_config(cfg: Config, algo: str, overrides: dict):
@@ -86,7 +114,7 @@ def cells_of(cfg: Config) -> list[dict]:
 
     cells = []
     for algo in cfg.algos:
-        for name, overrides in CANDIDATES[algo].items():
+        for name, overrides in cfg.candidates[algo].items():
             for c in rb.cells_of(_benchmark_config(cfg, algo, overrides))[: cfg.seeds]:
                 c["candidate"] = name
                 c["model_dir"] = str(Path(cfg.out) / "models" / f"{algo}-{name}-s{c['seed']}")
@@ -101,42 +129,90 @@ def search_cell(cell: dict) -> dict:
     return {**train_cell(cell), "candidate": cell["candidate"]}
 
 
-def summarise(rows: list) -> dict:
-    """{"candidates": [per (algo, candidate): IQM regret and normalised score, per-seed values],
-    "winners": {algo: {"candidate": name, "hyperparameters": overrides}}}."""
-    from baselines.experiments.rl_benchmark import iqm
+#: what picks a stage's winner: the lowest IQM over seeds of ...
+CRITERIA = {
+    # the summed relative regret of the final 100-episode evaluation (Monte Carlo, SE ~0.07 per run
+    # on LinearGaussian)
+    "regret": "iqm_regret",
+    # the exact Nash gap of the affine fit, summed over the players, relative to |J_Nash| (no
+    # Monte Carlo error in the gap itself; linear envs only)
+    "nash_gap": "iqm_nash_gap",
+}
+#: {stage: criterion}.  Stage 2 selects by the Nash gap: at 250k steps its candidates' regrets
+#: differ by less than one run's standard error (docs/rl-benchmark.md says how this was decided).
+STAGE_CRITERIA = {1: "regret", 2: "nash_gap"}
 
+
+def _relative_gap(score: dict) -> float:
+    gap = score.get("nash_gap")
+    if gap is None:
+        return float("nan")
+    return float(np.sum(gap) / abs(score["nash_return_total"]))
+
+
+def summarise(rows: list, candidates: dict | None = None, criterion: str = "regret") -> dict:
+    """{"criterion": criterion, "candidates": [per (algo, candidate): IQM regret, Nash gap and
+    normalised score, per-seed values], "winners": {algo: {"candidate": name, "hyperparameters":
+    overrides}}}; ``candidates`` is the stage's {algo: {name: overrides}} (default
+    :data:`CANDIDATES`), ``criterion`` a key of :data:`CRITERIA`."""
+    from baselines.experiments.rl_benchmark import iqm
+    from ilqg_envs.errors import ConfigError
+
+    if criterion not in CRITERIA:
+        raise ConfigError(f"criterion: expected one of {list(CRITERIA)}, found {criterion!r}")
+    candidates = CANDIDATES if candidates is None else candidates
+    key = CRITERIA[criterion]
     table, winners = [], {}
     for algo in dict.fromkeys(r["algo"] for r in rows):
         best = None
-        for name in CANDIDATES[algo]:
+        for name in candidates[algo]:
             mine = [r for r in rows if r["algo"] == algo and r["candidate"] == name]
             if not mine:
                 continue
             reg = [r["score"]["regret_total"] for r in mine]
             nor = [r["score"]["normalised_total"] for r in mine]
-            row = {"algo": algo, "candidate": name, "hyperparameters": CANDIDATES[algo][name],
+            gap = [_relative_gap(r["score"]) for r in mine]
+            row = {"algo": algo, "candidate": name, "hyperparameters": candidates[algo][name],
                    "seeds": [r["seed"] for r in mine], "budget": mine[0]["budget"], "regret": reg,
-                   "normalised": nor, "iqm_regret": iqm(reg), "iqm_normalised": iqm(nor),
+                   "nash_gap": gap, "normalised": nor, "iqm_regret": iqm(reg), "iqm_nash_gap": iqm(gap),
+                   "iqm_normalised": iqm(nor),
                    "env_steps_per_s": float(np.median([r["env_steps_per_s"] for r in mine]))}
             table.append(row)
-            if best is None or row["iqm_regret"] < best["iqm_regret"]:
+            if best is None or row[key] < best[key]:
                 best = row
-        winners[algo] = {"candidate": best["candidate"], "hyperparameters": best["hyperparameters"]}
-    return {"candidates": table, "winners": winners}
+        if best is not None:
+            winners[algo] = {"candidate": best["candidate"], "hyperparameters": best["hyperparameters"]}
+    return {"criterion": criterion, "candidates": table, "winners": winners}
 
 
-def markdown(summary: dict, env: str) -> str:
-    lines = [f"Hyperparameter search on {env} (parameter-shared; training seeds disjoint from the benchmark's). "
-             "Winner per algorithm: lowest IQM of the summed relative regret.", "",
-             "| algo | candidate | overrides | budget | IQM regret | per-seed regret | IQM normalised | env-steps/s |",
-             "|---|---|---|---|---|---|---|---|"]
+CRITERION_TEXT = {"regret": "the summed relative regret",
+                  "nash_gap": "the exact Nash gap of the affine fit (summed, relative to |J_Nash|)"}
+
+
+def summary_table(summary: dict) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of a summary's table; the winners in bold."""
+    criterion = summary.get("criterion", "regret")
+    header = ["algo", "candidate", "overrides", "env steps", "IQM regret", "per seed", "IQM Nash gap",
+              "per seed", "IQM normalised", "env-steps/s"]
+    rows = []
     for r in summary["candidates"]:
         win = summary["winners"][r["algo"]]["candidate"] == r["candidate"]
         over = ", ".join(f"{k}={v}" for k, v in r["hyperparameters"].items()) or "(our defaults)"
-        lines.append(f"| {r['algo']} | {'**' + r['candidate'] + '**' if win else r['candidate']} | {over} | "
-                     f"{r['budget']:,} | {r['iqm_regret']:.3f} | {', '.join(f'{v:.3f}' for v in r['regret'])} | "
-                     f"{r['iqm_normalised']:.4f} | {r['env_steps_per_s']:.0f} |")
+        gap = r.get("nash_gap")
+        rows.append([r["algo"], f"**{r['candidate']}**" if win else r["candidate"], over, f"{r['budget']:,}",
+                     f"{r['iqm_regret']:.3f}", ", ".join(f"{v:.3f}" for v in r["regret"]),
+                     "-" if gap is None else f"{r['iqm_nash_gap']:.3f}",
+                     "-" if gap is None else ", ".join(f"{v:.3f}" for v in gap),
+                     f"{r['iqm_normalised']:.4f}", f"{r['env_steps_per_s']:.0f}"])
+    caption = f"Winner per algorithm (bold): the lowest IQM of {CRITERION_TEXT[criterion]}."
+    return [caption, *header], rows
+
+
+def markdown(summary: dict, env: str) -> str:
+    (caption, *header), rows = summary_table(summary)
+    lines = [f"Hyperparameter search on {env} (parameter-shared; training seeds disjoint from the benchmark's). "
+             + caption, "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -149,7 +225,7 @@ def run(cfg: Config) -> dict:
     out = Path(cfg.out)
     rows = run_sweep(search_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor,
                      max_workers=cfg.workers, progress=cfg.progress, desc="search runs")
-    summary = summarise(rows)
+    summary = summarise(rows, cfg.candidates, STAGE_CRITERIA[cfg.stage])
     meta = run_metadata(cfg, seeds={"training": list(range(cfg.seed, cfg.seed + cfg.seeds))})
     headline = [{"algo": c["algo"], "candidate": c["candidate"], "iqm_regret": c["iqm_regret"],
                  "iqm_normalised": c["iqm_normalised"],
