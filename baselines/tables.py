@@ -282,7 +282,7 @@ def _ci(v, lo, hi, digits: int = 4) -> str:
 def _rl_search(d: dict) -> str:
     from baselines.experiments.rl_search import summary_table
 
-    (caption, *header), rows = summary_table(d)
+    caption, header, rows = summary_table(d)
     return caption + "\n\n" + _table(header, rows)
 
 

@@ -72,7 +72,7 @@ from ilqg_envs.errors import ConfigError
 
 __all__ = ["ENVS", "LINEAR_ENVS", "ALGOS", "SHARING", "REFERENCES", "Config", "Result", "train_cell",
            "reference_cell", "cells_of", "reference_cells", "budgets_of", "hyperparameters_of",
-           "measure_throughput", "aggregate", "finished", "TUNED", "override_entries", "env_factory", "REGRET_TARGET", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
+           "measure_throughput", "aggregate", "finished", "TUNED", "override_entries", "summed_nash_gap", "env_factory", "REGRET_TARGET", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
            "make_figures", "write_files", "headline", "parse_args", "main"]
 
 #: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
@@ -697,6 +697,14 @@ def reference_cell(cell: dict) -> dict:
             "seconds": time.perf_counter() - t0, "score": score, "error": error, "expert": info}
 
 
+def summed_nash_gap(score: dict) -> float | None:
+    """The Nash gap of the affine fit summed over the players, relative to |sum J_Nash|, of a
+    score dict (:meth:`~baselines.scores.GameScore.to_dict`); None when the score has no gap."""
+    if score.get("nash_gap") is None:
+        return None
+    return float(np.sum(score["nash_gap"]) / abs(score["nash_return_total"]))
+
+
 def run_rows(rows: list) -> list[dict]:
     """Flat CSV rows: one per run (or reference) and agent, plus the total."""
     flat = []
@@ -714,8 +722,7 @@ def run_rows(rows: list) -> list[dict]:
                              normalised=s["normalised_total"] if tot else s["normalised"][k],
                              normalised_se=s["normalised_total_se"] if tot else s["normalised_se"][k],
                              nash_gap_relative=(None if s["nash_gap_relative"] is None else
-                                                (float(np.sum(s["nash_gap"]) / abs(s["nash_return_total"])) if tot
-                                                 else s["nash_gap_relative"][k])),
+                                                summed_nash_gap(s) if tot else s["nash_gap_relative"][k]),
                              fit_residual=s["fit_residual"], env_steps_per_s=r.get("env_steps_per_s"),
                              br_gain_relative=br["relative"] if br and br["agent"] == a else None))
     return flat
@@ -732,8 +739,7 @@ def reference_summary(refs: list) -> list[dict]:
             n, n_se, g, g_se = s["normalised_total"], s["normalised_total_se"], s["regret_total"], s["regret_total_se"]
             row.update(normalised=n, normalised_se=n_se, normalised_ci95=[n - 1.96 * n_se, n + 1.96 * n_se],
                        regret=g, regret_se=g_se, regret_ci95=[g - 1.96 * g_se, g + 1.96 * g_se],
-                       nash_gap_relative=(None if s["nash_gap"] is None else
-                                          float(np.sum(s["nash_gap"]) / abs(s["nash_return_total"]))),
+                       nash_gap_relative=summed_nash_gap(s),
                        exact_references=s["exact_references"], n_episodes=s["n_episodes"])
         row.update({k: v for k, v in (r.get("expert") or {}).items()})
         out.append(row)
@@ -745,8 +751,7 @@ def _certificates(runs: list, reps: int) -> dict:
     |sum J_Nash| (linear envs) and of the worst agent's relative regret: what the summed regret can
     hide in a general-sum game (some players better off than at Nash, others worse)."""
     out: dict = {}
-    gaps = [float(np.sum(r["score"]["nash_gap"]) / abs(r["score"]["nash_return_total"])) for r in runs
-            if r["score"].get("nash_gap") is not None]
+    gaps = [g for g in (summed_nash_gap(r["score"]) for r in runs) if g is not None]
     if runs and len(gaps) == len(runs):
         lo, hi = stratified_bootstrap_ci(np.array(gaps), reps=reps)
         out.update(nash_gap=iqm(gaps), nash_gap_lo=lo, nash_gap_hi=hi)

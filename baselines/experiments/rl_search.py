@@ -24,6 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.config import ExperimentConfig, param
+from baselines.experiments.rl_benchmark import TUNED, summed_nash_gap
 from baselines.sweep import EXECUTORS
 
 __all__ = ["CANDIDATES", "REFINEMENTS", "STAGES", "CRITERIA", "STAGE_CRITERIA", "Config", "summary_table", "cells_of", "summarise", "run", "main"]
@@ -44,7 +45,7 @@ CANDIDATES = {
     },
 }
 
-_STAGE1_PPO = {"learning_rate": "linear:1e-3", "n_steps": 1024, "batch_size": 512}
+_STAGE1_PPO = TUNED["PPO"]  # stage 1's PPO winner (a test keeps TUNED equal to the committed search's)
 
 #: Stage 2 (``--stage 2``): variations of stage 1's PPO winner at the benchmark's budget.  At
 #: 250k steps the stage-1 winner's learning curves peak near 100-150k steps and then drift back
@@ -143,13 +144,6 @@ CRITERIA = {
 STAGE_CRITERIA = {1: "regret", 2: "nash_gap"}
 
 
-def _relative_gap(score: dict) -> float:
-    gap = score.get("nash_gap")
-    if gap is None:
-        return float("nan")
-    return float(np.sum(gap) / abs(score["nash_return_total"]))
-
-
 def summarise(rows: list, candidates: dict | None = None, criterion: str = "regret") -> dict:
     """{"criterion": criterion, "candidates": [per (algo, candidate): IQM regret, Nash gap and
     normalised score, per-seed values], "winners": {algo: {"candidate": name, "hyperparameters":
@@ -171,7 +165,7 @@ def summarise(rows: list, candidates: dict | None = None, criterion: str = "regr
                 continue
             reg = [r["score"]["regret_total"] for r in mine]
             nor = [r["score"]["normalised_total"] for r in mine]
-            gap = [_relative_gap(r["score"]) for r in mine]
+            gap = [float("nan") if g is None else g for g in (summed_nash_gap(r["score"]) for r in mine)]
             row = {"algo": algo, "candidate": name, "hyperparameters": candidates[algo][name],
                    "seeds": [r["seed"] for r in mine], "budget": mine[0]["budget"], "regret": reg,
                    "nash_gap": gap, "normalised": nor, "iqm_regret": iqm(reg), "iqm_nash_gap": iqm(gap),
@@ -189,8 +183,8 @@ CRITERION_TEXT = {"regret": "the summed relative regret",
                   "nash_gap": "the exact Nash gap of the affine fit (summed, relative to |J_Nash|)"}
 
 
-def summary_table(summary: dict) -> tuple[list[str], list[list[str]]]:
-    """(header, rows) of a summary's table; the winners in bold."""
+def summary_table(summary: dict) -> tuple[str, list[str], list[list[str]]]:
+    """(caption, header, rows) of a summary's table; the winners in bold."""
     criterion = summary.get("criterion", "regret")
     header = ["algo", "candidate", "overrides", "env steps", "IQM regret", "per seed", "IQM Nash gap",
               "per seed", "IQM normalised", "env-steps/s"]
@@ -205,11 +199,11 @@ def summary_table(summary: dict) -> tuple[list[str], list[list[str]]]:
                      "-" if gap is None else ", ".join(f"{v:.3f}" for v in gap),
                      f"{r['iqm_normalised']:.4f}", f"{r['env_steps_per_s']:.0f}"])
     caption = f"Winner per algorithm (bold): the lowest IQM of {CRITERION_TEXT[criterion]}."
-    return [caption, *header], rows
+    return caption, header, rows
 
 
 def markdown(summary: dict, env: str) -> str:
-    (caption, *header), rows = summary_table(summary)
+    caption, header, rows = summary_table(summary)
     lines = [f"Hyperparameter search on {env} (parameter-shared; training seeds disjoint from the benchmark's). "
              + caption, "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
