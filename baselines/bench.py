@@ -56,13 +56,20 @@ def report(title: str, results: dict, config: BenchConfig) -> dict:
     from ilqg_envs import __version__
 
     threads = "library default" if not config.blas_threads else str(config.blas_threads)
-    header = (f"ilqg-envs {__version__} {title}, median of {config.repeats} runs, Python {platform.python_version()}, "
-              f"numpy {np.__version__}, BLAS threads: {threads}")
+    header = (
+        f"ilqg-envs {__version__} {title}, median of {config.repeats} runs, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, BLAS threads: {threads}"
+    )
     print(header)
     width = max(map(len, results))
     for k, v in results.items():
-        print(f"  {k:<{width}}  {v:12.3f}" if isinstance(v, (int, float)) else f"  {k:<{width}}  {v}")
+        print(
+            f"  {k:<{width}}  {v:12.3f}" if isinstance(v, (int, float)) else f"  {k:<{width}}  {v}"
+        )
     if config.json:
-        write_json(config.json, {"title": title, "header": header, "results": results},
-                   run_metadata(config, seeds=None))
+        write_json(
+            config.json,
+            {"title": title, "header": header, "results": results},
+            run_metadata(config, seeds=None),
+        )
     return results

@@ -26,7 +26,9 @@ def nash_cost_cell(cell: dict) -> dict:
     seeded by ``cell["seed"]`` (``cell["n_rollouts"]`` rollouts, default 200)."""
     game = random_game(**cell["game"])
     strategy = solve_nash(game).strategy
-    mc = simulate(game, strategy, int(cell.get("n_rollouts", 200)), seed=int(cell["seed"])).costs.mean(axis=0)
+    mc = simulate(
+        game, strategy, int(cell.get("n_rollouts", 200)), seed=int(cell["seed"])
+    ).costs.mean(axis=0)
     return {"expected_costs": expected_costs(game, strategy).tolist(), "mc_costs": mc.tolist()}
 
 
@@ -45,16 +47,29 @@ def compare_reproduction(game, truth, ident, tol) -> dict:
         rep = reproduction_errors(ident, reference=truth)
     except IlqgError as exc:
         nan = float("nan")
-        return dict(policy=nan, mean_states=nan, inputs=nan, policy_abs=nan, states_abs=nan, inputs_abs=nan,
-                    reproduces=False, resolve_error=str(exc)[:200], strategy=None)
+        return dict(
+            policy=nan,
+            mean_states=nan,
+            inputs=nan,
+            policy_abs=nan,
+            states_abs=nan,
+            inputs_abs=nan,
+            reproduces=False,
+            resolve_error=str(exc)[:200],
+            strategy=None,
+        )
     hat = rep["solution"].strategy
     pt, ph = propagate(game, truth), propagate(game, hat)
     out = {k: rep[k] for k in ("policy", "mean_states", "inputs")}
     out.update(
         policy_abs=float(np.linalg.norm(flat_strategy(hat) - flat_strategy(truth))),
         states_abs=float(np.linalg.norm(ph.mean_states - pt.mean_states)),
-        inputs_abs=float(np.linalg.norm(np.concatenate(ph.mean_inputs, 1) - np.concatenate(pt.mean_inputs, 1))),
-        reproduces=bool(max(out.values()) <= tol), resolve_error="", strategy=hat,
+        inputs_abs=float(
+            np.linalg.norm(np.concatenate(ph.mean_inputs, 1) - np.concatenate(pt.mean_inputs, 1))
+        ),
+        reproduces=bool(max(out.values()) <= tol),
+        resolve_error="",
+        strategy=hat,
     )
     return out
 
@@ -63,7 +78,9 @@ def constrained_game_cell(cell: dict) -> dict:
     """Section IV.A for one game: ``paper_linear_game(seed, horizon, noise)``; its GNE; Algorithm 1
     with our dual step and with the paper's; both identified games re-solved and compared (at
     relative tolerance ``reproduce_tol``).  Returns the per-game row of ``paper_games.csv``."""
-    game = paper_linear_game(seed=int(cell["seed"]), horizon=int(cell["horizon"]), noise=float(cell["noise"]))
+    game = paper_linear_game(
+        seed=int(cell["seed"]), horizon=int(cell["horizon"]), noise=float(cell["noise"])
+    )
     tol = float(cell["reproduce_tol"])
     t0 = time.perf_counter()
     gne = solve_gne(game)
@@ -72,20 +89,38 @@ def constrained_game_cell(cell: dict) -> dict:
     t2 = time.perf_counter()
     paper = ident.with_dual("paper")
     row = dict(
-        seed=int(cell["seed"]), gne_lcp_status=gne.lcp.status, gne_lcp_pivots=int(gne.lcp.iterations),
-        gne_complementarity=float(gne.complementarity_residual), gne_feasibility=float(gne.feasibility_residual),
-        n_active=int(gne.active.sum()), lam_true_sum=float(gne.lam.sum()),
-        identify_success=bool(ident.success), constraint_set=ident.constraint_set,
-        qp_residual_max=float(ident.max_qp_residual), qp_relative_residual_max=float(ident.qp_relative_residuals.max()),
-        ours_dual_status=ident.dual_status, ours_lcp_residual=float(ident.lcp_residual),
-        ours_lam_sum=float(ident.lam.sum()), ours_n_active_detected=int(ident.active.sum()),
-        paper_dual_status=paper.dual_status, paper_lcp_residual=float(paper.lcp_residual),
+        seed=int(cell["seed"]),
+        gne_lcp_status=gne.lcp.status,
+        gne_lcp_pivots=int(gne.lcp.iterations),
+        gne_complementarity=float(gne.complementarity_residual),
+        gne_feasibility=float(gne.feasibility_residual),
+        n_active=int(gne.active.sum()),
+        lam_true_sum=float(gne.lam.sum()),
+        identify_success=bool(ident.success),
+        constraint_set=ident.constraint_set,
+        qp_residual_max=float(ident.max_qp_residual),
+        qp_relative_residual_max=float(ident.qp_relative_residuals.max()),
+        ours_dual_status=ident.dual_status,
+        ours_lcp_residual=float(ident.lcp_residual),
+        ours_lam_sum=float(ident.lam.sum()),
+        ours_n_active_detected=int(ident.active.sum()),
+        paper_dual_status=paper.dual_status,
+        paper_lcp_residual=float(paper.lcp_residual),
         paper_lam_sum=float(paper.lam.sum()),
-        time_solve_gne_s=t1 - t0, time_identify_s=t2 - t1,
+        time_solve_gne_s=t1 - t0,
+        time_identify_s=t2 - t1,
     )
     for prefix, ident_k in (("ours", ident), ("paper", paper)):
         c = compare_reproduction(game, gne.strategy, ident_k, tol)
-        for k in ("policy", "mean_states", "inputs", "policy_abs", "states_abs", "inputs_abs", "reproduces",
-                  "resolve_error"):
+        for k in (
+            "policy",
+            "mean_states",
+            "inputs",
+            "policy_abs",
+            "states_abs",
+            "inputs_abs",
+            "reproduces",
+            "resolve_error",
+        ):
             row[f"{prefix}_{k}"] = c[k]
     return row

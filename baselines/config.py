@@ -25,11 +25,27 @@ from ilqg_envs.errors import ConfigError
 __all__ = ["ConfigBase", "ExperimentConfig", "BenchConfig", "param", "build_parser"]
 
 
-def param(default, help: str, *, min=None, gt=None, choices=None, flag: str | None = None, cli: bool = True):
+def param(
+    default,
+    help: str,
+    *,
+    min=None,
+    gt=None,
+    choices=None,
+    flag: str | None = None,
+    cli: bool = True,
+):
     """A config field: ``default``, ``help`` text, inclusive lower bound ``min`` or exclusive ``gt``
     (for a tuple: of every element), allowed ``choices`` (of the value or every element), the
     command-line ``flag`` (default ``--field-name``; ``cli=False`` keeps it off the command line)."""
-    meta = dict(help=help, min=min, gt=gt, choices=None if choices is None else tuple(choices), flag=flag, cli=cli)
+    meta = dict(
+        help=help,
+        min=min,
+        gt=gt,
+        choices=None if choices is None else tuple(choices),
+        flag=flag,
+        cli=cli,
+    )
     if isinstance(default, (list, tuple)):
         return field(default=tuple(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -103,13 +119,19 @@ class ConfigBase:
             if value is None:
                 continue
             m = f.metadata
-            for v in (value if many else (value,)):
+            for v in value if many else (value,):
                 if m.get("min") is not None and v < m["min"]:
-                    raise ConfigError(f"{f.name}: expected {_type_name(t, False, False)} >= {m['min']}, found {value!r}")
+                    raise ConfigError(
+                        f"{f.name}: expected {_type_name(t, False, False)} >= {m['min']}, found {value!r}"
+                    )
                 if m.get("gt") is not None and not v > m["gt"]:
-                    raise ConfigError(f"{f.name}: expected {_type_name(t, False, False)} > {m['gt']}, found {value!r}")
+                    raise ConfigError(
+                        f"{f.name}: expected {_type_name(t, False, False)} > {m['gt']}, found {value!r}"
+                    )
                 if m.get("choices") is not None and v not in m["choices"]:
-                    raise ConfigError(f"{f.name}: expected one of {list(m['choices'])}, found {v!r}")
+                    raise ConfigError(
+                        f"{f.name}: expected one of {list(m['choices'])}, found {v!r}"
+                    )
         self.check()
 
     def check(self) -> None:
@@ -121,8 +143,10 @@ class ConfigBase:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(kwargs) - known)
         if unknown:
-            raise ConfigError(f"{cls.__module__.rsplit('.', 1)[-1]} config: unknown key(s) {unknown}; "
-                              f"expected some of {sorted(known)}")
+            raise ConfigError(
+                f"{cls.__module__.rsplit('.', 1)[-1]} config: unknown key(s) {unknown}; "
+                f"expected some of {sorted(known)}"
+            )
         return cls(**kwargs)
 
     @classmethod
@@ -150,18 +174,26 @@ class BenchConfig(ConfigBase):
     """Fields every timing benchmark has (see :mod:`baselines.bench`)."""
 
     repeats: int = param(30, "timed repetitions per measurement (the median is reported)", min=1)
-    json: str | None = param(None, "also write the results (with version, commit, command, configuration) "
-                                   "to this JSON file")
-    blas_threads: int = param(1, "BLAS threads during the measurements (0: the library default)", min=0)
+    json: str | None = param(
+        None,
+        "also write the results (with version, commit, command, configuration) to this JSON file",
+    )
+    blas_threads: int = param(
+        1, "BLAS threads during the measurements (0: the library default)", min=0
+    )
 
 
 def _split(t: type):
     """argparse type of one token of a sequence option: comma-separated values (empty ones dropped)."""
+
     def parse(token: str):
         try:
             return [t(v.strip()) for v in token.split(",") if v.strip()]
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected comma-separated {t.__name__} values, found {token!r}")
+            raise argparse.ArgumentTypeError(
+                f"expected comma-separated {t.__name__} values, found {token!r}"
+            ) from None
+
     return parse
 
 
@@ -179,14 +211,22 @@ def _show(v) -> str:
 def build_parser(cls: type[ConfigBase], description: str | None = None) -> argparse.ArgumentParser:
     """An argparse parser with one option per command-line field of ``cls`` (help shows the default
     and, where it differs, the ``--quick`` value); only options the user gives reach the config."""
-    p = argparse.ArgumentParser(description=description or cls.DESCRIPTION or cls.__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter,
-                                argument_default=argparse.SUPPRESS)
+    p = argparse.ArgumentParser(
+        description=description or cls.DESCRIPTION or cls.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        argument_default=argparse.SUPPRESS,
+    )
     size = p.add_mutually_exclusive_group()
     quick = ", ".join(f"{k}={_show(v)}" for k, v in cls.QUICK.items())
-    size.add_argument("--quick", action="store_true", default=False,
-                      help=f"smoke-run sizes ({quick or 'the defaults'})")
-    size.add_argument("--full", action="store_true", default=False, help="the full sizes (the defaults below)")
+    size.add_argument(
+        "--quick",
+        action="store_true",
+        default=False,
+        help=f"smoke-run sizes ({quick or 'the defaults'})",
+    )
+    size.add_argument(
+        "--full", action="store_true", default=False, help="the full sizes (the defaults below)"
+    )
     hints = typing.get_type_hints(cls)
     for f in fields(cls):
         m = f.metadata
@@ -198,8 +238,12 @@ def build_parser(cls: type[ConfigBase], description: str | None = None) -> argpa
         text = m.get("help", "")
         if t is bool:
             negate = flag.startswith("--no-")
-            p.add_argument(flag, dest=f.name, action="store_false" if negate else "store_true",
-                           help=f"no {text}" if negate else text)
+            p.add_argument(
+                flag,
+                dest=f.name,
+                action="store_false" if negate else "store_true",
+                help=f"no {text}" if negate else text,
+            )
             continue
         extra = f"; --quick: {_show(cls.QUICK[f.name])}" if f.name in cls.QUICK else ""
         help_text = f"{text} (default {_show(default)}{extra})"
@@ -207,7 +251,9 @@ def build_parser(cls: type[ConfigBase], description: str | None = None) -> argpa
         if m.get("choices") is not None and not many:
             kw["choices"] = list(m["choices"])
         if many:
-            p.add_argument(flag, nargs="*", type=_split(t), action=_Flatten, metavar=t.__name__.upper(), **kw)
+            p.add_argument(
+                flag, nargs="*", type=_split(t), action=_Flatten, metavar=t.__name__.upper(), **kw
+            )
         else:
             p.add_argument(flag, type=t, **kw)
     return p

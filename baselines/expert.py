@@ -37,11 +37,15 @@ __all__ = ["InverseLQGExpert"]
 class _AgentExpert:
     """One agent's view of an :class:`InverseLQGExpert` with an SB3-like ``predict``."""
 
-    def __init__(self, expert: "InverseLQGExpert", agent: str):
+    def __init__(self, expert: InverseLQGExpert, agent: str):
         self.expert, self.agent = expert, agent
 
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True, t=None):
-        return self.expert.predict(observation, state, episode_start, deterministic, agent=self.agent, t=t)
+    def predict(
+        self, observation, state=None, episode_start=None, deterministic: bool = True, t=None
+    ):
+        return self.expert.predict(
+            observation, state, episode_start, deterministic, agent=self.agent, t=t
+        )
 
     def __call__(self, agent, obs, t=None):
         return self.expert(agent, obs, t)
@@ -63,12 +67,20 @@ class InverseLQGExpert:
         policy: the :class:`StrategyPolicy` acting with it.
     """
 
-    def __init__(self, costs: QuadraticCosts, view, dynamics: LinearGaussianDynamics | None = None,
-                 identification=None, source: str = ""):
+    def __init__(
+        self,
+        costs: QuadraticCosts,
+        view,
+        dynamics: LinearGaussianDynamics | None = None,
+        identification=None,
+        source: str = "",
+    ):
         if not isinstance(view, GameView):
             view = game_view(view)
         if not isinstance(costs, QuadraticCosts):
-            raise GameDimensionError(f"costs: expected QuadraticCosts, found {type(costs).__name__}")
+            raise GameDimensionError(
+                f"costs: expected QuadraticCosts, found {type(costs).__name__}"
+            )
         dyn = view.game.dynamics if dynamics is None else dynamics
         self.view = view
         self.game = LQGame(dyn, costs, view.game.constraints)
@@ -82,13 +94,20 @@ class InverseLQGExpert:
     @staticmethod
     def _checked(ident, what: str, require_success: bool):
         if require_success and not ident.success:
-            raise SolverError(f"{what}: the observed behaviour was not explained ({ident.message}; "
-                              f"max QP residual {ident.max_qp_residual:.3g}); pass require_success=False to keep it")
+            raise SolverError(
+                f"{what}: the observed behaviour was not explained ({ident.message}; "
+                f"max QP residual {ident.max_qp_residual:.3g}); pass require_success=False to keep it"
+            )
         return ident
 
     @classmethod
-    def from_strategy(cls, env, strategy: AffineStrategy | None = None, require_success: bool = True,
-                      **identify_options) -> "InverseLQGExpert":
+    def from_strategy(
+        cls,
+        env,
+        strategy: AffineStrategy | None = None,
+        require_success: bool = True,
+        **identify_options,
+    ) -> InverseLQGExpert:
         """Identify costs from an exact observed equilibrium strategy of ``env``'s game.
 
         Args:
@@ -103,13 +122,23 @@ class InverseLQGExpert:
         strategy = equilibrium_strategy(game) if strategy is None else strategy
         from ilqg_envs.core.inverse import identify
 
-        ident = cls._checked(identify(game.dynamics, strategy, game.constraints, **identify_options), "identify",
-                             require_success)
+        ident = cls._checked(
+            identify(game.dynamics, strategy, game.constraints, **identify_options),
+            "identify",
+            require_success,
+        )
         return cls(ident.costs, view, identification=ident, source="strategy")
 
     @classmethod
-    def from_demonstrations(cls, env, n_episodes: int = 200, demonstrator=None, seed: int = 0,
-                            require_success: bool = True, **identify_options) -> "InverseLQGExpert":
+    def from_demonstrations(
+        cls,
+        env,
+        n_episodes: int = 200,
+        demonstrator=None,
+        seed: int = 0,
+        require_success: bool = True,
+        **identify_options,
+    ) -> InverseLQGExpert:
         """Identify costs from demonstrations collected in ``env``.
 
         Runs ``n_episodes`` episodes of ``demonstrator`` (default: the equilibrium strategy of the
@@ -130,15 +159,26 @@ class InverseLQGExpert:
         xs, us = ep.game_data(view)
         game = view.game
         offs = np.concatenate([[0], np.cumsum(game.input_dims)])
-        per_player = [us[..., offs[i]:offs[i + 1]] for i in range(len(offs) - 1)]
-        ident = cls._checked(identify_from_demonstrations(game.dynamics, xs, per_player, game.constraints,
-                                                          **identify_options),
-                             "identify_from_demonstrations", require_success)
-        expert = cls(ident.costs, view, identification=ident, source=f"demonstrations ({n_episodes} episodes)")
+        per_player = [us[..., offs[i] : offs[i + 1]] for i in range(len(offs) - 1)]
+        ident = cls._checked(
+            identify_from_demonstrations(
+                game.dynamics, xs, per_player, game.constraints, **identify_options
+            ),
+            "identify_from_demonstrations",
+            require_success,
+        )
+        expert = cls(
+            ident.costs,
+            view,
+            identification=ident,
+            source=f"demonstrations ({n_episodes} episodes)",
+        )
         expert.estimate = AffineFit(ident.strategy, affine_residuals(xs, us, ident.strategy))
         return expert
 
-    def transfer(self, env_or_dynamics, dynamics: LinearGaussianDynamics | None = None) -> "InverseLQGExpert":
+    def transfer(
+        self, env_or_dynamics, dynamics: LinearGaussianDynamics | None = None
+    ) -> InverseLQGExpert:
         """The same identified costs, re-solved on other dynamics (the paper's transfer, Section III).
 
         Args:
@@ -149,8 +189,12 @@ class InverseLQGExpert:
                 (which a nonlinear world does not put into its ``game``).
         """
         if isinstance(env_or_dynamics, LinearGaussianDynamics):
-            return InverseLQGExpert(self.game.costs, self.view, env_or_dynamics, self.identification, self.source)
-        view = env_or_dynamics if isinstance(env_or_dynamics, GameView) else game_view(env_or_dynamics)
+            return InverseLQGExpert(
+                self.game.costs, self.view, env_or_dynamics, self.identification, self.source
+            )
+        view = (
+            env_or_dynamics if isinstance(env_or_dynamics, GameView) else game_view(env_or_dynamics)
+        )
         if dynamics is None and not isinstance(env_or_dynamics, GameView):
             dynamics = getattr(env_or_dynamics, "perturbed_dynamics", None)
         return InverseLQGExpert(self.game.costs, view, dynamics, self.identification, self.source)
@@ -164,7 +208,15 @@ class InverseLQGExpert:
         """{agent: action} for a ParallelEnv's observations."""
         return self.policy.act(observations, t)
 
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True, agent=None, t=None):
+    def predict(
+        self,
+        observation,
+        state=None,
+        episode_start=None,
+        deterministic: bool = True,
+        agent=None,
+        t=None,
+    ):
         """SB3-like: ``(action, None)`` for observation(s) (d,) or (B, d).
 
         The action is every agent's env action stacked (M,) / (B, M), or ``agent``'s (m_i,) /

@@ -15,21 +15,38 @@ them from strategies and :mod:`baselines.sb3_agents` from trained models), or a 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Callable, Mapping
 
 import numpy as np
 
-from ilqg_envs.core.estimate import estimate_strategy
 from ilqg_envs.core.best_response import nash_gap
+from ilqg_envs.core.estimate import estimate_strategy
 from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.core.game import AffineStrategy
-from ilqg_envs.errors import (ConfigError, GameDimensionError, InfeasibleConstraintsError, InsufficientDataError,
-                              SolverError)
+from ilqg_envs.errors import (
+    ConfigError,
+    GameDimensionError,
+    InfeasibleConstraintsError,
+    InsufficientDataError,
+    SolverError,
+)
 from ilqg_envs.wrappers.policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 
-__all__ = ["Episodes", "episode_seeds", "run_episodes", "mean_se", "fit_affine_strategy", "affine_residuals", "AffineFit", "BaselineReport",
-           "evaluate_policy", "nash_reference", "NashReference", "is_linear_env"]
+__all__ = [
+    "Episodes",
+    "episode_seeds",
+    "run_episodes",
+    "mean_se",
+    "fit_affine_strategy",
+    "affine_residuals",
+    "AffineFit",
+    "BaselineReport",
+    "evaluate_policy",
+    "nash_reference",
+    "NashReference",
+    "is_linear_env",
+]
 
 
 def mean_se(x: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +54,9 @@ def mean_se(x: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(x, dtype=np.float64)
     k = x.shape[axis]
     if k < 2:
-        raise InsufficientDataError(f"x: expected at least 2 samples along axis {axis} for a standard error, found {k}")
+        raise InsufficientDataError(
+            f"x: expected at least 2 samples along axis {axis} for a standard error, found {k}"
+        )
     return x.mean(axis=axis), x.std(axis=axis, ddof=1) / np.sqrt(k)
 
 
@@ -64,8 +83,12 @@ class Episodes:
     def game_data(self, view: GameView) -> tuple[np.ndarray, np.ndarray]:
         """(game states (E, T+1, n), game inputs (E, T, M)) in the game's coordinates of ``view``."""
         E, T1 = self.states.shape[:2]
-        xs = np.stack([[view.state_to_game(t, self.states[e, t]) for t in range(T1)] for e in range(E)])
-        us = np.stack([[view.inputs_to_game(t, self.inputs[e, t]) for t in range(T1 - 1)] for e in range(E)])
+        xs = np.stack(
+            [[view.state_to_game(t, self.states[e, t]) for t in range(T1)] for e in range(E)]
+        )
+        us = np.stack(
+            [[view.inputs_to_game(t, self.inputs[e, t]) for t in range(T1 - 1)] for e in range(E)]
+        )
         return xs, us
 
 
@@ -73,15 +96,21 @@ def _policies(policy, agents) -> dict:
     if isinstance(policy, Mapping):
         missing = [a for a in agents if a not in policy]
         if missing:
-            raise ConfigError(f"policy: expected a policy for every agent {list(agents)}, missing {missing}")
+            raise ConfigError(
+                f"policy: expected a policy for every agent {list(agents)}, missing {missing}"
+            )
         out = dict(policy)
     elif callable(policy):
         out = dict.fromkeys(agents, policy)
     else:
-        raise ConfigError(f"policy: expected a callable(agent, obs, t) or a dict of them, found {type(policy).__name__}")
+        raise ConfigError(
+            f"policy: expected a callable(agent, obs, t) or a dict of them, found {type(policy).__name__}"
+        )
     for a in agents:
         if not callable(out[a]):
-            raise ConfigError(f"policy[{a!r}]: expected a callable(agent, obs, t), found {type(out[a]).__name__}")
+            raise ConfigError(
+                f"policy[{a!r}]: expected a callable(agent, obs, t), found {type(out[a]).__name__}"
+            )
     return out
 
 
@@ -93,7 +122,9 @@ def episode_seeds(seed: int, n_episodes: int) -> np.ndarray:
     return np.array([c.generate_state(1, np.uint64)[0] for c in children], dtype=np.uint64)
 
 
-def run_episodes(env, policy, n_episodes: int, seed: int = 0, progress: Callable | None = None) -> Episodes:
+def run_episodes(
+    env, policy, n_episodes: int, seed: int = 0, progress: Callable | None = None
+) -> Episodes:
     """Run ``n_episodes`` episodes of ``policy`` in ``env`` (a ParallelEnv of the suite).
 
     Episode e is reset with ``episode_seeds(seed, n_episodes)[e]``.  The env must offer
@@ -127,7 +158,9 @@ def run_episodes(env, policy, n_episodes: int, seed: int = 0, progress: Callable
             progress(1)
     lens = {x.shape[0] for x in states}
     if len(lens) != 1:
-        raise GameDimensionError(f"env: episodes of different lengths {sorted(lens)}; Episodes needs equal lengths")
+        raise GameDimensionError(
+            f"env: episodes of different lengths {sorted(lens)}; Episodes needs equal lengths"
+        )
     return Episodes(agents, returns, np.stack(states), np.stack(inputs), seeds, infos)
 
 
@@ -149,7 +182,9 @@ class AffineFit:
     relative_residual: np.ndarray
 
 
-def affine_residuals(states: np.ndarray, inputs: np.ndarray, strategy: AffineStrategy) -> np.ndarray:
+def affine_residuals(
+    states: np.ndarray, inputs: np.ndarray, strategy: AffineStrategy
+) -> np.ndarray:
     """(T,) ||U_t - (-K_t X_t - alpha_t)||_F / ||U_t - mean U_t||_F over the episodes (0 where U_t is constant)."""
     X = np.asarray(states, dtype=np.float64)
     U = np.asarray(inputs, dtype=np.float64)
@@ -176,15 +211,21 @@ def fit_affine_strategy(states: np.ndarray, inputs: np.ndarray, input_dims) -> A
     X = np.asarray(states, dtype=np.float64)
     U = np.asarray(inputs, dtype=np.float64)
     if X.ndim != 3 or U.ndim != 3 or U.shape[:2] != (X.shape[0], X.shape[1] - 1):
-        raise GameDimensionError(f"states, inputs: expected (E, T+1, n) and (E, T, M), found {X.shape} and {U.shape}")
+        raise GameDimensionError(
+            f"states, inputs: expected (E, T+1, n) and (E, T, M), found {X.shape} and {U.shape}"
+        )
     dims = tuple(int(m) for m in input_dims)
     if sum(dims) != U.shape[2]:
-        raise GameDimensionError(f"input_dims: expected sizes summing to M = {U.shape[2]}, found {dims}")
+        raise GameDimensionError(
+            f"input_dims: expected sizes summing to M = {U.shape[2]}, found {dims}"
+        )
     E, _, n = X.shape
     if E < n + 2:
-        raise InsufficientDataError(f"states: expected at least n + 2 = {n + 2} episodes for the affine fit, found {E}")
+        raise InsufficientDataError(
+            f"states: expected at least n + 2 = {n + 2} episodes for the affine fit, found {E}"
+        )
     offs = np.concatenate([[0], np.cumsum(dims)])
-    strategy = estimate_strategy(X, [U[..., offs[i]:offs[i + 1]] for i in range(len(dims))])
+    strategy = estimate_strategy(X, [U[..., offs[i] : offs[i + 1]] for i in range(len(dims))])
     return AffineFit(strategy, affine_residuals(X, U, strategy))
 
 
@@ -208,7 +249,9 @@ class NashReference:
     exact: bool
 
 
-def nash_reference(env, n_episodes: int = 200, seed: int = 0, strategy: AffineStrategy | None = None) -> NashReference:
+def nash_reference(
+    env, n_episodes: int = 200, seed: int = 0, strategy: AffineStrategy | None = None
+) -> NashReference:
     """Return of the equilibrium strategy of the env's game (or of ``strategy``) in ``env``.
 
     Linear envs: exactly -expected_costs(game, strategy) (se = 0; the env's rewards are the
@@ -258,21 +301,38 @@ class BaselineReport:
         """One flat dict per agent (for CSV)."""
         out = []
         for i, a in enumerate(self.agents):
-            out.append({"baseline": self.name, "agent": a, "return_mean": float(self.return_mean[i]),
-                        "return_se": float(self.return_se[i]), "nash_return": float(self.nash_return[i]),
-                        "nash_return_se": float(self.nash_return_se[i]), "gap_to_nash": float(self.gap_to_nash[i]),
-                        "gap_se": float(self.gap_se[i]),
-                        "nash_gap": None if self.nash_gap is None else float(self.nash_gap[i]),
-                        "fit_relative_residual": self.fit_relative_residual, "n_episodes": self.n_episodes,
-                        "seed": self.seed, **self.extra})
+            out.append(
+                {
+                    "baseline": self.name,
+                    "agent": a,
+                    "return_mean": float(self.return_mean[i]),
+                    "return_se": float(self.return_se[i]),
+                    "nash_return": float(self.nash_return[i]),
+                    "nash_return_se": float(self.nash_return_se[i]),
+                    "gap_to_nash": float(self.gap_to_nash[i]),
+                    "gap_se": float(self.gap_se[i]),
+                    "nash_gap": None if self.nash_gap is None else float(self.nash_gap[i]),
+                    "fit_relative_residual": self.fit_relative_residual,
+                    "n_episodes": self.n_episodes,
+                    "seed": self.seed,
+                    **self.extra,
+                }
+            )
         return out
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def evaluate_policy(env, policy, name: str = "policy", n_episodes: int = 100, seed: int = 0,
-                    fit_affine: bool = True, reference: NashReference | None = None) -> BaselineReport:
+def evaluate_policy(
+    env,
+    policy,
+    name: str = "policy",
+    n_episodes: int = 100,
+    seed: int = 0,
+    fit_affine: bool = True,
+    reference: NashReference | None = None,
+) -> BaselineReport:
     """Evaluate a policy profile in ``env``: returns, gap to the equilibrium, and the exact Nash gap
     of its affine fit (linear envs, at least n + 2 episodes).
 
@@ -290,7 +350,7 @@ def evaluate_policy(env, policy, name: str = "policy", n_episodes: int = 100, se
         _, gap_se = mean_se(ep.returns - nash_ep.returns)
     else:
         reference = nash_reference(env) if reference is None else reference
-        gap_se = np.sqrt(s ** 2 + reference.se ** 2)
+        gap_se = np.sqrt(s**2 + reference.se**2)
     gap = m - reference.mean
     ng, fit_res, extra = None, None, {}
     n = view.game.n_states
@@ -302,12 +362,29 @@ def evaluate_policy(env, policy, name: str = "policy", n_episodes: int = 100, se
             try:
                 ng = nash_gap(view.game, fit.strategy)
                 own = np.abs(expected_costs(view.game, fit.strategy))
-                if np.any(ng < -1e-6 * np.maximum(1.0, own)):  # a best response cannot cost more than the policy
-                    extra["nash_gap_error"] = f"negative Nash gap {ng.tolist()}: the best-response solve failed"
+                if np.any(
+                    ng < -1e-6 * np.maximum(1.0, own)
+                ):  # a best response cannot cost more than the policy
+                    extra["nash_gap_error"] = (
+                        f"negative Nash gap {ng.tolist()}: the best-response solve failed"
+                    )
                     ng = None
             except (SolverError, InfeasibleConstraintsError) as e:
                 # constrained games: a fitted profile slightly off the GNE can leave a player no feasible
                 # best response (both of its constraints active), or end the QP inaccurate: report, not guess
                 extra["nash_gap_error"] = f"{type(e).__name__}: {e}"
-    return BaselineReport(name, ep.agents, m, s, reference.mean, reference.se, gap, gap_se, ng, fit_res,
-                          int(n_episodes), int(seed), extra)
+    return BaselineReport(
+        name,
+        ep.agents,
+        m,
+        s,
+        reference.mean,
+        reference.se,
+        gap,
+        gap_se,
+        ng,
+        fit_res,
+        int(n_episodes),
+        int(seed),
+        extra,
+    )

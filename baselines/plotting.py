@@ -19,8 +19,9 @@ def pyplot():
 
 def save_figure(fig, path) -> Path:
     """Save ``fig`` to ``path`` (parent folders created) atomically and close it."""
-    from ilqg_envs.core.io import atomic_write_bytes
     import io
+
+    from ilqg_envs.core.io import atomic_write_bytes
 
     path = Path(path)
     buf = io.BytesIO()

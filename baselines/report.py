@@ -19,9 +19,16 @@ import json
 from pathlib import Path
 
 from ilqg_envs.core.io import atomic_write_bytes
+
 from .results import git_commit
 
-__all__ = ["write_report", "part_headlines", "headline_markdown", "MAX_TABLE_ROWS", "MAX_TABLE_COLUMNS"]
+__all__ = [
+    "write_report",
+    "part_headlines",
+    "headline_markdown",
+    "MAX_TABLE_ROWS",
+    "MAX_TABLE_COLUMNS",
+]
 
 MAX_TABLE_ROWS = 25
 MAX_TABLE_COLUMNS = 10
@@ -102,7 +109,9 @@ def headline_markdown(h, prefix: str = "") -> list[str]:
         table = _rows_table(h)
         if table:
             return ([f"{prefix}:", ""] if prefix else []) + [table, ""]
-        return [f"- {prefix}: {', '.join(_fmt(v) for v in h[:MAX_TABLE_COLUMNS])}"] if prefix else []
+        return (
+            [f"- {prefix}: {', '.join(_fmt(v) for v in h[:MAX_TABLE_COLUMNS])}"] if prefix else []
+        )
     if not isinstance(h, dict):
         return [f"- {prefix}: {_fmt(h)}"] if prefix else [f"- {_fmt(h)}"]
     bullets, blocks = [], []
@@ -110,8 +119,11 @@ def headline_markdown(h, prefix: str = "") -> list[str]:
         name = f"{prefix} / {k}" if prefix else str(k)
         if _scalar(v):
             bullets.append(f"- {name}: {_fmt(v)}")
-        elif isinstance(v, dict) and v and all(isinstance(x, dict) and all(_scalar(y) for y in x.values())
-                                               for x in v.values()):
+        elif (
+            isinstance(v, dict)
+            and v
+            and all(isinstance(x, dict) and all(_scalar(y) for y in x.values()) for x in v.values())
+        ):
             table = _rows_table([{"": key, **x} for key, x in v.items()])
             blocks += [f"{name}:", "", table, ""]
         else:
@@ -142,7 +154,7 @@ def part_headlines(folder, keys=HEADLINE_KEYS) -> list[str]:
     lines = []
     for js in sorted(folder.rglob("*.json")) if folder.is_dir() else []:
         if "models" not in js.relative_to(folder).parts:
-            lines += (_headline(js, keys) or [])
+            lines += _headline(js, keys) or []
     return lines
 
 
@@ -151,7 +163,12 @@ def write_report(root, parts: list[tuple[str, str]]) -> Path:
     from ilqg_envs import __version__
 
     root = Path(root)
-    md = ["# ilqg-envs results", "", f"ilqg-envs {__version__}, commit {git_commit() or 'unknown'}.", ""]
+    md = [
+        "# ilqg-envs results",
+        "",
+        f"ilqg-envs {__version__}, commit {git_commit() or 'unknown'}.",
+        "",
+    ]
     for name, what in parts:
         folder = root / name
         md += [f"## {name}: {what}", ""]
@@ -159,11 +176,18 @@ def write_report(root, parts: list[tuple[str, str]]) -> Path:
             md += ["(no results written)", ""]
             continue
         link = lambda p: (lambda r: f"[{r}]({r})")(p.relative_to(root).as_posix())  # noqa: E731
-        jsons = [js for js in sorted(folder.rglob("*.json")) if "models" not in js.relative_to(folder).parts]
+        jsons = [
+            js
+            for js in sorted(folder.rglob("*.json"))
+            if "models" not in js.relative_to(folder).parts
+        ]
         headlines = part_headlines(folder)
         md += headlines + [""]
         if not headlines:
-            md += ["(no headline numbers: the part wrote no result JSON with a headline, summary or rows)", ""]
+            md += [
+                "(no headline numbers: the part wrote no result JSON with a headline, summary or rows)",
+                "",
+            ]
         for png in sorted(folder.rglob("*.png")):
             rel = png.relative_to(root).as_posix()
             md += [f"![{png.stem}]({rel})", ""]
@@ -171,7 +195,12 @@ def write_report(root, parts: list[tuple[str, str]]) -> Path:
         logs = [c for c in csvs if is_training_log(c)]
         for table in (c for c in csvs if not is_training_log(c)):
             rendered = _csv_markdown(table)
-            md += [f"Table {link(table)}:" if rendered else f"- table {link(table)} ({_csv_size(table)})", ""]
+            md += [
+                f"Table {link(table)}:"
+                if rendered
+                else f"- table {link(table)} ({_csv_size(table)})",
+                "",
+            ]
             if rendered:
                 md += [rendered, ""]
         data = jsons + sorted(folder.rglob("*.jsonl"))

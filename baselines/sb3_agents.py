@@ -26,9 +26,9 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -36,17 +36,40 @@ from stable_baselines3.common.callbacks import BaseCallback
 from ilqg_envs.errors import ConfigError, FileFormatError
 from ilqg_envs.wrappers.sb3 import ActionMap, MultiAgentVecEnv, SingleAgentEnv
 
-__all__ = ["ALGORITHMS", "DEFAULT_HYPERPARAMETERS", "LinearSchedule", "parse_schedule", "TrainedModel", "obs_normalization_from", "SIDECAR_FORMAT", "train_single_agent", "train_per_agent",
-           "train_shared", "joint_policy", "make_logger", "tensorboard_available", "read_training_curve",
-           "PeriodicEvaluation"]
+__all__ = [
+    "ALGORITHMS",
+    "DEFAULT_HYPERPARAMETERS",
+    "LinearSchedule",
+    "parse_schedule",
+    "TrainedModel",
+    "obs_normalization_from",
+    "SIDECAR_FORMAT",
+    "train_single_agent",
+    "train_per_agent",
+    "train_shared",
+    "joint_policy",
+    "make_logger",
+    "tensorboard_available",
+    "read_training_curve",
+    "PeriodicEvaluation",
+]
 
 ALGORITHMS = ("PPO", "SAC")
 
 #: Our defaults per algorithm (SB3's otherwise); ``algo_kwargs`` override them.
 DEFAULT_HYPERPARAMETERS = {
-    "PPO": dict(n_steps=256, batch_size=256, n_epochs=10, learning_rate=1e-3, gamma=1.0, gae_lambda=0.95,
-                policy_kwargs=dict(log_std_init=-1.0)),
-    "SAC": dict(learning_rate=1e-3, gamma=1.0, buffer_size=100_000, learning_starts=500, batch_size=256),
+    "PPO": dict(
+        n_steps=256,
+        batch_size=256,
+        n_epochs=10,
+        learning_rate=1e-3,
+        gamma=1.0,
+        gae_lambda=0.95,
+        policy_kwargs=dict(log_std_init=-1.0),
+    ),
+    "SAC": dict(
+        learning_rate=1e-3, gamma=1.0, buffer_size=100_000, learning_starts=500, batch_size=256
+    ),
 }
 
 
@@ -86,7 +109,9 @@ def parse_schedule(name: str, value):
     except ValueError:
         start = float("nan")
     if kind != "linear" or not sep or not np.isfinite(start) or start <= 0:
-        raise ConfigError(f"{name}: expected a number or 'linear:<start>' with start > 0, found {value!r}")
+        raise ConfigError(
+            f"{name}: expected a number or 'linear:<start>' with start > 0, found {value!r}"
+        )
     return LinearSchedule(start)
 
 
@@ -98,7 +123,11 @@ def make_logger(folder, verbose: bool = False):
     """An SB3 logger writing ``progress.csv`` (and TensorBoard events when available) to ``folder``."""
     from stable_baselines3.common.logger import configure
 
-    formats = ["csv"] + (["tensorboard"] if tensorboard_available() else []) + (["stdout"] if verbose else [])
+    formats = (
+        ["csv"]
+        + (["tensorboard"] if tensorboard_available() else [])
+        + (["stdout"] if verbose else [])
+    )
     return configure(str(folder), formats)
 
 
@@ -129,18 +158,28 @@ def algo_class(algo: str):
 SIDECAR_FORMAT = 2
 
 #: Classes a model's ``policy_kwargs`` may name (saved by name, rebuilt from this list, never unpickled).
-_SAFE_CLASSES = {f"torch.nn.{n}": ("torch.nn", n) for n in
-                 ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU", "Sigmoid", "Softplus", "Identity")}
-_SAFE_CLASSES.update({f"torch.optim.{n}": ("torch.optim", n) for n in ("Adam", "AdamW", "SGD", "RMSprop")})
+_SAFE_CLASSES = {
+    f"torch.nn.{n}": ("torch.nn", n)
+    for n in ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU", "Sigmoid", "Softplus", "Identity")
+}
+_SAFE_CLASSES.update(
+    {f"torch.optim.{n}": ("torch.optim", n) for n in ("Adam", "AdamW", "SGD", "RMSprop")}
+)
 
 
 def _box_to_json(space) -> dict:
     from gymnasium import spaces
 
     if not isinstance(space, spaces.Box):
-        raise ConfigError(f"model: only Box observation/action spaces can be saved, found {type(space).__name__}")
-    return {"low": space.low.tolist(), "high": space.high.tolist(), "shape": list(space.shape),
-            "dtype": str(space.dtype)}
+        raise ConfigError(
+            f"model: only Box observation/action spaces can be saved, found {type(space).__name__}"
+        )
+    return {
+        "low": space.low.tolist(),
+        "high": space.high.tolist(),
+        "shape": list(space.shape),
+        "dtype": str(space.dtype),
+    }
 
 
 def _box_from_json(spec, what: str):
@@ -152,8 +191,10 @@ def _box_from_json(spec, what: str):
         low = np.asarray(spec["low"], dtype=dtype).reshape(shape)
         high = np.asarray(spec["high"], dtype=dtype).reshape(shape)
     except (KeyError, TypeError, ValueError) as e:
-        raise FileFormatError(f"path: the sidecar's {what} must be a Box {{low, high, shape, dtype float32|float64}}, "
-                              f"found {str(spec)[:120]} ({e})") from None
+        raise FileFormatError(
+            f"path: the sidecar's {what} must be a Box {{low, high, shape, dtype float32|float64}}, "
+            f"found {str(spec)[:120]} ({e})"
+        ) from None
     return spaces.Box(low, high, shape, dtype)
 
 
@@ -170,15 +211,19 @@ def _encode_policy_kwargs(kw: dict) -> dict:
     for k, v in kw.items():
         if isinstance(v, type):
             if v not in by_class:
-                raise ConfigError(f"policy_kwargs[{k!r}]: a saved model may only name the classes "
-                                  f"{sorted(_SAFE_CLASSES)}, found {v!r}")
+                raise ConfigError(
+                    f"policy_kwargs[{k!r}]: a saved model may only name the classes "
+                    f"{sorted(_SAFE_CLASSES)}, found {v!r}"
+                )
             out[k] = {"class": by_class[v]}
         else:
             try:
                 json.dumps(v)
             except TypeError:
-                raise ConfigError(f"policy_kwargs[{k!r}]: a saved model may only hold JSON values and the classes "
-                                  f"{sorted(_SAFE_CLASSES)}, found {v!r}") from None
+                raise ConfigError(
+                    f"policy_kwargs[{k!r}]: a saved model may only hold JSON values and the classes "
+                    f"{sorted(_SAFE_CLASSES)}, found {v!r}"
+                ) from None
             out[k] = v
     return out
 
@@ -190,8 +235,10 @@ def _decode_policy_kwargs(kw) -> dict:
     for k, v in kw.items():
         if isinstance(v, dict) and set(v) == {"class"}:
             if v["class"] not in _SAFE_CLASSES:
-                raise FileFormatError(f"path: policy_kwargs[{k!r}] names {v['class']!r}, expected one of "
-                                      f"{sorted(_SAFE_CLASSES)}")
+                raise FileFormatError(
+                    f"path: policy_kwargs[{k!r}] names {v['class']!r}, expected one of "
+                    f"{sorted(_SAFE_CLASSES)}"
+                )
             out[k] = _safe_class(v["class"])
         else:
             out[k] = v
@@ -211,23 +258,39 @@ def obs_normalization_from(vec_normalize) -> dict | None:
     if vec_normalize is None or not getattr(vec_normalize, "norm_obs", False):
         return None
     rms = vec_normalize.obs_rms
-    return {"mean": np.asarray(rms.mean, dtype=np.float64).tolist(), "var": np.asarray(rms.var, dtype=np.float64).tolist(),
-            "count": float(rms.count), "epsilon": float(vec_normalize.epsilon), "clip_obs": float(vec_normalize.clip_obs)}
+    return {
+        "mean": np.asarray(rms.mean, dtype=np.float64).tolist(),
+        "var": np.asarray(rms.var, dtype=np.float64).tolist(),
+        "count": float(rms.count),
+        "epsilon": float(vec_normalize.epsilon),
+        "clip_obs": float(vec_normalize.clip_obs),
+    }
 
 
 def _check_obs_norm(norm, size: int | None = None):
     if norm is None:
         return None
     try:
-        mean, var = np.asarray(norm["mean"], dtype=np.float64), np.asarray(norm["var"], dtype=np.float64)
+        mean, var = (
+            np.asarray(norm["mean"], dtype=np.float64),
+            np.asarray(norm["var"], dtype=np.float64),
+        )
         eps, clip = float(norm["epsilon"]), float(norm["clip_obs"])
     except (KeyError, TypeError, ValueError) as e:
-        raise FileFormatError(f"path: the sidecar's obs_norm must be {{mean, var, epsilon, clip_obs}}, found "
-                              f"{str(norm)[:120]} ({e})") from None
-    if mean.shape != var.shape or mean.ndim != 1 or (size is not None and mean.shape != (size,)) \
-            or not (np.all(np.isfinite(mean)) and np.all(var >= 0) and eps > 0 and clip > 0):
-        raise FileFormatError(f"path: the sidecar's obs_norm must hold finite mean and var >= 0 of shape "
-                              f"({size},), epsilon > 0 and clip_obs > 0, found mean {mean.shape}, var {var.shape}")
+        raise FileFormatError(
+            f"path: the sidecar's obs_norm must be {{mean, var, epsilon, clip_obs}}, found "
+            f"{str(norm)[:120]} ({e})"
+        ) from None
+    if (
+        mean.shape != var.shape
+        or mean.ndim != 1
+        or (size is not None and mean.shape != (size,))
+        or not (np.all(np.isfinite(mean)) and np.all(var >= 0) and eps > 0 and clip > 0)
+    ):
+        raise FileFormatError(
+            f"path: the sidecar's obs_norm must hold finite mean and var >= 0 of shape "
+            f"({size},), epsilon > 0 and clip_obs > 0, found mean {mean.shape}, var {var.shape}"
+        )
     return dict(norm)
 
 
@@ -278,8 +341,10 @@ class TrainedModel:
         o = self._model_obs(agent, obs)
         want = self.model.observation_space.shape
         if o.shape != want:
-            raise ConfigError(f"obs: this model was trained on observations of shape {want}, found {o.shape} "
-                              "(a model of another env?)")
+            raise ConfigError(
+                f"obs: this model was trained on observations of shape {want}, found {o.shape} "
+                "(a model of another env?)"
+            )
         a, _ = self.model.predict(self.normalise(o), deterministic=deterministic)
         return self.action_maps[self.agents.index(agent)].to_env(a).astype(np.float32)
 
@@ -294,17 +359,34 @@ class TrainedModel:
         path.parent.mkdir(parents=True, exist_ok=True)
         m = self.model
         train_freq = getattr(m, "train_freq", None)
-        sb3 = {"observation_space": _box_to_json(m.observation_space), "action_space": _box_to_json(m.action_space),
-               "policy_kwargs": _encode_policy_kwargs(dict(getattr(m, "policy_kwargs", {}) or {})),
-               "learning_rate": _schedule_value(m.learning_rate),
-               "clip_range": _schedule_value(getattr(m, "clip_range", None)),
-               "clip_range_vf": _schedule_value(getattr(m, "clip_range_vf", None)),
-               "train_freq": None if train_freq is None else [int(train_freq.frequency), train_freq.unit.value]}
-        side = {"format": SIDECAR_FORMAT, "algo": self.algo, "agents": list(self.agents),
-                "agent_index": self.agent_index,
-                "action_maps": [{"center": m.center.tolist(), "half_range": m.half_range.tolist(),
-                                 "normalised": m.normalised} for m in self.action_maps],
-                "obs_norm": self.obs_norm, "sb3": sb3, "info": self.info}
+        sb3 = {
+            "observation_space": _box_to_json(m.observation_space),
+            "action_space": _box_to_json(m.action_space),
+            "policy_kwargs": _encode_policy_kwargs(dict(getattr(m, "policy_kwargs", {}) or {})),
+            "learning_rate": _schedule_value(m.learning_rate),
+            "clip_range": _schedule_value(getattr(m, "clip_range", None)),
+            "clip_range_vf": _schedule_value(getattr(m, "clip_range_vf", None)),
+            "train_freq": None
+            if train_freq is None
+            else [int(train_freq.frequency), train_freq.unit.value],
+        }
+        side = {
+            "format": SIDECAR_FORMAT,
+            "algo": self.algo,
+            "agents": list(self.agents),
+            "agent_index": self.agent_index,
+            "action_maps": [
+                {
+                    "center": m.center.tolist(),
+                    "half_range": m.half_range.tolist(),
+                    "normalised": m.normalised,
+                }
+                for m in self.action_maps
+            ],
+            "obs_norm": self.obs_norm,
+            "sb3": sb3,
+            "info": self.info,
+        }
         blob = json.dumps(side, indent=2).encode()  # fails before anything is written if not JSON
         m.save(str(path))
         from ilqg_envs.core.io import atomic_write_bytes
@@ -314,7 +396,7 @@ class TrainedModel:
         return self.model_path
 
     @classmethod
-    def load(cls, path) -> "TrainedModel":
+    def load(cls, path) -> TrainedModel:
         """Load a model saved by :meth:`save` (``path`` with or without ``.zip``) without unpickling.
 
         SB3's zip stores some fields pickled (cloudpickle, base64 in its ``data`` JSON): unpickling
@@ -331,42 +413,72 @@ class TrainedModel:
         try:
             side = json.loads(side_path.read_text())
             algo = side["algo"]
-            maps = [ActionMap(np.asarray(m["center"], dtype=np.float64), np.asarray(m["half_range"], dtype=np.float64),
-                              bool(m["normalised"])) for m in side["action_maps"]]
+            maps = [
+                ActionMap(
+                    np.asarray(m["center"], dtype=np.float64),
+                    np.asarray(m["half_range"], dtype=np.float64),
+                    bool(m["normalised"]),
+                )
+                for m in side["action_maps"]
+            ]
             agents = tuple(side["agents"])
             sb3 = side["sb3"]
             if side.get("format") != SIDECAR_FORMAT or not isinstance(sb3, dict):
                 raise ValueError(f"format {side.get('format')!r}, expected {SIDECAR_FORMAT}")
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise FileFormatError(f"path: expected the sidecar {side_path} written by TrainedModel.save "
-                                  f"(format {SIDECAR_FORMAT}), found an unreadable file ({e!r})") from None
+            raise FileFormatError(
+                f"path: expected the sidecar {side_path} written by TrainedModel.save "
+                f"(format {SIDECAR_FORMAT}), found an unreadable file ({e!r})"
+            ) from None
         algo_cls = algo_class(algo)
         try:
             with zipfile.ZipFile(zip_path) as zf:
                 data = json.loads(zf.read("data"))
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as e:
-            raise FileFormatError(f"path: expected an SB3 model zip {zip_path} with a JSON 'data' member, "
-                                  f"found an unreadable file ({e!r})") from None
+            raise FileFormatError(
+                f"path: expected an SB3 model zip {zip_path} with a JSON 'data' member, "
+                f"found an unreadable file ({e!r})"
+            ) from None
         if not isinstance(data, dict):
             raise FileFormatError(f"path: the 'data' member of {zip_path} must be a JSON object")
         custom = _rebuilt_fields(algo_cls, sb3)
         pickled = sorted(k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v)
         unknown = [k for k in pickled if k not in custom]
         if unknown:
-            raise FileFormatError(f"path: {zip_path} holds pickled fields {unknown} that TrainedModel.load does not "
-                                  f"rebuild (it never unpickles; known fields: {sorted(custom)})")
+            raise FileFormatError(
+                f"path: {zip_path} holds pickled fields {unknown} that TrainedModel.load does not "
+                f"rebuild (it never unpickles; known fields: {sorted(custom)})"
+            )
         obs_space = custom["observation_space"]
         obs_norm = _check_obs_norm(side.get("obs_norm"), int(np.prod(obs_space.shape)))
         import pickle
 
         try:
             model = algo_cls.load(str(zip_path), device="cpu", custom_objects=custom)
-        except (pickle.UnpicklingError, RuntimeError, ValueError, KeyError, AttributeError, TypeError) as e:
-            raise FileFormatError(f"path: {zip_path} is not a loadable {algo} model with plain weights "
-                                  f"(tensors are read with weights_only=True): {type(e).__name__}: "
-                                  f"{str(e)[:300]}") from None
-        return cls(model, algo, agents, maps, bool(side.get("agent_index", False)), None, zip_path,
-                   dict(side.get("info", {})), obs_norm)
+        except (
+            pickle.UnpicklingError,
+            RuntimeError,
+            ValueError,
+            KeyError,
+            AttributeError,
+            TypeError,
+        ) as e:
+            raise FileFormatError(
+                f"path: {zip_path} is not a loadable {algo} model with plain weights "
+                f"(tensors are read with weights_only=True): {type(e).__name__}: "
+                f"{str(e)[:300]}"
+            ) from None
+        return cls(
+            model,
+            algo,
+            agents,
+            maps,
+            bool(side.get("agent_index", False)),
+            None,
+            zip_path,
+            dict(side.get("info", {})),
+            obs_norm,
+        )
 
 
 def _rebuilt_fields(algo_cls, sb3: dict) -> dict:
@@ -377,17 +489,24 @@ def _rebuilt_fields(algo_cls, sb3: dict) -> dict:
 
     lr = sb3.get("learning_rate")
     if not isinstance(lr, (int, float)) or isinstance(lr, bool):
-        raise FileFormatError(f"path: the sidecar's sb3.learning_rate must be a number, found {lr!r}")
+        raise FileFormatError(
+            f"path: the sidecar's sb3.learning_rate must be a number, found {lr!r}"
+        )
     custom = {
         "observation_space": _box_from_json(sb3.get("observation_space"), "observation_space"),
         "action_space": _box_from_json(sb3.get("action_space"), "action_space"),
         "policy_class": algo_cls.policy_aliases["MlpPolicy"],
         "policy_kwargs": _decode_policy_kwargs(sb3.get("policy_kwargs", {})),
-        "lr_schedule": FloatSchedule(float(lr)), "learning_rate": float(lr),
-        "rollout_buffer_class": RolloutBuffer, "replay_buffer_class": ReplayBuffer,
+        "lr_schedule": FloatSchedule(float(lr)),
+        "learning_rate": float(lr),
+        "rollout_buffer_class": RolloutBuffer,
+        "replay_buffer_class": ReplayBuffer,
         # rollout state: reset on the next learn(); never needed to act
-        "_last_obs": None, "_last_episode_starts": None, "_last_original_obs": None,
-        "ep_info_buffer": None, "ep_success_buffer": None,
+        "_last_obs": None,
+        "_last_episode_starts": None,
+        "_last_original_obs": None,
+        "ep_info_buffer": None,
+        "ep_success_buffer": None,
     }
     for name in ("clip_range", "clip_range_vf"):
         v = sb3.get(name)
@@ -398,8 +517,10 @@ def _rebuilt_fields(algo_cls, sb3: dict) -> dict:
             n, unit = sb3["train_freq"]
             custom["train_freq"] = TrainFreq(int(n), TrainFrequencyUnit(unit))
         except (TypeError, ValueError) as e:
-            raise FileFormatError(f"path: the sidecar's sb3.train_freq must be [n, 'step'|'episode'], found "
-                                  f"{sb3['train_freq']!r} ({e})") from None
+            raise FileFormatError(
+                f"path: the sidecar's sb3.train_freq must be [n, 'step'|'episode'], found "
+                f"{sb3['train_freq']!r} ({e})"
+            ) from None
     return custom
 
 
@@ -423,10 +544,22 @@ def _learn(model, total_timesteps, log_dir, progress_bar, callback=None):
     model.learn(int(total_timesteps), progress_bar=progress_bar, callback=callback)
 
 
-def train_single_agent(env_fn: Callable, agent, others=None, algo: str = "PPO", total_timesteps: int = 20_000,
-                       seed: int = 0, n_envs: int = 4, log_dir=None, save_path=None, action_scale="auto",
-                       env_wrapper: Callable | None = None, algo_kwargs: dict | None = None,
-                       progress_bar: bool = False, callback=None) -> TrainedModel:
+def train_single_agent(
+    env_fn: Callable,
+    agent,
+    others=None,
+    algo: str = "PPO",
+    total_timesteps: int = 20_000,
+    seed: int = 0,
+    n_envs: int = 4,
+    log_dir=None,
+    save_path=None,
+    action_scale="auto",
+    env_wrapper: Callable | None = None,
+    algo_kwargs: dict | None = None,
+    progress_bar: bool = False,
+    callback=None,
+) -> TrainedModel:
     """Train ``agent`` with PPO or SAC on :class:`SingleAgentEnv` views of ``n_envs`` env copies.
 
     Args:
@@ -459,19 +592,39 @@ def train_single_agent(env_fn: Callable, agent, others=None, algo: str = "PPO", 
         return Monitor(v)
 
     venv = DummyVecEnv([make for _ in range(int(n_envs))])
-    model = cls("MlpPolicy", venv, seed=int(seed), device="cpu", verbose=0, **_hyper(algo, algo_kwargs))
+    model = cls(
+        "MlpPolicy", venv, seed=int(seed), device="cpu", verbose=0, **_hyper(algo, algo_kwargs)
+    )
     _learn(model, total_timesteps, log_dir, progress_bar, callback)
     v0 = views[0]
-    tm = TrainedModel(model, algo, (v0.agent,), [v0.action_map], False, None if log_dir is None else Path(log_dir),
-                      info={"mode": "single_agent", "total_timesteps": int(total_timesteps), "seed": int(seed),
-                            "n_envs": int(n_envs)})
+    tm = TrainedModel(
+        model,
+        algo,
+        (v0.agent,),
+        [v0.action_map],
+        False,
+        None if log_dir is None else Path(log_dir),
+        info={
+            "mode": "single_agent",
+            "total_timesteps": int(total_timesteps),
+            "seed": int(seed),
+            "n_envs": int(n_envs),
+        },
+    )
     if save_path is not None:
         tm.save(save_path)
     return tm
 
 
-def train_per_agent(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 20_000, seed: int = 0,
-                    log_dir=None, save_dir=None, **kwargs) -> dict:
+def train_per_agent(
+    env_fn: Callable,
+    algo: str = "PPO",
+    total_timesteps: int = 20_000,
+    seed: int = 0,
+    log_dir=None,
+    save_dir=None,
+    **kwargs,
+) -> dict:
     """:func:`train_single_agent` for every agent (agent k with seed ``seed + 1000 k``), the others on
     their equilibrium strategy (or ``others=``); returns {agent: TrainedModel}."""
     agents = list(env_fn().possible_agents)
@@ -479,15 +632,35 @@ def train_per_agent(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 
     for k, a in enumerate(agents):
         ld = None if log_dir is None else Path(log_dir) / a
         sp = None if save_dir is None else Path(save_dir) / f"{algo.lower()}_{a}"
-        out[a] = train_single_agent(env_fn, a, algo=algo, total_timesteps=total_timesteps, seed=seed + 1000 * k,
-                                    log_dir=ld, save_path=sp, **kwargs)
+        out[a] = train_single_agent(
+            env_fn,
+            a,
+            algo=algo,
+            total_timesteps=total_timesteps,
+            seed=seed + 1000 * k,
+            log_dir=ld,
+            save_path=sp,
+            **kwargs,
+        )
     return out
 
 
-def train_shared(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 20_000, seed: int = 0,
-                 n_copies: int = 4, agents=None, others=None, log_dir=None, save_path=None, action_scale="auto",
-                 env_wrapper: Callable | None = None, algo_kwargs: dict | None = None,
-                 progress_bar: bool = False, callback=None) -> TrainedModel:
+def train_shared(
+    env_fn: Callable,
+    algo: str = "PPO",
+    total_timesteps: int = 20_000,
+    seed: int = 0,
+    n_copies: int = 4,
+    agents=None,
+    others=None,
+    log_dir=None,
+    save_path=None,
+    action_scale="auto",
+    env_wrapper: Callable | None = None,
+    algo_kwargs: dict | None = None,
+    progress_bar: bool = False,
+    callback=None,
+) -> TrainedModel:
     """One model for all (or the given) agents on :class:`MultiAgentVecEnv` (parameter sharing).
 
     ``total_timesteps`` counts VecEnv slot-steps (n_copies x agents per env step).  With several
@@ -497,14 +670,32 @@ def train_shared(env_fn: Callable, algo: str = "PPO", total_timesteps: int = 20_
     cls = algo_class(algo)
     _check_budget(total_timesteps, seed)
     wrap = env_wrapper or (lambda e: e)
-    venv = MultiAgentVecEnv(lambda: wrap(env_fn()), n_copies, seed=int(seed), agents=agents, others=others,
-                            action_scale=action_scale)
-    model = cls("MlpPolicy", venv, seed=int(seed), device="cpu", verbose=0, **_hyper(algo, algo_kwargs))
+    venv = MultiAgentVecEnv(
+        lambda: wrap(env_fn()),
+        n_copies,
+        seed=int(seed),
+        agents=agents,
+        others=others,
+        action_scale=action_scale,
+    )
+    model = cls(
+        "MlpPolicy", venv, seed=int(seed), device="cpu", verbose=0, **_hyper(algo, algo_kwargs)
+    )
     _learn(model, total_timesteps, log_dir, progress_bar, callback)
-    tm = TrainedModel(model, algo, tuple(venv.learners), list(venv.action_maps), venv.agent_index,
-                      None if log_dir is None else Path(log_dir),
-                      info={"mode": "shared", "total_timesteps": int(total_timesteps), "seed": int(seed),
-                            "n_copies": int(n_copies)})
+    tm = TrainedModel(
+        model,
+        algo,
+        tuple(venv.learners),
+        list(venv.action_maps),
+        venv.agent_index,
+        None if log_dir is None else Path(log_dir),
+        info={
+            "mode": "shared",
+            "total_timesteps": int(total_timesteps),
+            "seed": int(seed),
+            "n_copies": int(n_copies),
+        },
+    )
     if save_path is not None:
         tm.save(save_path)
     return tm
@@ -526,7 +717,9 @@ def joint_policy(models, fallback=None, agents=None) -> dict:
         out[a] = m.policy()
     if fallback is not None:
         if agents is None:
-            raise ConfigError("agents: expected the env's agents together with fallback=, found None")
+            raise ConfigError(
+                "agents: expected the env's agents together with fallback=, found None"
+            )
         for a in agents:
             out.setdefault(a, fallback)
     return out

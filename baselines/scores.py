@@ -46,9 +46,20 @@ from ilqg_envs.core.game import AffineStrategy, LQGame
 from ilqg_envs.errors import ConfigError, InfeasibleConstraintsError, SolverError
 from ilqg_envs.wrappers.policies import StrategyPolicy, equilibrium_strategy, game_view
 
-__all__ = ["GameScore", "score_policy", "exact_scores", "episode_seeds", "run_seeded_episodes",
-           "weak_reference_strategy", "relative_regret", "normalised_score", "fit_nash_gap",
-           "empirical_best_response_gap", "BestResponseGap", "MIN_EPISODES"]
+__all__ = [
+    "GameScore",
+    "score_policy",
+    "exact_scores",
+    "episode_seeds",
+    "run_seeded_episodes",
+    "weak_reference_strategy",
+    "relative_regret",
+    "normalised_score",
+    "fit_nash_gap",
+    "empirical_best_response_gap",
+    "BestResponseGap",
+    "MIN_EPISODES",
+]
 
 #: The fewest evaluation episodes :func:`score_policy` accepts (issue 12: >= 100).
 MIN_EPISODES = 100
@@ -60,27 +71,39 @@ def episode_seeds(entropy: int, n: int) -> np.ndarray:
         raise ConfigError(f"entropy: expected an int >= 0, found {entropy!r}")
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"n: expected an integer >= 1, found {n!r}")
-    return np.array([c.generate_state(1)[0] for c in np.random.SeedSequence(int(entropy)).spawn(int(n))],
-                    dtype=np.int64)
+    return np.array(
+        [c.generate_state(1)[0] for c in np.random.SeedSequence(int(entropy)).spawn(int(n))],
+        dtype=np.int64,
+    )
 
 
 def run_seeded_episodes(env, policy, seeds) -> Episodes:
     """:func:`baselines.metrics.run_episodes` with the given reset seed for each episode."""
     eps = [run_episodes(env, policy, 1, seed=int(s)) for s in seeds]
-    return Episodes(eps[0].agents, np.concatenate([e.returns for e in eps]), np.concatenate([e.states for e in eps]),
-                    np.concatenate([e.inputs for e in eps]), np.asarray(seeds), [e.infos[0] for e in eps])
+    return Episodes(
+        eps[0].agents,
+        np.concatenate([e.returns for e in eps]),
+        np.concatenate([e.states for e in eps]),
+        np.concatenate([e.inputs for e in eps]),
+        np.asarray(seeds),
+        [e.infos[0] for e in eps],
+    )
 
 
 def weak_reference_strategy(game: LQGame) -> AffineStrategy:
     """The weak reference: du = 0 for every player and t (K = 0, alpha = 0 in game coordinates)."""
     T, n = game.T, game.n_states
-    return AffineStrategy([np.zeros((T, m, n)) for m in game.input_dims], [np.zeros((T, m)) for m in game.input_dims])
+    return AffineStrategy(
+        [np.zeros((T, m, n)) for m in game.input_dims], [np.zeros((T, m)) for m in game.input_dims]
+    )
 
 
 def relative_regret(cost, nash_cost) -> np.ndarray:
     """(J - J_Nash) / |J_Nash| elementwise (nan where J_Nash = 0)."""
     c, cn = np.asarray(cost, dtype=np.float64), np.asarray(nash_cost, dtype=np.float64)
-    return np.divide(c - cn, np.abs(cn), out=np.full(np.broadcast(c, cn).shape, np.nan), where=cn != 0)
+    return np.divide(
+        c - cn, np.abs(cn), out=np.full(np.broadcast(c, cn).shape, np.nan), where=cn != 0
+    )
 
 
 def normalised_score(ret, nash_ret, weak_ret) -> np.ndarray:
@@ -105,7 +128,9 @@ def fit_nash_gap(game: LQGame, states, inputs) -> tuple[np.ndarray | None, float
     except (SolverError, InfeasibleConstraintsError) as e:
         return None, resid, f"{type(e).__name__}: {e}"
     own = np.abs(expected_costs(game, fit.strategy))
-    if np.any(gap < -1e-6 * np.maximum(1.0, own)):  # a best response cannot cost more than the policy
+    if np.any(
+        gap < -1e-6 * np.maximum(1.0, own)
+    ):  # a best response cannot cost more than the policy
         return None, resid, f"negative Nash gap {gap.tolist()}: the best-response solve failed"
     return gap, resid, ""
 
@@ -154,28 +179,56 @@ class GameScore:
 
     def to_dict(self) -> dict:
         """JSON-ready dict (arrays as lists)."""
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(self).items()}
+        return {
+            k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(self).items()
+        }
 
     def rows(self) -> list[dict]:
         """One flat dict per agent plus one for the sum (``agent = "total"``), for CSV."""
         out = []
         for i, a in enumerate(self.agents):
-            out.append(dict(name=self.name, agent=a, return_mean=float(self.return_mean[i]),
-                            return_se=float(self.return_se[i]), nash_return=float(self.nash_return[i]),
-                            weak_return=float(self.weak_return[i]), regret=float(self.regret[i]),
-                            regret_se=float(self.regret_se[i]), normalised=float(self.normalised[i]),
-                            normalised_se=float(self.normalised_se[i]),
-                            nash_gap=None if self.nash_gap is None else float(self.nash_gap[i]),
-                            nash_gap_relative=None if self.nash_gap_relative is None else float(self.nash_gap_relative[i]),
-                            fit_residual=self.fit_residual, n_episodes=self.n_episodes, entropy=self.entropy))
-        out.append(dict(name=self.name, agent="total", return_mean=self.return_total, return_se=self.return_total_se,
-                        nash_return=self.nash_return_total, weak_return=self.weak_return_total,
-                        regret=self.regret_total, regret_se=self.regret_total_se, normalised=self.normalised_total,
-                        normalised_se=self.normalised_total_se,
-                        nash_gap=None if self.nash_gap is None else float(self.nash_gap.sum()),
-                        nash_gap_relative=None if self.nash_gap is None else
-                        float(self.nash_gap.sum() / abs(self.nash_return_total)),
-                        fit_residual=self.fit_residual, n_episodes=self.n_episodes, entropy=self.entropy))
+            out.append(
+                dict(
+                    name=self.name,
+                    agent=a,
+                    return_mean=float(self.return_mean[i]),
+                    return_se=float(self.return_se[i]),
+                    nash_return=float(self.nash_return[i]),
+                    weak_return=float(self.weak_return[i]),
+                    regret=float(self.regret[i]),
+                    regret_se=float(self.regret_se[i]),
+                    normalised=float(self.normalised[i]),
+                    normalised_se=float(self.normalised_se[i]),
+                    nash_gap=None if self.nash_gap is None else float(self.nash_gap[i]),
+                    nash_gap_relative=None
+                    if self.nash_gap_relative is None
+                    else float(self.nash_gap_relative[i]),
+                    fit_residual=self.fit_residual,
+                    n_episodes=self.n_episodes,
+                    entropy=self.entropy,
+                )
+            )
+        out.append(
+            dict(
+                name=self.name,
+                agent="total",
+                return_mean=self.return_total,
+                return_se=self.return_total_se,
+                nash_return=self.nash_return_total,
+                weak_return=self.weak_return_total,
+                regret=self.regret_total,
+                regret_se=self.regret_total_se,
+                normalised=self.normalised_total,
+                normalised_se=self.normalised_total_se,
+                nash_gap=None if self.nash_gap is None else float(self.nash_gap.sum()),
+                nash_gap_relative=None
+                if self.nash_gap is None
+                else float(self.nash_gap.sum() / abs(self.nash_return_total)),
+                fit_residual=self.fit_residual,
+                n_episodes=self.n_episodes,
+                entropy=self.entropy,
+            )
+        )
         return out
 
 
@@ -183,17 +236,41 @@ def _notes(agents, regret, regret_total, nash_ret, weak_ret) -> list[str]:
     notes = []
     for a, r in zip(list(agents) + ["total"], list(regret) + [regret_total]):
         if r < 0:
-            notes.append(f"{a}: negative regret {r:.3g}: it does better than at the equilibrium (possible in a "
-                         "general-sum game when the others play worse for themselves)")
-    for a, rn, rw in zip(list(agents) + ["total"], list(nash_ret) + [nash_ret.sum()], list(weak_ret) + [weak_ret.sum()]):
+            notes.append(
+                f"{a}: negative regret {r:.3g}: it does better than at the equilibrium (possible in a "
+                "general-sum game when the others play worse for themselves)"
+            )
+    for a, rn, rw in zip(
+        list(agents) + ["total"],
+        list(nash_ret) + [nash_ret.sum()],
+        list(weak_ret) + [weak_ret.sum()],
+    ):
         if rw >= rn:
-            notes.append(f"{a}: the weak reference (du = 0) returns {rw:.4g} >= the equilibrium's {rn:.4g}, so its "
-                         "normalised score is not 'higher is better'")
+            notes.append(
+                f"{a}: the weak reference (du = 0) returns {rw:.4g} >= the equilibrium's {rn:.4g}, so its "
+                "normalised score is not 'higher is better'"
+            )
     return notes
 
 
-def _assemble(name, agents, R, R_se, R_tot, R_tot_se, Rn, Rw, diff_se, diff_tot_se, gap, resid, exact, E, entropy,
-              notes) -> GameScore:
+def _assemble(
+    name,
+    agents,
+    R,
+    R_se,
+    R_tot,
+    R_tot_se,
+    Rn,
+    Rw,
+    diff_se,
+    diff_tot_se,
+    gap,
+    resid,
+    exact,
+    E,
+    entropy,
+    notes,
+) -> GameScore:
     Rn_tot, Rw_tot = float(Rn.sum()), float(Rw.sum())
     regret = relative_regret(-R, -Rn)
     regret_tot = float(relative_regret(-R_tot, -Rn_tot))
@@ -202,15 +279,44 @@ def _assemble(name, agents, R, R_se, R_tot, R_tot_se, Rn, Rw, diff_se, diff_tot_
         regret_se = diff_se / np.abs(Rn)
         norm_se = diff_se / den
     notes = _notes(agents, regret, regret_tot, Rn, Rw) + notes
-    return GameScore(name, tuple(agents), R, R_se, float(R_tot), float(R_tot_se), Rn, Rn_tot, Rw, Rw_tot,
-                     regret, regret_se, regret_tot, float(diff_tot_se / abs(Rn_tot)) if Rn_tot else float("nan"),
-                     normalised_score(R, Rn, Rw), norm_se, float(normalised_score(R_tot, Rn_tot, Rw_tot)),
-                     float(diff_tot_se / den_tot) if den_tot else float("nan"),
-                     gap, None if gap is None else gap / np.abs(Rn), resid, exact, int(E), int(entropy), notes)
+    return GameScore(
+        name,
+        tuple(agents),
+        R,
+        R_se,
+        float(R_tot),
+        float(R_tot_se),
+        Rn,
+        Rn_tot,
+        Rw,
+        Rw_tot,
+        regret,
+        regret_se,
+        regret_tot,
+        float(diff_tot_se / abs(Rn_tot)) if Rn_tot else float("nan"),
+        normalised_score(R, Rn, Rw),
+        norm_se,
+        float(normalised_score(R_tot, Rn_tot, Rw_tot)),
+        float(diff_tot_se / den_tot) if den_tot else float("nan"),
+        gap,
+        None if gap is None else gap / np.abs(Rn),
+        resid,
+        exact,
+        int(E),
+        int(entropy),
+        notes,
+    )
 
 
-def score_policy(env, policy, name: str = "policy", n_episodes: int = MIN_EPISODES, entropy: int = 0,
-                 fit_affine: bool = True, strategy: AffineStrategy | None = None) -> GameScore:
+def score_policy(
+    env,
+    policy,
+    name: str = "policy",
+    n_episodes: int = MIN_EPISODES,
+    entropy: int = 0,
+    fit_affine: bool = True,
+    strategy: AffineStrategy | None = None,
+) -> GameScore:
     """Score a joint policy in ``env`` (a ParallelEnv of the suite with an LQ game view).
 
     Args:
@@ -221,8 +327,10 @@ def score_policy(env, policy, name: str = "policy", n_episodes: int = MIN_EPISOD
         strategy: the equilibrium to score against (default: that of the env's game).
     """
     if not isinstance(n_episodes, (int, np.integer)) or n_episodes < MIN_EPISODES:
-        raise ConfigError(f"n_episodes: expected an integer >= {MIN_EPISODES} (standard errors over enough "
-                          f"independent episodes), found {n_episodes!r}")
+        raise ConfigError(
+            f"n_episodes: expected an integer >= {MIN_EPISODES} (standard errors over enough "
+            f"independent episodes), found {n_episodes!r}"
+        )
     view = game_view(env)
     game = view.game
     nash = equilibrium_strategy(game) if strategy is None else strategy
@@ -230,7 +338,10 @@ def score_policy(env, policy, name: str = "policy", n_episodes: int = MIN_EPISOD
     ep = run_seeded_episodes(env, policy, seeds)
     ret = ep.returns
     R, R_se = mean_se(ret)
-    R_tot, R_tot_se = float(R.sum()), float(mean_se(ret.sum(axis=1))[1])  # sum of means = mean of sums
+    R_tot, R_tot_se = (
+        float(R.sum()),
+        float(mean_se(ret.sum(axis=1))[1]),
+    )  # sum of means = mean of sums
     linear = is_linear_env(env)
     notes: list[str] = []
     if linear:  # exact references: the SE of a difference is the policy's SE
@@ -238,7 +349,9 @@ def score_policy(env, policy, name: str = "policy", n_episodes: int = MIN_EPISOD
         diff_se, diff_tot_se = R_se, R_tot_se
     else:  # Monte Carlo references on the same seeds: paired SEs
         ret_n = run_seeded_episodes(env, StrategyPolicy(view, nash), seeds).returns
-        ret_w = run_seeded_episodes(env, StrategyPolicy(view, weak_reference_strategy(game)), seeds).returns
+        ret_w = run_seeded_episodes(
+            env, StrategyPolicy(view, weak_reference_strategy(game)), seeds
+        ).returns
         Rn, Rw = ret_n.mean(axis=0), ret_w.mean(axis=0)
         diff_se = mean_se(ret - ret_n)[1]
         diff_tot_se = float(mean_se((ret - ret_n).sum(axis=1))[1])
@@ -253,12 +366,32 @@ def score_policy(env, policy, name: str = "policy", n_episodes: int = MIN_EPISOD
         else:
             resid = float(fit_affine_strategy(gx, gu, game.input_dims).relative_residual.mean())
             notes.append("nonlinear env: no exact Nash gap; see empirical_best_response_gap")
-    return _assemble(name, view.agents, R, R_se, R_tot, R_tot_se, Rn, Rw, diff_se, diff_tot_se, gap, resid,
-                     linear, n_episodes, entropy, notes)
+    return _assemble(
+        name,
+        view.agents,
+        R,
+        R_se,
+        R_tot,
+        R_tot_se,
+        Rn,
+        Rw,
+        diff_se,
+        diff_tot_se,
+        gap,
+        resid,
+        linear,
+        n_episodes,
+        entropy,
+        notes,
+    )
 
 
-def exact_scores(game: LQGame, strategy: AffineStrategy, name: str = "strategy",
-                 nash: AffineStrategy | None = None) -> GameScore:
+def exact_scores(
+    game: LQGame,
+    strategy: AffineStrategy,
+    name: str = "strategy",
+    nash: AffineStrategy | None = None,
+) -> GameScore:
     """The scores of an affine ``strategy`` of a linear game without sampling (expected_costs):
     returns, regrets and normalised scores exact (se 0), the Nash gap that of ``strategy`` itself
     (its own affine fit, residual 0)."""
@@ -271,7 +404,9 @@ def exact_scores(game: LQGame, strategy: AffineStrategy, name: str = "strategy",
     except (SolverError, InfeasibleConstraintsError) as e:
         gap, notes = None, [f"Nash gap not available: {type(e).__name__}: {e}"]
     agents = tuple(f"agent_{i}" for i in range(game.n_players))
-    return _assemble(name, agents, R, zero, float(R.sum()), 0.0, Rn, Rw, zero, 0.0, gap, 0.0, True, 0, 0, notes)
+    return _assemble(
+        name, agents, R, zero, float(R.sum()), 0.0, Rn, Rw, zero, 0.0, gap, 0.0, True, 0, 0, notes
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -298,9 +433,18 @@ class BestResponseGap:
     n_episodes: int
 
 
-def empirical_best_response_gap(env_fn, policy, agent, budget: int, algo: str = "PPO", seed: int = 0,
-                                n_episodes: int = MIN_EPISODES, entropy: int = 0, nash_return: float | None = None,
-                                **train_kwargs) -> BestResponseGap:
+def empirical_best_response_gap(
+    env_fn,
+    policy,
+    agent,
+    budget: int,
+    algo: str = "PPO",
+    seed: int = 0,
+    n_episodes: int = MIN_EPISODES,
+    entropy: int = 0,
+    nash_return: float | None = None,
+    **train_kwargs,
+) -> BestResponseGap:
     """Train ``agent``'s best response (SB3 ``algo``, ``budget`` env steps, :func:`train_single_agent`)
     against the others frozen on ``policy`` and evaluate both profiles on the same seeds.
 
@@ -319,13 +463,29 @@ def empirical_best_response_gap(env_fn, policy, agent, budget: int, algo: str = 
         raise ConfigError(f"agent: expected one of {agents}, found {agent!r}")
     pols = dict(policy) if isinstance(policy, dict) else dict.fromkeys(agents, policy)
     others = {a: p for a, p in pols.items() if a != agent}
-    br = train_single_agent(env_fn, agent, others=others, algo=algo, total_timesteps=int(budget), seed=int(seed),
-                            **train_kwargs)
+    br = train_single_agent(
+        env_fn,
+        agent,
+        others=others,
+        algo=algo,
+        total_timesteps=int(budget),
+        seed=int(seed),
+        **train_kwargs,
+    )
     seeds = episode_seeds(entropy, int(n_episodes))
     k = agents.index(agent)
     learned = run_seeded_episodes(env, pols, seeds).returns
     deviated = run_seeded_episodes(env, dict(pols, **{agent: br.policy()}), seeds).returns
     gain, gain_se = mean_se(deviated[:, k] - learned[:, k])
     rel = float(gain / abs(nash_return)) if nash_return else float("nan")
-    return BestResponseGap(agent, float(gain), float(gain_se), rel, float(learned[:, k].mean()),
-                           float(deviated[:, k].mean()), int(budget), algo, int(n_episodes))
+    return BestResponseGap(
+        agent,
+        float(gain),
+        float(gain_se),
+        rel,
+        float(learned[:, k].mean()),
+        float(deviated[:, k].mean()),
+        int(budget),
+        algo,
+        int(n_episodes),
+    )

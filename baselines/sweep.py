@@ -38,8 +38,8 @@ import signal
 import traceback
 import warnings
 from collections import deque
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 from ilqg_envs.errors import CellFailedError, ConfigError, FileFormatError, TornLineWarning
 
@@ -60,7 +60,9 @@ def cell_key(cell: dict) -> str:
     try:
         blob = json.dumps(cell, sort_keys=True, separators=(",", ":"))
     except TypeError as exc:
-        raise ConfigError(f"cell: expected a JSON-serialisable dict, found {cell!r} ({exc})") from None
+        raise ConfigError(
+            f"cell: expected a JSON-serialisable dict, found {cell!r} ({exc})"
+        ) from None
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
@@ -96,14 +98,20 @@ def load_rows(path) -> dict[str, dict]:
             continue
         rec = _parse_record(line)
         if rec is None:
-            raise FileFormatError(f"path: line {i} of {path} is not a sweep record "
-                                  f"(expected a JSON object with 'key' and 'result'), found {line[:80]!r}")
+            raise FileFormatError(
+                f"path: line {i} of {path} is not a sweep record "
+                f"(expected a JSON object with 'key' and 'result'), found {line[:80]!r}"
+            )
         rows[rec["key"]] = rec
     if tail.strip():
         rec = _parse_record(tail)
         if rec is None:
-            warnings.warn(f"{path}: dropped a torn last line ({len(tail)} bytes, the writer was killed "
-                          "mid-write); its cell will be recomputed", TornLineWarning, stacklevel=2)
+            warnings.warn(
+                f"{path}: dropped a torn last line ({len(tail)} bytes, the writer was killed "
+                "mid-write); its cell will be recomputed",
+                TornLineWarning,
+                stacklevel=2,
+            )
         else:
             rows[rec["key"]] = rec
     return rows
@@ -121,8 +129,10 @@ class ResultsWriter:
                 try:
                     fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
-                    raise ConfigError(f"path: {path} is being written by another running sweep; "
-                                      "wait for it or give this sweep another file") from None
+                    raise ConfigError(
+                        f"path: {path} is being written by another running sweep; "
+                        "wait for it or give this sweep another file"
+                    ) from None
             if created:  # make the new directory entry durable too
                 dfd = os.open(path.parent, os.O_RDONLY)
                 try:
@@ -142,15 +152,19 @@ class ResultsWriter:
         if _parse_record(tail) is not None:  # complete record, only its newline was lost
             os.write(self.fd, b"\n")
         else:
-            warnings.warn(f"{path}: dropped a torn last line ({len(tail)} bytes, the writer was killed "
-                          "mid-write); its cell will be recomputed", TornLineWarning, stacklevel=3)
+            warnings.warn(
+                f"{path}: dropped a torn last line ({len(tail)} bytes, the writer was killed "
+                "mid-write); its cell will be recomputed",
+                TornLineWarning,
+                stacklevel=3,
+            )
             os.ftruncate(self.fd, len(data) - len(tail))
         os.fsync(self.fd)
 
     def write(self, key: str, cell: dict, result: dict) -> None:
         buf = memoryview((json.dumps({"key": key, "cell": cell, "result": result}) + "\n").encode())
         while buf:  # one write() normally; loop in case the kernel takes a partial write
-            buf = buf[os.write(self.fd, buf):]
+            buf = buf[os.write(self.fd, buf) :]
         os.fsync(self.fd)
 
     def close(self) -> None:
@@ -163,9 +177,16 @@ def _progress(total: int, initial: int, desc: str, enabled: bool):
     return tqdm(total=total, initial=initial, desc=desc, disable=not enabled, leave=False)
 
 
-def run_sweep(fn: Callable[[dict], dict], cells: Iterable[dict], path, executor: str = "process",
-              max_workers: int | None = None, address: str | None = None, progress: bool = True,
-              desc: str = "sweep") -> list[dict]:
+def run_sweep(
+    fn: Callable[[dict], dict],
+    cells: Iterable[dict],
+    path,
+    executor: str = "process",
+    max_workers: int | None = None,
+    address: str | None = None,
+    progress: bool = True,
+    desc: str = "sweep",
+) -> list[dict]:
     """Run ``fn`` on every cell not already in ``path``; return all results in the cells' order.
 
     Args:
@@ -193,7 +214,9 @@ def run_sweep(fn: Callable[[dict], dict], cells: Iterable[dict], path, executor:
     cells = list(cells)
     keys = [cell_key(c) for c in cells]
     if len(set(keys)) != len(keys):
-        raise ConfigError("cells: expected distinct cells, found duplicates (give each cell its own seed or index)")
+        raise ConfigError(
+            "cells: expected distinct cells, found duplicates (give each cell its own seed or index)"
+        )
     path = Path(path)
     writer = ResultsWriter(path)  # lock first, then read: no other sweep can append in between
     try:
@@ -213,9 +236,12 @@ def run_sweep(fn: Callable[[dict], dict], cells: Iterable[dict], path, executor:
 
 
 def _failure(key: str, cell: dict, what: str) -> CellFailedError:
-    return CellFailedError(f"sweep cell {key} {json.dumps(cell, sort_keys=True)[:300]} failed: {what}. "
-                           "The rows finished so far are saved; rerun the sweep to compute the missing cells.",
-                           key=key, cell=cell)
+    return CellFailedError(
+        f"sweep cell {key} {json.dumps(cell, sort_keys=True)[:300]} failed: {what}. "
+        "The rows finished so far are saved; rerun the sweep to compute the missing cells.",
+        key=key,
+        cell=cell,
+    )
 
 
 def _serial(fn, todo, max_workers, address):
@@ -245,8 +271,14 @@ def _worker_main(conn, fn) -> None:
         except (EOFError, OSError):  # the driver is gone
             return
         except Exception as exc:  # unpicklable result or exception
-            conn.send(("err", None, f"{type(exc).__name__} while sending the result back: {exc}\n"
-                                    + (out[2] if out[0] == "err" else "")))
+            conn.send(
+                (
+                    "err",
+                    None,
+                    f"{type(exc).__name__} while sending the result back: {exc}\n"
+                    + (out[2] if out[0] == "err" else ""),
+                )
+            )
 
 
 def _exit_reason(code) -> str:
@@ -313,14 +345,18 @@ def _process(fn, todo, max_workers, address):
                     dispatch(slot)
                 else:
                     exc, tb = msg[1], msg[2]
-                    what = f"{type(exc).__name__}: {exc}" if exc is not None else "an error in the worker"
+                    what = (
+                        f"{type(exc).__name__}: {exc}"
+                        if exc is not None
+                        else "an error in the worker"
+                    )
                     err = _failure(key, cell, f"{what}\n--- worker traceback ---\n{tb}")
                     err.__cause__ = exc
                     failure = failure or err
         if failure is not None:
             raise failure
     finally:
-        for proc, conn, _ in slots:
+        for _proc, conn, _ in slots:
             try:
                 conn.send(None)
             except Exception:
@@ -338,7 +374,9 @@ def _ray(fn, todo, max_workers, address):
         import ray
         from ray.exceptions import RayError, RayTaskError
     except ImportError:
-        raise ConfigError("executor: 'ray' needs the optional extra: pip install 'ilqg-envs[ray]'") from None
+        raise ConfigError(
+            "executor: 'ray' needs the optional extra: pip install 'ilqg-envs[ray]'"
+        ) from None
     if not todo:
         return
     started = False

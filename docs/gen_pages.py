@@ -89,8 +89,15 @@ def _gif(frames) -> bytes:
         h = round(im.height * GIF_WIDTH / im.width)
         images.append(im.resize((GIF_WIDTH, h)).convert("P", palette=Image.ADAPTIVE, colors=64))
     buf = io.BytesIO()
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=120, loop=0,
-                   optimize=True)
+    images[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=120,
+        loop=0,
+        optimize=True,
+    )
     return buf.getvalue()
 
 
@@ -108,32 +115,64 @@ def env_page(env_id: str) -> str:
     doc = inspect.getdoc(fn) or ""
     lines = [f"# `{env_id}`", "", description + ".", ""]
     if not os.environ.get("ILQG_DOCS_NO_GIFS"):
-        lines += [f"![An equilibrium episode of {env_id}]({name}.gif){{ .env-gif }}", "",
-                  "*One episode under the LQ game's equilibrium strategy (seed 0), rendered headless.*", ""]
-    lines += ["```python", "import ilqg_envs", "", f'env = ilqg_envs.make("{env_id}")',
-              "observations, infos = env.reset(seed=0)", "```", ""]
-    lines += ["## At a glance", "", "| | |", "| --- | --- |",
-              f"| id | `{env_id}` |",
-              f"| entry point | `{entry.replace(':', '.')}` |",
-              f"| agents | {', '.join(f'`{a}`' for a in agents)} |"]
+        lines += [
+            f"![An equilibrium episode of {env_id}]({name}.gif){{ .env-gif }}",
+            "",
+            "*One episode under the LQ game's equilibrium strategy (seed 0), rendered headless.*",
+            "",
+        ]
+    lines += [
+        "```python",
+        "import ilqg_envs",
+        "",
+        f'env = ilqg_envs.make("{env_id}")',
+        "observations, infos = env.reset(seed=0)",
+        "```",
+        "",
+    ]
+    lines += [
+        "## At a glance",
+        "",
+        "| | |",
+        "| --- | --- |",
+        f"| id | `{env_id}` |",
+        f"| entry point | `{entry.replace(':', '.')}` |",
+        f"| agents | {', '.join(f'`{a}`' for a in agents)} |",
+    ]
     if game is not None:
-        lines += [f"| game | N = {game.n_players} players, n = {game.n_states} states, T = {game.T} steps, "
-                  f"inputs m = {list(game.dynamics.input_dims)}, "
-                  f"{'with' if game.is_constrained else 'no'} shared constraints |"]
+        lines += [
+            f"| game | N = {game.n_players} players, n = {game.n_states} states, T = {game.T} steps, "
+            f"inputs m = {list(game.dynamics.input_dims)}, "
+            f"{'with' if game.is_constrained else 'no'} shared constraints |"
+        ]
     for a in agents[:1]:
-        lines += [f"| observation space (`{a}`) | {_describe_space(env.observation_space(a))} |",
-                  f"| action space (`{a}`) | {_describe_space(env.action_space(a))} |"]
-    lines += [f"| reward | minus the agent's stage cost (no 1/2 factors); see below |", ""]
-    lines += ["## Info keys", "", "Read off a real `reset(seed=0)` and one `step` with zero actions.", "",
-              "| key | at reset | at step |", "| --- | --- | --- |"]
+        lines += [
+            f"| observation space (`{a}`) | {_describe_space(env.observation_space(a))} |",
+            f"| action space (`{a}`) | {_describe_space(env.action_space(a))} |",
+        ]
+    lines += ["| reward | minus the agent's stage cost (no 1/2 factors); see below |", ""]
+    lines += [
+        "## Info keys",
+        "",
+        "Read off a real `reset(seed=0)` and one `step` with zero actions.",
+        "",
+        "| key | at reset | at step |",
+        "| --- | --- | --- |",
+    ]
     keys = list(dict.fromkeys(list(infos0.get(a0, {})) + list(infos1.get(a0, {}))))
     for k in keys:
         r = _describe_value(infos0[a0][k]) if k in infos0.get(a0, {}) else "absent"
         s = _describe_value(infos1[a0][k]) if k in infos1.get(a0, {}) else "absent"
         lines.append(f"| `{k}` | {r} | {s} |")
-    lines += ["", "## Arguments and defaults", "",
-              f"Registered kwargs: `{kwargs or {}}`. Signature of the entry point:", "",
-              "| argument | default |", "| --- | --- |"]
+    lines += [
+        "",
+        "## Arguments and defaults",
+        "",
+        f"Registered kwargs: `{kwargs or {}}`. Signature of the entry point:",
+        "",
+        "| argument | default |",
+        "| --- | --- |",
+    ]
     lines += [f"| `{n}` | `{d}` |" for n, d in _defaults(fn)]
     lines += ["", "## Documentation of the entry point", "", doc, ""]
     env.close()
@@ -160,19 +199,39 @@ def main() -> None:
                 fh.write(_gif(_equilibrium_episode(env_id)))
         rows.append(f"| [`{env_id}`]({name}.md) | {description} |")
     with mkdocs_gen_files.open("envs/index.md", "w") as fh:
-        fh.write("\n".join(["# Environments", "",
-                            "Every env is a PettingZoo `ParallelEnv` made with `ilqg_envs.make(env_id)`; "
-                            "one page per env, generated from the registry and a live instance.", "",
-                            "| id | what it models |", "| --- | --- |", *rows, ""]))
+        fh.write(
+            "\n".join(
+                [
+                    "# Environments",
+                    "",
+                    "Every env is a PettingZoo `ParallelEnv` made with `ilqg_envs.make(env_id)`; "
+                    "one page per env, generated from the registry and a live instance.",
+                    "",
+                    "| id | what it models |",
+                    "| --- | --- |",
+                    *rows,
+                    "",
+                ]
+            )
+        )
     mods = ["ilqg_envs"] + public_modules()
     for mod in mods:
         with mkdocs_gen_files.open(f"api/{mod}.md", "w") as fh:
             fh.write(f"# `{mod}`\n\n::: {mod}\n")
     with mkdocs_gen_files.open("api/index.md", "w") as fh:
-        fh.write("\n".join(["# API reference", "",
-                            "Generated from the docstrings (shapes, units and the paper's equation numbers "
-                            "are given there). The top-level package `ilqg_envs` re-exports the core API.", "",
-                            *[f"* [`{m}`]({m}.md)" for m in mods], ""]))
+        fh.write(
+            "\n".join(
+                [
+                    "# API reference",
+                    "",
+                    "Generated from the docstrings (shapes, units and the paper's equation numbers "
+                    "are given there). The top-level package `ilqg_envs` re-exports the core API.",
+                    "",
+                    *[f"* [`{m}`]({m}.md)" for m in mods],
+                    "",
+                ]
+            )
+        )
 
 
 main()

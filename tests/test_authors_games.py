@@ -29,7 +29,10 @@ def raw(name):
 
 def unicycle_rk4(s, u, h):
     def f(s):
-        return np.stack([s[..., 3] * np.cos(s[..., 2]), s[..., 3] * np.sin(s[..., 2]), u[..., 0], u[..., 1]], axis=-1)
+        return np.stack(
+            [s[..., 3] * np.cos(s[..., 2]), s[..., 3] * np.sin(s[..., 2]), u[..., 0], u[..., 1]],
+            axis=-1,
+        )
 
     k1 = f(s)
     k2 = f(s + h / 2 * k1)
@@ -60,7 +63,10 @@ def best_response(game, strategy, i):
             break
         F = A[t] - B[t] @ K[t]
         e = d[t] - B[t] @ alpha[t]
-        P, z = Q[t - 1] + F.T @ P @ F + K[t].T @ R[t] @ K[t], l[t - 1] + F.T @ (2 * P @ e + z) + 2 * K[t].T @ R[t] @ alpha[t]
+        P, z = (
+            Q[t - 1] + F.T @ P @ F + K[t].T @ R[t] @ K[t],
+            l[t - 1] + F.T @ (2 * P @ e + z) + 2 * K[t].T @ R[t] @ alpha[t],
+        )
         P = 0.5 * (P + P.T)
     return K, alpha
 
@@ -76,12 +82,14 @@ def test_mapping_to_our_convention_matches_the_raw_arrays(name):
     assert game.T == 49 and game.n_states == 12 and game.input_dims == (2, 2, 2)
     assert g.ref_states.shape == (50, 12) and g.ref_inputs.shape == (49, 6)
     for i in range(3):
-        np.testing.assert_allclose(game.costs.Q[i], 0.5 * (r["Q"][i, 1:] + np.swapaxes(r["Q"][i, 1:], -1, -2)))
+        np.testing.assert_allclose(
+            game.costs.Q[i], 0.5 * (r["Q"][i, 1:] + np.swapaxes(r["Q"][i, 1:], -1, -2))
+        )
         np.testing.assert_allclose(game.costs.l[i], 2 * r["l"][i, 1:])
         np.testing.assert_allclose(game.costs.R[i], r["R"][i, :49])
         np.testing.assert_allclose(game.dynamics.B[i], r["B"][i, :49])
-        np.testing.assert_allclose(g.ref_states[:, 4 * i:4 * i + 4], r["xs"][i])
-        np.testing.assert_allclose(g.ref_inputs[:, 2 * i:2 * i + 2], r["us"][i, :49])
+        np.testing.assert_allclose(g.ref_states[:, 4 * i : 4 * i + 4], r["xs"][i])
+        np.testing.assert_allclose(g.ref_inputs[:, 2 * i : 2 * i + 2], r["us"][i, :49])
         for j in range(3):  # the cross input costs are zero, the own ones equal R
             np.testing.assert_array_equal(r["R_cross"][i, j], r["R"][i] if i == j else 0.0)
     np.testing.assert_allclose(game.dynamics.A, r["A"][:49])
@@ -100,9 +108,17 @@ def test_reference_is_an_rk4_rollout_and_A_the_euler_jacobian(name):
         for i in range(3):
             th, v = X[t, i, 2], X[t, i, 3]
             J = np.zeros((4, 4))
-            J[0, 2], J[0, 3], J[1, 2], J[1, 3] = -v * np.sin(th), np.cos(th), v * np.cos(th), np.sin(th)
-            np.testing.assert_allclose(g.game.dynamics.A[t][4 * i:4 * i + 4, 4 * i:4 * i + 4], np.eye(4) + DT * J,
-                                       atol=1e-12)
+            J[0, 2], J[0, 3], J[1, 2], J[1, 3] = (
+                -v * np.sin(th),
+                np.cos(th),
+                v * np.cos(th),
+                np.sin(th),
+            )
+            np.testing.assert_allclose(
+                g.game.dynamics.A[t][4 * i : 4 * i + 4, 4 * i : 4 * i + 4],
+                np.eye(4) + DT * J,
+                atol=1e-12,
+            )
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -115,7 +131,7 @@ def test_cost_index_t_weighs_x_t_by_the_goal_gradient(name):
         s = slice(4 * i, 4 * i + 4)
         q = np.einsum("tjj->tj", r["Q"][i][:, s, s])
         same = np.abs(r["l"][i][t0:, s] - q[t0:] * (r["xs"][i][t0:] - g.goals[i])).max()
-        shifted = np.abs(r["l"][i][t0:-1, s] - q[t0:-1] * (r["xs"][i][t0 + 1:] - g.goals[i])).max()
+        shifted = np.abs(r["l"][i][t0:-1, s] - q[t0:-1] * (r["xs"][i][t0 + 1 :] - g.goals[i])).max()
         assert same < 1e-9 * np.abs(r["l"][i]).max()
         assert shifted > 1.0
 
@@ -129,7 +145,9 @@ def test_bounded_fix_makes_l_lie_in_the_range_of_Q_and_keeps_the_equilibrium(nam
         for Q, l in zip(game.costs.Q, game.costs.l):
             w, U = np.linalg.eigh(Q)
             assert w.min() >= -1e-9 * max(1.0, w.max())  # PSD
-            null = U[..., :, :] * (w[..., None, :] <= 1e-9 * np.maximum(1.0, w.max(axis=-1))[..., None, None])
+            null = U[..., :, :] * (
+                w[..., None, :] <= 1e-9 * np.maximum(1.0, w.max(axis=-1))[..., None, None]
+            )
             out = max(out, float(np.abs(np.einsum("tnk,tn->tk", null, l)).max()))
         return out
 
@@ -155,7 +173,9 @@ def test_nash_gains_equal_each_players_lqr_best_response(name, bounded):
         K, alpha = best_response(game, sol.strategy, i)
         scale = np.abs(sol.strategy.K[i]).max()
         np.testing.assert_allclose(sol.strategy.K[i], K, atol=1e-9 * scale)
-        np.testing.assert_allclose(sol.strategy.alpha[i], alpha, atol=1e-9 * max(1.0, np.abs(alpha).max()))
+        np.testing.assert_allclose(
+            sol.strategy.alpha[i], alpha, atol=1e-9 * max(1.0, np.abs(alpha).max())
+        )
     gap = ig.nash_gap(game, sol.strategy)
     assert np.all(np.abs(gap) <= 1e-9 * np.abs(sol.expected_costs).max())
 
@@ -185,7 +205,9 @@ def _policy_error(game, ident, strategy):
     return np.linalg.norm(a - b) / np.linalg.norm(a)
 
 
-@pytest.mark.parametrize("name", ["intersection", pytest.param("lane_change", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "name", ["intersection", pytest.param("lane_change", marks=pytest.mark.slow)]
+)
 def test_box_constraint_set_does_not_reproduce_their_policy(name):
     game = authors_game(name).game
     s = ig.solve_nash(game).strategy
@@ -203,7 +225,9 @@ def test_psd_constraint_set_reproduces_their_policy(name):
     s = ig.solve_nash(game).strategy
     ident = ig.identify(game.dynamics, s, constraint_set="psd")
     assert ident.success and ident.constraint_set == "psd"
-    assert _policy_error(game, ident, s) < 1e-6  # measured ~3e-10 (intersection), ~1e-10 (lane change)
+    assert (
+        _policy_error(game, ident, s) < 1e-6
+    )  # measured ~3e-10 (intersection), ~1e-10 (lane change)
     for Q in ident.costs.Q:
         assert np.linalg.eigvalsh(Q).min() >= -1e-7 * np.abs(Q).max()
 
@@ -230,7 +254,10 @@ def test_loader_errors_name_the_file_and_the_key(tmp_path):
     with pytest.raises(FileFormatError, match=r"missing\.npz.*lambdas"):
         authors_game("intersection", path=_write(tmp_path / "missing.npz", missing))
     wrong = dict(good, B=good["B"][:, :49])
-    with pytest.raises(FileFormatError, match=r"wrong\.npz: key 'B' expected shape \(3, 50, 12, 2\), found \(3, 49, 12, 2\)"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"wrong\.npz: key 'B' expected shape \(3, 50, 12, 2\), found \(3, 49, 12, 2\)",
+    ):
         authors_game("intersection", path=_write(tmp_path / "wrong.npz", wrong))
     nan = dict(good, Q=np.where(np.eye(12, dtype=bool), np.nan, good["Q"]))
     with pytest.raises(FileFormatError, match=r"nan\.npz: key 'Q' expected finite"):
@@ -240,7 +267,9 @@ def test_loader_errors_name_the_file_and_the_key(tmp_path):
         authors_game("intersection", path=_write(tmp_path / "text.npz", text))
     cross = {k: v.copy() for k, v in good.items()}
     cross["R_cross"][0, 1] = 1.0
-    with pytest.raises(FileFormatError, match=r"cross\.npz: key 'R_cross' expected zero off-diagonal"):
+    with pytest.raises(
+        FileFormatError, match=r"cross\.npz: key 'R_cross' expected zero off-diagonal"
+    ):
         authors_game("intersection", path=_write(tmp_path / "cross.npz", cross))
 
 
@@ -289,6 +318,8 @@ def test_authors_fig5_quick_run_writes_its_figure_and_json(tmp_path):
         g = data["games"][name]
         assert g["constraint_set"] == out["games"][name]["constraint_set"]
         assert g["policy_reproduction_error"] < 1e-6
-        assert abs(g["zero_epsilon_total"]) < 1e-6 * abs(g["expert_total_cost"])  # the re-centred game's costs are negative
+        assert abs(g["zero_epsilon_total"]) < 1e-6 * abs(
+            g["expert_total_cost"]
+        )  # the re-centred game's costs are negative
         med = g["median_abs_total"]
         assert med[0] < med[-1]  # the perturbation grows with epsilon

@@ -34,49 +34,197 @@ def _infeasible():
 
 CASES = {
     # the game model
-    "dynamics A not square": (lambda: il.LinearGaussianDynamics(np.ones((2, 3)), [np.ones((2, 1))], horizon=2), E.GameDimensionError, r"A: expected shape"),
-    "dynamics A inf": (lambda: il.LinearGaussianDynamics(np.full((2, 2), np.inf), [np.ones((2, 1))], horizon=2), E.InvalidGameError, r"A: expected finite values"),
-    "dynamics W indefinite": (lambda: il.LinearGaussianDynamics(np.eye(2), [np.ones((2, 1))], W=np.diag([1.0, -1.0]), horizon=2), E.InvalidGameError, r"W: expected positive semidefinite"),
-    "dynamics Sigma0 non-symmetric": (lambda: il.LinearGaussianDynamics(np.eye(2), [np.ones((2, 1))], Sigma0=np.array([[1.0, 1.0], [0.0, 1.0]]), horizon=2), E.InvalidGameError, r"Sigma0: expected a symmetric matrix"),
-    "dynamics empty horizon": (lambda: il.LinearGaussianDynamics(np.zeros((0, 2, 2)), [np.ones((2, 1))]), E.GameDimensionError, r"A: expected a horizon T >= 1"),
-    "dynamics huge horizon": (lambda: il.LinearGaussianDynamics(np.eye(2), [np.ones((2, 1))], horizon=10**9), E.GameDimensionError, r"horizon: expected T \* \(entries per step\) <= 2e\+08"),
-    "dynamics horizon not an int": (lambda: il.LinearGaussianDynamics(np.eye(2), [np.ones((2, 1))], horizon=2.5), E.GameDimensionError, r"expected horizon T >= 1, found 2.5"),
-    "costs R indefinite": (lambda: il.QuadraticCosts([np.eye(2)], None, [-np.eye(1)], horizon=2), E.InvalidGameError, r"R\[0\]: expected positive definite"),
-    "costs Q indefinite": (lambda: il.QuadraticCosts([np.diag([1.0, -3.0])], None, [np.eye(1)], horizon=2), E.InvalidGameError, r"Q\[0\]: expected positive semidefinite"),
-    "costs l nan": (lambda: il.QuadraticCosts([np.eye(2)], [np.array([np.nan, 0.0])], [np.eye(1)], horizon=2), E.InvalidGameError, r"l\[0\]: expected finite values"),
-    "costs strings": (lambda: il.QuadraticCosts([[["a", "b"], ["c", "d"]]], None, [np.eye(1)]), E.InvalidGameError, r"Q\[0\]: expected an array of real numbers"),
-    "game players mismatch": (lambda: il.LQGame(GU.dynamics, il.QuadraticCosts([np.eye(3)], None, [np.eye(1)])), E.GameDimensionError, r"costs: expected 3 players"),
-    "constraints wrong n": (lambda: GU.replace(constraints=il.SharedConstraints(np.zeros((1, 20, 2)), np.zeros(1))), E.GameDimensionError, r"constraints.C: expected n = 3 states"),
-    "strategy nan": (lambda: il.AffineStrategy([np.full((3, 1, 2), np.nan)]), E.InvalidGameError, r"K\[0\]: expected finite values"),
-    "strategy act bad x": (lambda: S.act(0, NAN3), E.InvalidGameError, r"x: expected finite values"),
+    "dynamics A not square": (
+        lambda: il.LinearGaussianDynamics(np.ones((2, 3)), [np.ones((2, 1))], horizon=2),
+        E.GameDimensionError,
+        r"A: expected shape",
+    ),
+    "dynamics A inf": (
+        lambda: il.LinearGaussianDynamics(np.full((2, 2), np.inf), [np.ones((2, 1))], horizon=2),
+        E.InvalidGameError,
+        r"A: expected finite values",
+    ),
+    "dynamics W indefinite": (
+        lambda: il.LinearGaussianDynamics(
+            np.eye(2), [np.ones((2, 1))], W=np.diag([1.0, -1.0]), horizon=2
+        ),
+        E.InvalidGameError,
+        r"W: expected positive semidefinite",
+    ),
+    "dynamics Sigma0 non-symmetric": (
+        lambda: il.LinearGaussianDynamics(
+            np.eye(2), [np.ones((2, 1))], Sigma0=np.array([[1.0, 1.0], [0.0, 1.0]]), horizon=2
+        ),
+        E.InvalidGameError,
+        r"Sigma0: expected a symmetric matrix",
+    ),
+    "dynamics empty horizon": (
+        lambda: il.LinearGaussianDynamics(np.zeros((0, 2, 2)), [np.ones((2, 1))]),
+        E.GameDimensionError,
+        r"A: expected a horizon T >= 1",
+    ),
+    "dynamics huge horizon": (
+        lambda: il.LinearGaussianDynamics(np.eye(2), [np.ones((2, 1))], horizon=10**9),
+        E.GameDimensionError,
+        r"horizon: expected T \* \(entries per step\) <= 2e\+08",
+    ),
+    "dynamics horizon not an int": (
+        lambda: il.LinearGaussianDynamics(np.eye(2), [np.ones((2, 1))], horizon=2.5),
+        E.GameDimensionError,
+        r"expected horizon T >= 1, found 2.5",
+    ),
+    "costs R indefinite": (
+        lambda: il.QuadraticCosts([np.eye(2)], None, [-np.eye(1)], horizon=2),
+        E.InvalidGameError,
+        r"R\[0\]: expected positive definite",
+    ),
+    "costs Q indefinite": (
+        lambda: il.QuadraticCosts([np.diag([1.0, -3.0])], None, [np.eye(1)], horizon=2),
+        E.InvalidGameError,
+        r"Q\[0\]: expected positive semidefinite",
+    ),
+    "costs l nan": (
+        lambda: il.QuadraticCosts([np.eye(2)], [np.array([np.nan, 0.0])], [np.eye(1)], horizon=2),
+        E.InvalidGameError,
+        r"l\[0\]: expected finite values",
+    ),
+    "costs strings": (
+        lambda: il.QuadraticCosts([[["a", "b"], ["c", "d"]]], None, [np.eye(1)]),
+        E.InvalidGameError,
+        r"Q\[0\]: expected an array of real numbers",
+    ),
+    "game players mismatch": (
+        lambda: il.LQGame(GU.dynamics, il.QuadraticCosts([np.eye(3)], None, [np.eye(1)])),
+        E.GameDimensionError,
+        r"costs: expected 3 players",
+    ),
+    "constraints wrong n": (
+        lambda: GU.replace(constraints=il.SharedConstraints(np.zeros((1, 20, 2)), np.zeros(1))),
+        E.GameDimensionError,
+        r"constraints.C: expected n = 3 states",
+    ),
+    "strategy nan": (
+        lambda: il.AffineStrategy([np.full((3, 1, 2), np.nan)]),
+        E.InvalidGameError,
+        r"K\[0\]: expected finite values",
+    ),
+    "strategy act bad x": (
+        lambda: S.act(0, NAN3),
+        E.InvalidGameError,
+        r"x: expected finite values",
+    ),
     # solvers and evaluation
-    "solve_nash not a game": (lambda: il.solve_nash("game"), E.GameDimensionError, r"game: expected an LQGame, found str"),
+    "solve_nash not a game": (
+        lambda: il.solve_nash("game"),
+        E.GameDimensionError,
+        r"game: expected an LQGame, found str",
+    ),
     "solve_nash constrained": (lambda: il.solve_nash(G), E.ConstrainedGameError, r"use solve_gne"),
-    "solve_nash overflow": (lambda: il.solve_nash(_unstable_game()), E.SolverError, r"the Riccati recursion overflowed"),
-    "solve_nash_batch empty": (lambda: il.solve_nash_batch([]), E.GameDimensionError, r"games: expected at least one game"),
-    "solve_gne infeasible": (lambda: il.solve_gne(_infeasible()), E.InfeasibleConstraintsError, r"rows \[0, 40\] cannot hold together"),
-    "expected_costs wrong strategy": (lambda: il.expected_costs(GU, il.solve_nash(random_game(3, 3, 1, 5)).strategy), E.GameDimensionError, r"strategy: expected horizon T = 20, found 5"),
-    "simulate bad n": (lambda: il.simulate(GU, S, -3), E.GameDimensionError, r"n_rollouts: expected an integer >= 1"),
-    "nash_gap not a strategy": (lambda: il.nash_gap(GU, "s"), E.GameDimensionError, r"strategy: expected an AffineStrategy"),
+    "solve_nash overflow": (
+        lambda: il.solve_nash(_unstable_game()),
+        E.SolverError,
+        r"the Riccati recursion overflowed",
+    ),
+    "solve_nash_batch empty": (
+        lambda: il.solve_nash_batch([]),
+        E.GameDimensionError,
+        r"games: expected at least one game",
+    ),
+    "solve_gne infeasible": (
+        lambda: il.solve_gne(_infeasible()),
+        E.InfeasibleConstraintsError,
+        r"rows \[0, 40\] cannot hold together",
+    ),
+    "expected_costs wrong strategy": (
+        lambda: il.expected_costs(GU, il.solve_nash(random_game(3, 3, 1, 5)).strategy),
+        E.GameDimensionError,
+        r"strategy: expected horizon T = 20, found 5",
+    ),
+    "simulate bad n": (
+        lambda: il.simulate(GU, S, -3),
+        E.GameDimensionError,
+        r"n_rollouts: expected an integer >= 1",
+    ),
+    "nash_gap not a strategy": (
+        lambda: il.nash_gap(GU, "s"),
+        E.GameDimensionError,
+        r"strategy: expected an AffineStrategy",
+    ),
     # identification and estimation
-    "identify not a strategy": (lambda: il.identify(GU.dynamics, "s"), E.GameDimensionError, r"strategy: expected an AffineStrategy"),
-    "identify wrong horizon": (lambda: il.identify(GU.dynamics, il.solve_nash(random_game(3, 3, 1, 5)).strategy), E.GameDimensionError, r"expected horizon T = 20, found 5"),
-    "estimate too few": (lambda: il.estimate_strategy(np.zeros((2, 21, 3)), [np.zeros((2, 20, 1))] * 3), E.InsufficientDataError, r"expected at least n \+ 1 = 4"),
-    "estimate nan": (lambda: il.estimate_strategy(np.full((9, 21, 3), np.nan), [np.zeros((9, 20, 1))] * 3), E.InvalidGameError, r"states: expected finite values"),
+    "identify not a strategy": (
+        lambda: il.identify(GU.dynamics, "s"),
+        E.GameDimensionError,
+        r"strategy: expected an AffineStrategy",
+    ),
+    "identify wrong horizon": (
+        lambda: il.identify(GU.dynamics, il.solve_nash(random_game(3, 3, 1, 5)).strategy),
+        E.GameDimensionError,
+        r"expected horizon T = 20, found 5",
+    ),
+    "estimate too few": (
+        lambda: il.estimate_strategy(np.zeros((2, 21, 3)), [np.zeros((2, 20, 1))] * 3),
+        E.InsufficientDataError,
+        r"expected at least n \+ 1 = 4",
+    ),
+    "estimate nan": (
+        lambda: il.estimate_strategy(np.full((9, 21, 3), np.nan), [np.zeros((9, 20, 1))] * 3),
+        E.InvalidGameError,
+        r"states: expected finite values",
+    ),
     # transfer
-    "perturb negative epsilon": (lambda: il.perturb_dynamics(GU.dynamics, -1.0), E.ConfigError, r"epsilon: expected a finite real number >= 0, found -1"),
-    "perturb nan epsilon": (lambda: il.perturb_costs(GU.costs, np.nan), E.ConfigError, r"epsilon: expected a finite real number >= 0, found nan"),
-    "perturb unknown kind": (lambda: il.perturb_dynamics(GU.dynamics, 0.1, kind="laplace"), E.ConfigError, r"kind: expected one of"),
-    "cost perturbation constrained": (lambda: il.cost_value_perturbation(G, G.costs, G.dynamics), E.ConstrainedGameError, r"for unconstrained games"),
+    "perturb negative epsilon": (
+        lambda: il.perturb_dynamics(GU.dynamics, -1.0),
+        E.ConfigError,
+        r"epsilon: expected a finite real number >= 0, found -1",
+    ),
+    "perturb nan epsilon": (
+        lambda: il.perturb_costs(GU.costs, np.nan),
+        E.ConfigError,
+        r"epsilon: expected a finite real number >= 0, found nan",
+    ),
+    "perturb unknown kind": (
+        lambda: il.perturb_dynamics(GU.dynamics, 0.1, kind="laplace"),
+        E.ConfigError,
+        r"kind: expected one of",
+    ),
+    "cost perturbation constrained": (
+        lambda: il.cost_value_perturbation(G, G.costs, G.dynamics),
+        E.ConstrainedGameError,
+        r"for unconstrained games",
+    ),
     # scenarios
-    "random_game no players": (lambda: random_game(0, 3, 1, 5), E.GameDimensionError, r"n_players: expected an integer >= 1, found 0"),
-    "unicycle unknown surface": (lambda: unicycle_game("ice"), E.ConfigError, r"surface: expected one of \['lab_floor', 'paper', 'fabric', 'wet_floor'\]"),
-    "intersection bad horizon": (lambda: intersection_scenario(horizon=-1), E.ConfigError, r"horizon: expected an integer >= 1, found -1"),
+    "random_game no players": (
+        lambda: random_game(0, 3, 1, 5),
+        E.GameDimensionError,
+        r"n_players: expected an integer >= 1, found 0",
+    ),
+    "unicycle unknown surface": (
+        lambda: unicycle_game("ice"),
+        E.ConfigError,
+        r"surface: expected one of \['lab_floor', 'paper', 'fabric', 'wet_floor'\]",
+    ),
+    "intersection bad horizon": (
+        lambda: intersection_scenario(horizon=-1),
+        E.ConfigError,
+        r"horizon: expected an integer >= 1, found -1",
+    ),
     # envs
     "make unknown id": (lambda: il.make("ilqg/Nope-v0"), E.ConfigError, r"env_id: expected one of"),
-    "env bad observation": (lambda: LQGameParallelEnv(GU, observation="pixels"), E.ConfigError, r"observation"),
-    "batched zero copies": (lambda: BatchedLQGameEnv(GU, 0), E.ConfigError, r"num_envs: expected an integer >= 1, found 0"),
-    "batched missing agent": (lambda: BatchedLQGameEnv(GU, 4).step([np.zeros((4, 1))] * 2), E.InvalidActionError, r"actions: expected 3 arrays"),
+    "env bad observation": (
+        lambda: LQGameParallelEnv(GU, observation="pixels"),
+        E.ConfigError,
+        r"observation",
+    ),
+    "batched zero copies": (
+        lambda: BatchedLQGameEnv(GU, 0),
+        E.ConfigError,
+        r"num_envs: expected an integer >= 1, found 0",
+    ),
+    "batched missing agent": (
+        lambda: BatchedLQGameEnv(GU, 4).step([np.zeros((4, 1))] * 2),
+        E.InvalidActionError,
+        r"actions: expected 3 arrays",
+    ),
 }
 
 
@@ -111,14 +259,28 @@ def test_env_rejects_bad_action_and_stays_usable(env_id, kind):
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "baselines.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "baselines.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+    )
 
 
-@pytest.mark.parametrize("content, match", [
-    (None, "path: expected an existing file"),
-    ("{not json", "could not be read as an ilqg-envs file"),
-    (json.dumps({"format": "ilqg-envs/strategy", "version": 1, "n_players": 1, "arrays": {}}), "expected format 'ilqg-envs/game'"),
-])
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (None, "path: expected an existing file"),
+        ("{not json", "could not be read as an ilqg-envs file"),
+        (
+            json.dumps(
+                {"format": "ilqg-envs/strategy", "version": 1, "n_players": 1, "arrays": {}}
+            ),
+            "expected format 'ilqg-envs/game'",
+        ),
+    ],
+)
 def test_cli_solve_rejects_bad_files_cleanly(tmp_path, content, match):
     path = tmp_path / "game.json"
     if content is not None:
@@ -134,28 +296,124 @@ def test_cli_solve_rejects_bad_files_cleanly(tmp_path, content, match):
 # `afile` (a file), `text.npz` (text), `folder/`, `game.npz` and a neighbouring `game.json`), the
 # message expected, and the path that must not exist afterwards (or None).
 CLI_CASES = {
-    "demo negative seed": (["demo", "--seed", "-1", "--out", "{tmp}/o"], "argument --seed: expected an integer >= 0, found -1", "o"),
-    "train negative seed": (["train", "--env", "ilqg/LinearGaussian-v0", "--seed", "-2", "--out", "{tmp}/o"], "argument --seed: expected an integer >= 0, found -2", "o"),
-    "evaluate negative seed": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--seed", "-3"], "argument --seed: expected an integer >= 0, found -3", None),
-    "demo out is a file": (["demo", "--out", "{tmp}/afile"], "--out: expected a folder, found an existing file", None),
-    "demo out under a file": (["demo", "--out", "{tmp}/afile/sub"], "is a file, not a folder", None),
-    "train out is a file": (["train", "--env", "ilqg/LinearGaussian-v0", "--out", "{tmp}/afile"], "--out: expected a folder, found an existing file", None),
-    "train out under a file": (["train", "--env", "ilqg/LinearGaussian-v0", "--out", "{tmp}/afile/x/y"], "is a file, not a folder", None),
-    "reproduce out is a file": (["reproduce", "robots", "--quick", "--out", "{tmp}/afile"], "--out: expected a folder, found an existing file", None),
-    "reproduce quick and full": (["reproduce", "robots", "--quick", "--full", "--out", "{tmp}/o"], "argument --full: not allowed with argument --quick", "o"),
-    "solve out is a folder": (["solve", "{tmp}/game.npz", "--out", "{tmp}/folder"], "--out: expected a file name ending in .npz or .json, found a folder", None),
-    "solve out under a file": (["solve", "{tmp}/game.npz", "--out", "{tmp}/afile/s.npz"], "is a file, not a folder", None),
-    "identify out bad suffix": (["identify", "{tmp}/game.npz", "--out", "{tmp}/id.txt"], "--out: expected a file name ending in .npz or .json, found 'id.txt'", "id.txt"),
-    "solve a folder": (["solve", "{tmp}/folder"], "path: expected a .npz or .json file, found a folder", None),
-    "solve a text file named .npz": (["solve", "{tmp}/text.npz"], "not an .npz archive (another kind of file", None),
-    "train unknown env": (["train", "--env", "ilqg/Nope-v0", "--out", "{tmp}/o"], "env_id: expected one of", "o"),
-    "train zero timesteps": (["train", "--env", "ilqg/LinearGaussian-v0", "--timesteps", "0", "--out", "{tmp}/o"], "argument --timesteps: expected an integer >= 1, found 0", "o"),
-    "train unknown env option": (["train", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "colour=red", "--out", "{tmp}/o"], "--env-kwarg: ilqg/LinearGaussian-v0 does not accept ['colour']", "o"),
-    "evaluate env option not KEY=VALUE": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained"], "expected KEY=VALUE", None),
-    "evaluate unknown policy": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "foo"], "--policy: expected nash, expert, or comma-separated MODEL.zip files", None),
-    "evaluate policy is a game file": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "{tmp}/game.npz"], "(not a .zip model)", None),
-    "evaluate missing model": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "{tmp}/m.zip"], "found no model file", None),
-    "evaluate one episode": (["evaluate", "--env", "ilqg/LinearGaussian-v0", "--episodes", "1"], "argument --episodes: expected an integer >= 2 (a standard error needs two episodes), found 1", None),
+    "demo negative seed": (
+        ["demo", "--seed", "-1", "--out", "{tmp}/o"],
+        "argument --seed: expected an integer >= 0, found -1",
+        "o",
+    ),
+    "train negative seed": (
+        ["train", "--env", "ilqg/LinearGaussian-v0", "--seed", "-2", "--out", "{tmp}/o"],
+        "argument --seed: expected an integer >= 0, found -2",
+        "o",
+    ),
+    "evaluate negative seed": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--seed", "-3"],
+        "argument --seed: expected an integer >= 0, found -3",
+        None,
+    ),
+    "demo out is a file": (
+        ["demo", "--out", "{tmp}/afile"],
+        "--out: expected a folder, found an existing file",
+        None,
+    ),
+    "demo out under a file": (
+        ["demo", "--out", "{tmp}/afile/sub"],
+        "is a file, not a folder",
+        None,
+    ),
+    "train out is a file": (
+        ["train", "--env", "ilqg/LinearGaussian-v0", "--out", "{tmp}/afile"],
+        "--out: expected a folder, found an existing file",
+        None,
+    ),
+    "train out under a file": (
+        ["train", "--env", "ilqg/LinearGaussian-v0", "--out", "{tmp}/afile/x/y"],
+        "is a file, not a folder",
+        None,
+    ),
+    "reproduce out is a file": (
+        ["reproduce", "robots", "--quick", "--out", "{tmp}/afile"],
+        "--out: expected a folder, found an existing file",
+        None,
+    ),
+    "reproduce quick and full": (
+        ["reproduce", "robots", "--quick", "--full", "--out", "{tmp}/o"],
+        "argument --full: not allowed with argument --quick",
+        "o",
+    ),
+    "solve out is a folder": (
+        ["solve", "{tmp}/game.npz", "--out", "{tmp}/folder"],
+        "--out: expected a file name ending in .npz or .json, found a folder",
+        None,
+    ),
+    "solve out under a file": (
+        ["solve", "{tmp}/game.npz", "--out", "{tmp}/afile/s.npz"],
+        "is a file, not a folder",
+        None,
+    ),
+    "identify out bad suffix": (
+        ["identify", "{tmp}/game.npz", "--out", "{tmp}/id.txt"],
+        "--out: expected a file name ending in .npz or .json, found 'id.txt'",
+        "id.txt",
+    ),
+    "solve a folder": (
+        ["solve", "{tmp}/folder"],
+        "path: expected a .npz or .json file, found a folder",
+        None,
+    ),
+    "solve a text file named .npz": (
+        ["solve", "{tmp}/text.npz"],
+        "not an .npz archive (another kind of file",
+        None,
+    ),
+    "train unknown env": (
+        ["train", "--env", "ilqg/Nope-v0", "--out", "{tmp}/o"],
+        "env_id: expected one of",
+        "o",
+    ),
+    "train zero timesteps": (
+        ["train", "--env", "ilqg/LinearGaussian-v0", "--timesteps", "0", "--out", "{tmp}/o"],
+        "argument --timesteps: expected an integer >= 1, found 0",
+        "o",
+    ),
+    "train unknown env option": (
+        [
+            "train",
+            "--env",
+            "ilqg/LinearGaussian-v0",
+            "--env-kwarg",
+            "colour=red",
+            "--out",
+            "{tmp}/o",
+        ],
+        "--env-kwarg: ilqg/LinearGaussian-v0 does not accept ['colour']",
+        "o",
+    ),
+    "evaluate env option not KEY=VALUE": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained"],
+        "expected KEY=VALUE",
+        None,
+    ),
+    "evaluate unknown policy": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "foo"],
+        "--policy: expected nash, expert, or comma-separated MODEL.zip files",
+        None,
+    ),
+    "evaluate policy is a game file": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "{tmp}/game.npz"],
+        "(not a .zip model)",
+        None,
+    ),
+    "evaluate missing model": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--policy", "{tmp}/m.zip"],
+        "found no model file",
+        None,
+    ),
+    "evaluate one episode": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--episodes", "1"],
+        "argument --episodes: expected an integer >= 2 (a standard error needs two episodes), found 1",
+        None,
+    ),
 }
 
 
@@ -168,7 +426,9 @@ def test_cli_user_mistake_is_one_line_and_exit_2(name, tmp_path, capsys, monkeyp
     (tmp_path / "text.npz").write_text("not a zip")
     (tmp_path / "folder").mkdir()
     il.save_game(tmp_path / "game.npz", GU)
-    (tmp_path / "game.json").write_text('{"algo": "PPO", "agents": [], "action_maps": []}')  # must not be opened
+    (tmp_path / "game.json").write_text(
+        '{"algo": "PPO", "agents": [], "action_maps": []}'
+    )  # must not be opened
     before = sorted(p.name for p in tmp_path.rglob("*"))
     try:
         code = main([a.replace("{tmp}", str(tmp_path)) for a in argv])
@@ -177,6 +437,8 @@ def test_cli_user_mistake_is_one_line_and_exit_2(name, tmp_path, capsys, monkeyp
     err = capsys.readouterr().err
     assert code == 2 and match in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1, err
-    assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing written, nothing half-made
+    assert (
+        sorted(p.name for p in tmp_path.rglob("*")) == before
+    )  # nothing written, nothing half-made
     if absent:
         assert not (tmp_path / absent).exists()

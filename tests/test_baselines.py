@@ -6,16 +6,26 @@ Oracles: the independent single-player LQR (``lqr_affine``), exact expected cost
 the identified costs must reproduce, known affine strategies for the least-squares fit, and
 exact Nash gaps."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 from stable_baselines3 import PPO
 
 from baselines.expert import InverseLQGExpert
-from baselines.metrics import evaluate_policy, fit_affine_strategy, mean_se, nash_reference, run_episodes
-from baselines.sb3_agents import TrainedModel, joint_policy, read_training_curve, train_shared, train_single_agent
+from baselines.metrics import (
+    evaluate_policy,
+    fit_affine_strategy,
+    mean_se,
+    nash_reference,
+    run_episodes,
+)
+from baselines.sb3_agents import (
+    TrainedModel,
+    joint_policy,
+    read_training_curve,
+    train_shared,
+    train_single_agent,
+)
 from ilqg_envs.core.best_response import nash_gap
 from ilqg_envs.core.evaluate import expected_costs, simulate
 from ilqg_envs.core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
@@ -27,11 +37,16 @@ from ilqg_envs.wrappers import SingleAgentEnv, StrategyPolicy, equilibrium_strat
 torch.set_num_threads(1)
 
 
-
 def one_player_game(T=10):
     """A double integrator: position and velocity, force input; reach the origin."""
-    dyn = LinearGaussianDynamics(np.array([[1.0, 0.2], [0.0, 1.0]]), [np.array([[0.0], [0.2]])], W=0.01 * np.eye(2),
-                                 mu0=np.array([1.0, 0.0]), Sigma0=0.1 * np.eye(2), horizon=T)
+    dyn = LinearGaussianDynamics(
+        np.array([[1.0, 0.2], [0.0, 1.0]]),
+        [np.array([[0.0], [0.2]])],
+        W=0.01 * np.eye(2),
+        mu0=np.array([1.0, 0.0]),
+        Sigma0=0.1 * np.eye(2),
+        horizon=T,
+    )
     return LQGame(dyn, QuadraticCosts([np.eye(2)], None, [0.1 * np.eye(1)], horizon=T))
 
 
@@ -49,7 +64,9 @@ def test_ppo_closes_half_the_gap_to_the_lqr_optimum():
     optimum = -lqr_affine(d.A, d.B[0], c.Q[0], c.l[0], c.R[0], d.W, d.mu0, d.Sigma0)[2]
     env_fn = lambda: LQGameParallelEnv(game)  # noqa: E731
     view = SingleAgentEnv(env_fn(), 0)
-    untrained = TrainedModel(PPO("MlpPolicy", view, seed=0, device="cpu"), "PPO", ("agent_0",), [view.action_map])
+    untrained = TrainedModel(
+        PPO("MlpPolicy", view, seed=0, device="cpu"), "PPO", ("agent_0",), [view.action_map]
+    )
     R = 300
     r0 = model_return(untrained, env_fn, R, 10_000)
     tm = train_single_agent(env_fn, 0, algo="PPO", total_timesteps=12_000, n_envs=8, seed=0)
@@ -99,8 +116,12 @@ def test_expert_from_demonstrations_and_its_predict_interface():
     a1, _ = expert.agent_policy("agent_1").predict(np.stack([o, o]))
     assert a1.shape == (2, 1) and a1[0, 0] == joint[1]
     x, t = o[:3].astype(np.float64), 0
-    np.testing.assert_allclose(joint, -expert.strategy.K_all[t] @ x - expert.strategy.alpha_all[t], rtol=1e-6)
-    with pytest.raises(ConfigError, match=r"agent: expected one of \['agent_0', 'agent_1', 'agent_2'\], found 'z'"):
+    np.testing.assert_allclose(
+        joint, -expert.strategy.K_all[t] @ x - expert.strategy.alpha_all[t], rtol=1e-6
+    )
+    with pytest.raises(
+        ConfigError, match=r"agent: expected one of \['agent_0', 'agent_1', 'agent_2'\], found 'z'"
+    ):
         expert.predict(o, agent="z")
 
 
@@ -124,14 +145,19 @@ def test_expert_acts_in_game_coordinates_on_the_nonlinear_robots():
     np.testing.assert_array_equal(moved.game.dynamics.B_all, fab.game.dynamics.B_all)
     assert moved.game.costs is expert.game.costs
     # an equilibrium of the identified costs on the new dynamics: no player gains by deviating
-    assert np.all(np.abs(nash_gap(moved.game, moved.strategy)) < 1e-7 * np.abs(expected_costs(moved.game, moved.strategy)))
+    assert np.all(
+        np.abs(nash_gap(moved.game, moved.strategy))
+        < 1e-7 * np.abs(expected_costs(moved.game, moved.strategy))
+    )
     # and it differs from the equilibrium on the lab floor (the surface matters)
     assert np.abs(moved.strategy.K_all - expert.strategy.K_all).max() > 1e-3
     # a perturbed nonlinear world keeps its nominal game: the transfer takes the wrapper's perturbed dynamics
     from ilqg_envs.wrappers import DynamicsPerturbation
 
     pert = DynamicsPerturbation(UnicycleRobotsEnv(), 0.05, seed=1)
-    np.testing.assert_array_equal(expert.transfer(pert).game.dynamics.B_all, pert.perturbed_dynamics.B_all)
+    np.testing.assert_array_equal(
+        expert.transfer(pert).game.dynamics.B_all, pert.perturbed_dynamics.B_all
+    )
     assert expert.transfer(pert).view.coordinates == "deviation"
 
 
@@ -152,14 +178,18 @@ def test_affine_fit_recovers_a_known_strategy():
     game = make_paper_linear_env(constrained=False).game
     rng = np.random.default_rng(0)
     T, n = game.T, game.n_states
-    s = AffineStrategy([rng.standard_normal((T, 1, n)) * 0.3 for _ in range(3)],
-                       [rng.standard_normal((T, 1)) for _ in range(3)])
+    s = AffineStrategy(
+        [rng.standard_normal((T, 1, n)) * 0.3 for _ in range(3)],
+        [rng.standard_normal((T, 1)) for _ in range(3)],
+    )
     ro = simulate(game, s, 12, seed=1)
     fit = fit_affine_strategy(ro.states, np.concatenate(ro.inputs, axis=-1), game.input_dims)
     np.testing.assert_allclose(fit.strategy.K_all, s.K_all, atol=1e-8)
     np.testing.assert_allclose(fit.strategy.alpha_all, s.alpha_all, atol=1e-8)
     assert fit.relative_residual.max() < 1e-10
-    with pytest.raises(InsufficientDataError, match=r"states: expected at least n \+ 2 = 5 episodes"):
+    with pytest.raises(
+        InsufficientDataError, match=r"states: expected at least n \+ 2 = 5 episodes"
+    ):
         fit_affine_strategy(ro.states[:4], np.concatenate(ro.inputs, axis=-1)[:4], game.input_dims)
 
 
@@ -196,7 +226,9 @@ def test_nash_reference_monte_carlo_on_a_nonlinear_env():
     ref = nash_reference(UnicycleRobotsEnv(), n_episodes=50, seed=0)
     assert not ref.exact and np.all(ref.se > 0)
     lin = -expected_costs(UnicycleRobotsEnv().game, equilibrium_strategy(UnicycleRobotsEnv().game))
-    assert np.all(np.abs(ref.mean - lin) < 0.05 * np.abs(lin))  # the robots are nearly linear on the lab floor
+    assert np.all(
+        np.abs(ref.mean - lin) < 0.05 * np.abs(lin)
+    )  # the robots are nearly linear on the lab floor
 
 
 # ---------------------------------------------------------------------------------------------
@@ -205,30 +237,53 @@ def test_nash_reference_monte_carlo_on_a_nonlinear_env():
 
 def test_sac_shared_saving_and_logs(tmp_path):
     env_fn = lambda: LQGameParallelEnv(one_player_game(T=5))  # noqa: E731
-    tm = train_single_agent(env_fn, "agent_0", algo="SAC", total_timesteps=120, n_envs=1, seed=0,
-                            log_dir=tmp_path / "sac", save_path=tmp_path / "sac_model",
-                            algo_kwargs=dict(learning_starts=50, batch_size=32))
+    tm = train_single_agent(
+        env_fn,
+        "agent_0",
+        algo="SAC",
+        total_timesteps=120,
+        n_envs=1,
+        seed=0,
+        log_dir=tmp_path / "sac",
+        save_path=tmp_path / "sac_model",
+        algo_kwargs=dict(learning_starts=50, batch_size=32),
+    )
     ts, rew = read_training_curve(tmp_path / "sac")
     assert len(ts) >= 1 and np.all(np.isfinite(rew))
     loaded = TrainedModel.load(tmp_path / "sac_model.zip")
     obs, _ = env_fn().reset(seed=0)
-    np.testing.assert_array_equal(loaded.act("agent_0", obs["agent_0"]), tm.act("agent_0", obs["agent_0"]))
+    np.testing.assert_array_equal(
+        loaded.act("agent_0", obs["agent_0"]), tm.act("agent_0", obs["agent_0"])
+    )
     assert loaded.algo == "SAC" and loaded.agents == ("agent_0",)
     if __import__("importlib").util.find_spec("tensorboard") is not None:
         assert list((tmp_path / "sac").glob("events.out.tfevents.*"))
-    sh = train_shared(lambda: make_paper_linear_env(constrained=False), "PPO", 192, seed=0, n_copies=1,
-                      algo_kwargs=dict(n_steps=32, batch_size=32, n_epochs=1))
+    sh = train_shared(
+        lambda: make_paper_linear_env(constrained=False),
+        "PPO",
+        192,
+        seed=0,
+        n_copies=1,
+        algo_kwargs=dict(n_steps=32, batch_size=32, n_epochs=1),
+    )
     assert sh.agent_index and sh.agents == ("agent_0", "agent_1", "agent_2")
     pol = joint_policy(sh)
     paper_obs, _ = make_paper_linear_env(constrained=False).reset(seed=0)
     assert pol["agent_2"]("agent_2", paper_obs["agent_2"]).shape == (1,)
     with pytest.raises(ConfigError, match=r"algo: expected one of \['PPO', 'SAC'\], found 'DQN'"):
         train_single_agent(env_fn, 0, algo="DQN")
-    with pytest.raises(FileFormatError, match=r"path: expected the sidecar .*nothing.json written by TrainedModel.save"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"path: expected the sidecar .*nothing.json written by TrainedModel.save",
+    ):
         TrainedModel.load(tmp_path / "nothing")
-    with pytest.raises(FileFormatError, match=r"log_dir: expected .*progress.csv \(an SB3 CSV log\)"):
+    with pytest.raises(
+        FileFormatError, match=r"log_dir: expected .*progress.csv \(an SB3 CSV log\)"
+    ):
         read_training_curve(tmp_path / "nowhere")
-    with pytest.raises(ConfigError, match=r"agents: expected the env's agents together with fallback="):
+    with pytest.raises(
+        ConfigError, match=r"agents: expected the env's agents together with fallback="
+    ):
         joint_policy(tm, fallback=lambda a, o, t: 0.0)
 
 
@@ -247,4 +302,6 @@ def test_benchmark_scripts_quick(name, tmp_path):
     assert list(tmp_path.glob("*.csv")) and list(tmp_path.glob("*.png"))
     (js,) = tmp_path.glob("*.json")
     data = json.loads(js.read_text())
-    assert data["metadata"]["config"]["quick"] is True and data["rows"] == json.loads(json.dumps(rows))
+    assert data["metadata"]["config"]["quick"] is True and data["rows"] == json.loads(
+        json.dumps(rows)
+    )

@@ -2,14 +2,13 @@
 
 import numpy as np
 import pytest
+from test_lq_env import realised_costs, varying_game
 
 from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.envs import BatchedLQGameEnv, LQGameParallelEnv
 from ilqg_envs.errors import ConfigError, GameDimensionError, InvalidActionError
 from ilqg_envs.scenarios import paper_linear_game
-
-from test_lq_env import realised_costs, varying_game
 
 
 def nash_actions(strategy, env, X):
@@ -29,7 +28,12 @@ def test_shapes_and_automatic_reset():
     for t in range(T):
         obs, rew, term, trunc, info = env.step(zero)
         assert rew.shape == (B, N) and term.shape == (B,) and trunc.shape == (B,)
-        assert not trunc.any() and term.all() == (t == T - 1) and term.any() == (t == T - 1) and info["t"] == t + 1
+        assert (
+            not trunc.any()
+            and term.all() == (t == T - 1)
+            and term.any() == (t == T - 1)
+            and info["t"] == t + 1
+        )
         for k in ("state_cost", "linear_cost", "input_cost", "clipped"):
             assert info[k].shape == (B, N)
     # the last step returned the first observation of the next episode, the final one in info
@@ -92,10 +96,10 @@ def test_copies_are_independent_of_num_envs_and_equal_the_parallel_env():
     par = LQGameParallelEnv(game, dtype=np.float64)
     par.np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence(5).spawn(2)[1]))
     rng = np.random.default_rng(0)
-    for episode in range(2):
+    for _episode in range(2):
         par.reset()
         np.testing.assert_allclose(par.state(), small.states[1], rtol=1e-12)
-        for t in range(game.T):
+        for _t in range(game.T):
             acts = [rng.standard_normal((2, m)) for m in game.input_dims]
             _, rew, _, _, info = small.step(acts)
             _, prew, *_ = par.step({a: u[1] for a, u in zip(par.possible_agents, acts)})
@@ -130,22 +134,51 @@ def test_constraint_values_and_clipping():
     np.testing.assert_array_equal(rew, rew_free)
     x = env.states
     np.testing.assert_array_equal(np.flatnonzero(info["constraint_due"]), [0, 1])
-    np.testing.assert_allclose(info["constraint_values"][:, :2],
-                               np.stack([0.5 - x[:, 0] + x[:, 1], 0.5 - x[:, 1] + x[:, 2]], 1), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        info["constraint_values"][:, :2],
+        np.stack([0.5 - x[:, 0] + x[:, 1], 0.5 - x[:, 1] + x[:, 2]], 1),
+        rtol=1e-12,
+        atol=1e-12,
+    )
     np.testing.assert_array_equal(info["constraint_values"][:, 2:], 0.0)
-    assert info["constraint_complete"].sum() == 2 and info["constraint_values"].shape == (B, 2 * game.T)
+    assert info["constraint_complete"].sum() == 2 and info["constraint_values"].shape == (
+        B,
+        2 * game.T,
+    )
 
 
-@pytest.mark.parametrize("actions,match", [
-    ([np.zeros((3, 1))] * 2, r"actions: expected 3 arrays \(one per agent\), found 2"),
-    ([np.zeros((3, 1)), np.zeros((2, 1)), np.zeros((3, 1))], r"actions\[1\]: expected shape \(3, 1\), found \(2, 1\)"),
-    ([np.zeros((3, 1)), np.zeros((3, 1)), np.full((3, 1), np.nan)], r"actions\[2\]: expected finite values, found nan at copy 0"),
-    ([np.zeros((3, 1)), "x", np.zeros((3, 1))], r"actions\[1\]: expected an array of real numbers"),
-    ({"agent_0": np.zeros((3, 1)), "agent_1": np.zeros((3, 1))}, r"actions: missing action for agent 'agent_2'"),
-    ({"agent_0": np.zeros((3, 1)), "agent_1": np.zeros((3, 1)), "agent_2": np.zeros((3, 1)), "z": 0},
-     r"actions: unknown agent 'z'"),
-    (5, r"actions: expected a sequence of 3 arrays"),
-])
+@pytest.mark.parametrize(
+    "actions,match",
+    [
+        ([np.zeros((3, 1))] * 2, r"actions: expected 3 arrays \(one per agent\), found 2"),
+        (
+            [np.zeros((3, 1)), np.zeros((2, 1)), np.zeros((3, 1))],
+            r"actions\[1\]: expected shape \(3, 1\), found \(2, 1\)",
+        ),
+        (
+            [np.zeros((3, 1)), np.zeros((3, 1)), np.full((3, 1), np.nan)],
+            r"actions\[2\]: expected finite values, found nan at copy 0",
+        ),
+        (
+            [np.zeros((3, 1)), "x", np.zeros((3, 1))],
+            r"actions\[1\]: expected an array of real numbers",
+        ),
+        (
+            {"agent_0": np.zeros((3, 1)), "agent_1": np.zeros((3, 1))},
+            r"actions: missing action for agent 'agent_2'",
+        ),
+        (
+            {
+                "agent_0": np.zeros((3, 1)),
+                "agent_1": np.zeros((3, 1)),
+                "agent_2": np.zeros((3, 1)),
+                "z": 0,
+            },
+            r"actions: unknown agent 'z'",
+        ),
+        (5, r"actions: expected a sequence of 3 arrays"),
+    ],
+)
 def test_bad_actions_raise_and_leave_the_state_unchanged(actions, match):
     env = BatchedLQGameEnv(paper_linear_game(), 3, seed=0, action_low=-1, action_high=1)
     twin = BatchedLQGameEnv(paper_linear_game(), 3, seed=0, action_low=-1, action_high=1)
@@ -163,21 +196,37 @@ def test_bad_actions_raise_and_leave_the_state_unchanged(actions, match):
 
 
 def test_out_of_bounds_without_clipping_raises_and_keeps_state():
-    env = BatchedLQGameEnv(paper_linear_game(), 2, seed=0, action_low=-1, action_high=1, clip_actions=False)
+    env = BatchedLQGameEnv(
+        paper_linear_game(), 2, seed=0, action_low=-1, action_high=1, clip_actions=False
+    )
     env.reset()
     x = env.states
-    with pytest.raises(InvalidActionError, match=r"actions\[0\]: expected values in \[-1.0, 1.0\], found 3.0 at copy 1"):
+    with pytest.raises(
+        InvalidActionError,
+        match=r"actions\[0\]: expected values in \[-1.0, 1.0\], found 3.0 at copy 1",
+    ):
         env.step([np.array([[0.0], [3.0]]), np.zeros((2, 1)), np.zeros((2, 1))])
     np.testing.assert_array_equal(env.states, x)
     assert env.t == 0
 
 
-@pytest.mark.parametrize("kwargs,err,match", [
-    (dict(num_envs=0), ConfigError, r"num_envs: expected an integer >= 1, found 0"),
-    (dict(num_envs=2, seed="s"), ConfigError, r"seed: expected an int or a numpy.random.SeedSequence, found 's'"),
-    (dict(num_envs=2, observation="rgb"), ConfigError, r"observation: expected one of"),
-    (dict(num_envs=2, dtype=np.int8), ConfigError, r"dtype: expected float32 or float64, found int8"),
-])
+@pytest.mark.parametrize(
+    "kwargs,err,match",
+    [
+        (dict(num_envs=0), ConfigError, r"num_envs: expected an integer >= 1, found 0"),
+        (
+            dict(num_envs=2, seed="s"),
+            ConfigError,
+            r"seed: expected an int or a numpy.random.SeedSequence, found 's'",
+        ),
+        (dict(num_envs=2, observation="rgb"), ConfigError, r"observation: expected one of"),
+        (
+            dict(num_envs=2, dtype=np.int8),
+            ConfigError,
+            r"dtype: expected float32 or float64, found int8",
+        ),
+    ],
+)
 def test_constructor_errors(kwargs, err, match):
     with pytest.raises(err, match=match):
         BatchedLQGameEnv(paper_linear_game(), **kwargs)
@@ -202,9 +251,22 @@ def test_onehot_and_state_only_observations():
 def test_bench_envs_quick_smoke():
     from baselines.experiments import bench_envs
 
-    res = bench_envs.main(["--quick", "--only", "ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "batched",
-                       "--batch", "16"])
-    assert set(res) == {"ilqg/LinearGaussian-v0", "ilqg/UnicycleRobots-v0", "BatchedLQGameEnv(paper, num_envs=16)"}
+    res = bench_envs.main(
+        [
+            "--quick",
+            "--only",
+            "ilqg/LinearGaussian-v0",
+            "ilqg/UnicycleRobots-v0",
+            "batched",
+            "--batch",
+            "16",
+        ]
+    )
+    assert set(res) == {
+        "ilqg/LinearGaussian-v0",
+        "ilqg/UnicycleRobots-v0",
+        "BatchedLQGameEnv(paper, num_envs=16)",
+    }
     assert all(isinstance(v, float) and v > 0 for v in res.values())
 
 
@@ -213,9 +275,14 @@ def test_rows_coupling_several_times_match_the_realised_states():
 
     base = paper_linear_game(constrained=False, horizon=6)
     C = np.zeros((2, 6, 3))
-    C[0, 1], C[0, 4] = (1.0, 0.0, 0.0), (0.0, 2.0, 0.0)  # x^1_2 + 2 x^2_5 - 1 <= 0, complete at step 4
+    C[0, 1], C[0, 4] = (
+        (1.0, 0.0, 0.0),
+        (0.0, 2.0, 0.0),
+    )  # x^1_2 + 2 x^2_5 - 1 <= 0, complete at step 4
     C[1, 0] = (0.0, 0.0, -1.0)
-    env = BatchedLQGameEnv(base.replace(constraints=SharedConstraints(C, np.array([-1.0, 0.25]))), 3, seed=0)
+    env = BatchedLQGameEnv(
+        base.replace(constraints=SharedConstraints(C, np.array([-1.0, 0.25]))), 3, seed=0
+    )
     env.reset()
     X = [env.states]
     infos = []
@@ -225,4 +292,6 @@ def test_rows_coupling_several_times_match_the_realised_states():
         X.append(info.get("final_state", env.states))
     assert [list(np.flatnonzero(i["constraint_due"])) for i in infos] == [[1], [], [], [], [0], []]
     np.testing.assert_allclose(infos[0]["constraint_values"][:, 1], 0.25 - X[1][:, 2], rtol=1e-12)
-    np.testing.assert_allclose(infos[4]["constraint_values"][:, 0], X[2][:, 0] + 2 * X[5][:, 1] - 1.0, rtol=1e-12)
+    np.testing.assert_allclose(
+        infos[4]["constraint_values"][:, 0], X[2][:, 0] + 2 * X[5][:, 1] - 1.0, rtol=1e-12
+    )

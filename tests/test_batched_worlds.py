@@ -21,7 +21,9 @@ def test_each_copy_steps_like_the_single_env(env_id):
     B, seed = 3, 11
     kw = KW.get(env_id, {})
     benv = make_batched(env_id, B, seed=seed, **kw)
-    assert isinstance(benv, BatchedWorldEnv if BATCHED_KINDS[env_id] != "linear" else BatchedLQGameEnv)
+    assert isinstance(
+        benv, BatchedWorldEnv if BATCHED_KINDS[env_id] != "linear" else BatchedLQGameEnv
+    )
     singles = []
     for b in range(B):
         e = ig.make(env_id, dtype=np.float64, **kw)
@@ -34,7 +36,7 @@ def test_each_copy_steps_like_the_single_env(env_id):
         np.testing.assert_allclose(obs_b[b], obs_s[b]["agent_0"], rtol=1e-12, atol=1e-12)
     rng = np.random.default_rng(0)
     T = benv.T
-    for step in range(T + 3):  # across the automatic reset
+    for _step in range(T + 3):  # across the automatic reset
         acts = [0.3 * rng.standard_normal((B, m)) for m in benv.game.input_dims]
         if BATCHED_KINDS[env_id] != "linear":  # absolute inputs near the reference
             ref = benv.scenario.reference_inputs[benv.t]
@@ -42,10 +44,14 @@ def test_each_copy_steps_like_the_single_env(env_id):
         obs_b, rew_b, term_b, _, info = benv.step(acts)  # the game ends at T: a termination
         for b, e in enumerate(singles):
             o, r, te, _, _ = e.step({a: acts[i][b] for i, a in enumerate(e.possible_agents)})
-            np.testing.assert_allclose([r[a] for a in e.possible_agents], rew_b[b], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(
+                [r[a] for a in e.possible_agents], rew_b[b], rtol=1e-9, atol=1e-9
+            )
             assert te["agent_0"] == term_b[b]
             if te["agent_0"]:
-                np.testing.assert_allclose(info["final_observation"][b], o["agent_0"], rtol=1e-10, atol=1e-10)
+                np.testing.assert_allclose(
+                    info["final_observation"][b], o["agent_0"], rtol=1e-10, atol=1e-10
+                )
                 o = e.reset()[0]
             np.testing.assert_allclose(obs_b[b], o["agent_0"], rtol=1e-10, atol=1e-10)
 
@@ -71,5 +77,9 @@ def test_the_batched_car_step_equals_the_general_rk4_of_the_scenario():
 
     rng = np.random.default_rng(0)
     s, u = rng.normal(size=(7, 3, 4)), rng.normal(size=(7, 3, 2))
-    np.testing.assert_allclose(unicycle_rk4_batched(s.reshape(7, 12), u.reshape(7, 6), 0.2, 3),
-                               rk4_step(s, u, 0.2).reshape(7, 12), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        unicycle_rk4_batched(s.reshape(7, 12), u.reshape(7, 6), 0.2, 3),
+        rk4_step(s, u, 0.2).reshape(7, 12),
+        rtol=1e-12,
+        atol=1e-12,
+    )

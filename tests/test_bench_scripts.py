@@ -26,13 +26,27 @@ def test_per_player_loop_solver_is_an_independent_nash_solver():
 
     game = random_game(3, 4, [1, 2, 1], 6, seed=3)
     K, a = bench_core.solve_nash_loop(game)
-    strategy = AffineStrategy([np.stack([K[t][i] for t in range(game.T)]) for i in range(3)],
-                              [np.stack([a[t][i] for t in range(game.T)]) for i in range(3)])
-    assert np.abs(il.nash_gap(game, strategy)).max() < 1e-9 * np.abs(il.expected_costs(game, strategy)).max()
+    strategy = AffineStrategy(
+        [np.stack([K[t][i] for t in range(game.T)]) for i in range(3)],
+        [np.stack([a[t][i] for t in range(game.T)]) for i in range(3)],
+    )
+    assert (
+        np.abs(il.nash_gap(game, strategy)).max()
+        < 1e-9 * np.abs(il.expected_costs(game, strategy)).max()
+    )
     assert bench_core.loop_agrees(game, il.solve_nash(game).strategy) < 1e-9
 
 
 def test_bench_envs_dict_loop_is_measured_beside_the_envs(tmp_path):
-    res = bench_envs.main(["--quick", "--only", "ilqg/LinearGaussian-v0", "dict-loop", "--json", str(tmp_path / "e.json")])
+    res = bench_envs.main(
+        [
+            "--quick",
+            "--only",
+            "ilqg/LinearGaussian-v0",
+            "dict-loop",
+            "--json",
+            str(tmp_path / "e.json"),
+        ]
+    )
     assert set(res) == {"ilqg/LinearGaussian-v0", "dict-loop (bare Python loop, paper's game)"}
     assert json.loads((tmp_path / "e.json").read_text())["results"] == res

@@ -36,8 +36,19 @@ def test_envs_solve_identify(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "generalized Nash equilibrium" in out and "Nash gap" in out
     s = il.load_strategy(tmp_path / "s.npz")
-    assert main(["identify", str(tmp_path / "g.json"), "--strategy", str(tmp_path / "s.npz"),
-                 "--out", str(tmp_path / "id.npz")]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                str(tmp_path / "g.json"),
+                "--strategy",
+                str(tmp_path / "s.npz"),
+                "--out",
+                str(tmp_path / "id.npz"),
+            ]
+        )
+        == 0
+    )
     ident_game = il.load_game(tmp_path / "id.npz")
     again = il.solve_gne(ident_game).strategy
     np.testing.assert_allclose(again.K_all, s.K_all, rtol=1e-6, atol=1e-9)
@@ -59,7 +70,17 @@ def _subparsers(parser):
 def test_every_option_has_help_that_shows_its_default():
     parser = cli.build_parser()
     subs = _subparsers(parser)
-    assert {"demo", "solve", "identify", "reproduce", "train", "evaluate", "bench", "tables", "envs"} <= set(subs)
+    assert {
+        "demo",
+        "solve",
+        "identify",
+        "reproduce",
+        "train",
+        "evaluate",
+        "bench",
+        "tables",
+        "envs",
+    } <= set(subs)
     for name, sub in subs.items():
         text = sub.format_help()
         for action in sub._actions:
@@ -67,14 +88,25 @@ def test_every_option_has_help_that_shows_its_default():
                 continue
             assert action.help, f"ilqg {name} {action.dest}: no help text"
             if action.option_strings:
-                want = "(required)" if action.required else \
-                    "(default: none)" if action.default is None else f"(default: {action.default})"
-                assert f"{' '.join(action.help.split())} {want}" in " ".join(text.split()), f"ilqg {name} {action.dest}"
+                want = (
+                    "(required)"
+                    if action.required
+                    else "(default: none)"
+                    if action.default is None
+                    else f"(default: {action.default})"
+                )
+                assert f"{' '.join(action.help.split())} {want}" in " ".join(text.split()), (
+                    f"ilqg {name} {action.dest}"
+                )
 
 
 def test_tables_runs_baselines_tables_with_the_remaining_arguments(monkeypatch, capsys):
     calls = []
-    monkeypatch.setitem(sys.modules, "baselines.tables", types.SimpleNamespace(main=lambda argv: calls.append(argv) or 0))
+    monkeypatch.setitem(
+        sys.modules,
+        "baselines.tables",
+        types.SimpleNamespace(main=lambda argv: calls.append(argv) or 0),
+    )
     assert main(["tables", "--out", "x.md", "--quick"]) == 0
     assert calls == [["--out", "x.md", "--quick"]]
     monkeypatch.setitem(sys.modules, "baselines.tables", None)  # an installation without the module
@@ -85,7 +117,9 @@ def test_tables_runs_baselines_tables_with_the_remaining_arguments(monkeypatch, 
 def test_evaluation_episodes_draw_independent_seeds():
     a, b = episode_seeds(0, 100), episode_seeds(5, 100)
     assert len(set(a.tolist())) == 100 and not set(a.tolist()) & set(b.tolist())
-    np.testing.assert_array_equal(episode_seeds(0, 10), a[:10])  # a prefix does not depend on the count
+    np.testing.assert_array_equal(
+        episode_seeds(0, 10), a[:10]
+    )  # a prefix does not depend on the count
     env = il.make("ilqg/LinearGaussian-v0", constrained=False)
     pol = StrategyPolicy(game_view(env))
     e0, e5 = run_episodes(env, pol, 20, seed=0), run_episodes(env, pol, 20, seed=5)
@@ -107,11 +141,32 @@ def test_evaluate_names_its_reference_and_the_reason_for_a_missing_figure(capsys
     assert code == 0
     assert "generalized Nash equilibrium of the env's constrained game" in out
     assert "ignores the shared constraints" in out and "--env-kwarg constrained=false" in out
-    assert "Nash gap (affine fit) n/a: the affine fit needs at least n + 2 = 5 episodes, found 3" in out
+    assert (
+        "Nash gap (affine fit) n/a: the affine fit needs at least n + 2 = 5 episodes, found 3"
+        in out
+    )
     # the unconstrained game through repeated --env-kwarg: the reference is the exact Nash return
-    code, out, _ = _run(["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained=false",
-                         "--env-kwarg", "horizon=10", "--episodes", "20", "--seed", "5"], capsys)
-    assert code == 0 and "feedback Nash equilibrium of the env's game, exact" in out and "n/a" not in out
+    code, out, _ = _run(
+        [
+            "evaluate",
+            "--env",
+            "ilqg/LinearGaussian-v0",
+            "--env-kwarg",
+            "constrained=false",
+            "--env-kwarg",
+            "horizon=10",
+            "--episodes",
+            "20",
+            "--seed",
+            "5",
+        ],
+        capsys,
+    )
+    assert (
+        code == 0
+        and "feedback Nash equilibrium of the env's game, exact" in out
+        and "n/a" not in out
+    )
     game = paper_linear_game(constrained=False, horizon=10)
     J = il.expected_costs(game, il.solve_nash(game).strategy)
     for i in range(3):
@@ -121,18 +176,48 @@ def test_evaluate_names_its_reference_and_the_reason_for_a_missing_figure(capsys
         assert abs(ret - nash_ret) < 4 * se
 
 
-def test_train_uses_a_progress_bar_without_rich_and_its_model_evaluates(tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "rich", None)  # SB3's own progress bar needs rich: must not be used
+def test_train_uses_a_progress_bar_without_rich_and_its_model_evaluates(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setitem(
+        sys.modules, "rich", None
+    )  # SB3's own progress bar needs rich: must not be used
     out = tmp_path / "runs" / "train"
-    code, stdout, err = _run(["train", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained=false",
-                              "--mode", "shared", "--timesteps", "600", "--out", str(out)], capsys)
+    code, stdout, err = _run(
+        [
+            "train",
+            "--env",
+            "ilqg/LinearGaussian-v0",
+            "--env-kwarg",
+            "constrained=false",
+            "--mode",
+            "shared",
+            "--timesteps",
+            "600",
+            "--out",
+            str(out),
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert "step" in err  # the tqdm bar
     assert (out / "ppo_shared.zip").is_file() and (out / "ppo_shared.json").is_file()
     assert (out / "logs" / "progress.csv").is_file()
     assert [p.name for p in (tmp_path / "runs").iterdir()] == ["train"]  # no temporary folder left
-    code, stdout, err = _run(["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "constrained=false",
-                              "--policy", str(out / "ppo_shared.zip"), "--episodes", "5"], capsys)
+    code, stdout, err = _run(
+        [
+            "evaluate",
+            "--env",
+            "ilqg/LinearGaussian-v0",
+            "--env-kwarg",
+            "constrained=false",
+            "--policy",
+            str(out / "ppo_shared.zip"),
+            "--episodes",
+            "5",
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert all(f"agent_{i}" in stdout for i in range(3))
 
@@ -148,13 +233,27 @@ def test_train_failing_half_way_leaves_nothing_behind(tmp_path, monkeypatch, cap
         raise RuntimeError("killed half-way")
 
     monkeypatch.setattr(agents, "train_shared", half_then_fail)
-    out = tmp_path / "train" if previous else tmp_path / "runs" / "train"  # runs/ made by the command
+    out = (
+        tmp_path / "train" if previous else tmp_path / "runs" / "train"
+    )  # runs/ made by the command
     if previous:  # an earlier run's files stay as they were
         out.mkdir()
         (out / "ppo_shared.zip").write_bytes(b"earlier run")
     with pytest.raises(RuntimeError, match="killed half-way"):
-        main(["train", "--env", "ilqg/LinearGaussian-v0", "--mode", "shared", "--timesteps", "10",
-              "--no-progress", "--out", str(out)])
+        main(
+            [
+                "train",
+                "--env",
+                "ilqg/LinearGaussian-v0",
+                "--mode",
+                "shared",
+                "--timesteps",
+                "10",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
+        )
     left = sorted(p.name for p in tmp_path.iterdir())
     if previous:
         assert left == ["train"] and sorted(p.name for p in out.iterdir()) == ["ppo_shared.zip"]
@@ -169,8 +268,13 @@ def test_os_errors_during_work_end_in_one_line(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(il, "save_strategy", no_space)
     il.save_game(tmp_path / "g.npz", paper_linear_game(seed=1, constrained=False))
-    code, _, err = _run(["solve", str(tmp_path / "g.npz"), "--out", str(tmp_path / "s.npz")], capsys)
-    assert code == 2 and err.strip() == f"ilqg solve: error: No space left on device: {tmp_path / 's.npz'}"
+    code, _, err = _run(
+        ["solve", str(tmp_path / "g.npz"), "--out", str(tmp_path / "s.npz")], capsys
+    )
+    assert (
+        code == 2
+        and err.strip() == f"ilqg solve: error: No space left on device: {tmp_path / 's.npz'}"
+    )
 
 
 def test_report_links_everything_inlines_only_summaries_and_has_headlines(tmp_path):
@@ -182,19 +286,36 @@ def test_report_links_everything_inlines_only_summaries_and_has_headlines(tmp_pa
     (a / "logs" / "agent_0").mkdir(parents=True)
     (a / "fig.png").write_bytes(b"png")
     (a / "summary.csv").write_text("# meta\nk,v\nx,1.5\n")
-    (a / "wide.csv").write_text(",".join(f"c{i}" for i in range(12)) + "\n" + ",".join("1" * 12) + "\n")
+    (a / "wide.csv").write_text(
+        ",".join(f"c{i}" for i in range(12)) + "\n" + ",".join("1" * 12) + "\n"
+    )
     (a / "long.csv").write_text("k\n" + "\n".join(str(i) for i in range(40)) + "\n")
-    (a / "logs" / "agent_0" / "progress.csv").write_text("time/total_timesteps,rollout/ep_rew_mean\n256,-3.25\n")
-    (a / "a.json").write_text(json.dumps({"headline": {"slope": 2.5, "table": {"s1": {"eps": 0.1}}}}))
+    (a / "logs" / "agent_0" / "progress.csv").write_text(
+        "time/total_timesteps,rollout/ep_rew_mean\n256,-3.25\n"
+    )
+    (a / "a.json").write_text(
+        json.dumps({"headline": {"slope": 2.5, "table": {"s1": {"eps": 0.1}}}})
+    )
     b = tmp_path / "b"
     b.mkdir()
     (b / "b.json").write_text(json.dumps({"rows": [{"agent": "agent_0", "return_mean": -2.0}]}))
-    report = write_report(tmp_path, [("a", "part a"), ("b", "part b"), ("c", "not run")]).read_text()
+    report = write_report(
+        tmp_path, [("a", "part a"), ("b", "part b"), ("c", "not run")]
+    ).read_text()
     links = set(re.findall(r"\]\(([^)]+)\)", report))
-    assert {"a/fig.png", "a/summary.csv", "a/wide.csv", "a/long.csv", "a/logs/agent_0/progress.csv",
-            "a/a.json", "b/b.json"} <= links
+    assert {
+        "a/fig.png",
+        "a/summary.csv",
+        "a/wide.csv",
+        "a/long.csv",
+        "a/logs/agent_0/progress.csv",
+        "a/a.json",
+        "b/b.json",
+    } <= links
     assert "| x | 1.5 |" in report  # the small summary inlined
-    assert "| c0 |" not in report and "| 39 |" not in report and "-3.25" not in report  # not wide/long/logs
+    assert (
+        "| c0 |" not in report and "| 39 |" not in report and "-3.25" not in report
+    )  # not wide/long/logs
     assert "- slope: 2.5" in report and "| s1 | 0.1 |" in report and "| agent_0 | -2 |" in report
     assert "## c: not run" in report and "(no results written)" in report
 
@@ -209,8 +330,19 @@ def test_reproduce_all_quick_writes_a_report_linking_every_figure(tmp_path, caps
     linked = set(re.findall(r"\]\(([^)]+)\)", report))
     assert set(pngs) <= linked and set(csvs) <= linked
     sections = re.split(r"^## ", report, flags=re.M)[1:]
-    parts = ("constrained", "intersection", "robots", "baselines", "transfer-baselines", "example1", "authors-fig5",
-             "rl-search", "rl-benchmark", "rl-transfer", "irl-benchmark")
+    parts = (
+        "constrained",
+        "intersection",
+        "robots",
+        "baselines",
+        "transfer-baselines",
+        "example1",
+        "authors-fig5",
+        "rl-search",
+        "rl-benchmark",
+        "rl-transfer",
+        "irl-benchmark",
+    )
     assert [s.split(":")[0] for s in sections] == list(parts)
     for s in sections:
         assert "Headline numbers" in s, s[:200]

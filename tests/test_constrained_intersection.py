@@ -46,7 +46,10 @@ def test_configuration(sc):
     g = sc.game
     assert g.is_constrained and g.constraints.n_constraints == 3 * 50
     assert sc.config.proximity_weight == 0.0  # the soft collision cost is off by default
-    assert intersection_scenario(constrained=True, proximity_weight=100.0).config.proximity_weight == 100.0
+    assert (
+        intersection_scenario(constrained=True, proximity_weight=100.0).config.proximity_weight
+        == 100.0
+    )
     assert intersection_scenario().config.proximity_weight == 500.0
     check_bounded_below(g)
     nz = np.abs(g.constraints.C).sum(axis=2) > 0  # (O, T): row p T + k acts on x_{k+1} only
@@ -76,7 +79,7 @@ def test_rows_are_the_tightened_halfplane_of_the_position_difference(sc):
         for p, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
             a = np.zeros(12)
             nv = (lin[k, i] - lin[k, j]) / np.linalg.norm(lin[k, i] - lin[k, j])
-            a[4 * i: 4 * i + 2], a[4 * j: 4 * j + 2] = nv, -nv
+            a[4 * i : 4 * i + 2], a[4 * j : 4 * j + 2] = nv, -nv
             sig[p, k] = np.sqrt(a @ S @ a)
     want = norm.ppf(1 - DELTA) * sig.reshape(-1) - _margins(sc, sc.to_absolute(slice(None), mean_z))
     np.testing.assert_allclose(vals, want, atol=1e-9)
@@ -87,7 +90,9 @@ def test_equilibrium_gains_do_not_depend_on_the_dual(sc, gne):
     st = solve_nash(sc.game.replace(constraints=None)).strategy
     np.testing.assert_allclose(gne.strategy.K_all, st.K_all, atol=1e-9 * np.abs(st.K_all).max())
     assert np.any(gne.active) and np.all(gne.lam[gne.active] > 0)
-    assert gne.feasibility_residual < 1e-6 and gne.complementarity_residual < 1e-6 * max(1.0, gne.lam.max())
+    assert gne.feasibility_residual < 1e-6 and gne.complementarity_residual < 1e-6 * max(
+        1.0, gne.lam.max()
+    )
 
 
 def _linear_rollouts(game, strategy, R, seed):
@@ -153,9 +158,13 @@ def test_nonlinear_env_reports_the_same_constraints_on_game_coordinates(sc):
         due = info["agent_0"]["constraint_due"]
         vals[due] = info["agent_0"]["constraint_values"][due]
     x = env.trajectory()[0]  # absolute
-    np.testing.assert_allclose(vals, sc.game.constraints.values(sc.to_deviation(slice(None), x)), atol=1e-9)
+    np.testing.assert_allclose(
+        vals, sc.game.constraints.values(sc.to_deviation(slice(None), x)), atol=1e-9
+    )
     # and they are the tightened halfplane margins of the realised positions
-    np.testing.assert_allclose(vals, sc.chance.quantile * sc.chance.sigma.reshape(-1) - _margins(sc, x), atol=1e-9)
+    np.testing.assert_allclose(
+        vals, sc.chance.quantile * sc.chance.sigma.reshape(-1) - _margins(sc, x), atol=1e-9
+    )
 
 
 def test_example1_experiment_recovers_the_active_rows_and_lambda(tmp_path):
@@ -168,13 +177,22 @@ def test_example1_experiment_recovers_the_active_rows_and_lambda(tmp_path):
     from baselines.experiments.reproduce_example1 import main
 
     s = main(["--quick", "--out", str(tmp_path)])
-    assert (tmp_path / "example1.png").stat().st_size > 10_000 and (tmp_path / "lambda.csv").exists()
-    assert json.loads((tmp_path / "example1.json").read_text())["summary"]["active_rows"] == s["active_rows"]
+    assert (tmp_path / "example1.png").stat().st_size > 10_000 and (
+        tmp_path / "lambda.csv"
+    ).exists()
+    assert (
+        json.loads((tmp_path / "example1.json").read_text())["summary"]["active_rows"]
+        == s["active_rows"]
+    )
     assert s["active_match"] and len(s["active_rows"]) >= 1
     assert s["lambda_rel_error"] < 1e-6 and s["structured_residual"] < 1e-9
     w, tw = np.array(s["weights"]), np.array(s["true_weights"])
-    np.testing.assert_allclose(w[:, :5], tw[:, :5], rtol=1e-6)  # goal and speed weights (the wall term is
-    np.testing.assert_allclose(w[2, 5], tw[2, 5], rtol=1e-6)   # active for car 3 only, so only its weight shows)
+    np.testing.assert_allclose(
+        w[:, :5], tw[:, :5], rtol=1e-6
+    )  # goal and speed weights (the wall term is
+    np.testing.assert_allclose(
+        w[2, 5], tw[2, 5], rtol=1e-6
+    )  # active for car 3 only, so only its weight shows)
     assert s["turned_by_constraint_structured"] == s["turned_by_constraint_true"]
     assert s["identify_success"]
     assert s["violation_linear_max"] <= s["delta"] + 4 * s["violation_se"]

@@ -17,7 +17,9 @@ def cited_sections(text: str):
     """Section names quoted (capitalised, in double quotes) right after a docs/derivations.md mention."""
     out = []
     for m in re.finditer(r"docs/derivations\.md", text):
-        window = re.sub(r"\s*\n\s*#?\s*|\s+", " ", text[m.end(): m.end() + 300])  # comment lines joined
+        window = re.sub(
+            r"\s*\n\s*#?\s*|\s+", " ", text[m.end() : m.end() + 300]
+        )  # comment lines joined
         for q in re.findall(r'"([A-Z][^"]*)"', window.split("docs/derivations.md")[0]):
             out.append(q)
     return out
@@ -43,7 +45,15 @@ def test_the_checker_sees_a_missing_section():
 
 def test_the_document_stands_on_its_own():
     text = DOC.read_text()
-    for needle in ("/work/", "shared/", "PAPER_NOTES", "DESIGN.md", "SCENARIOS.md", "\\label", "eq:"):
+    for needle in (
+        "/work/",
+        "shared/",
+        "PAPER_NOTES",
+        "DESIGN.md",
+        "SCENARIOS.md",
+        "\\label",
+        "eq:",
+    ):
         assert needle not in text, needle
     # cited by printed numbers
     assert re.search(r"eq\. \(\d+\)", text) and "(17)" in text and "(12)" in text
@@ -59,5 +69,7 @@ def test_the_core_cites_printed_equation_numbers_not_latex_labels():
             for m in LABEL_CITATION.finditer(line):
                 bad.append(f"{path.relative_to(ROOT)}:{n}: {m.group(0)}")
     assert not bad, "\n".join(bad)
-    assert LABEL_CITATION.search("as eq. (uniformNormB) says") and LABEL_CITATION.search("eq. LCPdual")
+    assert LABEL_CITATION.search("as eq. (uniformNormB) says") and LABEL_CITATION.search(
+        "eq. LCPdual"
+    )
     assert not LABEL_CITATION.search("eq. (14) and eqs. (11) and (12)")

@@ -21,17 +21,45 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     out = tmp_path_factory.mktemp("site")
-    env = dict(os.environ, NO_MKDOCS_2_WARNING="1", DISABLE_MKDOCS_2_WARNING="true",
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
-                        "-d", str(out)], capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    env = dict(
+        os.environ,
+        NO_MKDOCS_2_WARNING="1",
+        DISABLE_MKDOCS_2_WARNING="true",
+        PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    )
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mkdocs",
+            "build",
+            "--strict",
+            "-f",
+            str(ROOT / "mkdocs.yml"),
+            "-d",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-5000:]
     return out
 
@@ -54,7 +82,9 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
 @pytest.fixture(scope="module")
 def browser():
     playwright = pytest.importorskip("playwright.sync_api")
-    assert Path(CHROMIUM).exists(), f"headless Chromium expected at {CHROMIUM} (Debian package 'chromium')"
+    assert Path(CHROMIUM).exists(), (
+        f"headless Chromium expected at {CHROMIUM} (Debian package 'chromium')"
+    )
     with playwright.sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
         yield b
@@ -81,7 +111,9 @@ def test_every_env_page_shows_its_gif(site, server, browser):
         page.wait_for_function("img => img.complete", arg=img.element_handle(), timeout=10_000)
         width = img.evaluate("img => img.naturalWidth")
         shown = img.evaluate("img => img.getBoundingClientRect().width")
-        assert width > 100 and shown > 100, f"{env_id}: GIF not shown (natural {width}, on page {shown})"
+        assert width > 100 and shown > 100, (
+            f"{env_id}: GIF not shown (natural {width}, on page {shown})"
+        )
         gif = Image.open(site / "envs" / f"{name}.gif")
         assert gif.n_frames >= 10, f"{env_id}: {gif.n_frames} frames, expected an animated episode"
         # the page lists the info keys read off a real env
@@ -94,12 +126,19 @@ def test_api_pages_list_the_public_functions(server, browser):
 
     page = browser.new_page()
     page.goto(f"{server}/api/ilqg_envs.html")
-    public = [n for n in ilqg_envs.__all__ if not n.startswith("_") and n not in ("errors", "__version__")
-              and n not in ilqg_envs.__dict__.get("_LAZY", {})]
+    public = [
+        n
+        for n in ilqg_envs.__all__
+        if not n.startswith("_")
+        and n not in ("errors", "__version__")
+        and n not in ilqg_envs.__dict__.get("_LAZY", {})
+    ]
     missing = [n for n in public if page.locator(f'[id="ilqg_envs.{n}"]').count() == 0]
     assert not missing, f"API page misses {missing}"
     page.goto(f"{server}/api/index.html")
-    links = page.locator("article a[href$='.html']").evaluate_all("els => els.map(e => e.textContent)")
+    links = page.locator("article a[href$='.html']").evaluate_all(
+        "els => els.map(e => e.textContent)"
+    )
     for mod in ("ilqg_envs.envs.lq_env", "ilqg_envs.wrappers.perturbation", "ilqg_envs.scenarios"):
         assert mod in links, f"API index misses {mod}"
     page.close()
@@ -111,7 +150,8 @@ def test_no_page_has_a_broken_image(site, server, browser):
     for html in sorted(site.glob("*.html")):
         page.goto(f"{server}/{html.name}")
         for src in page.locator("article img").evaluate_all(
-                "els => els.filter(e => e.complete && e.naturalWidth === 0).map(e => e.src)"):
+            "els => els.filter(e => e.complete && e.naturalWidth === 0).map(e => e.src)"
+        ):
             broken.append(f"{html.name}: {src}")
     page.close()
     assert not broken, broken

@@ -61,7 +61,9 @@ def test_infos_and_observations_keep_their_layout_for_the_whole_episode(env_id):
             assert space.contains(obs[a]), (t, a, obs[a])
         if t:
             done = t == env.T
-            assert all(term.values()) == done and any(term.values()) == done  # the horizon terminates
+            assert (
+                all(term.values()) == done and any(term.values()) == done
+            )  # the horizon terminates
             assert not any(trunc.values())
     assert env.agents == []
     env.close()
@@ -118,7 +120,10 @@ def test_car_bounds_are_the_actuator_limits_in_either_coordinates():
 
 # --- the equilibrium is never clipped by the default bounds --------------------------------------------------
 
-@pytest.mark.parametrize("env_id", ["ilqg/LinearGaussian-v0", "ilqg/RandomLQGame-v0", "ilqg/IntersectionLinear-v0"])
+
+@pytest.mark.parametrize(
+    "env_id", ["ilqg/LinearGaussian-v0", "ilqg/RandomLQGame-v0", "ilqg/IntersectionLinear-v0"]
+)
 def test_linear_games_equilibrium_is_never_clipped_over_many_episodes(env_id):
     env = make(env_id)
     game = env.game
@@ -139,8 +144,14 @@ def test_linear_games_equilibrium_is_never_clipped_over_many_episodes(env_id):
     assert n_steps == B * game.T
 
 
-@pytest.mark.parametrize("env_id, episodes", [("ilqg/IntersectionNonlinear-v0", 40), ("ilqg/UnicycleRobots-v0", 40),
-                                              ("ilqg/IntersectionHighway-v0", 2)])
+@pytest.mark.parametrize(
+    "env_id, episodes",
+    [
+        ("ilqg/IntersectionNonlinear-v0", 40),
+        ("ilqg/UnicycleRobots-v0", 40),
+        ("ilqg/IntersectionHighway-v0", 2),
+    ],
+)
 def test_nonlinear_envs_equilibrium_is_never_clipped(env_id, episodes):
     env = make(env_id)
     policy = StrategyPolicy(game_view(env))
@@ -154,10 +165,13 @@ def test_nonlinear_envs_equilibrium_is_never_clipped(env_id, episodes):
 
 # --- copies draw their own noise -----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("how", ["deepcopy", "cloudpickle"])
 @pytest.mark.parametrize("env_id", ALL_IDS)
 def test_copies_do_not_share_random_streams(env_id, how):
-    clone = copy.deepcopy if how == "deepcopy" else (lambda e: cloudpickle.loads(cloudpickle.dumps(e)))
+    clone = (
+        copy.deepcopy if how == "deepcopy" else (lambda e: cloudpickle.loads(cloudpickle.dumps(e)))
+    )
     env, twin = make(env_id), make(env_id)
     env.reset(seed=3)
     twin.reset(seed=3)
@@ -166,7 +180,9 @@ def test_copies_do_not_share_random_streams(env_id, how):
         twin.action_space(a).seed(9)
     c1, c2 = clone(env), clone(env)
     o, o_twin, o1, o2 = env.reset()[0], twin.reset()[0], c1.reset()[0], c2.reset()[0]
-    np.testing.assert_array_equal(o["agent_0"], o_twin["agent_0"])  # copying left the original's stream alone
+    np.testing.assert_array_equal(
+        o["agent_0"], o_twin["agent_0"]
+    )  # copying left the original's stream alone
     for a, b in ((o, o1), (o, o2), (o1, o2)):
         assert not np.array_equal(a["agent_0"], b["agent_0"])
     s, s1 = env.action_space("agent_0").sample(), c1.action_space("agent_0").sample()
@@ -188,6 +204,7 @@ def test_batched_env_copies_draw_their_own_noise():
 
 
 # --- the registry without PettingZoo's ----------------------------------------------------------------------
+
 
 def test_make_falls_back_to_the_entry_points_without_a_pettingzoo_registry(monkeypatch):
     monkeypatch.setattr(registry, "HAS_PETTINGZOO_REGISTRY", False)

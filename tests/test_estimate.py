@@ -8,7 +8,11 @@ the identified costs reproduce, shrink like n^{-1/2}.
 import numpy as np
 import pytest
 
-from ilqg_envs.core.estimate import estimate_strategy, identify_from_demonstrations, sample_demonstrations
+from ilqg_envs.core.estimate import (
+    estimate_strategy,
+    identify_from_demonstrations,
+    sample_demonstrations,
+)
 from ilqg_envs.core.game import LQGame
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import reproduction_errors
@@ -80,7 +84,9 @@ def test_too_few_or_degenerate_demonstrations():
     game = random_game(2, 3, 1, 4, seed=1)
     strat = solve_nash(game).strategy
     X, U = sample_demonstrations(game, strat, 3, seed=0)
-    with pytest.raises(InsufficientDataError, match=r"3 trajectories .* n = 3 states .* at least n \+ 1 = 4"):
+    with pytest.raises(
+        InsufficientDataError, match=r"3 trajectories .* n = 3 states .* at least n \+ 1 = 4"
+    ):
         estimate_strategy(X, U)
     # a deterministic x_0 (Sigma0 = 0): the regressor is rank one at t = 0
     det = LQGame(game.dynamics.replace(Sigma0=np.zeros((3, 3))), game.costs)
@@ -91,12 +97,18 @@ def test_too_few_or_degenerate_demonstrations():
 
 def test_bad_shapes_and_values():
     X = np.zeros((10, 5, 3))
-    with pytest.raises(GameDimensionError, match=r"inputs\[1\]: expected shape \(10, 4, m_1\), found \(10, 3, 1\)"):
+    with pytest.raises(
+        GameDimensionError, match=r"inputs\[1\]: expected shape \(10, 4, m_1\), found \(10, 3, 1\)"
+    ):
         estimate_strategy(X, [np.zeros((10, 4, 1)), np.zeros((10, 3, 1))])
     with pytest.raises(GameDimensionError, match=r"states: expected shape \(n_traj, T\+1, n\)"):
         estimate_strategy(np.zeros((10, 3)), [np.zeros((10, 2, 1))])
     X[2, 1, 0] = np.nan
-    with pytest.raises(InvalidGameError, match=r"states: expected finite values, found nan at index \(2, 1, 0\)"):
+    with pytest.raises(
+        InvalidGameError, match=r"states: expected finite values, found nan at index \(2, 1, 0\)"
+    ):
         estimate_strategy(X, [np.zeros((10, 4, 1))])
     with pytest.raises(InvalidGameError, match="input_noise: expected a finite number >= 0"):
-        sample_demonstrations(paper_linear_game(0), solve_gne(paper_linear_game(0)).strategy, 5, input_noise=-1.0)
+        sample_demonstrations(
+            paper_linear_game(0), solve_gne(paper_linear_game(0)).strategy, 5, input_noise=-1.0
+        )

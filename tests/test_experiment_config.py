@@ -9,9 +9,23 @@ import pytest
 from baselines.config import BenchConfig, ConfigBase, ExperimentConfig, build_parser
 from ilqg_envs.errors import ConfigError
 
-MODULES = ["reproduce_constrained", "reproduce_intersection", "reproduce_robots", "benchmark_reward_recovery",
-           "benchmark_transfer", "bench_core", "bench_inverse", "bench_envs", "bench_transfer", "render_envs", "rl_benchmark",
-           "irl_benchmark", "bench_clients", "reproduce_example1", "authors_fig5"]
+MODULES = [
+    "reproduce_constrained",
+    "reproduce_intersection",
+    "reproduce_robots",
+    "benchmark_reward_recovery",
+    "benchmark_transfer",
+    "bench_core",
+    "bench_inverse",
+    "bench_envs",
+    "bench_transfer",
+    "render_envs",
+    "rl_benchmark",
+    "irl_benchmark",
+    "bench_clients",
+    "reproduce_example1",
+    "authors_fig5",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -23,7 +37,9 @@ def test_every_experiment_parses_defaults_quick_and_full_alike(name):
     help_text = " ".join(build_parser(Config).format_help().split())
     for f in fields(Config):
         if f.metadata.get("cli", True) and f.type not in ("bool",):
-            assert f"--{f.name.replace('_', '-')}" in help_text or f.metadata.get("flag") in help_text
+            assert (
+                f"--{f.name.replace('_', '-')}" in help_text or f.metadata.get("flag") in help_text
+            )
     with pytest.raises(SystemExit):
         Config.from_argv(["--quick", "--full"])
     with pytest.raises(ConfigError, match="unknown key"):
@@ -42,7 +58,9 @@ def test_values_are_checked_and_kept():
         Config.from_kwargs(realisations="3")
     with pytest.raises(ConfigError, match=r"linear_tolerance: expected a number > 1.0, found 1.0"):
         Config.from_kwargs(linear_tolerance=1)
-    with pytest.raises(ConfigError, match=r"fig4_epsilons: expected a sequence of numbers, found 0.1"):
+    with pytest.raises(
+        ConfigError, match=r"fig4_epsilons: expected a sequence of numbers, found 0.1"
+    ):
         Config.from_kwargs(fig4_epsilons=0.1)
     with pytest.raises(ConfigError, match=r"identify_tau: expected a finite number, found nan"):
         Config.from_kwargs(identify_tau=float("nan"))
@@ -56,14 +74,20 @@ def test_bench_clients_writes_a_bench_results_file_the_tables_render(tmp_path):
 
     path = tmp_path / "bench_clients.json"
     env_id = "ilqg/LinearGaussian-v0"
-    res = bench_clients.main(["--env", env_id, "--repeats", "1", "--steps", "5", "--json", str(path)])
+    res = bench_clients.main(
+        ["--env", env_id, "--repeats", "1", "--steps", "5", "--json", str(path)]
+    )
     assert set(res) == {f"{env_id} bare", f"{env_id} TorchRL", f"{env_id} TorchRL / bare"}
-    assert res[f"{env_id} TorchRL / bare"] == pytest.approx(res[f"{env_id} TorchRL"] / res[f"{env_id} bare"])
+    assert res[f"{env_id} TorchRL / bare"] == pytest.approx(
+        res[f"{env_id} TorchRL"] / res[f"{env_id} bare"]
+    )
     import json
 
     data = json.loads(path.read_text())
     assert {"metadata", "title", "header", "results"} <= set(data) and data["results"] == res
-    assert data["metadata"]["config"]["steps"] == 5 and data["metadata"]["config"]["env"] == [env_id]
+    assert data["metadata"]["config"]["steps"] == 5 and data["metadata"]["config"]["env"] == [
+        env_id
+    ]
     assert f"| {env_id} TorchRL |" in tables.RENDER["bench_clients"](data)
     with pytest.raises(ConfigError, match="env: expected one of"):
         bench_clients.main(["--env", "ilqg/NoSuchEnv-v0"])

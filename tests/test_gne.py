@@ -9,17 +9,33 @@ lambda >= 0, g <= 0, lambda'g = 0); C~ and d~ agree with finite differences of r
 import numpy as np
 import pytest
 
-from ilqg_envs.core.best_response import best_response_costs, constrained_best_response_costs, nash_gap
+from ilqg_envs.core.best_response import (
+    best_response_costs,
+    constrained_best_response_costs,
+    nash_gap,
+)
 from ilqg_envs.core.evaluate import expected_costs, propagate
-from ilqg_envs.core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
+from ilqg_envs.core.game import (
+    AffineStrategy,
+    LinearGaussianDynamics,
+    LQGame,
+    QuadraticCosts,
+    SharedConstraints,
+)
 from ilqg_envs.core.gne import augmented_linear_terms, gne_linearization, solve_gne
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.errors import ConfigError, GameDimensionError, InfeasibleConstraintsError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
 
 RANDOM_CASES = [  # (N, n, m, T, O, seed)
-    (1, 2, 1, 4, 2, 0), (2, 3, 1, 6, 3, 1), (2, 3, [1, 2], 5, 4, 2), (3, 4, [1, 2, 1], 8, 5, 3),
-    (3, 3, 1, 10, 6, 4), (2, 5, 2, 7, 5, 5), (4, 4, 1, 6, 4, 6), (3, 5, [2, 1, 1], 9, 7, 7),
+    (1, 2, 1, 4, 2, 0),
+    (2, 3, 1, 6, 3, 1),
+    (2, 3, [1, 2], 5, 4, 2),
+    (3, 4, [1, 2, 1], 8, 5, 3),
+    (3, 3, 1, 10, 6, 4),
+    (2, 5, 2, 7, 5, 5),
+    (4, 4, 1, 6, 4, 6),
+    (3, 5, [2, 1, 1], 9, 7, 7),
 ]
 
 
@@ -35,8 +51,10 @@ def assert_kkt(game, sol, tol=1e-9):
     assert g.max() <= tol * scale
     assert np.max(np.abs(lam * g)) <= tol * scale * (1 + lam.max())
     # the strategy is the feedback Nash of the game with lbar = l + C'lambda (LQR best responses)
-    aug = game.replace(costs=game.costs.replace(l=augmented_linear_terms(game.costs, game.constraints, lam)),
-                       constraints=None)
+    aug = game.replace(
+        costs=game.costs.replace(l=augmented_linear_terms(game.costs, game.constraints, lam)),
+        constraints=None,
+    )
     gap = expected_costs(aug, sol.strategy) - best_response_costs(aug, sol.strategy)
     assert np.all(np.abs(gap) <= 1e-9 * (1 + np.abs(expected_costs(aug, sol.strategy))))
 
@@ -89,10 +107,13 @@ def test_constrained_best_response_matches_lqr_without_constraints():
     game = random_game(3, 4, [1, 2, 1], 7, seed=11)
     rng = np.random.default_rng(0)
     strat = solve_nash(game).strategy
-    strat = AffineStrategy([k + 0.1 * rng.standard_normal(k.shape) for k in strat.K],
-                           [a + 0.1 * rng.standard_normal(a.shape) for a in strat.alpha])
-    np.testing.assert_allclose(constrained_best_response_costs(game, strat), best_response_costs(game, strat),
-                               rtol=1e-9)
+    strat = AffineStrategy(
+        [k + 0.1 * rng.standard_normal(k.shape) for k in strat.K],
+        [a + 0.1 * rng.standard_normal(a.shape) for a in strat.alpha],
+    )
+    np.testing.assert_allclose(
+        constrained_best_response_costs(game, strat), best_response_costs(game, strat), rtol=1e-9
+    )
 
 
 @pytest.mark.parametrize("case", [RANDOM_CASES[1], RANDOM_CASES[3], RANDOM_CASES[6]])
@@ -102,8 +123,10 @@ def test_linearization_matches_finite_differences(case):
     O = game.constraints.n_constraints
 
     def g_of(lam):
-        aug = game.replace(costs=game.costs.replace(l=augmented_linear_terms(game.costs, game.constraints, lam)),
-                           constraints=None)
+        aug = game.replace(
+            costs=game.costs.replace(l=augmented_linear_terms(game.costs, game.constraints, lam)),
+            constraints=None,
+        )
         return game.constraints.values(propagate(game, solve_nash(aug).strategy).mean_states)
 
     g0 = g_of(np.zeros(O))
@@ -136,9 +159,15 @@ def test_unconstrained_game_gives_nash_with_empty_dual():
 def test_contradictory_constraints_raise_naming_the_rows():
     game = random_game(2, 3, 1, 5, seed=4)
     C = np.zeros((3, 5, 3))
-    C[0, 2, 0], C[1, 2, 0], C[2, 4, 1] = -1.0, 1.0, 1.0  # x1 >= 1 and x1 <= 0 at t = 3; a harmless row
+    C[0, 2, 0], C[1, 2, 0], C[2, 4, 1] = (
+        -1.0,
+        1.0,
+        1.0,
+    )  # x1 >= 1 and x1 <= 0 at t = 3; a harmless row
     d = np.array([1.0, 0.0, -100.0])
-    with pytest.raises(InfeasibleConstraintsError, match=r"rows \[0, 1\] cannot hold together") as info:
+    with pytest.raises(
+        InfeasibleConstraintsError, match=r"rows \[0, 1\] cannot hold together"
+    ) as info:
         solve_gne(game.replace(constraints=SharedConstraints(C, d)))
     assert info.value.rows == [0, 1]
 
@@ -154,14 +183,20 @@ def test_constant_violated_row_is_named():
 
 def test_best_response_infeasible_for_a_player_that_cannot_reach_the_constrained_state():
     # player 0 moves x1 only, player 1 moves x2 only; a constraint on x2 that player 1's policy violates
-    dyn = LinearGaussianDynamics(np.eye(2), [np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]])],
-                                 mu0=np.array([0.0, 1.0]), horizon=3)
+    dyn = LinearGaussianDynamics(
+        np.eye(2),
+        [np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]])],
+        mu0=np.array([0.0, 1.0]),
+        horizon=3,
+    )
     costs = QuadraticCosts([np.eye(2), np.eye(2)], None, [np.eye(1), np.eye(1)], horizon=3)
     C = np.zeros((1, 3, 2))
     C[0, 2, 1] = 1.0  # E[x2_3] <= -5
     game = LQGame(dyn, costs, SharedConstraints(C, np.array([5.0])))
     strat = solve_nash(game.replace(constraints=None)).strategy
-    with pytest.raises(InfeasibleConstraintsError, match=r"player 0 cannot meet the shared constraints.*rows \[0\]"):
+    with pytest.raises(
+        InfeasibleConstraintsError, match=r"player 0 cannot meet the shared constraints.*rows \[0\]"
+    ):
         constrained_best_response_costs(game, strat)
 
 
@@ -179,8 +214,8 @@ def test_input_validation():
 def test_best_response_on_a_profile_fitted_to_data_is_finite_and_near_zero():
     """Regression: an affine fit of 50 noise-free demonstrations meets the constraints only to ~1e-9;
     an interior-point solve once returned a Nash gap of -3.8e11 here."""
-    from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
     from ilqg_envs.core.best_response import nash_gap
+    from ilqg_envs.core.estimate import estimate_strategy, sample_demonstrations
     from ilqg_envs.core.evaluate import expected_costs
 
     game = paper_linear_game(0)
@@ -189,7 +224,11 @@ def test_best_response_on_a_profile_fitted_to_data_is_finite_and_near_zero():
     fitted = estimate_strategy(X, U)
     J = expected_costs(game, fitted)
     gap = nash_gap(game, fitted)
-    assert np.all(np.isfinite(gap)) and np.all(gap >= -1e-8 * (1 + J)) and np.all(gap <= 1e-5 * (1 + J)), gap
+    assert (
+        np.all(np.isfinite(gap))
+        and np.all(gap >= -1e-8 * (1 + J))
+        and np.all(gap <= 1e-5 * (1 + J))
+    ), gap
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -203,7 +242,9 @@ def test_exact_best_response_agrees_with_an_interior_point_solve(seed, monkeypat
     s = solve_gne(game).strategy
     s = AffineStrategy(s.K, [a + 0.05 * rng.standard_normal(a.shape) for a in s.alpha])
     exact = G.constrained_best_response_costs(game, s)
-    monkeypatch.setattr(G, "_convex_qp_value", lambda *a, **k: None)  # force the interior-point route
+    monkeypatch.setattr(
+        G, "_convex_qp_value", lambda *a, **k: None
+    )  # force the interior-point route
     ipm = G.constrained_best_response_costs(game, s)
     np.testing.assert_allclose(exact, ipm, rtol=1e-7, atol=1e-9)
 
@@ -220,8 +261,10 @@ def test_linearization_of_the_constrained_intersection_matches_re_solved_games()
     cons = game.constraints
 
     def g_of(lam):
-        aug = game.replace(costs=game.costs.replace(l=augmented_linear_terms(game.costs, cons, lam)),
-                           constraints=None)
+        aug = game.replace(
+            costs=game.costs.replace(l=augmented_linear_terms(game.costs, cons, lam)),
+            constraints=None,
+        )
         return cons.values(propagate(game, solve_nash(aug).strategy).mean_states)
 
     g0 = g_of(np.zeros(cons.n_constraints))

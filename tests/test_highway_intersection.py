@@ -9,13 +9,18 @@ import warnings
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
+from test_intersection import check_frames_change
 
-from ilqg_envs.envs.highway_intersection import HighwayIntersectionEnv, bicycle_steering, from_highway, to_highway
+from ilqg_envs.envs.highway_intersection import (
+    HighwayIntersectionEnv,
+    bicycle_steering,
+    from_highway,
+    to_highway,
+)
 from ilqg_envs.envs.intersection_env import lq_action_fn
 from ilqg_envs.envs.registry import make
 from ilqg_envs.errors import ConfigError, InvalidActionError
 from ilqg_envs.scenarios.intersection import intersection_scenario, pair_distances, rk4_step
-from test_intersection import check_frames_change
 
 ENV_ID = "ilqg/IntersectionHighway-v0"
 
@@ -24,7 +29,9 @@ ENV_ID = "ilqg/IntersectionHighway-v0"
 def quiet():
     """The default scenario's reference, without initial or process noise."""
     sc = intersection_scenario()
-    return intersection_scenario(reference=(sc.linearisation_states, sc.linearisation_inputs), initial_std=0.0, noise_std=0.0)
+    return intersection_scenario(
+        reference=(sc.linearisation_states, sc.linearisation_inputs), initial_std=0.0, noise_std=0.0
+    )
 
 
 def test_pettingzoo_api_and_seed_tests():
@@ -55,7 +62,9 @@ def test_coordinate_map_roundtrip_and_straight_motion():
     assert np.allclose(moved, rk4_step(s, np.zeros(2), 0.2), atol=1e-12)
 
 
-@pytest.mark.parametrize("rate, speed, length", [(0.3, 2.0, 1.6), (-0.9, 3.0, 1.6), (0.2, -1.0, 5.0), (1.0, 4.0, 0.8)])
+@pytest.mark.parametrize(
+    "rate, speed, length", [(0.3, 2.0, 1.6), (-0.9, 3.0, 1.6), (0.2, -1.0, 5.0), (1.0, 4.0, 0.8)]
+)
 def test_bicycle_steering_gives_the_commanded_heading_rate(rate, speed, length):
     from highway_env.vehicle.kinematics import Vehicle
 
@@ -81,7 +90,9 @@ def test_env_applies_heading_rate_and_acceleration_exactly_over_a_step(quiet):
     assert np.allclose(x1[:, 3] - x0[:, 3], 0.2 * u[:, 1], atol=1e-6)
     # car 2 (index 1) drove straight east, accelerating: highway-env's explicit Euler over 3 substeps h
     h, a_hw, v_hw = 1 / 15, 2.0 * 0.5, 2.0 * x0[1, 3]
-    assert np.isclose(x1[1, 0] - x0[1, 0], (v_hw * 0.2 + a_hw * h * h * (0 + 1 + 2)) / 2.0, atol=1e-6)
+    assert np.isclose(
+        x1[1, 0] - x0[1, 0], (v_hw * 0.2 + a_hw * h * h * (0 + 1 + 2)) / 2.0, atol=1e-6
+    )
     assert np.isclose(x1[1, 1], x0[1, 1], atol=1e-9)
     assert np.isclose(info["agent_1"]["acceleration"], 2.0 * 0.5, rtol=1e-6)
     assert info["agent_1"]["steering"] == 0.0 and not info["agent_0"]["saturated"]
@@ -113,7 +124,10 @@ def test_bad_action_and_option_errors(quiet):
     env.close()
     with pytest.raises(ConfigError, match="scale: expected a finite number > 0, found 0"):
         HighwayIntersectionEnv(scenario=quiet, scale=0)
-    with pytest.raises(ConfigError, match=r"simulation_frequency: expected an integer multiple of 1/dt = 5 Hz, found 7"):
+    with pytest.raises(
+        ConfigError,
+        match=r"simulation_frequency: expected an integer multiple of 1/dt = 5 Hz, found 7",
+    ):
         HighwayIntersectionEnv(scenario=quiet, simulation_frequency=7)
 
 
@@ -135,7 +149,9 @@ def test_constrained_highway_world_reports_the_chance_constraints_on_game_coordi
     z = sc.to_deviation(slice(0, x.shape[0]), x)
     C, d = sc.game.constraints.C, sc.game.constraints.d
     for o, v in got.items():
-        k = int(np.flatnonzero(np.abs(C[o]).sum(axis=1))[0])  # the row's time index: it weighs z_{k+1}
+        k = int(
+            np.flatnonzero(np.abs(C[o]).sum(axis=1))[0]
+        )  # the row's time index: it weighs z_{k+1}
         assert np.isclose(v, C[o, k] @ z[k + 1] + d[o], atol=1e-9)
     assert len(got) == 3 * 5
     env.close()

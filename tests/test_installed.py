@@ -20,14 +20,18 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.xdist_group("installed")  # one wheel and venv per run (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group(
+    "installed"
+)  # one wheel and venv per run (make test: --dist loadgroup)
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("pyproject.toml", "README.md", "LICENSE", "ilqg_envs", "baselines")
 
 
 def _run(cmd, cwd, env, timeout=300):
-    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    r = subprocess.run(
+        [str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+    )
     assert r.returncode == 0, f"{cmd}: exit {r.returncode}\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
     return r.stdout
 
@@ -43,46 +47,94 @@ def installed(tmp_path_factory):
             shutil.copytree(p, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         else:
             shutil.copy2(p, src / name)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q",
-          "-w", base / "dist", src], cwd=base, env=env)
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")
+    }
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-q",
+            "-w",
+            base / "dist",
+            src,
+        ],
+        cwd=base,
+        env=env,
+    )
     wheel = next((base / "dist").glob("ilqg_envs-*.whl"))
     venv = base / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", venv], cwd=base, env=env)
     py = venv / "bin" / "python"
-    site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], base, env).strip())
+    site = Path(
+        _run(
+            [py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], base, env
+        ).strip()
+    )
     (site / "_test_environment.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     _run([py, "-m", "pip", "install", "--no-deps", "--no-index", "-q", wheel], cwd=base, env=env)
     work = base / "work"  # outside any checkout
     work.mkdir()
-    return {"wheel": wheel, "venv": venv, "py": py, "ilqg": venv / "bin" / "ilqg", "work": work, "env": env,
-            "src": src}
+    return {
+        "wheel": wheel,
+        "venv": venv,
+        "py": py,
+        "ilqg": venv / "bin" / "ilqg",
+        "work": work,
+        "env": env,
+        "src": src,
+    }
 
 
 def test_wheel_ships_every_package_file_the_license_and_spdx_metadata(installed):
     names = set(zipfile.ZipFile(installed["wheel"]).namelist())
     src = installed["src"]
-    expected = {p.relative_to(src).as_posix() for pkg in ("ilqg_envs", "baselines") for p in (src / pkg).rglob("*")
-                if p.is_file() and "__pycache__" not in p.parts}
-    assert expected - names == set()  # every module and data file (e.g. ilqg_envs/data/*) is in the wheel
+    expected = {
+        p.relative_to(src).as_posix()
+        for pkg in ("ilqg_envs", "baselines")
+        for p in (src / pkg).rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts
+    }
+    assert (
+        expected - names == set()
+    )  # every module and data file (e.g. ilqg_envs/data/*) is in the wheel
     assert "baselines/experiments/reproduce_robots.py" in names and "baselines/cli.py" in names
-    meta = zipfile.ZipFile(installed["wheel"]).read(next(n for n in names if n.endswith("METADATA"))).decode()
+    meta = (
+        zipfile.ZipFile(installed["wheel"])
+        .read(next(n for n in names if n.endswith("METADATA")))
+        .decode()
+    )
     assert "License-Expression: MIT" in meta
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
 
 
 def test_the_venv_imports_the_installed_packages_not_the_checkout(installed):
-    out = _run([installed["py"], "-c", "import ilqg_envs, baselines, baselines.cli; "
-                "print(ilqg_envs.__file__); print(baselines.__file__)"], installed["work"], installed["env"])
+    out = _run(
+        [
+            installed["py"],
+            "-c",
+            "import ilqg_envs, baselines, baselines.cli; "
+            "print(ilqg_envs.__file__); print(baselines.__file__)",
+        ],
+        installed["work"],
+        installed["env"],
+    )
     venv = str(installed["venv"].resolve())
     for line in out.split():
         assert str(Path(line).resolve()).startswith(venv), line
 
 
 def test_every_experiment_module_imports_from_the_wheel(installed):
-    code = ("import importlib, pkgutil, baselines.experiments as x; "
-            "names = [m.name for m in pkgutil.iter_modules(x.__path__)]; "
-            "[importlib.import_module('baselines.experiments.' + n) for n in names]; print(len(names))")
+    code = (
+        "import importlib, pkgutil, baselines.experiments as x; "
+        "names = [m.name for m in pkgutil.iter_modules(x.__path__)]; "
+        "[importlib.import_module('baselines.experiments.' + n) for n in names]; print(len(names))"
+    )
     assert int(_run([installed["py"], "-c", code], installed["work"], installed["env"])) >= 10
 
 
@@ -91,15 +143,42 @@ def test_ilqg_subcommands_run_outside_a_checkout(installed):
     assert "ilqg/LinearGaussian-v0" in _run([ilqg, "envs"], work, env)
     assert "Nash gap" in _run([ilqg, "demo", "--out", "demo"], work, env)
     assert (work / "demo" / "demo_core_mean_trajectories.png").stat().st_size > 1000
-    _run([py, "-c", "import ilqg_envs as il; from ilqg_envs.scenarios import paper_linear_game; "
-          "il.save_game('game.npz', paper_linear_game(seed=1))"], work, env)
-    assert "generalized Nash equilibrium" in _run([ilqg, "solve", "game.npz", "--out", "s.npz"], work, env)
+    _run(
+        [
+            py,
+            "-c",
+            "import ilqg_envs as il; from ilqg_envs.scenarios import paper_linear_game; "
+            "il.save_game('game.npz', paper_linear_game(seed=1))",
+        ],
+        work,
+        env,
+    )
+    assert "generalized Nash equilibrium" in _run(
+        [ilqg, "solve", "game.npz", "--out", "s.npz"], work, env
+    )
     assert "success" in _run([ilqg, "identify", "game.npz", "--strategy", "s.npz"], work, env)
     out = _run([ilqg, "evaluate", "--env", "ilqg/LinearGaussian-v0", "--episodes", "6"], work, env)
     assert "reference: the generalized Nash equilibrium" in out
-    _run([ilqg, "train", "--env", "ilqg/LinearGaussian-v0", "--mode", "shared", "--timesteps", "300",
-          "--no-progress", "--out", "runs"], work, env)
+    _run(
+        [
+            ilqg,
+            "train",
+            "--env",
+            "ilqg/LinearGaussian-v0",
+            "--mode",
+            "shared",
+            "--timesteps",
+            "300",
+            "--no-progress",
+            "--out",
+            "runs",
+        ],
+        work,
+        env,
+    )
     assert (work / "runs" / "ppo_shared.zip").is_file()
     out = _run([ilqg, "reproduce", "robots", "--quick", "--out", "results"], work, env)
     assert (work / "results" / "robots" / "robots.json").is_file()
-    assert "Headline numbers" in out and "wet_floor" in out  # Table I printed, like the other parts' headlines
+    assert (
+        "Headline numbers" in out and "wet_floor" in out
+    )  # Table I printed, like the other parts' headlines

@@ -13,12 +13,23 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 from scipy.integrate import solve_ivp
 
-from ilqg_envs.envs.intersection_env import IntersectionNonlinearEnv, lq_action_fn, make_intersection_linear_env
+from ilqg_envs.envs.intersection_env import (
+    IntersectionNonlinearEnv,
+    lq_action_fn,
+    make_intersection_linear_env,
+)
 from ilqg_envs.envs.registry import make
 from ilqg_envs.errors import ConfigError, GameDimensionError, InvalidActionError
 from ilqg_envs.scenarios.intersection import (
-    IntersectionConfig, expm_jacobians, intersection_game, intersection_scenario, pair_distances, rk4_jacobians,
-    rk4_step, rollout, stage_costs,
+    IntersectionConfig,
+    expm_jacobians,
+    intersection_game,
+    intersection_scenario,
+    pair_distances,
+    rk4_jacobians,
+    rk4_step,
+    rollout,
+    stage_costs,
 )
 
 DT = 0.2
@@ -30,8 +41,14 @@ def sc():
 
 
 def random_states(rng, k):
-    s = np.column_stack([rng.uniform(-3, 3, k), rng.uniform(-3, 3, k), rng.uniform(-np.pi, np.pi, k),
-                         rng.uniform(-0.5, 2.5, k)])
+    s = np.column_stack(
+        [
+            rng.uniform(-3, 3, k),
+            rng.uniform(-3, 3, k),
+            rng.uniform(-np.pi, np.pi, k),
+            rng.uniform(-0.5, 2.5, k),
+        ]
+    )
     u = np.column_stack([rng.uniform(-1.5, 1.5, k), rng.uniform(-2, 2, k)])
     return s, u
 
@@ -54,12 +71,19 @@ def test_rk4_step_matches_closed_form_flow_to_fifth_order():
     s, u = random_states(rng, 40)
     u[:, 0] = np.where(np.abs(u[:, 0]) < 0.05, 0.3, u[:, 0])
     for h, tol in ((DT, 2e-4), (DT / 2, 2e-4 / 32)):
-        errs = [np.abs(rk4_step(s[k], u[k], h) - exact_flow(s[k], u[k], h)).max() for k in range(40)]
+        errs = [
+            np.abs(rk4_step(s[k], u[k], h) - exact_flow(s[k], u[k], h)).max() for k in range(40)
+        ]
         assert max(errs) < tol, (h, max(errs))
     # and against a tight adaptive integrator of the ODE itself
     k = 3
-    sol = solve_ivp(lambda t, y: [y[3] * np.cos(y[2]), y[3] * np.sin(y[2]), u[k, 0], u[k, 1]], (0, DT), s[k],
-                    rtol=1e-12, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, y: [y[3] * np.cos(y[2]), y[3] * np.sin(y[2]), u[k, 0], u[k, 1]],
+        (0, DT),
+        s[k],
+        rtol=1e-12,
+        atol=1e-12,
+    )
     assert np.allclose(sol.y[:, -1], exact_flow(s[k], u[k], DT), atol=1e-10)
     assert np.allclose(rk4_step(s[k], u[k], DT), sol.y[:, -1], atol=2e-4)
 
@@ -125,7 +149,10 @@ def test_stage_costs_written_out():
     assert np.isclose(c["wall"][0], 0.04 * 0.4**2) and np.isclose(c["wall"][2], 0.04 * 0.7**2)
     assert np.isclose(c["proximity"][0], 500 * (2.0 - d01) ** 2)  # car 2 is 4+ m away
     assert np.isclose(c["proximity"][1], 500 * (2.0 - d01) ** 2)
-    assert np.isclose(c["total"][1], c["goal"][1] + c["input"][1] + c["speed"][1] + c["wall"][1] + c["proximity"][1])
+    assert np.isclose(
+        c["total"][1],
+        c["goal"][1] + c["input"][1] + c["speed"][1] + c["wall"][1] + c["proximity"][1],
+    )
     assert np.all(stage_costs(cfg, 20, s, u)["goal"] == 0.0)  # goal tracking only for k > 20
 
 
@@ -137,7 +164,9 @@ def test_game_is_in_a_form_the_core_accepts(sc):
     g = sc.game
     assert (g.T, g.n_states, g.n_players, g.input_dims) == (50, 12, 3, (2, 2, 2))
     assert not g.is_constrained
-    np.testing.assert_allclose(g.dynamics.mu0, -sc.shift[0], atol=1e-12)  # the starts: x_bar_0 + s_0 + mu0
+    np.testing.assert_allclose(
+        g.dynamics.mu0, -sc.shift[0], atol=1e-12
+    )  # the starts: x_bar_0 + s_0 + mu0
     assert np.allclose(g.dynamics.Sigma0, 0.01 * np.eye(12))
     assert np.allclose(g.dynamics.W, 1e-4 * np.eye(12))
     for i in range(3):
@@ -146,10 +175,15 @@ def test_game_is_in_a_form_the_core_accepts(sc):
     info = sc.reference_info
     assert info.converged and info.residual < 1e-5
     assert np.allclose(sc.linearisation_car_states[0], np.array(IntersectionConfig().starts))
-    np.testing.assert_allclose(sc.to_absolute(0, g.dynamics.mu0), np.ravel(IntersectionConfig().starts), atol=1e-12)
+    np.testing.assert_allclose(
+        sc.to_absolute(0, g.dynamics.mu0), np.ravel(IntersectionConfig().starts), atol=1e-12
+    )
     # the linearisation trajectory is a rollout of its inputs on the nonlinear model
-    assert np.allclose(rollout(sc.linearisation_car_states[0], sc.linearisation_car_inputs, DT),
-                       sc.linearisation_car_states, atol=1e-12)
+    assert np.allclose(
+        rollout(sc.linearisation_car_states[0], sc.linearisation_car_inputs, DT),
+        sc.linearisation_car_states,
+        atol=1e-12,
+    )
     # the game's coordinates are re-centred: origin x_bar + s, inputs absolute
     np.testing.assert_allclose(sc.reference_states, sc.linearisation_states + sc.shift, atol=1e-12)
     assert not sc.reference_inputs.any()
@@ -184,13 +218,21 @@ def test_lq_game_is_the_first_order_expansion_of_the_nonlinear_game(sc, player):
     base = sc.linearisation_inputs
     E = np.eye(T * M).reshape(T * M, T, M) * eps
     U = np.concatenate([base + E, base - E]).reshape(2 * T * M, T, 3, 2)
-    X = rollout(np.broadcast_to(sc.linearisation_car_states[0], (2 * T * M, 3, 4)), np.moveaxis(U, 1, 0), cfg.dt)
+    X = rollout(
+        np.broadcast_to(sc.linearisation_car_states[0], (2 * T * M, 3, 4)),
+        np.moveaxis(U, 1, 0),
+        cfg.dt,
+    )
     total = np.zeros(2 * T * M)
     for k in range(T):
         total += stage_costs(cfg, k + 1, X[k + 1], np.moveaxis(U, 1, 0)[k])["total"][:, player]
-    fd = ((total[: T * M] - total[T * M:]) / (2 * eps)).reshape(T, M)
-    lq = _lq_cost_gradient(sc.game, player, sc.to_deviation(slice(None), sc.linearisation_states),
-                           sc.to_input_deviation(slice(None), sc.linearisation_inputs))
+    fd = ((total[: T * M] - total[T * M :]) / (2 * eps)).reshape(T, M)
+    lq = _lq_cost_gradient(
+        sc.game,
+        player,
+        sc.to_deviation(slice(None), sc.linearisation_states),
+        sc.to_input_deviation(slice(None), sc.linearisation_inputs),
+    )
     assert np.abs(fd - lq).max() < 1e-4 * max(1.0, np.abs(lq).max())
 
 
@@ -202,7 +244,9 @@ def test_quadratic_terms_are_half_the_hessian_and_gauss_newton_for_proximity():
     k = 30  # weights x_31: goal tracking on; find a time where a proximity term is active
     ref = base.linearisation_car_states
     X = ref[k + 1]
-    no_prox = intersection_scenario(reference=(ref, base.linearisation_inputs), proximity_weight=0.0)
+    no_prox = intersection_scenario(
+        reference=(ref, base.linearisation_inputs), proximity_weight=0.0
+    )
     f = lambda x: stage_costs(no_prox.config, k + 1, x.reshape(3, 4), np.zeros((3, 2)))["total"]  # noqa: E731
     x0 = X.reshape(-1)
     h = 1e-4
@@ -210,15 +254,22 @@ def test_quadratic_terms_are_half_the_hessian_and_gauss_newton_for_proximity():
     for a in range(12):
         for b in range(12):
             ea, eb = np.eye(12)[a] * h, np.eye(12)[b] * h
-            H[:, a, b] = (f(x0 + ea + eb) - f(x0 + ea - eb) - f(x0 - ea + eb) + f(x0 - ea - eb)) / (4 * h * h)
+            H[:, a, b] = (f(x0 + ea + eb) - f(x0 + ea - eb) - f(x0 - ea + eb) + f(x0 - ea - eb)) / (
+                4 * h * h
+            )
     for i in range(3):
         assert np.allclose(no_prox.game.costs.Q[i][k], 0.5 * H[i], atol=1e-3)
     # proximity: a time and car i with exactly one active proximity term (with car j)
     pairs = [(0, 1), (0, 2), (1, 2)]
     D = cfg.proximity_distance
     d = pair_distances(ref[1:])  # (T, 3)
-    hits = [(kk, p) for kk in range(cfg.horizon) for p in range(3)
-            if d[kk, p] < D and d[kk, [q for q in range(3) if pairs[p][0] in pairs[q] and q != p][0]] >= D]
+    hits = [
+        (kk, p)
+        for kk in range(cfg.horizon)
+        for p in range(3)
+        if d[kk, p] < D
+        and d[kk, [q for q in range(3) if pairs[p][0] in pairs[q] and q != p][0]] >= D
+    ]
     assert hits
     kk, p = hits[len(hits) // 2]
     i, j = pairs[p]
@@ -241,7 +292,12 @@ def test_nash_crosses_without_collision_on_the_nonlinear_model(sc):
     assert pair_distances(x).min() > cfg.collision_distance + 0.3
     assert np.abs(x[-1, :, :2] - goals[:, :2]).max() < 0.1
     # every car crosses the others' lanes: car 3 passes from y > 1 to y < -1, cars 1/2 pass x = -1
-    assert x[0, 2, 1] > 1 and x[-1, 2, 1] < -1 and x[0, 0, 0] > -1 > x[-1, 0, 0] and x[0, 1, 0] < -1 < x[-1, 1, 0]
+    assert (
+        x[0, 2, 1] > 1
+        and x[-1, 2, 1] < -1
+        and x[0, 0, 0] > -1 > x[-1, 0, 0]
+        and x[0, 1, 0] < -1 < x[-1, 1, 0]
+    )
     noisy = sc.rollout_strategy(n_rollouts=300, seed=5)  # x_0 std 0.1, process noise 0.01
     assert pair_distances(noisy).min() > cfg.collision_distance
     assert np.abs(noisy[:, -1, :, :2] - goals[:, :2]).max() < 0.6
@@ -277,15 +333,22 @@ def test_linear_prediction_error_is_second_order_in_the_initial_deviation(sc):
 def test_config_and_reference_validation():
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['proximity_wieght'\]"):
         intersection_scenario(proximity_wieght=1.0)
-    with pytest.raises(ConfigError, match="discretisation: expected 'rk4' or 'expm', found 'euler'"):
+    with pytest.raises(
+        ConfigError, match="discretisation: expected 'rk4' or 'expm', found 'euler'"
+    ):
         IntersectionConfig(discretisation="euler")
     with pytest.raises(ConfigError, match="dt: expected a finite number > 0, found -0.1"):
         IntersectionConfig(dt=-0.1)
-    with pytest.raises(ConfigError, match=r"goals: expected shape \(3, 4\) \(as starts\), found \(2, 4\)"):
+    with pytest.raises(
+        ConfigError, match=r"goals: expected shape \(3, 4\) \(as starts\), found \(2, 4\)"
+    ):
         IntersectionConfig(goals=[[0, 0, 0, 0]] * 2)
     with pytest.raises(ConfigError, match="pass either config= or keyword overrides"):
         intersection_scenario(config=IntersectionConfig(), dt=0.1)
-    with pytest.raises(GameDimensionError, match=r"reference states: expected shape \(51, 3, 4\) or \(51, 12\), found \(50, 3, 4\)"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"reference states: expected shape \(51, 3, 4\) or \(51, 12\), found \(50, 3, 4\)",
+    ):
         intersection_scenario(reference=(np.zeros((50, 3, 4)), np.zeros((50, 3, 2))))
     assert intersection_game() is intersection_scenario().game  # cached per configuration
 
@@ -336,7 +399,9 @@ def test_nonlinear_env_transition_is_the_rk4_step_and_rewards_are_the_stage_cost
         _, rew, _, _, info = env.step({f"agent_{i}": u[i] for i in range(3)})
         x1 = env.trajectory()[0][-1]
         w = env._w[t]  # the episode's noise draw (common random numbers)
-        assert np.allclose(x1, rk4_step(x.reshape(3, 4), u.astype(float), DT).reshape(-1) + w, atol=1e-12)
+        assert np.allclose(
+            x1, rk4_step(x.reshape(3, 4), u.astype(float), DT).reshape(-1) + w, atol=1e-12
+        )
         c = stage_costs(sc.config, t + 1, x1.reshape(3, 4), u.astype(float))
         for i in range(3):
             assert np.isclose(rew[f"agent_{i}"], -c["total"][i], rtol=1e-12)
@@ -352,17 +417,23 @@ def test_nonlinear_env_lq_reward_is_the_game_stage_cost_of_the_deviation(sc):
     rng = np.random.default_rng(1)
     for t in range(5):
         u = (ref_u[t] + 0.1 * rng.standard_normal(6)).astype(np.float32)
-        _, rew, *_ = env.step({f"agent_{i}": u[2 * i: 2 * i + 2] for i in range(3)})
+        _, rew, *_ = env.step({f"agent_{i}": u[2 * i : 2 * i + 2] for i in range(3)})
         dx, du = env.trajectory()[0][-1] - ref_x[t + 1], u.astype(float) - ref_u[t]
         for i in range(3):
-            want = dx @ g.costs.Q[i][t] @ dx + g.costs.l[i][t] @ dx + du[2 * i: 2 * i + 2] @ g.costs.R[i][t] @ du[2 * i: 2 * i + 2]
+            want = (
+                dx @ g.costs.Q[i][t] @ dx
+                + g.costs.l[i][t] @ dx
+                + du[2 * i : 2 * i + 2] @ g.costs.R[i][t] @ du[2 * i : 2 * i + 2]
+            )
             assert np.isclose(-rew[f"agent_{i}"], want, rtol=1e-10, atol=1e-10)
 
 
 def test_lq_policy_in_both_envs_follows_the_reference_without_noise(sc):
     """Noise-free: the Nash policy keeps the linear env at dx = 0 and the nonlinear env on the
     reference (which is a nonlinear rollout), with no collision reported."""
-    quiet = intersection_scenario(reference=(sc.linearisation_states, sc.linearisation_inputs), initial_std=0.0, noise_std=0.0)
+    quiet = intersection_scenario(
+        reference=(sc.linearisation_states, sc.linearisation_inputs), initial_std=0.0, noise_std=0.0
+    )
     lin = make_intersection_linear_env(scenario=quiet)
     nl = IntersectionNonlinearEnv(scenario=quiet)
     for env in (lin, nl):
@@ -403,13 +474,29 @@ def test_nash_policy_in_the_noisy_nonlinear_env_never_collides(sc):
 
 
 @pytest.mark.parametrize("maker", [make_intersection_linear_env, IntersectionNonlinearEnv])
-@pytest.mark.parametrize("bad, match", [
-    ({"agent_0": np.zeros(2), "agent_1": np.zeros(2)}, "missing action for agent 'agent_2'"),
-    ({"agent_0": np.zeros(2), "agent_1": np.zeros(2), "agent_2": np.zeros(2), "agent_9": np.zeros(2)},
-     "unknown agent 'agent_9'"),
-    ({"agent_0": np.zeros(3), "agent_1": np.zeros(2), "agent_2": np.zeros(2)}, r"expected shape \(2,\), found \(3,\)"),
-    ({"agent_0": np.zeros(2), "agent_1": np.array([0.0, np.nan]), "agent_2": np.zeros(2)}, "expected finite values, found nan"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ({"agent_0": np.zeros(2), "agent_1": np.zeros(2)}, "missing action for agent 'agent_2'"),
+        (
+            {
+                "agent_0": np.zeros(2),
+                "agent_1": np.zeros(2),
+                "agent_2": np.zeros(2),
+                "agent_9": np.zeros(2),
+            },
+            "unknown agent 'agent_9'",
+        ),
+        (
+            {"agent_0": np.zeros(3), "agent_1": np.zeros(2), "agent_2": np.zeros(2)},
+            r"expected shape \(2,\), found \(3,\)",
+        ),
+        (
+            {"agent_0": np.zeros(2), "agent_1": np.array([0.0, np.nan]), "agent_2": np.zeros(2)},
+            "expected finite values, found nan",
+        ),
+    ],
+)
 def test_bad_actions_raise_before_any_state_change(sc, maker, bad, match):
     env = maker(scenario=sc)
     env.reset(seed=3)
@@ -442,7 +529,9 @@ def test_rgb_frames_are_images_that_change(sc, maker):
 
 
 def test_env_option_errors(sc):
-    with pytest.raises(ConfigError, match=r"reward: expected one of \['lq', 'true'\], found 'cost'"):
+    with pytest.raises(
+        ConfigError, match=r"reward: expected one of \['lq', 'true'\], found 'cost'"
+    ):
         IntersectionNonlinearEnv(scenario=sc, reward="cost")
     with pytest.raises(ConfigError, match="scenario: given together with scenario options"):
         IntersectionNonlinearEnv(scenario=sc, noise_std=0.0)
@@ -504,11 +593,14 @@ def test_equilibrium_is_a_best_response_under_the_true_expanded_cost(sc):
     B = d.B_all
     for i, s_ in enumerate(d.input_slices):
         r = np.einsum("tab,tb->ta", R[i], sc.linearisation_inputs[:, s_])
-        K, a = _best_response_with_linear_input_term(d.A, B, d.input_slices, i, st.K_all, st.alpha_all,
-                                                     Q[i], l[i], R[i], r)
+        K, a = _best_response_with_linear_input_term(
+            d.A, B, d.input_slices, i, st.K_all, st.alpha_all, Q[i], l[i], R[i], r
+        )
         np.testing.assert_allclose(K, st.K_all[:, s_], atol=1e-7 * max(1.0, np.abs(K).max()))
         np.testing.assert_allclose(a, st.alpha_all[:, s_], atol=1e-7 * max(1.0, np.abs(a).max()))
-    assert np.abs(st.alpha_all).max() < 1e-5  # at the converged reference the deviation feed-forward vanishes
+    assert (
+        np.abs(st.alpha_all).max() < 1e-5
+    )  # at the converged reference the deviation feed-forward vanishes
 
 
 def _folded_game(sc):
@@ -523,8 +615,8 @@ def _folded_game(sc):
     us = sc.linearisation_car_inputs
     for i in range(3):
         g = 2.0 * cfg.input_weight * us[:, i] / cfg.dt
-        l[i][:, 4 * i + 2: 4 * i + 4] += g
-        l[i][:-1, 4 * i + 2: 4 * i + 4] -= g[1:]
+        l[i][:, 4 * i + 2 : 4 * i + 4] += g
+        l[i][:-1, 4 * i + 2 : 4 * i + 4] -= g[1:]
     return sc.game.replace(costs=QuadraticCosts(list(Q), list(l), list(R)))
 
 
@@ -538,7 +630,7 @@ def _true_model_cost(sc, dyn, dx_strategy):
     Q, l, R = cost_expansion(cfg, sc.linearisation_car_states, sc.linearisation_car_inputs)
     ubar = sc.linearisation_inputs
     K, al = dx_strategy.K_all, dx_strategy.alpha_all
-    m = (np.ravel(cfg.starts) - sc.linearisation_states[0])
+    m = np.ravel(cfg.starts) - sc.linearisation_states[0]
     S = dyn.Sigma0.copy()
     J = np.zeros(3)
     for k in range(sc.T):
@@ -550,8 +642,14 @@ def _true_model_cost(sc, dyn, dx_strategy):
         for i in range(3):
             s_ = slice(2 * i, 2 * i + 2)
             uu = ubar[k, s_] + mu_u[s_]
-            J[i] += cx[i] + l[i][k] @ m + m @ Q[i][k] @ m + np.trace(Q[i][k] @ S) \
-                + uu @ R[i][k] @ uu + np.trace(R[i][k] @ Su[s_, s_])
+            J[i] += (
+                cx[i]
+                + l[i][k] @ m
+                + m @ Q[i][k] @ m
+                + np.trace(Q[i][k] @ S)
+                + uu @ R[i][k] @ uu
+                + np.trace(R[i][k] @ Su[s_, s_])
+            )
     return J
 
 
@@ -565,6 +663,7 @@ def test_equilibrium_resolved_on_perturbed_dynamics_gains_nothing_fake(sc):
     from ilqg_envs.core.nash import solve_nash
     from ilqg_envs.core.transfer import perturb_dynamics
     from ilqg_envs.scenarios import check_bounded_below
+
     g = sc.game
     old = _folded_game(sc)
     assert not check_bounded_below(old, raise_error=False).bounded
@@ -572,7 +671,11 @@ def test_equilibrium_resolved_on_perturbed_dynamics_gains_nothing_fake(sc):
     offsets = sc.stage_cost_offsets.sum(axis=0)
     # nominal dynamics: both formulations are exact for their equilibria (old up to a constant)
     st = solve_nash(g).strategy
-    gap_new0 = _true_model_cost(sc, g.dynamics, sc.deviation_strategy(st)) - expected_costs(g, st) - offsets
+    gap_new0 = (
+        _true_model_cost(sc, g.dynamics, sc.deviation_strategy(st))
+        - expected_costs(g, st)
+        - offsets
+    )
     st_old = solve_nash(old).strategy
     const_old = _true_model_cost(sc, old.dynamics, st_old) - expected_costs(old, st_old)
     np.testing.assert_allclose(gap_new0, 0.0, atol=1e-6 * np.abs(offsets).max())
@@ -588,7 +691,11 @@ def test_equilibrium_resolved_on_perturbed_dynamics_gains_nothing_fake(sc):
         np.testing.assert_allclose(Jp + offsets, true_new, rtol=1e-9, atol=1e-6)
         op = old.replace(dynamics=dyn)
         stp_old = solve_nash(op).strategy
-        fake.append(float((expected_costs(op, stp_old) + const_old - _true_model_cost(sc, dyn, stp_old)).sum()))
+        fake.append(
+            float(
+                (expected_costs(op, stp_old) + const_old - _true_model_cost(sc, dyn, stp_old)).sum()
+            )
+        )
     assert np.mean(np.abs(fake)) > 100.0, fake
 
 
@@ -611,23 +718,34 @@ def _true_model_cost_z(sc, game, strategy):
         cx = stage_costs(cfg, k + 1, sc.linearisation_car_states[k + 1], np.zeros((3, 2)))["total"]
         for i in range(3):
             s_ = slice(2 * i, 2 * i + 2)
-            J[i] += cx[i] + l[i][k] @ m + m @ Q[i][k] @ m + np.trace(Q[i][k] @ S) \
-                + mu_u[s_] @ R[i][k] @ mu_u[s_] + np.trace(R[i][k] @ Su[s_, s_])
+            J[i] += (
+                cx[i]
+                + l[i][k] @ m
+                + m @ Q[i][k] @ m
+                + np.trace(Q[i][k] @ S)
+                + mu_u[s_] @ R[i][k] @ mu_u[s_]
+                + np.trace(R[i][k] @ Su[s_, s_])
+            )
     return J
 
 
 def test_game_stage_cost_plus_offset_is_the_true_cost_when_the_cost_is_quadratic(sc):
     """With the non-quadratic terms off (proximity, wall), the true stage cost is exactly quadratic:
     the linear env's reward plus the scenario's offset is minus the true stage cost."""
-    exact = intersection_scenario(reference=(sc.linearisation_states, sc.linearisation_inputs),
-                                  proximity_weight=0.0, wall_weight=0.0)
+    exact = intersection_scenario(
+        reference=(sc.linearisation_states, sc.linearisation_inputs),
+        proximity_weight=0.0,
+        wall_weight=0.0,
+    )
     env = make_intersection_linear_env(scenario=exact, dtype=np.float64)
     env.reset(seed=2)
     rng = np.random.default_rng(2)
     for t in range(exact.T):
         v = exact.linearisation_inputs[t] + 0.2 * rng.standard_normal(6)  # absolute inputs
-        _, rew, *_ = env.step({f"agent_{i}": v[2 * i: 2 * i + 2] for i in range(3)})
+        _, rew, *_ = env.step({f"agent_{i}": v[2 * i : 2 * i + 2] for i in range(3)})
         x1 = exact.to_absolute(t + 1, env.state().astype(float))
         c = stage_costs(exact.config, t + 1, x1.reshape(3, 4), v.reshape(3, 2))["total"]
         for i in range(3):
-            assert np.isclose(-rew[f"agent_{i}"] + exact.stage_cost_offsets[t, i], c[i], rtol=1e-9, atol=1e-7)
+            assert np.isclose(
+                -rew[f"agent_{i}"] + exact.stage_cost_offsets[t, i], c[i], rtol=1e-9, atol=1e-7
+            )

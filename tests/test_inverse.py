@@ -58,10 +58,21 @@ def test_expert_costs_lie_in_the_null_space_of_the_derived_M():
                     K, a, R = st.K[i][t], st.alpha[i][t], c.R[i][t]
                     Delta = F[t].T @ P[t + 1] @ F[t] + K.T @ R @ K
                     Omega = F[t].T @ z[t + 1] - 2 * F[t].T @ P[t + 1] @ beta[t] + 2 * K.T @ R @ a
-                M = stage_matrix(F[t - 1], beta[t - 1], st.K[i][t - 1], st.alpha[i][t - 1], dyn.B[i][t - 1],
-                                 Delta, Omega)
-                theta = np.concatenate([c.Q[i][t - 1].ravel("F"), c.l[i][t - 1], c.R[i][t - 1].ravel("F"), [1.0]])
-                assert np.linalg.norm(M @ theta) <= 1e-12 * np.linalg.norm(M) * np.linalg.norm(theta)
+                M = stage_matrix(
+                    F[t - 1],
+                    beta[t - 1],
+                    st.K[i][t - 1],
+                    st.alpha[i][t - 1],
+                    dyn.B[i][t - 1],
+                    Delta,
+                    Omega,
+                )
+                theta = np.concatenate(
+                    [c.Q[i][t - 1].ravel("F"), c.l[i][t - 1], c.R[i][t - 1].ravel("F"), [1.0]]
+                )
+                assert np.linalg.norm(M @ theta) <= 1e-12 * np.linalg.norm(M) * np.linalg.norm(
+                    theta
+                )
                 # and a wrong cost (doubled R only) is not in it
                 bad = theta.copy()
                 bad[n * n + n : -1] *= 2
@@ -80,7 +91,9 @@ def test_unconstrained_identification_reproduces_the_equilibrium(N, n, m, T, see
 
 @pytest.mark.parametrize("N,n,m,T,seed", CONSTRAINED)
 def test_constrained_identification_reproduces_the_gne(N, n, m, T, seed):
-    game = random_game(N, n, m, T, seed=seed, constrained=True, n_constraints=int(1 + seed % min(T, 4)))
+    game = random_game(
+        N, n, m, T, seed=seed, constrained=True, n_constraints=int(1 + seed % min(T, 4))
+    )
     gne = solve_gne(game)
     ident = identify(game.dynamics, gne.strategy, game.constraints)
     assert ident.success, ident.message
@@ -101,13 +114,22 @@ def test_paper_example_box_set_and_both_dual_steps_reproduce():
     game = paper_linear_game(seed=3)
     gne = solve_gne(game)
     ident = identify(game.dynamics, gne.strategy, game.constraints)
-    assert ident.success and ident.constraint_set == "box"  # the paper's set suffices for diagonal costs
+    assert (
+        ident.success and ident.constraint_set == "box"
+    )  # the paper's set suffices for diagonal costs
     assert_reproduces(ident)
     paper = ident.with_dual("paper")
-    assert paper.dual_method == "paper" and paper.dual_status == "lcp_solved" and paper.lcp_residual <= 1e-10
+    assert (
+        paper.dual_method == "paper"
+        and paper.dual_status == "lcp_solved"
+        and paper.lcp_residual <= 1e-10
+    )
     assert_reproduces(paper)  # l = 0 and every constraint active: the paper's assumption holds
-    np.testing.assert_allclose(identify(game.dynamics, gne.strategy, game.constraints, dual="paper").lam,
-                               paper.lam, atol=1e-12)
+    np.testing.assert_allclose(
+        identify(game.dynamics, gne.strategy, game.constraints, dual="paper").lam,
+        paper.lam,
+        atol=1e-12,
+    )
 
 
 def singular_q_game(seed):
@@ -137,8 +159,10 @@ def test_psd_singular_q_is_reproduced_by_the_default_and_fails_with_the_box(seed
 def test_a_random_policy_is_reported_as_unexplained():
     game = random_game(2, 3, 1, 6, seed=7)
     rng = np.random.default_rng(0)
-    fake = AffineStrategy([rng.standard_normal((6, 1, 3)) for _ in range(2)],
-                          [rng.standard_normal((6, 1)) for _ in range(2)])
+    fake = AffineStrategy(
+        [rng.standard_normal((6, 1, 3)) for _ in range(2)],
+        [rng.standard_normal((6, 1)) for _ in range(2)],
+    )
     ident = identify(game.dynamics, fake)
     assert not ident.success
     assert ident.qp_relative_residuals.max() > 1e-3
@@ -190,7 +214,13 @@ def test_options_tau_and_solver_selection():
     assert min(np.linalg.eigvalsh(r).min() for r in ident.costs.R) >= 2.0 - 1e-6  # R >= tau I
     assert_reproduces(ident)
     # a first-order solver is selectable; whatever it reaches, the result says so honestly
-    scs = identify(game.dynamics, strategy, constraint_set="psd", solver="SCS", solver_options=dict(max_iters=2000))
+    scs = identify(
+        game.dynamics,
+        strategy,
+        constraint_set="psd",
+        solver="SCS",
+        solver_options=dict(max_iters=2000),
+    )
     assert set(scs.qp_status.ravel()) <= {"optimal", "optimal_inaccurate"}
     assert scs.success == (scs.qp_relative_residuals.max() <= scs.options.residual_tol)
     assert scs.success or reproduction_errors(scs)["policy"] > TOL
@@ -202,7 +232,9 @@ def test_input_validation():
     short = AffineStrategy([k[:5] for k in st.K], [a[:5] for a in st.alpha])
     with pytest.raises(GameDimensionError, match="strategy: expected horizon T = 20, found 5"):
         identify(game.dynamics, short)
-    with pytest.raises(GameDimensionError, match="dynamics: expected LinearGaussianDynamics, found LQGame"):
+    with pytest.raises(
+        GameDimensionError, match="dynamics: expected LinearGaussianDynamics, found LQGame"
+    ):
         identify(game, st)
     with pytest.raises(GameDimensionError, match="constraints.C: expected n = 3 states, found 2"):
         identify(game.dynamics, st, SharedConstraints(np.zeros((1, 20, 2)), np.zeros(1)))
@@ -239,8 +271,13 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
         assert ident.stage_method == "joint" and ident.constraint_set == "psd"
     # and the joint problem on its own always explains the policy.
     opts = IdentifyOptions.from_kwargs({})
-    joint = finish_identification(game.dynamics, gne.strategy, game.constraints, opts,
-                    solve_joint(game.dynamics, gne.strategy, opts, "psd"))
+    joint = finish_identification(
+        game.dynamics,
+        gne.strategy,
+        game.constraints,
+        opts,
+        solve_joint(game.dynamics, gne.strategy, opts, "psd"),
+    )
     assert joint.success and joint.stage_method == "joint"
     assert_reproduces(joint)
 
@@ -255,11 +292,22 @@ def _order_target():
     """The identification of an ill-conditioned coupled game whose interior-point path is sensitive
     (the game of test_joint_fallback_when_the_backward_pass_gets_stuck), as one flat vector."""
     g = _ORDER_GAME
-    game = random_game(g["N"], g["n"], g["m"], g["T"], seed=g["seed"], constrained=True,
-                       n_constraints=g["n_constraints"])
+    game = random_game(
+        g["N"],
+        g["n"],
+        g["m"],
+        g["T"],
+        seed=g["seed"],
+        constrained=True,
+        n_constraints=g["n_constraints"],
+    )
     r = identify(game.dynamics, solve_gne(game).strategy, game.constraints, joint_fallback=False)
     parts = list(r.costs.Q) + list(r.lbar) + list(r.costs.R) + [r.lam, r.qp_relative_residuals]
-    return np.concatenate([np.ravel(p) for p in parts]), (r.success, r.stage_method, r.constraint_set)
+    return np.concatenate([np.ravel(p) for p in parts]), (
+        r.success,
+        r.stage_method,
+        r.constraint_set,
+    )
 
 
 def _unrelated_identifications():
@@ -288,10 +336,17 @@ def test_identify_does_not_depend_on_call_order(tmp_path):
     from pathlib import Path
 
     out = tmp_path / "fresh.npy"
-    code = ("import sys, numpy as np; import test_inverse as t; "
-            "v, meta = t._order_target(); np.save(sys.argv[1], v); print(meta)")
-    proc = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=300,
-                          cwd=Path(__file__).resolve().parent)  # `python -c` imports from its working folder
+    code = (
+        "import sys, numpy as np; import test_inverse as t; "
+        "v, meta = t._order_target(); np.save(sys.argv[1], v); print(meta)"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parent,
+    )  # `python -c` imports from its working folder
     assert proc.returncode == 0, proc.stderr
     fresh = np.load(out)
     here, meta_here = _order_target()
@@ -299,7 +354,10 @@ def test_identify_does_not_depend_on_call_order(tmp_path):
     after, meta_after = _order_target()
     assert proc.stdout.strip() == str(meta_here) == str(meta_after)
     assert fresh.shape == here.shape == after.shape
-    assert _close(here, fresh) and _close(after, fresh), (np.abs(here - fresh).max(), np.abs(after - fresh).max())
+    assert _close(here, fresh) and _close(after, fresh), (
+        np.abs(here - fresh).max(),
+        np.abs(after - fresh).max(),
+    )
 
 
 def test_cached_stage_problems_solve_cold():
@@ -307,7 +365,10 @@ def test_cached_stage_problems_solve_cold():
     from ilqg_envs.core.inverse.stage_problems import solve_options
 
     assert solve_options(None) == {"warm_start": False}
-    assert solve_options({"max_iter": 50, "warm_start": True}) == {"max_iter": 50, "warm_start": False}
+    assert solve_options({"max_iter": 50, "warm_start": True}) == {
+        "max_iter": 50,
+        "warm_start": False,
+    }
 
 
 def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(monkeypatch):
@@ -320,7 +381,9 @@ def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(m
     import ilqg_envs.core.inverse.identification as ident
 
     def blas_threads():  # {library path: threads}
-        return {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+        return {
+            i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"
+        }
 
     seen = []
 
@@ -328,6 +391,7 @@ def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(m
         def wrapped(*a, **k):
             seen.append((fn.__name__, max(blas_threads().values())))
             return fn(*a, **k)
+
         return wrapped
 
     monkeypatch.setattr(ident, "solve_stages", spy(ident.solve_stages))
@@ -339,7 +403,9 @@ def test_identify_and_solve_gne_run_blas_on_one_thread_and_restore_the_setting(m
         ident_result = identify(game.dynamics, sol.strategy, game.constraints, constraint_set="psd")
         after = blas_threads()
     assert max(before.values()) == 2  # (a single-threaded build stays at 1)
-    assert {lib: after[lib] for lib in before} == before  # libraries loaded during the call are new, not restored
+    assert {
+        lib: after[lib] for lib in before
+    } == before  # libraries loaded during the call are new, not restored
     assert {name for name, _ in seen} == {"solve_stages", "solve_lcp"}
     assert all(threads == 1 for _, threads in seen), seen
     assert ident_result.success
@@ -355,8 +421,18 @@ def _stage_one_matrices(game, strategy):
     dyn = game.dynamics
     F, beta = closed_loop(dyn, strategy)
     n, T = dyn.n_states, dyn.T
-    return [sm(F[T - 1], beta[T - 1], strategy.K[i][T - 1], strategy.alpha[i][T - 1], dyn.B[i][T - 1],
-               np.zeros((n, n)), np.zeros(n)) for i in range(dyn.n_players)]
+    return [
+        sm(
+            F[T - 1],
+            beta[T - 1],
+            strategy.K[i][T - 1],
+            strategy.alpha[i][T - 1],
+            dyn.B[i][T - 1],
+            np.zeros((n, n)),
+            np.zeros(n),
+        )
+        for i in range(dyn.n_players)
+    ]
 
 
 @pytest.mark.parametrize("N,n,m,T,seed", UNCONSTRAINED[:8])
@@ -374,9 +450,16 @@ def test_direct_psd_stage_problem_matches_an_independent_cvxpy_formulation(N, n,
     assert status == "optimal"
     for M, mi, (Q, lb, R) in zip(Ms, m, sols):
         M = M / np.linalg.norm(M)
-        Qv, lv, Rv = cp.Variable((n, n), symmetric=True), cp.Variable(n), cp.Variable((mi, mi), symmetric=True)
+        Qv, lv, Rv = (
+            cp.Variable((n, n), symmetric=True),
+            cp.Variable(n),
+            cp.Variable((mi, mi), symmetric=True),
+        )
         th = cp.hstack([cp.vec(Qv, order="F"), lv, cp.vec(Rv, order="F")])
-        ref = cp.Problem(cp.Minimize(cp.norm(th)), [M[:, :-1] @ th + M[:, -1] == 0, Qv >> 0, Rv - np.eye(mi) >> 0])
+        ref = cp.Problem(
+            cp.Minimize(cp.norm(th)),
+            [M[:, :-1] @ th + M[:, -1] == 0, Qv >> 0, Rv - np.eye(mi) >> 0],
+        )
         ref.solve(solver="SCS", eps=1e-9, max_iters=200_000)  # another solver, too
         assert ref.status == "optimal"
         theta = np.concatenate([Q.ravel("F"), lb, R.ravel("F")])
@@ -405,7 +488,9 @@ def test_solver_options_send_the_psd_stage_problems_through_cvxpy(monkeypatch):
 
     calls = []
     real = sp_module.solve_exact_psd
-    monkeypatch.setattr(sp_module, "solve_exact_psd", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(
+        sp_module, "solve_exact_psd", lambda *a, **k: calls.append(1) or real(*a, **k)
+    )
     game = random_game(2, 3, [1, 1], 3, seed=2)
     st = solve_nash(game).strategy
     with_opts = identify(game.dynamics, st, constraint_set="psd", solver_options={"max_iter": 300})

@@ -47,7 +47,7 @@ def test_noise_level_is_relative_to_the_state_scale():
     # same seed: the same rollouts, then the noise; its empirical std matches the documented one
     v = ds.observations - clean.observations
     np.testing.assert_allclose(v.std(axis=(0, 1)), ds.obs_noise_std, rtol=0.03)
-    rms = np.sqrt(np.mean(clean.observations ** 2, axis=(0, 1)))
+    rms = np.sqrt(np.mean(clean.observations**2, axis=(0, 1)))
     np.testing.assert_allclose(ds.obs_noise_std / rms, 0.1, rtol=0.05)
 
 
@@ -65,7 +65,11 @@ def test_save_load_round_trip(tmp_path):
         ds = irl.make_dataset("paper_linear_game", regime, 5, seed=1)
         npz, js = irl.save_dataset(ds, tmp_path / f"d_{regime}")
         meta = json.loads(js.read_text())
-        assert meta["scenario"] == "paper_linear_game" and meta["regime"] == regime and meta["seed"] == 1
+        assert (
+            meta["scenario"] == "paper_linear_game"
+            and meta["regime"] == regime
+            and meta["seed"] == 1
+        )
         assert meta["format"] == "ilqg-envs/irl-dataset"
         back = irl.load_dataset(tmp_path / f"d_{regime}")
         np.testing.assert_array_equal(back.observations, ds.observations)

@@ -30,7 +30,10 @@ def _shaped(rewards, T, rng, n):
 def test_scaled_and_shaped_copies_have_distance_zero(ds):
     rng = np.random.default_rng(1)
     base = irl.quadratic_rewards(ds.true_costs)
-    scaled = [lambda x, u, xn, t, r=r, c=c: c * r(x, u, xn, t) + 7.0 for r, c in zip(base, (0.5, 3.0, 40.0))]
+    scaled = [
+        lambda x, u, xn, t, r=r, c=c: c * r(x, u, xn, t) + 7.0
+        for r, c in zip(base, (0.5, 3.0, 40.0))
+    ]
     shaped = _shaped(scaled, ds.T, rng, ds.n_states)
     d = irl.epic_distance(ds.true_costs, shaped, ds)
     assert d.shape == (3,)
@@ -60,7 +63,9 @@ def test_bounds_and_symmetry(ds):
     flipped = [lambda x, u, xn, t, r=r: -r(x, u, xn, t) for r in irl.quadratic_rewards(c)]
     np.testing.assert_allclose(irl.epic_distance(c, flipped, ds), 1.0, atol=1e-7)
     other = QuadraticCosts([np.eye(3)] * 3, None, [np.eye(1)] * 3)
-    np.testing.assert_allclose(irl.epic_distance(c, other, ds), irl.epic_distance(other, c, ds), atol=1e-12)
+    np.testing.assert_allclose(
+        irl.epic_distance(c, other, ds), irl.epic_distance(other, c, ds), atol=1e-12
+    )
 
 
 def test_policy_equivalent_costs_can_be_far_apart_in_epic(ds):

@@ -62,12 +62,12 @@ def _open_loop_nash(dyn, costs, x0):
     X = np.eye(n)
     for k in range(T):
         X = dyn.A[k] @ X
-        Phi[k * n:(k + 1) * n] = X
+        Phi[k * n : (k + 1) * n] = X
         for j in range(k + 1):
             Mj = dyn.B_all[j]
             for s in range(j + 1, k + 1):
                 Mj = dyn.A[s] @ Mj
-            G[k * n:(k + 1) * n, j * M:(j + 1) * M] = Mj
+            G[k * n : (k + 1) * n, j * M : (j + 1) * M] = Mj
     rows, rhs = [], []
     for i, sl in enumerate(dyn.input_slices):
         cols = np.concatenate([np.arange(k * M + sl.start, k * M + sl.stop) for k in range(T)])
@@ -95,9 +95,13 @@ def test_kkt_residual_recovers_open_loop_costs():
     """Known answer: on open-loop Nash trajectories the stationarity residual is zero at the truth."""
     rng = np.random.default_rng(0)
     n, T = 3, 16
-    dyn = LinearGaussianDynamics(np.eye(n) + 0.1 * rng.standard_normal((n, n)),
-                                 [rng.standard_normal((n, 1)) for _ in range(2)], mu0=np.zeros(n),
-                                 Sigma0=np.eye(n), horizon=T)
+    dyn = LinearGaussianDynamics(
+        np.eye(n) + 0.1 * rng.standard_normal((n, n)),
+        [rng.standard_normal((n, 1)) for _ in range(2)],
+        mu0=np.zeros(n),
+        Sigma0=np.eye(n),
+        horizon=T,
+    )
     q = [np.array([1.0, 0.5, 2.0]), np.array([0.3, 1.5, 0.7])]
     lv = [np.array([0.2, -0.4, 0.1]), np.array([-0.3, 0.0, 0.5])]
     r = [np.array([0.8]), np.array([1.2])]
@@ -115,12 +119,16 @@ def test_kkt_residual_recovers_open_loop_costs():
     half = dataclasses.replace(ds, observations=ds.observations[:, :9], inputs=ds.inputs[:, :8])
     theta_h, _ = kkt_residual.fit_theta(half)
     for i in range(2):
-        G = kkt_residual.residual_matrix(dyn, half.observations, half.inputs, basis, i, terminal=False)
+        G = kkt_residual.residual_matrix(
+            dyn, half.observations, half.inputs, basis, i, terminal=False
+        )
         truth = np.concatenate([q[i], lv[i], r[i]]) / r[i].sum()
         scale = np.abs(G).max()
         assert truth @ G @ truth < 1e-12 * scale
         assert basis.player(theta_h, i) @ G @ basis.player(theta_h, i) < 1e-9 * scale
-        np.testing.assert_allclose(basis.player(theta_h, i)[:3], truth[:3], atol=1e-4)  # q still identified
+        np.testing.assert_allclose(
+            basis.player(theta_h, i)[:3], truth[:3], atol=1e-4
+        )  # q still identified
 
 
 def test_ml_riccati_matches_solve_nash():
@@ -128,8 +136,12 @@ def test_ml_riccati_matches_solve_nash():
     game = random_game(3, 4, [1, 2, 1], 12, seed=5)
     rng = np.random.default_rng(0)
     basis = diagonal_basis(4, (1, 2, 1), 12)
-    theta = np.concatenate([np.concatenate([rng.uniform(0.1, 2, 4), rng.standard_normal(4), rng.uniform(0.5, 2, m)])
-                            for m in (1, 2, 1)])
+    theta = np.concatenate(
+        [
+            np.concatenate([rng.uniform(0.1, 2, 4), rng.standard_normal(4), rng.uniform(0.5, 2, m)])
+            for m in (1, 2, 1)
+        ]
+    )
     K, alpha = max_likelihood.riccati(game.dynamics, basis, theta[None])
     st = solve_nash(LQGame(game.dynamics, basis.costs(theta))).strategy
     np.testing.assert_allclose(K[0], st.K_all, atol=1e-11)
@@ -137,8 +149,10 @@ def test_ml_riccati_matches_solve_nash():
 
 
 def test_scenario_basis_contains_the_truth():
-    for name, weights in (("robots", [1.0, 20.0, 0.1, 0.5, 1.0]),
-                          ("intersection", [100.0, 100.0, 80.0, 1.0, 50.0, 0.04, 500.0, 200.0])):
+    for name, weights in (
+        ("robots", [1.0, 20.0, 0.1, 0.5, 1.0]),
+        ("intersection", [100.0, 100.0, 80.0, 1.0, 50.0, 0.04, 500.0, 200.0]),
+    ):
         basis, _ = scenario_basis(name)
         game = irl.datasets.resolve_scenario(name)[1]
         theta = np.tile(weights, game.n_players)
@@ -154,7 +168,9 @@ def test_ml_gradient_matches_finite_differences(regime):
     ds = irl.make_dataset("paper_linear_game", regime, 20, seed=1)
     basis = cost_basis(ds)
     rng = np.random.default_rng(3)
-    theta = basis.from_costs(ds.true_costs) * rng.uniform(0.7, 1.3, basis.size) + 0.05 * rng.standard_normal(basis.size)
+    theta = basis.from_costs(ds.true_costs) * rng.uniform(
+        0.7, 1.3, basis.size
+    ) + 0.05 * rng.standard_normal(basis.size)
     theta = np.maximum(theta, [b[0] if b[0] is not None else -np.inf for b in basis.bounds()])
     f, g = max_likelihood.value_and_gradient(ds, basis, theta)
     nll = lambda th: max_likelihood.negative_log_likelihood(ds, basis, th[None])[0]  # noqa: E731
@@ -181,17 +197,19 @@ def test_ml_likelihood_is_the_exact_gaussian_density():
     for t in range(T):
         mean.append(F[t] @ mean[-1] - beta[t])
         Lm = F[t] @ Lmaps[-1]
-        Lm[:, n + t * n:n + (t + 1) * n] += Wc
+        Lm[:, n + t * n : n + (t + 1) * n] += Wc
         Lmaps.append(Lm)
     Cb = np.kron(np.eye(T + 1), C)
     mu = Cb @ np.concatenate(mean)
     L = Cb @ np.vstack(Lmaps)
     sy = max_likelihood.noise_levels(ds)[0]
-    S = L @ L.T + np.diag(np.tile(sy ** 2, T + 1))
+    S = L @ L.T + np.diag(np.tile(sy**2, T + 1))
     ll = 0.0
     for e in range(ds.n_episodes):
         d = ds.observations[e].ravel() - mu
-        ll += -0.5 * (d @ np.linalg.solve(S, d) + np.linalg.slogdet(S)[1] + len(d) * np.log(2 * np.pi))
+        ll += -0.5 * (
+            d @ np.linalg.solve(S, d) + np.linalg.slogdet(S)[1] + len(d) * np.log(2 * np.pi)
+        )
     f = max_likelihood.negative_log_likelihood(ds, basis, theta[None])[0]
     np.testing.assert_allclose(f, -ll / (ds.n_episodes * (T + 1)), rtol=1e-10)
 

@@ -16,7 +16,11 @@ def ds():
 def test_true_costs_score_zero(ds):
     s = irl.score(ds, ds.true_costs)
     assert s.kind == "costs"
-    assert s.policy_deviation < 1e-12 and s.mean_state_deviation < 1e-12 and s.mean_input_deviation < 1e-12
+    assert (
+        s.policy_deviation < 1e-12
+        and s.mean_state_deviation < 1e-12
+        and s.mean_input_deviation < 1e-12
+    )
     assert np.abs(s.regret).max() < 1e-12 and abs(s.nominal_regret) < 1e-12
     assert s.regret.shape == (9, 3) and s.regret_total.shape == (9,)
 
@@ -35,15 +39,23 @@ def test_true_strategy_and_true_reward_callables(ds):
     assert np.all(np.isfinite(s.regret_total)) and np.abs(s.regret_total).max() > 1e-6
     r = irl.score(ds, irl.quadratic_rewards(ds.true_costs))
     assert r.kind == "rewards"
-    np.testing.assert_allclose(r.fit_r2, 1.0, atol=1e-10)  # the truth is time-invariant and quadratic
+    np.testing.assert_allclose(
+        r.fit_r2, 1.0, atol=1e-10
+    )  # the truth is time-invariant and quadratic
     assert r.policy_deviation < 1e-8 and np.abs(r.regret).max() < 1e-8
 
 
 def test_single_player_regret_is_nonnegative():
     """Oracle: with one player the true equilibrium is the LQ optimum, so any policy has regret >= 0."""
     rng = np.random.default_rng(0)
-    dyn = LinearGaussianDynamics(np.eye(2) + 0.1 * rng.standard_normal((2, 2)), [rng.standard_normal((2, 1))],
-                                 W=0.01 * np.eye(2), mu0=np.ones(2), Sigma0=0.1 * np.eye(2), horizon=10)
+    dyn = LinearGaussianDynamics(
+        np.eye(2) + 0.1 * rng.standard_normal((2, 2)),
+        [rng.standard_normal((2, 1))],
+        W=0.01 * np.eye(2),
+        mu0=np.ones(2),
+        Sigma0=0.1 * np.eye(2),
+        horizon=10,
+    )
     game = LQGame(dyn, QuadraticCosts([np.eye(2)], [np.array([0.3, -0.2])], [np.eye(1)]))
     ds = irl.make_dataset(game, "full_state", 10, seed=0)
     assert ds.scenario == "custom"

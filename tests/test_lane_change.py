@@ -34,8 +34,11 @@ def test_scenario_is_registered_bounded_below_and_follows_the_authors_reference(
     raw = load_authors_arrays("lane_change")
     np.testing.assert_allclose(sc.reference_states.reshape(50, 3, 4), raw["xs"].transpose(1, 0, 2))
     for t in (0, 20, 48):
-        np.testing.assert_allclose(world(sc.reference_states[t], sc.reference_inputs[t]), sc.reference_states[t + 1],
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            world(sc.reference_states[t], sc.reference_inputs[t]),
+            sc.reference_states[t + 1],
+            atol=1e-12,
+        )
     for i in range(3):  # their costs in our convention (Q, 2 l projected, R)
         np.testing.assert_allclose(sc.game.costs.Q[i], raw["Q"][i, 1:])
         np.testing.assert_allclose(sc.game.costs.R[i], raw["R"][i, :49])
@@ -46,8 +49,12 @@ def test_default_game_is_the_rk4_linearisation_the_authors_option_theirs():
     h = 1e-6
     for t in (0, 24, 48):
         xb, ub = sc.reference_states[t], sc.reference_inputs[t]
-        Jx = np.stack([(world(xb + h * e, ub) - world(xb - h * e, ub)) / (2 * h) for e in np.eye(12)], axis=1)
-        Ju = np.stack([(world(xb, ub + h * e) - world(xb, ub - h * e)) / (2 * h) for e in np.eye(6)], axis=1)
+        Jx = np.stack(
+            [(world(xb + h * e, ub) - world(xb - h * e, ub)) / (2 * h) for e in np.eye(12)], axis=1
+        )
+        Ju = np.stack(
+            [(world(xb, ub + h * e) - world(xb, ub - h * e)) / (2 * h) for e in np.eye(6)], axis=1
+        )
         np.testing.assert_allclose(sc.game.dynamics.A[t], Jx, atol=1e-7)
         np.testing.assert_allclose(sc.game.dynamics.B_all[t], Ju, atol=1e-7)
     theirs = lane_change_scenario(linearisation="authors")
@@ -85,7 +92,9 @@ def test_reference_inputs_drive_the_noise_free_world_along_the_reference_at_zero
     ret = np.zeros(3)
     while env.agents:
         u = sc.reference_inputs[env.t]
-        _, r, _, _, info = env.step({a: u[2 * i:2 * i + 2] for i, a in enumerate(env.possible_agents)})
+        _, r, _, _, info = env.step(
+            {a: u[2 * i : 2 * i + 2] for i, a in enumerate(env.possible_agents)}
+        )
         ret += [r[a] for a in env.possible_agents]
         assert np.abs(env.deviation()).max() < 1e-9
     assert np.allclose(ret, 0.0)  # zero deviations cost nothing in the deviation game
@@ -105,10 +114,10 @@ def _paired_episodes(scenario, n, linear: bool):
             t = env.t
             if linear:
                 du = -st.K_all[t] @ env.trajectory()[0][-1] - st.alpha_all[t]
-                acts = {a: du[2 * i:2 * i + 2] for i, a in enumerate(env.possible_agents)}
+                acts = {a: du[2 * i : 2 * i + 2] for i, a in enumerate(env.possible_agents)}
             else:
                 u = scenario.absolute_inputs(st, t, env.deviation() + scenario.reference_states[t])
-                acts = {a: u[2 * i:2 * i + 2] for i, a in enumerate(env.possible_agents)}
+                acts = {a: u[2 * i : 2 * i + 2] for i, a in enumerate(env.possible_agents)}
             _, r, _, _, _ = env.step(acts)
             dev[k, env.t] = env.trajectory()[0][-1] if linear else env.deviation()
             ret[k] += [r[a] for a in env.possible_agents]
@@ -136,7 +145,9 @@ def test_nonlinear_world_stays_close_to_the_linear_games_mean_at_small_noise(lin
     tol = {"rk4": 0.005, "authors": 0.01}[linearisation]  # measured 0.0025 (rk4), 0.0064 (Euler A)
     assert gap < tol, gap
     J = ig.expected_costs(sc.game, sc.nash_strategy())
-    np.testing.assert_allclose((-r_nl).mean(axis=0), (-r_lin).mean(axis=0), atol=0.05 * np.abs(J).max())
+    np.testing.assert_allclose(
+        (-r_nl).mean(axis=0), (-r_lin).mean(axis=0), atol=0.05 * np.abs(J).max()
+    )
 
 
 def test_rk4_relinearisation_tracks_the_world_better_than_the_authors_euler_jacobians():

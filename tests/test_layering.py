@@ -25,11 +25,26 @@ ALLOWED = {
     "ilqg_envs.scenarios": {"ilqg_envs.core", "ilqg_envs.scenarios"},
     "ilqg_envs.irl": {"ilqg_envs.core", "ilqg_envs.scenarios", "ilqg_envs.irl"},
     "ilqg_envs.envs": {"ilqg_envs.core", "ilqg_envs.scenarios", "ilqg_envs.envs"},
-    "ilqg_envs.wrappers": {"ilqg_envs.core", "ilqg_envs.scenarios", "ilqg_envs.envs", "ilqg_envs.wrappers"},
+    "ilqg_envs.wrappers": {
+        "ilqg_envs.core",
+        "ilqg_envs.scenarios",
+        "ilqg_envs.envs",
+        "ilqg_envs.wrappers",
+    },
 }
 PROJECT_ROOTS = ("ilqg_envs", "baselines", "scripts")
-RL_LIBRARIES = ("torch", "stable_baselines3", "gymnasium", "pettingzoo", "highway_env", "ray", "supersuit",
-                "torchrl", "tianshou", "agilerl")
+RL_LIBRARIES = (
+    "torch",
+    "stable_baselines3",
+    "gymnasium",
+    "pettingzoo",
+    "highway_env",
+    "ray",
+    "supersuit",
+    "torchrl",
+    "tianshou",
+    "agilerl",
+)
 
 
 def _module_name(path: Path) -> str:
@@ -88,7 +103,10 @@ def test_every_library_import_goes_down_the_layers():
                     continue
                 if target is None or target not in ALLOWED[layer]:
                     bad.append(where + f" (layer {layer} may import only {sorted(ALLOWED[layer])})")
-            if layer in ("ilqg_envs.core", "ilqg_envs.scenarios", "ilqg_envs.irl") and top in RL_LIBRARIES:
+            if (
+                layer in ("ilqg_envs.core", "ilqg_envs.scenarios", "ilqg_envs.irl")
+                and top in RL_LIBRARIES
+            ):
                 bad.append(where + " (the math layers import no RL library)")
     assert not bad, "\n".join(bad)
 
@@ -118,23 +136,32 @@ def test_the_checker_sees_a_violation():
 
 def test_scripts_are_shims():
     for path in sorted((ROOT / "scripts").glob("*.py")):
-        code = [ln for ln in path.read_text().splitlines()
-                if ln.strip() and not ln.lstrip().startswith(("#", '"""', "import", "from"))]
-        assert len(code) <= 2, f"{path.name}: a script is a shim that calls baselines.experiments, found {code}"
+        code = [
+            ln
+            for ln in path.read_text().splitlines()
+            if ln.strip() and not ln.lstrip().startswith(("#", '"""', "import", "from"))
+        ]
+        assert len(code) <= 2, (
+            f"{path.name}: a script is a shim that calls baselines.experiments, found {code}"
+        )
         assert "baselines.experiments" in path.read_text(), path.name
 
 
 def test_core_imports_no_rl_library():
-    code = ("import sys, ilqg_envs, ilqg_envs.core, ilqg_envs.scenarios; "
-            "import pkgutil, importlib; "
-            "[importlib.import_module(m.name) for m in pkgutil.walk_packages(ilqg_envs.core.__path__, 'ilqg_envs.core.')]; "
-            f"bad = [m for m in {RL_LIBRARIES!r} if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, ilqg_envs, ilqg_envs.core, ilqg_envs.scenarios; "
+        "import pkgutil, importlib; "
+        "[importlib.import_module(m.name) for m in pkgutil.walk_packages(ilqg_envs.core.__path__, 'ilqg_envs.core.')]; "
+        f"bad = [m for m in {RL_LIBRARIES!r} if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
 
 
 def test_envs_register_on_first_use():
-    code = ("import ilqg_envs, pettingzoo; env = ilqg_envs.make('ilqg/LinearGaussian-v0'); "
-            "from ilqg_envs.envs.registry import ENV_SPECS; assert 'ilqg/UnicycleRobots-v0' in ENV_SPECS")
+    code = (
+        "import ilqg_envs, pettingzoo; env = ilqg_envs.make('ilqg/LinearGaussian-v0'); "
+        "from ilqg_envs.envs.registry import ENV_SPECS; assert 'ilqg/UnicycleRobots-v0' in ENV_SPECS"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr

@@ -6,7 +6,8 @@ and residuals recomputed here from M, q, z.
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ilqg_envs.core.lcp import lcp_milp, lemke, solve_lcp
 from ilqg_envs.errors import ConfigError, GameDimensionError, InvalidGameError
@@ -32,7 +33,11 @@ def test_lemke_recovers_planted_solution_of_p_matrices(kind):
     for _ in range(40):
         n = int(rng.integers(1, 25))
         A = rng.standard_normal((n, n))
-        M = A @ A.T + 0.1 * np.eye(n) if kind == "spd" else A @ A.T / n + 0.1 * np.eye(n) + (A - A.T)
+        M = (
+            A @ A.T + 0.1 * np.eye(n)
+            if kind == "spd"
+            else A @ A.T / n + 0.1 * np.eye(n) + (A - A.T)
+        )
         z_true, _, q = planted(rng, n, M)
         r = lemke(M, q)
         assert r.status == "solved"
@@ -123,7 +128,9 @@ def test_iteration_limit_is_reported():
 
 
 def test_input_validation():
-    with pytest.raises(GameDimensionError, match=r"M: expected a square matrix \(n, n\), found shape \(2, 3\)"):
+    with pytest.raises(
+        GameDimensionError, match=r"M: expected a square matrix \(n, n\), found shape \(2, 3\)"
+    ):
         lemke(np.ones((2, 3)), np.ones(2))
     with pytest.raises(GameDimensionError, match=r"q: expected shape \(2,\), found \(3,\)"):
         lemke(np.eye(2), np.ones(3))
@@ -131,7 +138,9 @@ def test_input_validation():
         lemke(np.eye(2), np.array([1.0, np.nan]))
     with pytest.raises(InvalidGameError, match="M: expected finite values"):
         lcp_milp(np.array([[np.inf, 0], [0, 1]]), np.ones(2))
-    with pytest.raises(ConfigError, match="method: expected 'lemke', 'milp' or 'auto', found 'pivot'"):
+    with pytest.raises(
+        ConfigError, match="method: expected 'lemke', 'milp' or 'auto', found 'pivot'"
+    ):
         solve_lcp(np.eye(2), np.ones(2), method="pivot")
 
 
@@ -139,6 +148,7 @@ def test_input_validation():
 # The Lemke of ilqg_envs before the speed work (tableau pivots on every row, the lexicographic keys
 # as a list of tableau columns, the final basis re-solved as one n x n system), kept verbatim here
 # as the oracle: the fast path must pivot the same way and return the same z.
+
 
 def _reference_lexmin_rows(cand, col, keys, tie, prefer=None):
     for k, key in enumerate(keys):
@@ -168,12 +178,14 @@ def _reference_lemke(M, q, pivot_tol=1e-11, tie_tol=1e-10):
     scale = max(1.0, float(np.abs(M).max()), float(np.abs(q).max()))
     tab = np.zeros((n, 2 * n + 2))
     tab[:, :n] = np.eye(n)
-    tab[:, n: 2 * n] = -M / scale
+    tab[:, n : 2 * n] = -M / scale
     tab[:, 2 * n] = -1.0
     tab[:, 2 * n + 1] = q / scale
     basis = np.arange(n)
     z0 = 2 * n
-    r = _reference_lexmin_rows(np.arange(n), np.ones(n), [tab[:, 2 * n + 1]] + [tab[:, k] for k in range(n)], tie_tol)
+    r = _reference_lexmin_rows(
+        np.arange(n), np.ones(n), [tab[:, 2 * n + 1]] + [tab[:, k] for k in range(n)], tie_tol
+    )
     leaving = basis[r]
     _reference_pivot(tab, r, z0)
     basis[r] = z0

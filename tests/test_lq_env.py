@@ -24,7 +24,9 @@ def varying_game(seed=3, noise=True):
     s = 0.5 + np.arange(T) / T
     Q = [q * s[:, None, None] for q in g.costs.Q]
     R = [r * s[::-1, None, None] for r in g.costs.R]
-    dyn = g.dynamics if noise else g.dynamics.replace(W=np.zeros((T, 4, 4)), Sigma0=np.zeros((4, 4)))
+    dyn = (
+        g.dynamics if noise else g.dynamics.replace(W=np.zeros((T, 4, 4)), Sigma0=np.zeros((4, 4)))
+    )
     return LQGame(dyn, QuadraticCosts(Q, g.costs.l, R))
 
 
@@ -49,6 +51,7 @@ def strategy_policy(strategy):
         x = env.trajectory()[0][-1]
         us = strategy.act(env.t, x)
         return {a: u for a, u in zip(env.possible_agents, us)}
+
     return policy
 
 
@@ -65,6 +68,7 @@ def realised_costs(game, states, inputs):
 
 # --- PettingZoo API ----------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("env_id", LINEAR_IDS)
 def test_parallel_api_and_seed_tests_pass_without_warnings(env_id):
     with warnings.catch_warnings():
@@ -73,8 +77,15 @@ def test_parallel_api_and_seed_tests_pass_without_warnings(env_id):
         parallel_seed_test(lambda: make(env_id), num_cycles=100)
 
 
-@pytest.mark.parametrize("kwargs", [dict(observation="full_state"), dict(observation="full_state_onehot_time"),
-                                    dict(action_low=-0.5, action_high=0.5), dict(dtype=np.float64)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(observation="full_state"),
+        dict(observation="full_state_onehot_time"),
+        dict(action_low=-0.5, action_high=0.5),
+        dict(dtype=np.float64),
+    ],
+)
 def test_api_test_passes_for_options(kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -113,8 +124,10 @@ def test_spaces_are_cached_objects_and_observations_belong_to_them():
 
 def test_observation_layouts_hold_state_and_time():
     game = paper_linear_game()
-    envs = {lay: LQGameParallelEnv(game, observation=lay, dtype=np.float64)
-            for lay in ("full_state_time", "full_state", "full_state_onehot_time")}
+    envs = {
+        lay: LQGameParallelEnv(game, observation=lay, dtype=np.float64)
+        for lay in ("full_state_time", "full_state", "full_state_onehot_time")
+    }
     for env in envs.values():
         env.reset(seed=4)
         for _ in range(3):
@@ -132,9 +145,12 @@ def test_observation_layouts_hold_state_and_time():
 
 # --- seeding ----------------------------------------------------------------------------------------
 
+
 def test_same_seed_same_episode_different_seed_differs():
     env1, env2 = make("ilqg/RandomLQGame-v0"), make("ilqg/RandomLQGame-v0")
-    acts = [{a: np.full(2, 0.1 * t, dtype=np.float32) for a in env1.possible_agents} for t in range(20)]
+    acts = [
+        {a: np.full(2, 0.1 * t, dtype=np.float32) for a in env1.possible_agents} for t in range(20)
+    ]
 
     def episode(env, seed):
         obs, _ = env.reset(seed=seed)
@@ -159,7 +175,9 @@ def test_constructor_seed_fixes_the_first_unseeded_reset():
     a = make("ilqg/LinearGaussian-v0", seed=5)
     b = make("ilqg/LinearGaussian-v0", seed=5)
     np.testing.assert_array_equal(a.reset()[0]["agent_0"], b.reset()[0]["agent_0"])
-    np.testing.assert_array_equal(a.action_space("agent_1").sample(), b.action_space("agent_1").sample())
+    np.testing.assert_array_equal(
+        a.action_space("agent_1").sample(), b.action_space("agent_1").sample()
+    )
 
 
 def test_initial_state_and_noise_have_the_game_distribution():
@@ -179,16 +197,19 @@ def test_initial_state_and_noise_have_the_game_distribution():
     # variance of a Gaussian sample variance: 2 s^4 / (R - 1)
     for sample, cov in ((x0, game.dynamics.Sigma0), (w0, game.dynamics.W[0])):
         var = np.diag(cov)
-        assert np.all(np.abs(sample.var(0, ddof=1) - var) < 4 * np.sqrt(2 * var ** 2 / (R - 1)))
+        assert np.all(np.abs(sample.var(0, ddof=1) - var) < 4 * np.sqrt(2 * var**2 / (R - 1)))
         assert abs(np.corrcoef(sample.T)[0, 1]) < 4 / np.sqrt(R)
 
 
 # --- dynamics and rewards ----------------------------------------------------------------------------
 
+
 def test_noise_free_episode_follows_the_dynamics_and_rewards_are_stage_costs():
     game = varying_game(noise=False)
     dyn, costs = game.dynamics, game.costs
-    env = LQGameParallelEnv(game, dtype=np.float64, action_low=None, action_high=None)  # the exact LQ game
+    env = LQGameParallelEnv(
+        game, dtype=np.float64, action_low=None, action_high=None
+    )  # the exact LQ game
     rng = np.random.default_rng(0)
     acts = [[rng.standard_normal(m) for m in game.input_dims] for _ in range(game.T)]
     env.reset(seed=0)
@@ -201,8 +222,12 @@ def test_noise_free_episode_follows_the_dynamics_and_rewards_are_stage_costs():
             sc = x1 @ costs.Q[i][t] @ x1
             lc = costs.l[i][t] @ x1
             ic = acts[t][i] @ costs.R[i][t] @ acts[t][i]
-            np.testing.assert_allclose([info[a]["state_cost"], info[a]["linear_cost"], info[a]["input_cost"]],
-                                       [sc, lc, ic], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                [info[a]["state_cost"], info[a]["linear_cost"], info[a]["input_cost"]],
+                [sc, lc, ic],
+                rtol=1e-12,
+                atol=1e-12,
+            )
             assert rew[a] == -info[a]["cost"]
             np.testing.assert_allclose(rew[a], -(sc + lc + ic), rtol=1e-12)
             assert info[a]["t"] == t + 1 and info[a]["clipped"] is False
@@ -239,20 +264,26 @@ def test_constraint_values_of_the_realised_states():
     for t, info in enumerate(infos):
         x = states[t + 1]
         for a in env.possible_agents:
-            vals, due, done = (info[a][k] for k in ("constraint_values", "constraint_due", "constraint_complete"))
+            vals, due, done = (
+                info[a][k] for k in ("constraint_values", "constraint_due", "constraint_complete")
+            )
             assert vals.shape == due.shape == done.shape == (O,)
             np.testing.assert_array_equal(np.flatnonzero(due), [2 * t, 2 * t + 1])
             np.testing.assert_array_equal(done, np.arange(O) < 2 * t + 2)
             # E[x1 - x2] >= 0.5 and E[x2 - x3] >= 0.5 written as g <= 0
-            np.testing.assert_allclose(vals[due], [0.5 - (x[0] - x[1]), 0.5 - (x[1] - x[2])],
-                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                vals[due], [0.5 - (x[0] - x[1]), 0.5 - (x[1] - x[2])], rtol=1e-12, atol=1e-12
+            )
             np.testing.assert_array_equal(vals[~done], 0.0)
 
 
 def test_rows_coupling_several_times_are_reported_when_complete():
     base = paper_linear_game(constrained=False, horizon=6)
     C = np.zeros((2, 6, 3))
-    C[0, 1], C[0, 4] = (1.0, 0.0, 0.0), (0.0, 2.0, 0.0)  # x^1_2 + 2 x^2_5 - 1 <= 0, complete at step 4
+    C[0, 1], C[0, 4] = (
+        (1.0, 0.0, 0.0),
+        (0.0, 2.0, 0.0),
+    )  # x^1_2 + 2 x^2_5 - 1 <= 0, complete at step 4
     C[1, 0] = (0.0, 0.0, -1.0)
     game = base.replace(constraints=SharedConstraints(C, np.array([-1.0, 0.25])))
     env = LQGameParallelEnv(game, dtype=np.float64)
@@ -260,10 +291,17 @@ def test_rows_coupling_several_times_are_reported_when_complete():
     x = env.trajectory()[0]
     rows = [list(np.flatnonzero(i["agent_0"]["constraint_due"])) for i in infos]
     assert rows == [[1], [], [], [], [0], []]
-    assert [list(i["agent_0"]["constraint_complete"]) for i in infos] == [[False, True]] * 4 + [[True, True]] * 2
-    np.testing.assert_allclose(infos[0]["agent_2"]["constraint_values"], [0.0, 0.25 - x[1, 2]], rtol=1e-12)
-    np.testing.assert_allclose(infos[4]["agent_1"]["constraint_values"], [x[2, 0] + 2 * x[5, 1] - 1.0, 0.25 - x[1, 2]],
-                               rtol=1e-12)
+    assert [list(i["agent_0"]["constraint_complete"]) for i in infos] == [[False, True]] * 4 + [
+        [True, True]
+    ] * 2
+    np.testing.assert_allclose(
+        infos[0]["agent_2"]["constraint_values"], [0.0, 0.25 - x[1, 2]], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        infos[4]["agent_1"]["constraint_values"],
+        [x[2, 0] + 2 * x[5, 1] - 1.0, 0.25 - x[1, 2]],
+        rtol=1e-12,
+    )
 
 
 def test_unconstrained_infos_carry_no_constraint_keys():
@@ -275,9 +313,12 @@ def test_unconstrained_infos_carry_no_constraint_keys():
 
 # --- bounds and bad actions -------------------------------------------------------------------------
 
+
 def test_out_of_bounds_actions_are_clipped_and_reported():
     game = paper_linear_game()
-    env = LQGameParallelEnv(game, action_low=[-0.1, -1.0, -1.0], action_high={"agent_0": 0.1}, dtype=np.float64)
+    env = LQGameParallelEnv(
+        game, action_low=[-0.1, -1.0, -1.0], action_high={"agent_0": 0.1}, dtype=np.float64
+    )
     ref = LQGameParallelEnv(game, dtype=np.float64)
     env.reset(seed=1)
     ref.reset(seed=1)
@@ -296,11 +337,26 @@ def _bad_actions():
     return [
         ({"agent_0": np.zeros(1), "agent_1": np.zeros(1)}, r"missing action for agent 'agent_2'"),
         ({**ok, "agent_9": np.zeros(1)}, r"unknown agent 'agent_9'"),
-        ({"agent_0": np.zeros(1), "agent_1": np.zeros(1), "bob": np.zeros(1)}, r"unknown agent 'bob'"),
-        ({**ok, "agent_1": np.zeros(2)}, r"actions\['agent_1'\]: expected shape \(1,\), found \(2,\)"),
-        ({**ok, "agent_1": np.zeros((1, 1))}, r"actions\['agent_1'\]: expected shape \(1,\), found \(1, 1\)"),
-        ({**ok, "agent_2": np.array([np.nan])}, r"actions\['agent_2'\]: expected finite values, found nan"),
-        ({**ok, "agent_0": np.array([-np.inf])}, r"actions\['agent_0'\]: expected finite values, found -inf"),
+        (
+            {"agent_0": np.zeros(1), "agent_1": np.zeros(1), "bob": np.zeros(1)},
+            r"unknown agent 'bob'",
+        ),
+        (
+            {**ok, "agent_1": np.zeros(2)},
+            r"actions\['agent_1'\]: expected shape \(1,\), found \(2,\)",
+        ),
+        (
+            {**ok, "agent_1": np.zeros((1, 1))},
+            r"actions\['agent_1'\]: expected shape \(1,\), found \(1, 1\)",
+        ),
+        (
+            {**ok, "agent_2": np.array([np.nan])},
+            r"actions\['agent_2'\]: expected finite values, found nan",
+        ),
+        (
+            {**ok, "agent_0": np.array([-np.inf])},
+            r"actions\['agent_0'\]: expected finite values, found -inf",
+        ),
         ({**ok, "agent_0": "left"}, r"actions\['agent_0'\]: expected an array of real numbers"),
         ([np.zeros(1)] * 3, r"actions: expected a dict"),
     ]
@@ -328,10 +384,15 @@ def test_bad_actions_raise_and_leave_the_env_unchanged(actions, match):
 
 
 def test_out_of_bounds_without_clipping_raises():
-    env = LQGameParallelEnv(paper_linear_game(), action_low=-1.0, action_high=1.0, clip_actions=False)
+    env = LQGameParallelEnv(
+        paper_linear_game(), action_low=-1.0, action_high=1.0, clip_actions=False
+    )
     env.reset(seed=0)
     x = env.state().copy()
-    with pytest.raises(InvalidActionError, match=r"actions\['agent_1'\]: expected values in \[-1.0, 1.0\], found 2.0"):
+    with pytest.raises(
+        InvalidActionError,
+        match=r"actions\['agent_1'\]: expected values in \[-1.0, 1.0\], found 2.0",
+    ):
         env.step({"agent_0": [0.0], "agent_1": [2.0], "agent_2": [0.0]})
     np.testing.assert_array_equal(env.state(), x)
     assert env.t == 0
@@ -353,18 +414,45 @@ def test_step_before_reset_raises():
         env.step({a: np.zeros(1) for a in env.possible_agents})
 
 
-@pytest.mark.parametrize("kwargs,err,match", [
-    (dict(observation="pixels"), ConfigError, r"observation: expected one of \['full_state_time'"),
-    (dict(render_mode="ansi"), ConfigError, r"render_mode: expected None or one of \['rgb_array', 'human'\]"),
-    (dict(action_low=1.0, action_high=0.0), ConfigError, r"action_low\['agent_0'\]: expected <= action_high"),
-    (dict(action_low=[0.0, 0.0]), ConfigError, r"action_low: expected a scalar, a dict or 3 per-agent bounds, found 2"),
-    (dict(action_high={"agent_7": 1.0}), ConfigError, r"action_high: expected keys among .* unknown \['agent_7'\]"),
-    (dict(action_high=[1.0, [1.0, 2.0], 1.0]), ConfigError, r"action_high\['agent_1'\]: expected a number or an array of shape \(1,\)"),
-    (dict(renderer=3), ConfigError, r"renderer: expected a callable"),
-    (dict(dtype=np.int32), ConfigError, r"dtype: expected float32 or float64, found int32"),
-    (dict(max_cycles=0), ConfigError, r"max_cycles: expected an integer >= 1 or None, found 0"),
-    (dict(seed="a"), ConfigError, r"seed: expected an int or None, found 'a'"),
-])
+@pytest.mark.parametrize(
+    "kwargs,err,match",
+    [
+        (
+            dict(observation="pixels"),
+            ConfigError,
+            r"observation: expected one of \['full_state_time'",
+        ),
+        (
+            dict(render_mode="ansi"),
+            ConfigError,
+            r"render_mode: expected None or one of \['rgb_array', 'human'\]",
+        ),
+        (
+            dict(action_low=1.0, action_high=0.0),
+            ConfigError,
+            r"action_low\['agent_0'\]: expected <= action_high",
+        ),
+        (
+            dict(action_low=[0.0, 0.0]),
+            ConfigError,
+            r"action_low: expected a scalar, a dict or 3 per-agent bounds, found 2",
+        ),
+        (
+            dict(action_high={"agent_7": 1.0}),
+            ConfigError,
+            r"action_high: expected keys among .* unknown \['agent_7'\]",
+        ),
+        (
+            dict(action_high=[1.0, [1.0, 2.0], 1.0]),
+            ConfigError,
+            r"action_high\['agent_1'\]: expected a number or an array of shape \(1,\)",
+        ),
+        (dict(renderer=3), ConfigError, r"renderer: expected a callable"),
+        (dict(dtype=np.int32), ConfigError, r"dtype: expected float32 or float64, found int32"),
+        (dict(max_cycles=0), ConfigError, r"max_cycles: expected an integer >= 1 or None, found 0"),
+        (dict(seed="a"), ConfigError, r"seed: expected an int or None, found 'a'"),
+    ],
+)
 def test_constructor_errors(kwargs, err, match):
     with pytest.raises(err, match=match):
         LQGameParallelEnv(paper_linear_game(), **kwargs)
@@ -383,6 +471,7 @@ def test_reset_seed_must_be_an_int():
 
 # --- rendering ----------------------------------------------------------------------------------------
 
+
 def test_rgb_array_frames_are_images_that_change_with_the_state():
     env = make("ilqg/LinearGaussian-v0", render_mode="rgb_array")
     env.reset(seed=0)
@@ -390,14 +479,22 @@ def test_rgb_array_frames_are_images_that_change_with_the_state():
     env.step({a: np.ones(1) for a in env.agents})
     f1 = env.render()
     for f in (f0, f1):
-        assert f.ndim == 3 and f.shape[2] == 3 and f.shape[0] > 0 and f.shape[1] > 0 and f.dtype == np.uint8
+        assert (
+            f.ndim == 3
+            and f.shape[2] == 3
+            and f.shape[0] > 0
+            and f.shape[1] > 0
+            and f.dtype == np.uint8
+        )
         assert len(np.unique(f.reshape(-1, 3), axis=0)) > 3
     assert (f0 != f1).any()
 
 
 def test_scenario_renderer_is_used_and_render_without_mode_returns_none():
     frame = np.zeros((4, 5, 3), dtype=np.uint8)
-    env = LQGameParallelEnv(paper_linear_game(), render_mode="rgb_array", renderer=lambda e: frame + e.t)
+    env = LQGameParallelEnv(
+        paper_linear_game(), render_mode="rgb_array", renderer=lambda e: frame + e.t
+    )
     env.reset(seed=0)
     env.step({a: np.zeros(1) for a in env.agents})
     assert (env.render() == 1).all()

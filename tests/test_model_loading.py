@@ -18,7 +18,12 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
-from baselines.sb3_agents import TrainedModel, obs_normalization_from, train_shared, train_single_agent
+from baselines.sb3_agents import (
+    TrainedModel,
+    obs_normalization_from,
+    train_shared,
+    train_single_agent,
+)
 from ilqg_envs.envs import LQGameParallelEnv, make_paper_linear_env
 from ilqg_envs.errors import ConfigError, FileFormatError
 
@@ -43,8 +48,16 @@ def env_fn():
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     d = tmp_path_factory.mktemp("model")
-    tm = train_single_agent(env_fn, "agent_0", algo="PPO", total_timesteps=64, n_envs=1, seed=0,
-                            save_path=d / "ppo", algo_kwargs=dict(n_steps=32, batch_size=32, n_epochs=1))
+    tm = train_single_agent(
+        env_fn,
+        "agent_0",
+        algo="PPO",
+        total_timesteps=64,
+        n_envs=1,
+        seed=0,
+        save_path=d / "ppo",
+        algo_kwargs=dict(n_steps=32, batch_size=32, n_epochs=1),
+    )
     obs = [env_fn().reset(seed=s)[0]["agent_0"] for s in range(5)]
     return d / "ppo.zip", tm, obs
 
@@ -82,7 +95,9 @@ def test_every_pickled_field_poisoned_loads_without_running_code(saved, tmp_path
     src, tm, obs = saved
     marker = tmp_path / "pwned.txt"
     bad = craft(src, tmp_path / "bad.zip", poison(marker))
-    with pytest.raises(ValueError):  # the oracle: SB3's own loader runs the payload (then trips on its None)
+    with pytest.raises(
+        ValueError
+    ):  # the oracle: SB3's own loader runs the payload (then trips on its None)
         PPO.load(bad, device="cpu")
     assert marker.read_text() == "code ran"
     marker.unlink()
@@ -99,7 +114,10 @@ def test_unknown_pickled_field_is_a_typed_error_and_runs_nothing(saved, tmp_path
     src, _, _ = saved
     marker = tmp_path / "pwned.txt"
     bad = craft(src, tmp_path / "bad.zip", poison(marker, keys=["evil"]))
-    with pytest.raises(FileFormatError, match=r"holds pickled fields \['evil'\] that TrainedModel.load does not rebuild"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"holds pickled fields \['evil'\] that TrainedModel.load does not rebuild",
+    ):
         TrainedModel.load(bad)
     assert not marker.exists()
 
@@ -110,7 +128,9 @@ def test_pickled_payload_in_the_tensors_is_a_typed_error_and_runs_nothing(saved,
     buf = io.BytesIO()
     torch.save({"mlp_extractor.policy_net.0.weight": WritesAFile(marker)}, buf)
     bad = craft(src, tmp_path / "bad.zip", members={"policy.pth": buf.getvalue()})
-    with pytest.raises(FileFormatError, match=r"is not a loadable PPO model with plain weights .*weights_only=True"):
+    with pytest.raises(
+        FileFormatError, match=r"is not a loadable PPO model with plain weights .*weights_only=True"
+    ):
         TrainedModel.load(bad)
     assert not marker.exists()
 
@@ -121,7 +141,10 @@ def test_sidecar_may_name_only_listed_classes(saved, tmp_path):
     side = json.loads(bad.with_suffix(".json").read_text())
     side["sb3"]["policy_kwargs"] = {"activation_fn": {"class": "os.system"}}
     bad.with_suffix(".json").write_text(json.dumps(side))
-    with pytest.raises(FileFormatError, match=r"policy_kwargs\['activation_fn'\] names 'os.system', expected one of"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"policy_kwargs\['activation_fn'\] names 'os.system', expected one of",
+    ):
         TrainedModel.load(bad)
     side["format"] = 1
     bad.with_suffix(".json").write_text(json.dumps(side))
@@ -132,22 +155,40 @@ def test_sidecar_may_name_only_listed_classes(saved, tmp_path):
 def test_custom_architecture_and_obs_normalisation_round_trip(tmp_path):
     from stable_baselines3.common.vec_env import VecNormalize
 
-    sh = train_shared(lambda: make_paper_linear_env(constrained=False), "PPO", 64, seed=1, n_copies=1,
-                      algo_kwargs=dict(n_steps=32, batch_size=32, n_epochs=1,
-                                       policy_kwargs=dict(net_arch=[16], activation_fn=torch.nn.ReLU)))
+    sh = train_shared(
+        lambda: make_paper_linear_env(constrained=False),
+        "PPO",
+        64,
+        seed=1,
+        n_copies=1,
+        algo_kwargs=dict(
+            n_steps=32,
+            batch_size=32,
+            n_epochs=1,
+            policy_kwargs=dict(net_arch=[16], activation_fn=torch.nn.ReLU),
+        ),
+    )
     venv = VecNormalize(sh.model.get_env(), gamma=1.0)
     venv.obs_rms.mean[:] = np.linspace(-1, 1, venv.obs_rms.mean.size)
     venv.obs_rms.var[:] = np.linspace(0.5, 3, venv.obs_rms.var.size)
     sh.obs_norm = obs_normalization_from(venv)
     obs, _ = make_paper_linear_env(constrained=False).reset(seed=3)
     o = sh._model_obs("agent_1", obs["agent_1"])
-    np.testing.assert_allclose(sh.normalise(o), venv.normalize_obs(o[None])[0], rtol=1e-6)  # VecNormalize's own
+    np.testing.assert_allclose(
+        sh.normalise(o), venv.normalize_obs(o[None])[0], rtol=1e-6
+    )  # VecNormalize's own
     sh.save(tmp_path / "shared")
     loaded = TrainedModel.load(tmp_path / "shared.zip")
-    assert loaded.model.policy_kwargs["activation_fn"] is torch.nn.ReLU and loaded.obs_norm == sh.obs_norm
+    assert (
+        loaded.model.policy_kwargs["activation_fn"] is torch.nn.ReLU
+        and loaded.obs_norm == sh.obs_norm
+    )
     for a in sh.agents:
         np.testing.assert_array_equal(loaded.act(a, obs[a]), sh.act(a, obs[a]))
-    with pytest.raises(ConfigError, match=r"policy_kwargs\['features_extractor_class'\]: a saved model may only name"):
+    with pytest.raises(
+        ConfigError,
+        match=r"policy_kwargs\['features_extractor_class'\]: a saved model may only name",
+    ):
         sh.model.policy_kwargs = dict(features_extractor_class=VecNormalize)
         sh.save(tmp_path / "refused")
     assert not (tmp_path / "refused.zip").exists() and not (tmp_path / "refused.json").exists()

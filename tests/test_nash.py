@@ -72,7 +72,9 @@ def test_nash_gap_zero_at_equilibrium_and_positive_off_it(seed, N, n, m, T):
     g = random_game(N, n, dims, T, seed=seed)
     sol = il.solve_nash(g)
     J = il.expected_costs(g, sol.strategy)
-    np.testing.assert_allclose(sol.expected_costs, J, rtol=1e-9, atol=1e-9)  # value function vs forward pass
+    np.testing.assert_allclose(
+        sol.expected_costs, J, rtol=1e-9, atol=1e-9
+    )  # value function vs forward pass
     gap = il.nash_gap(g, sol.strategy)
     assert np.all(np.abs(gap) <= 1e-9 * (1 + np.abs(J))), gap
     # perturb player 0 only: its own best response is unique (R > 0), so its gap must be positive
@@ -97,7 +99,9 @@ def test_monte_carlo_agrees_with_expected_costs():
     assert np.all(np.abs(roll.states.mean(0) - prop.mean_states) < 4.5 * se_x + 1e-12)
     # covariance at the final time within a loose band of its sampling error (~ sqrt(2/R) relative)
     emp = np.cov(roll.states[:, -1].T)
-    assert np.allclose(emp, prop.covariances[-1], atol=6 * np.sqrt(2 / R) * np.abs(prop.covariances[-1]).max())
+    assert np.allclose(
+        emp, prop.covariances[-1], atol=6 * np.sqrt(2 / R) * np.abs(prop.covariances[-1]).max()
+    )
 
 
 def test_simulate_is_seeded():
@@ -105,7 +109,11 @@ def test_simulate_is_seeded():
     s = il.solve_nash(g).strategy
     a, b, c = (il.simulate(g, s, 50, seed=k) for k in (1, 1, 2))
     assert np.array_equal(a.states, b.states) and not np.array_equal(a.states, c.states)
-    assert a.states.shape == (50, 21, 3) and a.inputs[0].shape == (50, 20, 1) and a.costs.shape == (50, 3)
+    assert (
+        a.states.shape == (50, 21, 3)
+        and a.inputs[0].shape == (50, 20, 1)
+        and a.costs.shape == (50, 3)
+    )
 
 
 def test_paper_example_is_an_equilibrium():
@@ -115,7 +123,9 @@ def test_paper_example_is_an_equilibrium():
     assert np.all(np.abs(il.nash_gap(g, s)) < 1e-10 * (1 + J))
     prop = il.propagate(g, s)
     assert prop.mean_states.shape == (21, 3) and prop.covariances.shape == (21, 3, 3)
-    assert np.abs(prop.mean_states[-1]).max() < np.abs(prop.mean_states[0]).max()  # players steer to the origin
+    assert (
+        np.abs(prop.mean_states[-1]).max() < np.abs(prop.mean_states[0]).max()
+    )  # players steer to the origin
 
 
 def test_batch_matches_single_solves():
@@ -126,8 +136,12 @@ def test_batch_matches_single_solves():
         single = il.solve_nash(g)
         sol = batch.solution(k)
         for i in range(3):
-            np.testing.assert_allclose(sol.strategy.K[i], single.strategy.K[i], rtol=1e-12, atol=1e-13)
-            np.testing.assert_allclose(sol.strategy.alpha[i], single.strategy.alpha[i], rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(
+                sol.strategy.K[i], single.strategy.K[i], rtol=1e-12, atol=1e-13
+            )
+            np.testing.assert_allclose(
+                sol.strategy.alpha[i], single.strategy.alpha[i], rtol=1e-12, atol=1e-13
+            )
             np.testing.assert_allclose(sol.P[i], single.P[i], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(sol.expected_costs, single.expected_costs, rtol=1e-12)
     with pytest.raises(il.errors.GameDimensionError, match=r"games\[1\]: expected shape"):
@@ -146,21 +160,31 @@ def test_singular_stacked_matrix_raises():
     with pytest.raises(SingularSystemError, match=r"singular at t = 0") as e:
         il.solve_nash(singular_game())
     assert e.value.t == 0
-    with pytest.raises(SingularSystemError, match=r"badly conditioned at t = 0 \(condition number [0-9.e+]+ > 1e\+12\)"):
+    with pytest.raises(
+        SingularSystemError,
+        match=r"badly conditioned at t = 0 \(condition number [0-9.e+]+ > 1e\+12\)",
+    ):
         il.solve_nash(singular_game(2.0 - 1e-6))
     sol = il.solve_nash(singular_game(2.0 - 1e-3))
     assert sol.condition_numbers.shape == (1,) and np.isfinite(sol.condition_numbers).all()
 
 
 def test_constrained_game_points_to_solve_gne():
-    with pytest.raises(ConstrainedGameError, match=r"has 40 shared constraints; solve_nash is for unconstrained games, use solve_gne"):
+    with pytest.raises(
+        ConstrainedGameError,
+        match=r"has 40 shared constraints; solve_nash is for unconstrained games, use solve_gne",
+    ):
         il.solve_nash(paper_linear_game(constrained=True))
 
 
 def test_strategy_shape_mismatch_in_evaluation():
     g = paper_linear_game(constrained=False)
     s = il.solve_nash(random_game(3, 3, 1, 10)).strategy
-    with pytest.raises(il.errors.GameDimensionError, match=r"strategy: expected horizon T = 20, found 10"):
+    with pytest.raises(
+        il.errors.GameDimensionError, match=r"strategy: expected horizon T = 20, found 10"
+    ):
         il.expected_costs(g, s)
-    with pytest.raises(il.errors.GameDimensionError, match=r"n_rollouts: expected an integer >= 1, found 0"):
+    with pytest.raises(
+        il.errors.GameDimensionError, match=r"n_rollouts: expected an integer >= 1, found 0"
+    ):
         il.simulate(g, il.solve_nash(g).strategy, 0)

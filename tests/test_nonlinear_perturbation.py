@@ -16,7 +16,10 @@ def rollout(env, steps, seed=3):
     rng = np.random.default_rng(0)
     xs = [np.array(env.unwrapped.state(), copy=True)]
     for _ in range(steps):
-        acts = {a: (0.05 * rng.standard_normal(env.action_space(a).shape)).astype(np.float32) for a in env.agents}
+        acts = {
+            a: (0.05 * rng.standard_normal(env.action_space(a).shape)).astype(np.float32)
+            for a in env.agents
+        }
         env.step(acts)
         xs.append(np.array(env.unwrapped.state(), copy=True))
     return np.array(xs)
@@ -51,13 +54,22 @@ def test_one_step_adds_the_linear_perturbation(env_id):
 
 
 def test_perturbed_nonlinear_env_passes_the_api_and_seed_tests():
-    parallel_api_test(DynamicsPerturbation(il.make("ilqg/IntersectionNonlinear-v0"), 0.01, seed=0), num_cycles=60)
-    parallel_seed_test(lambda: DynamicsPerturbation(il.make("ilqg/UnicycleRobots-v0"), 0.01, seed=0))
+    parallel_api_test(
+        DynamicsPerturbation(il.make("ilqg/IntersectionNonlinear-v0"), 0.01, seed=0), num_cycles=60
+    )
+    parallel_seed_test(
+        lambda: DynamicsPerturbation(il.make("ilqg/UnicycleRobots-v0"), 0.01, seed=0)
+    )
 
 
 def test_hook_validates_shapes():
     env = il.make("ilqg/IntersectionNonlinear-v0")
-    with pytest.raises(GameDimensionError, match=r"delta_A: expected finite values of shape \(50, 12, 12\), found \(3, 3\)"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"delta_A: expected finite values of shape \(50, 12, 12\), found \(3, 3\)",
+    ):
         env.set_dynamics_perturbation(np.zeros((3, 3)), None)
-    with pytest.raises(GameDimensionError, match=r"delta_B: expected 3 arrays \(one per player\), found 1"):
+    with pytest.raises(
+        GameDimensionError, match=r"delta_B: expected 3 arrays \(one per player\), found 1"
+    ):
         env.set_dynamics_perturbation(None, [np.zeros((50, 12, 2))])

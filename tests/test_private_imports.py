@@ -57,7 +57,9 @@ def test_no_module_imports_a_private_name_of_another():
 
 def test_the_checker_sees_a_private_import(tmp_path):
     probe = ROOT / "ilqg_envs" / "core" / "_private_import_probe.py"
-    probe.write_text("from .nash import solve_nash\n\n\ndef f():\n    from .evaluate import _propagate\n")
+    probe.write_text(
+        "from .nash import solve_nash\n\n\ndef f():\n    from .evaluate import _propagate\n"
+    )
     try:
         found = list(private_imports([probe]))
     finally:
@@ -94,7 +96,7 @@ def _cycle(graph):
         stack.append(u)
         for v in sorted(graph[u]):
             if state.get(v) == 1:
-                return stack[stack.index(v):] + [v]
+                return stack[stack.index(v) :] + [v]
             if v not in state:
                 found = visit(v)
                 if found:

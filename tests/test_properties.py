@@ -8,8 +8,14 @@ import ilqg_envs as il
 from ilqg_envs.scenarios import random_game
 
 games = st.builds(
-    lambda N, n, m, T, seed: random_game(N, n, [1 + (seed + i) % m for i in range(N)], T, seed=seed),
-    N=st.integers(1, 4), n=st.integers(1, 5), m=st.integers(1, 2), T=st.integers(1, 12), seed=st.integers(0, 10_000),
+    lambda N, n, m, T, seed: random_game(
+        N, n, [1 + (seed + i) % m for i in range(N)], T, seed=seed
+    ),
+    N=st.integers(1, 4),
+    n=st.integers(1, 5),
+    m=st.integers(1, 2),
+    T=st.integers(1, 12),
+    seed=st.integers(0, 10_000),
 )
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -17,7 +23,9 @@ SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[Healt
 def permuted(game, perm):
     d, c = game.dynamics, game.costs
     dyn = d.replace(B=[d.B[i] for i in perm])
-    costs = il.QuadraticCosts([c.Q[i] for i in perm], [c.l[i] for i in perm], [c.R[i] for i in perm])
+    costs = il.QuadraticCosts(
+        [c.Q[i] for i in perm], [c.l[i] for i in perm], [c.R[i] for i in perm]
+    )
     return il.LQGame(dyn, costs)
 
 
@@ -48,7 +56,9 @@ def test_save_load_round_trip(tmp_path_factory, game, suffix):
     p = tmp_path_factory.mktemp("rt") / f"g{suffix}"
     il.save_game(p, game)
     g2 = il.load_game(p)
-    for a, b in zip(game.costs.Q + game.costs.l + game.dynamics.B, g2.costs.Q + g2.costs.l + g2.dynamics.B):
+    for a, b in zip(
+        game.costs.Q + game.costs.l + game.dynamics.B, g2.costs.Q + g2.costs.l + g2.dynamics.B
+    ):
         assert np.array_equal(a, b)
 
 
@@ -69,6 +79,8 @@ def test_solve_identify_resolve_reproduces_the_policy(N, n, T, seed):
 def test_zero_perturbation_is_the_identity(game, seed):
     d = il.perturb_dynamics(game.dynamics, 0.0, seed=seed)
     c = il.perturb_costs(game.costs, 0.0, seed=seed).costs
-    for a, b in zip((game.dynamics.A, *game.dynamics.B, *game.costs.Q, *game.costs.l, *game.costs.R),
-                    (d.A, *d.B, *c.Q, *c.l, *c.R)):
+    for a, b in zip(
+        (game.dynamics.A, *game.dynamics.B, *game.costs.Q, *game.costs.l, *game.costs.R),
+        (d.A, *d.B, *c.Q, *c.l, *c.R),
+    ):
         assert np.array_equal(a, b)

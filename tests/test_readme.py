@@ -18,7 +18,9 @@ MAX_OUTPUT_CHARS = 2000
 
 
 def _name(code: str) -> str:
-    first = next((ln for ln in code.splitlines() if ln.strip() and not ln.startswith(("import", "from"))), "")
+    first = next(
+        (ln for ln in code.splitlines() if ln.strip() and not ln.startswith(("import", "from"))), ""
+    )
     return re.sub(r"\W+", "_", first)[:40]
 
 
@@ -28,9 +30,21 @@ def test_the_readme_has_python_blocks():
 
 @pytest.mark.parametrize("code", BLOCKS, ids=[f"{k}-{_name(c)}" for k, c in enumerate(BLOCKS)])
 def test_readme_block_runs_alone(code, tmp_path):
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", MPLBACKEND="Agg")
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                       timeout=600)
+    env = dict(
+        os.environ,
+        OMP_NUM_THREADS="1",
+        OPENBLAS_NUM_THREADS="1",
+        MKL_NUM_THREADS="1",
+        MPLBACKEND="Agg",
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, f"exit {r.returncode}\n{code}\n{r.stderr[-3000:]}"
     prints = len(re.findall(r"^\s*print\(", code, flags=re.M))
     assert len(r.stdout.strip().splitlines()) >= prints, r.stdout  # every print printed

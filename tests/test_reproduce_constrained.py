@@ -21,14 +21,26 @@ def load_script():
 def test_quick_run_writes_every_output(tmp_path, capsys):
     summary = load_script().main(["--quick", "--no-progress", "--out", str(tmp_path)])
     assert "our dual step reproduces 5" in capsys.readouterr().out
-    for name in ("fig2_residuals_deviations.png", "fig3_episodes.png", "sample_complexity.png", "paper_games.csv",
-                 "random_games.csv", "sample_complexity.csv", "constrained.json"):
+    for name in (
+        "fig2_residuals_deviations.png",
+        "fig3_episodes.png",
+        "sample_complexity.png",
+        "paper_games.csv",
+        "random_games.csv",
+        "sample_complexity.csv",
+        "constrained.json",
+    ):
         assert (tmp_path / name).stat().st_size > 0, name
     data = json.loads((tmp_path / "constrained.json").read_text())
     assert data["metadata"]["config"]["quick"] is True
     assert data["summary"] == json.loads(json.dumps(summary))  # main returns what the file holds
     summary = data["summary"]
-    rows = [r for r in csv.DictReader(line for line in open(tmp_path / "paper_games.csv") if not line.startswith("#"))]
+    rows = [
+        r
+        for r in csv.DictReader(
+            line for line in open(tmp_path / "paper_games.csv") if not line.startswith("#")
+        )
+    ]
     assert len(rows) == len(data["paper_games"]) == 5
     pg = summary["paper_games"]
     assert pg["ours_reproduces"] == pg["n"] == 5  # ours reproduces every game
@@ -62,6 +74,8 @@ def test_config_is_validated():
 
 
 def test_script_shim_runs_the_module():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "--quick" in proc.stdout and "(default 100; --quick: 5)" in proc.stdout

@@ -9,8 +9,8 @@ above the measurement, and the Monte-Carlo pipeline against the exact expected-c
 from __future__ import annotations
 
 import csv
-import json
 import importlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +51,12 @@ def _csv_rows(path: Path) -> list[dict]:
 
 def test_intersection_writes_every_file_with_metadata(intersection):
     _, out, headline, data = intersection
-    for name in ("fig4_trajectories.png", "fig5_cost_perturbation.png", "fig5_bound.png", "transfer_worlds.png"):
+    for name in (
+        "fig4_trajectories.png",
+        "fig5_cost_perturbation.png",
+        "fig5_bound.png",
+        "transfer_worlds.png",
+    ):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     meta = data["metadata"]
     assert meta["config"]["quick"] is True and meta["seeds"]["base"] == 0
@@ -60,14 +65,23 @@ def test_intersection_writes_every_file_with_metadata(intersection):
     assert len(rows) == len(meta["config"]["epsilons"]) * meta["config"]["realisations"]
     worlds = {r["world"] for r in _csv_rows(out / "transfer_worlds.csv")}
     assert worlds == {"nonlinear", "highway"}
-    assert set(headline["files"]) >= {"fig4", "fig5", "fig5_bound", "csv_linear", "csv_worlds", "json"}
+    assert set(headline["files"]) >= {
+        "fig4",
+        "fig5",
+        "fig5_bound",
+        "csv_linear",
+        "csv_worlds",
+        "json",
+    }
 
 
 def test_intersection_identified_costs_transfer_exactly_at_epsilon_zero(intersection):
     _, _, headline, data = intersection
     # at epsilon = 0 the identified costs reproduce the expert policy (to the identifier's tolerance),
     # so the perturbation vanishes: orders of magnitude below its value at epsilon = 1e-3
-    J = abs(headline["expert_total_cost"])  # the re-centred game's costs drop constants: can be negative
+    J = abs(
+        headline["expert_total_cost"]
+    )  # the re-centred game's costs drop constants: can be negative
     assert abs(headline["epsilon_zero_total"]) <= 1e-7 * J
     nonlinear_zero = [s for s in data["worlds"]["nonlinear"] if s["epsilon"] == 0.0][0]
     assert nonlinear_zero["median_abs_mc"] <= min(1e-6 * J, 1e-3 * headline["medians"]["0.001"])
@@ -96,7 +110,9 @@ def test_intersection_theorem_bound_lies_above_measurement(intersection):
     _, _, _, data = intersection
     for s in data["fig5_linear"]["summary"]:
         assert s["log10_bound_total"] > np.log10(s["max_abs"])
-        assert s["measured_size"] >= s["epsilon"] * 0.9  # spectral sizes of elementwise noise exceed epsilon
+        assert (
+            s["measured_size"] >= s["epsilon"] * 0.9
+        )  # spectral sizes of elementwise noise exceed epsilon
 
 
 def test_intersection_noise_on_costs_alone_is_linear_in_epsilon(intersection):
@@ -109,9 +125,9 @@ def test_intersection_noise_on_costs_alone_is_linear_in_epsilon(intersection):
 
 def test_intersection_monte_carlo_pipeline_matches_exact_formula_in_linear_env(intersection):
     """world_costs + paired MC through an env stepping (A', B') must agree with the exact value."""
+    from ilqg_envs.core.inverse import identify
     from ilqg_envs.envs.lq_env import LQGameParallelEnv
     from ilqg_envs.scenarios.intersection import intersection_scenario
-    from ilqg_envs.core.inverse import identify
 
     mod, _, _, _ = intersection
     cfg = mod["parse_args"](["--quick", "--no-progress"])
@@ -127,15 +143,33 @@ def test_intersection_monte_carlo_pipeline_matches_exact_formula_in_linear_env(i
 
     mc = cost_value_perturbation_mc(E["lq"], I["lq"], paired=True)
     assert abs(mc.total - d.cvp.total) < 4 * mc.total_se
-    assert np.allclose(E["lq"].mean(axis=0), d.cvp.expert_costs, atol=4 * E["lq"].std(axis=0).max() / np.sqrt(300))
+    assert np.allclose(
+        E["lq"].mean(axis=0), d.cvp.expert_costs, atol=4 * E["lq"].std(axis=0).max() / np.sqrt(300)
+    )
 
 
-def test_intersection_perturbed_world_matches_the_linear_formula_at_small_epsilon(intersection, tmp_path):
+def test_intersection_perturbed_world_matches_the_linear_formula_at_small_epsilon(
+    intersection, tmp_path
+):
     """--perturb-world: the RK4 world perturbed by the draw's (A' - A, B' - B) should agree with the
     exact linear value at small epsilon up to Monte-Carlo error and the (second-order) model mismatch."""
     mod = intersection[0]
-    mod["main"](["--quick", "--perturb-world", "--worlds", "nonlinear", "--out", str(tmp_path), "--no-progress"])
-    rows = [r for r in _csv_rows(tmp_path / "transfer_worlds.csv") if float(r["epsilon_nominal"]) == 0.01]
+    mod["main"](
+        [
+            "--quick",
+            "--perturb-world",
+            "--worlds",
+            "nonlinear",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
+    rows = [
+        r
+        for r in _csv_rows(tmp_path / "transfer_worlds.csv")
+        if float(r["epsilon_nominal"]) == 0.01
+    ]
     assert rows and all(r["world_perturbed"] == "True" for r in rows)
     for r in rows:
         mc, se, exact = float(r["mc_total"]), float(r["mc_se"]), float(r["linear_exact_total"])
@@ -144,7 +178,9 @@ def test_intersection_perturbed_world_matches_the_linear_formula_at_small_epsilo
 
 def test_intersection_rejects_bad_arguments(intersection):
     mod = intersection[0]
-    with pytest.raises(ConfigError, match=r"worlds: expected one of \['nonlinear', 'highway'\], found 'moon'"):
+    with pytest.raises(
+        ConfigError, match=r"worlds: expected one of \['nonlinear', 'highway'\], found 'moon'"
+    ):
         mod["parse_args"](["--worlds", "nonlinear,moon"])
     with pytest.raises(ConfigError, match=r"epsilons: expected a non-empty grid of epsilons > 0"):
         mod["parse_args"](["--epsilons", "0,0.1"])
@@ -183,8 +219,9 @@ def test_robots_perturbation_grows_with_epsilon_and_wet_floor_is_not_transferabl
     t = robots[2]["table"]
     key = "precision_avg_abs"
     assert t["lab_floor"][key] < t["paper"][key] and t["lab_floor"][key] < t["fabric"][key]
-    assert t["wet_floor"]["avg_abs_perturbation"] > 10 * max(t[s]["avg_abs_perturbation"]
-                                                            for s in ("lab_floor", "paper", "fabric"))
+    assert t["wet_floor"]["avg_abs_perturbation"] > 10 * max(
+        t[s]["avg_abs_perturbation"] for s in ("lab_floor", "paper", "fabric")
+    )
 
 
 def test_robots_rejects_bad_arguments(robots):
@@ -206,7 +243,17 @@ def test_robots_main_prints_table_one(robots, capsys):
     for label in ("Lab floor (expert)", "Paper", "Fabric", "Wet floor"):
         assert f"\n{label} " in text
     # main prints exactly this (robots is fast enough to run once more here, at 2 precision runs)
-    mod["main"](["--quick", "--precision-runs", "2", "--surfaces", "lab_floor", "--out", str(robots[1] / "again"),
-                 "--no-progress"])
+    mod["main"](
+        [
+            "--quick",
+            "--precision-runs",
+            "2",
+            "--surfaces",
+            "lab_floor",
+            "--out",
+            str(robots[1] / "again"),
+            "--no-progress",
+        ]
+    )
     out = capsys.readouterr().out
     assert "Table I (10 runs per surface" in out and "Lab floor (expert)" in out

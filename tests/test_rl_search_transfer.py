@@ -4,7 +4,6 @@ schedule, the search's choice, and the transfer cells against the benchmark's ow
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from baselines.experiments import rl_benchmark as rb
@@ -22,7 +21,9 @@ def test_linear_schedule_decays_to_zero_and_never_goes_negative():
     # SB3's last rollout can overshoot the requested steps: progress_remaining < 0 must not give a
     # negative learning rate (gradient ascent)
     assert s(-0.03) == 0.0
-    assert repr(s) == "linear:0.001" and isinstance(parse_schedule("x", "linear:1e-3"), LinearSchedule)
+    assert repr(s) == "linear:0.001" and isinstance(
+        parse_schedule("x", "linear:1e-3"), LinearSchedule
+    )
     assert parse_schedule("x", 3e-4) == 3e-4
 
 
@@ -34,16 +35,30 @@ def test_bad_schedules_name_the_hyperparameter(bad):
 
 def test_search_summary_picks_the_lowest_iqm_regret():
     def row(cand, seed, regret):
-        return {"algo": "PPO", "candidate": cand, "seed": seed, "budget": 10, "env_steps_per_s": 1.0,
-                "score": {"regret_total": regret, "normalised_total": 1 - regret}}
+        return {
+            "algo": "PPO",
+            "candidate": cand,
+            "seed": seed,
+            "budget": 10,
+            "env_steps_per_s": 1.0,
+            "score": {"regret_total": regret, "normalised_total": 1 - regret},
+        }
 
-    rows = [row("default", 0, 0.5), row("default", 1, 0.7), row("lr3e-4", 0, 0.2), row("lr3e-4", 1, 0.9),
-            row("linear1e-3", 0, 0.3), row("linear1e-3", 1, 0.35)]
+    rows = [
+        row("default", 0, 0.5),
+        row("default", 1, 0.7),
+        row("lr3e-4", 0, 0.2),
+        row("lr3e-4", 1, 0.9),
+        row("linear1e-3", 0, 0.3),
+        row("linear1e-3", 1, 0.35),
+    ]
     s = rl_search.summarise(rows)
     by = {c["candidate"]: c["iqm_regret"] for c in s["candidates"]}
     assert by == pytest.approx({"default": 0.6, "lr3e-4": 0.55, "linear1e-3": 0.325})
-    assert s["winners"]["PPO"] == {"candidate": "linear1e-3",
-                                   "hyperparameters": rl_search.CANDIDATES["PPO"]["linear1e-3"]}
+    assert s["winners"]["PPO"] == {
+        "candidate": "linear1e-3",
+        "hyperparameters": rl_search.CANDIDATES["PPO"]["linear1e-3"],
+    }
 
 
 def test_benchmark_uses_the_committed_search_winners():
@@ -57,18 +72,34 @@ def test_benchmark_uses_the_committed_search_winners():
 
 def test_search_summary_by_nash_gap_uses_the_fit_gap_relative_to_the_equilibrium_cost():
     def row(cand, seed, regret, gaps):
-        return {"algo": "PPO", "candidate": cand, "seed": seed, "budget": 10, "env_steps_per_s": 1.0,
-                "score": {"regret_total": regret, "normalised_total": 1 - regret, "nash_gap": gaps,
-                          "nash_return_total": -4.0}}
+        return {
+            "algo": "PPO",
+            "candidate": cand,
+            "seed": seed,
+            "budget": 10,
+            "env_steps_per_s": 1.0,
+            "score": {
+                "regret_total": regret,
+                "normalised_total": 1 - regret,
+                "nash_gap": gaps,
+                "nash_return_total": -4.0,
+            },
+        }
 
     cands = {"PPO": {"a": {}, "b": {"n_epochs": 5}}}
-    rows = [row("a", 0, 0.1, [0.2, 0.2]), row("a", 1, 0.1, [0.4, 0.4]),
-            row("b", 0, 0.3, [0.1, 0.0]), row("b", 1, 0.3, [0.1, 0.2])]
+    rows = [
+        row("a", 0, 0.1, [0.2, 0.2]),
+        row("a", 1, 0.1, [0.4, 0.4]),
+        row("b", 0, 0.3, [0.1, 0.0]),
+        row("b", 1, 0.3, [0.1, 0.2]),
+    ]
     by_regret = rl_search.summarise(rows, cands, "regret")
     by_gap = rl_search.summarise(rows, cands, "nash_gap")
     assert by_regret["winners"]["PPO"]["candidate"] == "a"
     assert by_gap["winners"]["PPO"] == {"candidate": "b", "hyperparameters": {"n_epochs": 5}}
-    assert {c["candidate"]: c["iqm_nash_gap"] for c in by_gap["candidates"]} == pytest.approx({"a": 0.15, "b": 0.05})
+    assert {c["candidate"]: c["iqm_nash_gap"] for c in by_gap["candidates"]} == pytest.approx(
+        {"a": 0.15, "b": 0.05}
+    )
     with pytest.raises(ConfigError, match="criterion"):
         rl_search.summarise(rows, cands, "return")
 
@@ -105,15 +136,25 @@ def test_transfer_at_epsilon_zero_reproduces_the_benchmark_scores(tmp_path):
     transfer equals its nominal policy; the samples of a perturbed cell are draws x seeds."""
     src = tmp_path / "bench"
     rb.main(["--quick", "--out", str(src), "--no-progress", "--no-references"])
-    res = rl_transfer.main(["--quick", "--source", str(src), "--out", str(tmp_path / "tr"), "--no-progress"])
-    bench = {(r["result"]["algo"] + "-" + r["result"]["sharing"], r["result"]["seed"]): r["result"]["score"]
-             for r in load_rows(src / "runs.jsonl").values()}
+    res = rl_transfer.main(
+        ["--quick", "--source", str(src), "--out", str(tmp_path / "tr"), "--no-progress"]
+    )
+    bench = {
+        (r["result"]["algo"] + "-" + r["result"]["sharing"], r["result"]["seed"]): r["result"][
+            "score"
+        ]
+        for r in load_rows(src / "runs.jsonl").values()
+    }
     zero = [r for r in res["rows"] if r["epsilon"] == 0.0]
     learned = [r for r in zero if r["seed"] is not None]
     assert len(learned) == len(bench) == 8
     for r in learned:
-        assert r["normalised"] == pytest.approx(bench[(r["method"], r["seed"])]["normalised_total"], rel=1e-9)
-        assert r["return"] == pytest.approx(bench[(r["method"], r["seed"])]["return_total"], rel=1e-9)
+        assert r["normalised"] == pytest.approx(
+            bench[(r["method"], r["seed"])]["normalised_total"], rel=1e-9
+        )
+        assert r["return"] == pytest.approx(
+            bench[(r["method"], r["seed"])]["return_total"], rel=1e-9
+        )
     by = {r["method"]: r for r in zero if r["seed"] is None}
     assert by["equilibrium"]["normalised"] == pytest.approx(1.0, abs=1e-12)
     assert by["expert_transfer"]["return"] == pytest.approx(by["expert_fixed"]["return"], rel=1e-9)

@@ -20,7 +20,12 @@ from ilqg_envs.core.evaluate import expected_costs, simulate
 from ilqg_envs.core.game import LinearGaussianDynamics, LQGame, QuadraticCosts
 from ilqg_envs.envs import LQGameParallelEnv, make_paper_linear_env
 from ilqg_envs.errors import ConfigError
-from ilqg_envs.wrappers import MultiAgentVecEnv, SingleAgentEnv, StrategyPolicy, equilibrium_strategy
+from ilqg_envs.wrappers import (
+    MultiAgentVecEnv,
+    SingleAgentEnv,
+    StrategyPolicy,
+    equilibrium_strategy,
+)
 
 torch.set_num_threads(1)
 
@@ -30,8 +35,12 @@ def small_game(T=5, N=2, seed=0):
     n = 2
     A = np.eye(n) + 0.1 * rng.standard_normal((n, n))
     B = [0.5 * rng.standard_normal((n, 1)) for _ in range(N)]
-    dyn = LinearGaussianDynamics(A, B, W=0.05 * np.eye(n), mu0=np.ones(n), Sigma0=0.2 * np.eye(n), horizon=T)
-    costs = QuadraticCosts([np.eye(n) * (1 + i) for i in range(N)], None, [np.eye(1)] * N, horizon=T)
+    dyn = LinearGaussianDynamics(
+        A, B, W=0.05 * np.eye(n), mu0=np.ones(n), Sigma0=0.2 * np.eye(n), horizon=T
+    )
+    costs = QuadraticCosts(
+        [np.eye(n) * (1 + i) for i in range(N)], None, [np.eye(1)] * N, horizon=T
+    )
     return LQGame(dyn, costs)
 
 
@@ -45,11 +54,16 @@ def quiet(fn, *a, **k):
 # checkers
 
 
-@pytest.mark.parametrize("make_env", [
-    lambda: make_paper_linear_env(constrained=False),
-    lambda: make_paper_linear_env(constrained=True),  # default opponents: the generalized Nash strategy
-    lambda: LQGameParallelEnv(small_game(), action_low=-2.0, action_high=2.0),
-])
+@pytest.mark.parametrize(
+    "make_env",
+    [
+        lambda: make_paper_linear_env(constrained=False),
+        lambda: make_paper_linear_env(
+            constrained=True
+        ),  # default opponents: the generalized Nash strategy
+        lambda: LQGameParallelEnv(small_game(), action_low=-2.0, action_high=2.0),
+    ],
+)
 def test_single_agent_env_passes_gymnasium_and_sb3_checkers(make_env):
     env = SingleAgentEnv(make_env(), "agent_1")
     quiet(gym_check_env, env)
@@ -121,16 +135,19 @@ def test_vecenv_per_copy_seeding_matches_plain_envs():
         ref = LQGameParallelEnv(game)
         o, _ = ref.reset(seed=seed + c)
         expect = [np.stack([o[a] for a in ref.possible_agents])]
-        for k, a in enumerate(acts):
+        for _k, a in enumerate(acts):
             if not ref.agents:
                 o, _ = ref.reset()
             else:
-                u = {ag: v.action_maps[j].to_env(a[2 * c + j]).astype(np.float32) for j, ag in enumerate(ref.possible_agents)}
+                u = {
+                    ag: v.action_maps[j].to_env(a[2 * c + j]).astype(np.float32)
+                    for j, ag in enumerate(ref.possible_agents)
+                }
                 o, *_ = ref.step(u)
                 if not ref.agents:
                     o, _ = ref.reset()
             expect.append(np.stack([o[ag] for ag in ref.possible_agents]))
-        got = np.stack([ob[2 * c: 2 * c + 2] for ob in obs])
+        got = np.stack([ob[2 * c : 2 * c + 2] for ob in obs])
         np.testing.assert_array_equal(got, np.stack(expect))
     # copies do not share a generator
     assert not np.allclose(obs[0][0], obs[0][2])
@@ -138,6 +155,7 @@ def test_vecenv_per_copy_seeding_matches_plain_envs():
 
 def test_ppo_seed_is_reproducible_on_the_vecenv():
     """SuperSuit's bridge breaks PPO(seed=...); ours must give identical parameters for one seed."""
+
     def params(seed):
         v = MultiAgentVecEnv(lambda: make_paper_linear_env(constrained=False), 2, seed=123)
         m = PPO("MlpPolicy", v, n_steps=32, batch_size=64, n_epochs=2, seed=seed, device="cpu")
@@ -163,9 +181,15 @@ def test_vecenv_episode_end_at_game_horizon_is_a_termination_with_terminal_obser
     a = np.full((4, 1), 0.25, dtype=np.float32)
     for step in range(1, 6):
         obs, rew, dones, infos = v.step(a)
-        ref_out = [r.step({ag: v.action_maps[j].to_env(a[0]).astype(np.float32)
-                          for j, ag in enumerate(r.possible_agents)})
-                   for r in ref]
+        ref_out = [
+            r.step(
+                {
+                    ag: v.action_maps[j].to_env(a[0]).astype(np.float32)
+                    for j, ag in enumerate(r.possible_agents)
+                }
+            )
+            for r in ref
+        ]
         if step < 5:
             assert not dones.any()
             assert all(not i["TimeLimit.truncated"] for i in infos)
@@ -235,7 +259,10 @@ class EarlyLeaver(ParallelEnv):
         self.t += 1
         obs = {a: np.full(1, self.t, np.float32) for a in self.agents}
         rew = {a: 1.0 for a in self.agents}
-        term = {a: (a == "agent_1" and self.t == 2) or (a == "agent_0" and self.t == 4) for a in self.agents}
+        term = {
+            a: (a == "agent_1" and self.t == 2) or (a == "agent_0" and self.t == 4)
+            for a in self.agents
+        }
         trunc = dict.fromkeys(self.agents, False)
         infos = {a: {"t": self.t} for a in self.agents}
         self.agents = [a for a in self.agents if not (term[a] or trunc[a])]
@@ -243,18 +270,31 @@ class EarlyLeaver(ParallelEnv):
 
 
 def test_vecenv_agent_leaving_early_idles_until_the_copy_resets():
-    v = MultiAgentVecEnv(EarlyLeaver, 1, seed=0, others=lambda a, o, t: np.zeros(1, np.float32), action_scale=1.0)
+    v = MultiAgentVecEnv(
+        EarlyLeaver, 1, seed=0, others=lambda a, o, t: np.zeros(1, np.float32), action_scale=1.0
+    )
     v.reset()
     z = np.zeros((2, 1), np.float32)
     out = [v.step(z) for _ in range(4)]
     dones = np.array([o[2] for o in out])
-    np.testing.assert_array_equal(dones, [[False, False], [False, True], [False, False], [True, True]])
+    np.testing.assert_array_equal(
+        dones, [[False, False], [False, True], [False, False], [True, True]]
+    )
     i2 = out[1][3][1]
-    assert i2["episode"] == {"r": 2.0, "l": 2, "t": i2["episode"]["t"]} and i2["terminal_observation"][0] == 2.0
+    assert (
+        i2["episode"] == {"r": 2.0, "l": 2, "t": i2["episode"]["t"]}
+        and i2["terminal_observation"][0] == 2.0
+    )
     assert out[2][3][1]["inactive"] and out[2][1][1] == 0.0  # idle slot: reward 0
     last = out[3][3]
-    assert "episode" in last[0] and last[0]["episode"]["r"] == 4.0 and last[0]["TimeLimit.truncated"] is False
-    assert "episode" not in last[1] and "terminal_observation" in last[1]  # the idle filler ends, unlogged
+    assert (
+        "episode" in last[0]
+        and last[0]["episode"]["r"] == 4.0
+        and last[0]["TimeLimit.truncated"] is False
+    )
+    assert (
+        "episode" not in last[1] and "terminal_observation" in last[1]
+    )  # the idle filler ends, unlogged
     np.testing.assert_array_equal(out[3][0][:, :1], [[0.0], [0.0]])  # both slots restarted
 
 
@@ -284,7 +324,9 @@ def test_default_opponents_are_the_equilibrium_monte_carlo():
 
 def test_auto_action_scale_contains_the_equilibrium_inputs():
     game = make_paper_linear_env(constrained=False).game
-    env = SingleAgentEnv(make_paper_linear_env(constrained=False, action_low=None, action_high=None), "agent_2")
+    env = SingleAgentEnv(
+        make_paper_linear_env(constrained=False, action_low=None, action_high=None), "agent_2"
+    )
     ro = simulate(game, equilibrium_strategy(game), 4000, seed=0)
     u = ro.inputs[2]
     half = env.action_map.half_range
@@ -297,14 +339,21 @@ def test_auto_action_scale_contains_the_equilibrium_inputs():
 
 
 def test_bridge_errors():
-    with pytest.raises(ConfigError, match=r"agent: expected one of \['agent_0', 'agent_1', 'agent_2'\], found 'bob'"):
+    with pytest.raises(
+        ConfigError,
+        match=r"agent: expected one of \['agent_0', 'agent_1', 'agent_2'\], found 'bob'",
+    ):
         SingleAgentEnv(make_paper_linear_env(), "bob")
     with pytest.raises(ConfigError, match=r"agent: expected an index in 0..2"):
         SingleAgentEnv(make_paper_linear_env(), 3)
     with pytest.raises(ConfigError, match=r"others: expected a policy for every other agent"):
         SingleAgentEnv(make_paper_linear_env(), 0, others={"agent_1": lambda a, o, t: 0.0})
     with pytest.raises(ConfigError, match=r"action_scale: expected positive finite values"):
-        SingleAgentEnv(make_paper_linear_env(constrained=False, action_low=None, action_high=None), 0, action_scale=-1.0)
+        SingleAgentEnv(
+            make_paper_linear_env(constrained=False, action_low=None, action_high=None),
+            0,
+            action_scale=-1.0,
+        )
     with pytest.raises(ConfigError, match=r"others: the env \(EarlyLeaver\) has no LQ game view"):
         SingleAgentEnv(EarlyLeaver(), 0)
     env = make_paper_linear_env(constrained=False)
@@ -312,12 +361,18 @@ def test_bridge_errors():
         MultiAgentVecEnv(lambda: env, 2)
     with pytest.raises(ConfigError, match=r"n_copies: expected an integer >= 1, found 0"):
         MultiAgentVecEnv(lambda: make_paper_linear_env(), 0)
-    mixed = LQGame(LinearGaussianDynamics(np.eye(2), [np.ones((2, 1)), np.eye(2)], horizon=3),
-                   QuadraticCosts([np.eye(2)] * 2, None, [np.eye(1), np.eye(2)]))
+    mixed = LQGame(
+        LinearGaussianDynamics(np.eye(2), [np.ones((2, 1)), np.eye(2)], horizon=3),
+        QuadraticCosts([np.eye(2)] * 2, None, [np.eye(1), np.eye(2)]),
+    )
     with pytest.raises(ConfigError, match=r"agents: parameter sharing needs equal action shapes"):
         MultiAgentVecEnv(lambda: LQGameParallelEnv(mixed), 1)
-    v = MultiAgentVecEnv(lambda: LQGameParallelEnv(mixed), 1, agents=["agent_1"])  # one learner: fine
+    v = MultiAgentVecEnv(
+        lambda: LQGameParallelEnv(mixed), 1, agents=["agent_1"]
+    )  # one learner: fine
     assert v.num_envs == 1 and v.action_space.shape == (2,)
     s = SingleAgentEnv(make_paper_linear_env(constrained=False), 0)
-    with pytest.raises(ConfigError, match=r"step: the episode is over \(or reset\(\) was never called\)"):
+    with pytest.raises(
+        ConfigError, match=r"step: the episode is over \(or reset\(\) was never called\)"
+    ):
         s.step(np.zeros(1, np.float32))

@@ -4,14 +4,20 @@ with its world (finite-difference Jacobians of the world are the game's dynamics
 import numpy as np
 import pytest
 
-from ilqg_envs.core.game import AffineStrategy
+from ilqg_envs.core.game import AffineStrategy, QuadraticCosts
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.envs.intersection_env import IntersectionNonlinearEnv, make_intersection_linear_env
 from ilqg_envs.envs.lq_env import make_paper_linear_env
 from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
-from ilqg_envs.core.game import QuadraticCosts
 from ilqg_envs.errors import ConfigError, InvalidGameError
-from ilqg_envs.scenarios import SCENARIOS, LinearScenario, Scenario, check_bounded_below, is_scenario, make_scenario
+from ilqg_envs.scenarios import (
+    SCENARIOS,
+    LinearScenario,
+    Scenario,
+    check_bounded_below,
+    is_scenario,
+    make_scenario,
+)
 from ilqg_envs.wrappers.policies import game_view
 
 NAMES = sorted(SCENARIOS)
@@ -37,8 +43,12 @@ def test_coordinate_maps_are_inverse(scenario):
     for t in (0, g.T // 2, g.T - 1):
         dx = 0.1 * rng.standard_normal((5, g.n_states))
         du = 0.1 * rng.standard_normal((5, sum(g.input_dims)))
-        np.testing.assert_allclose(scenario.to_deviation(t, scenario.to_absolute(t, dx)), dx, atol=1e-12)
-        np.testing.assert_allclose(scenario.to_input_deviation(t, scenario.to_absolute_inputs(t, du)), du, atol=1e-12)
+        np.testing.assert_allclose(
+            scenario.to_deviation(t, scenario.to_absolute(t, dx)), dx, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            scenario.to_input_deviation(t, scenario.to_absolute_inputs(t, du)), du, atol=1e-12
+        )
 
 
 def test_absolute_inputs_apply_the_strategy_in_deviation_coordinates(scenario):
@@ -51,7 +61,9 @@ def test_absolute_inputs_apply_the_strategy_in_deviation_coordinates(scenario):
     dx = 0.1 * rng.standard_normal(g.n_states)
     x = scenario.to_absolute(t, dx)
     du = -st.K_all[t] @ dx - st.alpha_all[t]
-    np.testing.assert_allclose(scenario.absolute_inputs(st, t, x), scenario.to_absolute_inputs(t, du), atol=1e-12)
+    np.testing.assert_allclose(
+        scenario.absolute_inputs(st, t, x), scenario.to_absolute_inputs(t, du), atol=1e-12
+    )
 
 
 def _jacobians(f, x, u, h=1e-6):
@@ -71,9 +83,14 @@ def test_world_linearised_along_the_reference_is_the_games_dynamics(scenario):
         Jx, Ju = _jacobians(lambda x, u: scenario.nonlinear_step(t, x, u), xb, ub)
         np.testing.assert_allclose(Jx, g.dynamics.A[t], atol=1e-6)
         np.testing.assert_allclose(Ju, g.dynamics.B_all[t], atol=1e-6)
-        if not scenario.is_linear:  # the linearisation point is a trajectory of the world (noise-free)
-            np.testing.assert_allclose(scenario.nonlinear_step(t, xb, ub), scenario.linearisation_point(t + 1)[0],
-                                       atol=1e-9)
+        if (
+            not scenario.is_linear
+        ):  # the linearisation point is a trajectory of the world (noise-free)
+            np.testing.assert_allclose(
+                scenario.nonlinear_step(t, xb, ub),
+                scenario.linearisation_point(t + 1)[0],
+                atol=1e-9,
+            )
 
 
 def test_the_game_is_the_worlds_first_order_model_in_its_own_coordinates(scenario):
@@ -98,7 +115,9 @@ def test_nonlinear_step_noise_has_the_games_covariance(scenario):
     t = 1
     x = np.broadcast_to(scenario.reference_states[t], (40000, g.n_states))
     u = np.broadcast_to(scenario.reference_inputs[t], (40000, sum(g.input_dims)))
-    w = scenario.nonlinear_step(t, x, u, rng=np.random.default_rng(3)) - scenario.nonlinear_step(t, x, u)
+    w = scenario.nonlinear_step(t, x, u, rng=np.random.default_rng(3)) - scenario.nonlinear_step(
+        t, x, u
+    )
     W = g.dynamics.W[t]
     np.testing.assert_allclose(np.cov(w.T), W, atol=5 * np.sqrt(2.0 / 40000) * np.max(np.diag(W)))
 
@@ -153,5 +172,8 @@ def test_envs_declare_what_they_are_and_game_view_reads_it():
         x = env.state().astype(float)
         np.testing.assert_allclose(view.state_to_game(0, x), env.scenario.to_deviation(0, x))
         st = solve_nash(env.game).strategy
-        np.testing.assert_allclose(view.strategy_inputs(st, 0, view.state_to_game(0, x)),
-                                   env.scenario.absolute_inputs(st, 0, x), atol=1e-12)
+        np.testing.assert_allclose(
+            view.strategy_inputs(st, 0, view.state_to_game(0, x)),
+            env.scenario.absolute_inputs(st, 0, x),
+            atol=1e-12,
+        )

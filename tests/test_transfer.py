@@ -30,8 +30,11 @@ from ilqg_envs.scenarios import paper_linear_game, random_game
 
 def scaled_costs(costs: QuadraticCosts, factors) -> QuadraticCosts:
     """Each player's (Q, l, R) times a positive factor: the same Nash policy on any dynamics."""
-    return QuadraticCosts([f * q for f, q in zip(factors, costs.Q)], [f * v for f, v in zip(factors, costs.l)],
-                          [f * r for f, r in zip(factors, costs.R)])
+    return QuadraticCosts(
+        [f * q for f, q in zip(factors, costs.Q)],
+        [f * v for f, v in zip(factors, costs.l)],
+        [f * r for f, r in zip(factors, costs.R)],
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -117,23 +120,42 @@ def test_direction_is_scaled_to_epsilon():
 
 def test_perturb_dynamics_errors():
     dyn = random_game(2, 3, 1, 4, seed=0).dynamics
-    with pytest.raises(ConfigError, match=r"epsilon: expected a finite real number >= 0, found -0.1"):
+    with pytest.raises(
+        ConfigError, match=r"epsilon: expected a finite real number >= 0, found -0.1"
+    ):
         perturb_dynamics(dyn, -0.1)
-    with pytest.raises(ConfigError, match=r"kind: expected one of \['uniform', 'gaussian', 'direction'\], found 'laplace'"):
+    with pytest.raises(
+        ConfigError,
+        match=r"kind: expected one of \['uniform', 'gaussian', 'direction'\], found 'laplace'",
+    ):
         perturb_dynamics(dyn, 0.1, kind="laplace")
     with pytest.raises(ConfigError, match=r"parts: expected one of \['A', 'B', 'AB'\], found 'C'"):
         perturb_dynamics(dyn, 0.1, parts="C")
-    with pytest.raises(ConfigError, match=r"seed: expected an int >= 0 or a numpy Generator, found 1.5"):
+    with pytest.raises(
+        ConfigError, match=r"seed: expected an int >= 0 or a numpy Generator, found 1.5"
+    ):
         perturb_dynamics(dyn, 0.1, seed=1.5)
-    with pytest.raises(ConfigError, match=r"direction: kind='direction' needs direction=\(dA, dB\), found None"):
+    with pytest.raises(
+        ConfigError, match=r"direction: kind='direction' needs direction=\(dA, dB\), found None"
+    ):
         perturb_dynamics(dyn, 0.1, kind="direction")
-    with pytest.raises(ConfigError, match=r"direction: parts='AB' perturbs B, so dB must be given, found None"):
+    with pytest.raises(
+        ConfigError, match=r"direction: parts='AB' perturbs B, so dB must be given, found None"
+    ):
         perturb_dynamics(dyn, 0.1, kind="direction", direction=(np.eye(3), None))
-    with pytest.raises(GameDimensionError, match=r"direction\[0\] \(dA\): expected shape \(4, 3, 3\) or \(3, 3\), found \(2, 2\)"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"direction\[0\] \(dA\): expected shape \(4, 3, 3\) or \(3, 3\), found \(2, 2\)",
+    ):
         perturb_dynamics(dyn, 0.1, kind="direction", direction=(np.eye(2), None), parts="A")
-    with pytest.raises(InvalidGameError, match=r"direction: expected a nonzero direction on parts 'A', found all zeros"):
+    with pytest.raises(
+        InvalidGameError,
+        match=r"direction: expected a nonzero direction on parts 'A', found all zeros",
+    ):
         perturb_dynamics(dyn, 0.1, kind="direction", direction=(np.zeros((3, 3)), None), parts="A")
-    with pytest.raises(GameDimensionError, match=r"dynamics: expected LinearGaussianDynamics, found LQGame"):
+    with pytest.raises(
+        GameDimensionError, match=r"dynamics: expected LinearGaussianDynamics, found LQGame"
+    ):
         perturb_dynamics(random_game(1, 2, 1, 3), 0.1)
 
 
@@ -146,7 +168,9 @@ def test_dynamics_epsilon_by_hand():
     B = [np.zeros((3, 2, 1)), np.zeros((3, 2, 2))]
     base = LinearGaussianDynamics(A, B)
     A2 = A.copy()
-    A2[1] += 0.1 * np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 0.3, -0.1: spectral 0.3 (Frobenius 0.316, max-abs 0.2)
+    A2[1] += 0.1 * np.array(
+        [[1.0, 2.0], [2.0, 1.0]]
+    )  # eigenvalues 0.3, -0.1: spectral 0.3 (Frobenius 0.316, max-abs 0.2)
     B2 = [B[0].copy(), B[1].copy()]
     B2[0][2] += np.array([[0.1], [0.2]])  # norm 0.2236
     other = LinearGaussianDynamics(A2, B2)
@@ -155,9 +179,14 @@ def test_dynamics_epsilon_by_hand():
     B2[1][0] += np.array([[0.3, 0.0], [0.0, 0.4]])  # spectral 0.4 (Frobenius 0.5)
     assert dynamics_epsilon(LinearGaussianDynamics(A2, B2), base) == pytest.approx(0.4, rel=1e-12)
     assert dynamics_epsilon(base, base) == 0.0
-    with pytest.raises(GameDimensionError, match=r"dynamics_b: expected input sizes \(1, 2\) \(as dynamics_a\), found \(1, 1\)"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"dynamics_b: expected input sizes \(1, 2\) \(as dynamics_a\), found \(1, 1\)",
+    ):
         dynamics_epsilon(base, LinearGaussianDynamics(A, [B[0], B[0]]))
-    with pytest.raises(GameDimensionError, match=r"dynamics_b: expected horizon T = 3 \(as dynamics_a\), found 2"):
+    with pytest.raises(
+        GameDimensionError, match=r"dynamics_b: expected horizon T = 3 \(as dynamics_a\), found 2"
+    ):
         dynamics_epsilon(base, LinearGaussianDynamics(A[:2], [b[:2] for b in B]))
 
 
@@ -194,8 +223,12 @@ def nearest_psd_cvxpy(M, floor):
 def test_perturbed_costs_valid_and_correction_right():
     # singular Q (as identified Q often are) and a small R: the noise makes them invalid
     T = 4
-    costs = QuadraticCosts([np.diag([1.0, 0.0, 0.0]), np.zeros((3, 3))], [np.ones(3), np.zeros(3)],
-                           [np.array([[0.01]]), 2 * np.eye(2)], horizon=T)
+    costs = QuadraticCosts(
+        [np.diag([1.0, 0.0, 0.0]), np.zeros((3, 3))],
+        [np.ones(3), np.zeros(3)],
+        [np.array([[0.01]]), 2 * np.eye(2)],
+        horizon=T,
+    )
     eps, r_min = 0.05, 1e-3
     res = perturb_costs(costs, eps, seed=11, r_min=r_min)
     assert res.n_projected > 0 and res.max_correction > 0
@@ -208,8 +241,10 @@ def test_perturbed_costs_valid_and_correction_right():
         assert np.linalg.eigvalsh(res.costs.Q[i]).min() >= -1e-12
         assert np.linalg.eigvalsh(res.costs.R[i]).min() >= r_min * (1 - 1e-9)
         for k in range(T):
-            for raw, valid, corr, floor in ((res.raw_Q[i][k], res.costs.Q[i][k], res.correction_Q[i, k], 0.0),
-                                            (res.raw_R[i][k], res.costs.R[i][k], res.correction_R[i, k], r_min)):
+            for raw, valid, corr, floor in (
+                (res.raw_Q[i][k], res.costs.Q[i][k], res.correction_Q[i, k], 0.0),
+                (res.raw_R[i][k], res.costs.R[i][k], res.correction_R[i, k], r_min),
+            ):
                 assert corr == pytest.approx(np.linalg.norm(valid - raw), rel=1e-9, abs=1e-15)
                 if corr == 0:
                     np.testing.assert_array_equal(valid, raw)  # valid ones are left untouched
@@ -238,11 +273,16 @@ def test_perturb_costs_parts_and_seed():
 
 def test_perturb_costs_errors():
     c = random_game(1, 2, 1, 3).costs
-    with pytest.raises(ConfigError, match=r"parts: expected a non-empty combination of the letters 'Q', 'l', 'R', found 'QX'"):
+    with pytest.raises(
+        ConfigError,
+        match=r"parts: expected a non-empty combination of the letters 'Q', 'l', 'R', found 'QX'",
+    ):
         perturb_costs(c, 0.1, parts="QX")
     with pytest.raises(ConfigError, match=r"r_min: expected a finite real number > 0, found 0.0"):
         perturb_costs(c, 0.1, r_min=0)
-    with pytest.raises(ConfigError, match=r"kind: expected one of \['uniform', 'gaussian'\], found 'direction'"):
+    with pytest.raises(
+        ConfigError, match=r"kind: expected one of \['uniform', 'gaussian'\], found 'direction'"
+    ):
         perturb_costs(c, 0.1, kind="direction")
     with pytest.raises(ConfigError, match=r"epsilon: expected a real number >= 0, found 'big'"):
         perturb_costs(c, "big")
@@ -316,7 +356,9 @@ def test_monte_carlo_agrees_with_exact():
     mc = cost_value_perturbation_mc(e, i, paired=True)
     assert np.all(np.abs(mc.per_player - exact.per_player) < 4 * mc.per_player_se)
     assert abs(mc.total - exact.total) < 4 * mc.total_se
-    unpaired = cost_value_perturbation_mc(e, il.simulate(world, exact.identified_strategy, R, seed=10).costs)
+    unpaired = cost_value_perturbation_mc(
+        e, il.simulate(world, exact.identified_strategy, R, seed=10).costs
+    )
     assert abs(unpaired.total - exact.total) < 4 * unpaired.total_se
     assert mc.total_se < unpaired.total_se  # common random numbers pay off
 
@@ -333,11 +375,20 @@ def test_monte_carlo_helper_by_hand():
     np.testing.assert_allclose(u.per_player_se, [np.sqrt(1 / 3), np.sqrt(1 / 3 + 2 / 2)])
     assert u.total == pytest.approx(0.0, abs=1e-12)
     assert u.total_se == pytest.approx(np.sqrt(4 / 3 + 2 / 2))
-    with pytest.raises(InsufficientDataError, match=r"expert_samples: expected at least 2 samples for a standard error, found 1"):
+    with pytest.raises(
+        InsufficientDataError,
+        match=r"expert_samples: expected at least 2 samples for a standard error, found 1",
+    ):
         cost_value_perturbation_mc(E[:1], I)
-    with pytest.raises(GameDimensionError, match=r"identified_samples: paired=True needs 3 samples \(as expert_samples\), found 2"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"identified_samples: paired=True needs 3 samples \(as expert_samples\), found 2",
+    ):
         cost_value_perturbation_mc(E, I[:2], paired=True)
-    with pytest.raises(GameDimensionError, match=r"identified_samples: expected 2 players \(as expert_samples\), found 1"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"identified_samples: expected 2 players \(as expert_samples\), found 1",
+    ):
         cost_value_perturbation_mc(E, I[:, :1])
 
 
@@ -349,9 +400,14 @@ def test_cost_value_perturbation_errors():
     other = random_game(2, 3, 1, 5).costs
     with pytest.raises(GameDimensionError, match=r"identified_costs: expected 3 players, found 2"):
         cost_value_perturbation(gu, other)
-    with pytest.raises(GameDimensionError, match=r"perturbed_dynamics: expected T = 5, n = 3, input sizes \(1, 1, 1\)"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"perturbed_dynamics: expected T = 5, n = 3, input sizes \(1, 1, 1\)",
+    ):
         cost_value_perturbation(gu, gu.costs, paper_linear_game(horizon=6).dynamics)
-    with pytest.raises(GameDimensionError, match=r"identified_costs: expected QuadraticCosts, found LQGame"):
+    with pytest.raises(
+        GameDimensionError, match=r"identified_costs: expected QuadraticCosts, found LQGame"
+    ):
         cost_value_perturbation(gu, gu)
 
 
@@ -374,11 +430,17 @@ def test_xi_of_the_paper_game_by_hand():
     g = paper_linear_game(constrained=False, horizon=T, noise=0.02)
     nb = uniform_norm_bound(g, il.solve_nash(g).strategy)
     # A = I, B^i = e_i: each player is a scalar LQR on its own state, K_t = diag(k^1_t, k^2_t, k^3_t)
-    k = np.array([scalar_lqr_gain(g.costs.Q[i][0, i, i], g.costs.R[i][0, 0, 0], T) for i in range(3)])
+    k = np.array(
+        [scalar_lqr_gain(g.costs.Q[i][0, i, i], g.costs.R[i][0, 0, 0], T) for i in range(3)]
+    )
     assert nb.terms["K"] == pytest.approx(k.max(), rel=1e-10)
     assert nb.terms["A"] == pytest.approx(1.0) and nb.terms["B"] == pytest.approx(1.0)
     assert nb.terms["W"] == pytest.approx(0.02) and nb.terms["Sigma0"] == pytest.approx(1.0)
-    assert nb.terms["mu0"] == pytest.approx(np.sqrt(2.0)) and nb.terms["alpha"] == 0.0 and nb.terms["l"] == 0.0
+    assert (
+        nb.terms["mu0"] == pytest.approx(np.sqrt(2.0))
+        and nb.terms["alpha"] == 0.0
+        and nb.terms["l"] == 0.0
+    )
     assert nb.terms["Q"] == pytest.approx(max(np.diag(q[0]).max() for q in g.costs.Q))
     assert nb.terms["R"] == pytest.approx(max(r[0, 0, 0] for r in g.costs.R))
     assert nb.xi == nb.raw == max(nb.terms.values()) > 1
@@ -391,14 +453,20 @@ def test_xi_uses_the_stacked_gain_and_offset():
     K_all = np.concatenate(st.K, axis=1)  # (T, M, n): rows of all players
     spectral = np.sqrt(max(np.linalg.eigvalsh(k.T @ k).max() for k in K_all))
     assert nb.terms["K"] == pytest.approx(spectral, rel=1e-10)
-    assert nb.terms["K"] > max(np.sqrt(np.linalg.eigvalsh(k[t].T @ k[t]).max()) for k in st.K for t in range(6))
+    assert nb.terms["K"] > max(
+        np.sqrt(np.linalg.eigvalsh(k[t].T @ k[t]).max()) for k in st.K for t in range(6)
+    )
     alpha_all = np.concatenate(st.alpha, axis=1)
     assert nb.terms["alpha"] == pytest.approx(np.sqrt((alpha_all**2).sum(axis=1)).max(), rel=1e-12)
-    assert nb.terms["l"] == pytest.approx(max(np.sqrt((v**2).sum(axis=1)).max() for v in g.costs.l), rel=1e-12)
+    assert nb.terms["l"] == pytest.approx(
+        max(np.sqrt((v**2).sum(axis=1)).max() for v in g.costs.l), rel=1e-12
+    )
 
 
 def test_xi_is_kept_above_one():
-    dyn = LinearGaussianDynamics(0.5 * np.eye(2), [0.5 * np.eye(2)[:, [0]]], mu0=[0.1, 0.0], horizon=3)
+    dyn = LinearGaussianDynamics(
+        0.5 * np.eye(2), [0.5 * np.eye(2)[:, [0]]], mu0=[0.1, 0.0], horizon=3
+    )
     g = LQGame(dyn, QuadraticCosts([0.5 * np.eye(2)], None, [0.5 * np.eye(1)]))
     nb = uniform_norm_bound(g, il.solve_nash(g).strategy)
     assert nb.raw <= 0.5 + 1e-12 and nb.xi > 1.0 and nb.xi - 1.0 < 1e-15
@@ -453,7 +521,9 @@ def test_bound_exceeds_the_measured_perturbation():
 
 
 def test_bound_errors():
-    with pytest.raises(ConfigError, match=r"xi: expected a finite real number > 1 \(eq. \(14\)\), found 1.0"):
+    with pytest.raises(
+        ConfigError, match=r"xi: expected a finite real number > 1 \(eq. \(14\)\), found 1.0"
+    ):
         transfer_bound_log10(1e-3, 5, 2, 1.0)
     with pytest.raises(ConfigError, match=r"T: expected an integer >= 1, found 0"):
         transfer_bound_log10(1e-3, 0, 2, 2.0)
@@ -461,7 +531,9 @@ def test_bound_errors():
         transfer_bound_log10([1e-3, -1.0], 5, 2, 2.0)
     with pytest.raises(ConstrainedGameError, match=r"game: has 10 shared constraints"):
         transfer_bound(paper_linear_game(horizon=5), None, 1e-3)
-    with pytest.raises(GameDimensionError, match=r"strategy: expected an AffineStrategy, found int"):
+    with pytest.raises(
+        GameDimensionError, match=r"strategy: expected an AffineStrategy, found int"
+    ):
         uniform_norm_bound(paper_linear_game(constrained=False, horizon=5), 3)
 
 
@@ -487,7 +559,12 @@ def test_identify_then_transfer_on_the_paper_game():
     for e in eps:
         d = perturb_dynamics(g.dynamics, e, seed=1)
         c = perturb_costs(ident.costs, e, seed=2)
-        res.append((cost_value_perturbation(g, c.costs, d), max(dynamics_epsilon(d, g.dynamics), c.theta_epsilon)))
+        res.append(
+            (
+                cost_value_perturbation(g, c.costs, d),
+                max(dynamics_epsilon(d, g.dynamics), c.theta_epsilon),
+            )
+        )
     mag = np.array([r.abs_total for r, _ in res])
     assert np.all(np.diff(mag) > 0)
     ratio = mag / eps

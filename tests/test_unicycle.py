@@ -13,10 +13,27 @@ from ilqg_envs.envs.registry import make
 from ilqg_envs.errors import ConfigError, GameDimensionError, InvalidActionError
 from ilqg_envs.scenarios import paper_linear_game
 from ilqg_envs.scenarios.unicycle import (
-    AXLE_LENGTH, COUPLING_WEIGHT, DT, GOAL_WEIGHT, HEADING_WEIGHT, INPUT_WEIGHT, LAB_FLOOR_GAIN,
-    TERMINAL_GOAL_WEIGHT, SURFACE_GAINS, SURFACE_SLIP_PROFILE, SURFACES, TABLE_I_EPSILON, WHEEL_RADIUS,
-    calibrate_surface_gains, dynamics_epsilon, epsilon_from_gains, linearize, surface_gains, unicycle_game,
-    unicycle_scenario, unicycle_step,
+    AXLE_LENGTH,
+    COUPLING_WEIGHT,
+    DT,
+    GOAL_WEIGHT,
+    HEADING_WEIGHT,
+    INPUT_WEIGHT,
+    LAB_FLOOR_GAIN,
+    SURFACE_GAINS,
+    SURFACE_SLIP_PROFILE,
+    SURFACES,
+    TABLE_I_EPSILON,
+    TERMINAL_GOAL_WEIGHT,
+    WHEEL_RADIUS,
+    calibrate_surface_gains,
+    dynamics_epsilon,
+    epsilon_from_gains,
+    linearize,
+    surface_gains,
+    unicycle_game,
+    unicycle_scenario,
+    unicycle_step,
 )
 
 ENV_ID = "ilqg/UnicycleRobots-v0"
@@ -38,6 +55,7 @@ def fd_jacobians(f, x, u, h=1e-6):
 
 # --- model -------------------------------------------------------------------------------------------
 
+
 def test_wheel_kinematics_match_the_paper_formulas():
     # one robot, written out by hand: v = R/2 (kr ur + kl ul), omega = R/L (kr ur - kl ul)
     gains = np.array([[30.0, 40.0]])
@@ -54,8 +72,16 @@ def test_rk4_matches_the_exact_arc_of_constant_wheel_speeds():
     v = WHEEL_RADIUS / 2 * 37.5 * 0.9
     om = WHEEL_RADIUS / AXLE_LENGTH * 37.5 * 0.3
     phi1 = 0.4 + om * DT
-    exact = np.array([0.1 + v / om * (np.sin(phi1) - np.sin(0.4)), 0.2 - v / om * (np.cos(phi1) - np.cos(0.4)), phi1])
-    np.testing.assert_allclose(unicycle_step(x, u, gains, integrator="rk4", substeps=8), exact, atol=1e-9)
+    exact = np.array(
+        [
+            0.1 + v / om * (np.sin(phi1) - np.sin(0.4)),
+            0.2 - v / om * (np.cos(phi1) - np.cos(0.4)),
+            phi1,
+        ]
+    )
+    np.testing.assert_allclose(
+        unicycle_step(x, u, gains, integrator="rk4", substeps=8), exact, atol=1e-9
+    )
     assert np.abs(unicycle_step(x, u, gains) - exact).max() > 1e-3  # Euler is only first order
 
 
@@ -95,6 +121,7 @@ def test_games_linearise_the_lab_model_along_its_own_nominal_and_surfaces_change
 
 # --- surfaces ----------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("surface", SURFACES)
 def test_surface_epsilon_reproduces_table_i(surface):
     eps = dynamics_epsilon(unicycle_game(surface), unicycle_game("lab_floor"))
@@ -109,17 +136,24 @@ def test_epsilon_closed_form_is_heading_free_and_scales_as_documented():
     kw = dict(starts=starts, goals=goals, horizon=7)
     for s in SURFACES[1:]:
         eps = dynamics_epsilon(unicycle_game(s, **kw), unicycle_game("lab_floor", **kw))
-        np.testing.assert_allclose(eps, epsilon_from_gains(SURFACE_GAINS[s], (LAB_FLOOR_GAIN,) * 2), rtol=1e-10)
+        np.testing.assert_allclose(
+            eps, epsilon_from_gains(SURFACE_GAINS[s], (LAB_FLOOR_GAIN,) * 2), rtol=1e-10
+        )
     # even slip delta: epsilon = dt R_w sqrt(2) / L_a * delta
-    np.testing.assert_allclose(epsilon_from_gains((30.0, 30.0), (37.5, 37.5)),
-                               DT * WHEEL_RADIUS * np.sqrt(2) / AXLE_LENGTH * 7.5, rtol=1e-12)
+    np.testing.assert_allclose(
+        epsilon_from_gains((30.0, 30.0), (37.5, 37.5)),
+        DT * WHEEL_RADIUS * np.sqrt(2) / AXLE_LENGTH * 7.5,
+        rtol=1e-12,
+    )
 
 
 def test_presets_are_the_calibrated_gains():
     for s in SURFACES:
         k = calibrate_surface_gains(TABLE_I_EPSILON[s], SURFACE_SLIP_PROFILE[s])
         np.testing.assert_allclose(k, SURFACE_GAINS[s], atol=5e-5)
-    assert SURFACE_GAINS["wet_floor"][0] < 0.01 * LAB_FLOOR_GAIN  # the robots barely move on the wet floor
+    assert (
+        SURFACE_GAINS["wet_floor"][0] < 0.01 * LAB_FLOOR_GAIN
+    )  # the robots barely move on the wet floor
 
 
 def test_calibration_errors():
@@ -130,15 +164,22 @@ def test_calibration_errors():
 
 
 def test_surface_and_scenario_errors():
-    with pytest.raises(ConfigError, match=r"surface: expected one of \['lab_floor', 'paper', 'fabric', 'wet_floor'\]"):
+    with pytest.raises(
+        ConfigError,
+        match=r"surface: expected one of \['lab_floor', 'paper', 'fabric', 'wet_floor'\]",
+    ):
         unicycle_scenario("ice")
-    with pytest.raises(ConfigError, match=r"surface: expected gains of shape \(3, 2\) or \(2,\), found \(3,\)"):
+    with pytest.raises(
+        ConfigError, match=r"surface: expected gains of shape \(3, 2\) or \(2,\), found \(3,\)"
+    ):
         surface_gains([1.0, 2.0, 3.0])
     with pytest.raises(GameDimensionError, match=r"goals: expected shape \(3, 2\), found \(2, 2\)"):
         unicycle_scenario(goals=np.zeros((2, 2)))
     with pytest.raises(ConfigError, match=r"input_weight: expected a finite number > 0, found 0"):
         unicycle_scenario(input_weight=0)
-    with pytest.raises(GameDimensionError, match=r"dynamics_b: expected n = 9 states \(as dynamics_a\), found 3"):
+    with pytest.raises(
+        GameDimensionError, match=r"dynamics_b: expected n = 9 states \(as dynamics_a\), found 3"
+    ):
         dynamics_epsilon(unicycle_game(), paper_linear_game())
 
 
@@ -152,7 +193,10 @@ def test_custom_gains_and_on_surface():
 
 # --- the env -----------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("kwargs", [{}, dict(surface="wet_floor", integrator="rk4", coordinates="deviation")])
+
+@pytest.mark.parametrize(
+    "kwargs", [{}, dict(surface="wet_floor", integrator="rk4", coordinates="deviation")]
+)
 def test_parallel_api_and_seed_tests_pass_without_warnings(kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -165,7 +209,9 @@ def nash_episode(env, strategy, seed):
     total = np.zeros(3)
     while env.agents:
         u = env.scenario.absolute_inputs(strategy, env.t, env.trajectory()[0][-1])
-        _, rew, _, _, info = env.step({a: u[2 * i: 2 * i + 2] for i, a in enumerate(env.possible_agents)})
+        _, rew, _, _, info = env.step(
+            {a: u[2 * i : 2 * i + 2] for i, a in enumerate(env.possible_agents)}
+        )
         total += [rew[a] for a in env.possible_agents]
     return total, info
 
@@ -182,7 +228,7 @@ def test_returns_are_minus_the_lq_costs_in_deviation_coordinates():
         for k in range(sc.T):
             dx = X[k + 1] - sc.reference_states[k + 1]
             dx[2::3] = np.angle(np.exp(1j * dx[2::3]))
-            du = U[k, 2 * i: 2 * i + 2] - sc.reference_inputs[k, 2 * i: 2 * i + 2]
+            du = U[k, 2 * i : 2 * i + 2] - sc.reference_inputs[k, 2 * i : 2 * i + 2]
             cost[i] += dx @ Q[k] @ dx + l[k] @ dx + du @ R[k] @ du
     np.testing.assert_allclose(total, -cost, rtol=1e-10)
     # the documented cost on absolute quantities, written out, = the game's cost + the dropped constants
@@ -194,9 +240,12 @@ def test_returns_are_minus_the_lq_costs_in_deviation_coordinates():
         du = (U[k] - sc.reference_inputs[k]).reshape(3, 2)
         w_goal = TERMINAL_GOAL_WEIGHT if k == sc.T - 1 else GOAL_WEIGHT
         for i in range(3):
-            absolute[i] += (w_goal * np.sum((x1[i, :2] - sc.goals[i]) ** 2) + HEADING_WEIGHT * dphi[i] ** 2
-                            + COUPLING_WEIGHT * sum(np.sum((dp[i] - dp[j]) ** 2) for j in range(3) if j != i)
-                            + INPUT_WEIGHT * np.sum(du[i] ** 2))
+            absolute[i] += (
+                w_goal * np.sum((x1[i, :2] - sc.goals[i]) ** 2)
+                + HEADING_WEIGHT * dphi[i] ** 2
+                + COUPLING_WEIGHT * sum(np.sum((dp[i] - dp[j]) ** 2) for j in range(3) if j != i)
+                + INPUT_WEIGHT * np.sum(du[i] ** 2)
+            )
     np.testing.assert_allclose(cost + sc.stage_cost_offsets.sum(0), absolute, rtol=1e-10)
 
 
@@ -239,9 +288,13 @@ def test_wheel_commands_are_clipped_and_bad_actions_raise():
     assert info["agent_1"]["clipped"] and not info["agent_0"]["clipped"]
     np.testing.assert_array_equal(info["agent_1"]["applied_action"], [1.0, -0.5])
     x, t = env.state().copy(), env.t
-    with pytest.raises(InvalidActionError, match=r"actions\['agent_2'\]: expected shape \(2,\), found \(3,\)"):
+    with pytest.raises(
+        InvalidActionError, match=r"actions\['agent_2'\]: expected shape \(2,\), found \(3,\)"
+    ):
         env.step({**ok, "agent_2": np.zeros(3)})
-    with pytest.raises(InvalidActionError, match=r"actions\['agent_0'\]: expected finite values, found nan"):
+    with pytest.raises(
+        InvalidActionError, match=r"actions\['agent_0'\]: expected finite values, found nan"
+    ):
         env.step({**ok, "agent_0": np.array([0.0, np.nan])})
     np.testing.assert_array_equal(env.state(), x)
     assert env.t == t
@@ -250,9 +303,13 @@ def test_wheel_commands_are_clipped_and_bad_actions_raise():
 def test_env_config_errors():
     with pytest.raises(ConfigError, match=r"integrator: expected 'euler' or 'rk4', found 'rk2'"):
         UnicycleRobotsEnv(integrator="rk2")
-    with pytest.raises(ConfigError, match=r"coordinates: expected 'absolute' or 'deviation', found 'polar'"):
+    with pytest.raises(
+        ConfigError, match=r"coordinates: expected 'absolute' or 'deviation', found 'polar'"
+    ):
         UnicycleRobotsEnv(coordinates="polar")
-    with pytest.raises(ConfigError, match=r"scenario_kwargs: expected none when scenario= is given"):
+    with pytest.raises(
+        ConfigError, match=r"scenario_kwargs: expected none when scenario= is given"
+    ):
         UnicycleRobotsEnv(scenario=unicycle_scenario(), horizon=5)
 
 

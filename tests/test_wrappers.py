@@ -21,7 +21,13 @@ from ilqg_envs.envs.intersection_env import IntersectionNonlinearEnv, lq_action_
 from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
 from ilqg_envs.errors import ConfigError, GameDimensionError
 from ilqg_envs.scenarios.unicycle import TABLE_I_EPSILON, surface_gains, unicycle_step
-from ilqg_envs.wrappers import DynamicsPerturbation, IdentifiedReward, StrategyPolicy, SurfaceSwitch, game_view
+from ilqg_envs.wrappers import (
+    DynamicsPerturbation,
+    IdentifiedReward,
+    StrategyPolicy,
+    SurfaceSwitch,
+    game_view,
+)
 from ilqg_envs.wrappers.policies import equilibrium_strategy
 
 
@@ -43,7 +49,9 @@ def rollout(env, seed, n_steps=None, action_seed=0):
     out = [(obs, None, info)]
     k = 0
     while env.agents and (n_steps is None or k < n_steps):
-        acts = {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+        acts = {
+            a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents
+        }
         obs, rew, _, _, info = env.step(acts)
         out.append((obs, rew, info))
         k += 1
@@ -74,11 +82,17 @@ def assert_same_episodes(e1, e2):
 
 WRAPPED = {
     "dynamics": lambda: DynamicsPerturbation(linear_env(), 0.05, seed=1),
-    "dynamics_B_gaussian": lambda: DynamicsPerturbation(make_random_game_env(), 0.02, kind="gaussian", seed=2, parts="B"),
+    "dynamics_B_gaussian": lambda: DynamicsPerturbation(
+        make_random_game_env(), 0.02, kind="gaussian", seed=2, parts="B"
+    ),
     "surface": lambda: SurfaceSwitch(UnicycleRobotsEnv(), "fabric"),
     "identified": lambda: IdentifiedReward(linear_env(), linear_env().game.costs),
-    "identified_robots": lambda: IdentifiedReward(UnicycleRobotsEnv(), UnicycleRobotsEnv().game.costs),
-    "stacked": lambda: IdentifiedReward(DynamicsPerturbation(linear_env(), 0.1, seed=3), linear_env().game.costs),
+    "identified_robots": lambda: IdentifiedReward(
+        UnicycleRobotsEnv(), UnicycleRobotsEnv().game.costs
+    ),
+    "stacked": lambda: IdentifiedReward(
+        DynamicsPerturbation(linear_env(), 0.1, seed=3), linear_env().game.costs
+    ),
 }
 
 
@@ -97,15 +111,19 @@ def test_wrappers_pass_pettingzoo_api_and_seed_tests(name):
 @pytest.mark.parametrize("kind, parts", [("uniform", "AB"), ("gaussian", "A"), ("uniform", "B")])
 def test_zero_epsilon_steps_exactly_like_the_unwrapped_env(kind, parts):
     for seed in (0, 7):
-        assert_same_episodes(rollout(DynamicsPerturbation(linear_env(), 0.0, kind=kind, seed=4, parts=parts), seed),
-                             rollout(linear_env(), seed))
+        assert_same_episodes(
+            rollout(DynamicsPerturbation(linear_env(), 0.0, kind=kind, seed=4, parts=parts), seed),
+            rollout(linear_env(), seed),
+        )
 
 
 def test_perturbed_transition_is_the_perturbed_linear_system():
     eps, seed = 0.08, 5
     nominal = linear_env(dtype=np.float64)
     env = DynamicsPerturbation(linear_env(dtype=np.float64), eps, seed=seed)
-    dyn = perturb_dynamics(nominal.game.dynamics, eps, seed=seed)  # the core function, called directly
+    dyn = perturb_dynamics(
+        nominal.game.dynamics, eps, seed=seed
+    )  # the core function, called directly
     A0, B0 = nominal.game.dynamics.A, nominal.game.dynamics.B_all
     ep_nom, ep = rollout(nominal, 11), rollout(env, 11)
     xs_nom, us = nominal.trajectory()
@@ -113,7 +131,9 @@ def test_perturbed_transition_is_the_perturbed_linear_system():
     np.testing.assert_array_equal(us, us2)
     for t in range(nominal.T):
         w = xs_nom[t + 1] - A0[t] @ xs_nom[t] - B0[t] @ us[t]  # the episode's noise draw
-        np.testing.assert_allclose(xs[t + 1], dyn.A[t] @ xs[t] + dyn.B_all[t] @ us[t] + w, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            xs[t + 1], dyn.A[t] @ xs[t] + dyn.B_all[t] @ us[t] + w, rtol=0, atol=1e-12
+        )
     assert not np.allclose(xs, xs_nom)
     # rewards are the true costs on the perturbed trajectory (the costs are not perturbed)
     assert ep[1][1] != ep_nom[1][1]
@@ -124,10 +144,17 @@ def test_perturbation_is_recorded_in_info_and_attributes():
     env = DynamicsPerturbation(linear_env(), eps, seed=seed, parts="AB")
     dyn = perturb_dynamics(linear_env().game.dynamics, eps, seed=seed)
     g0 = linear_env().game.dynamics
-    spectral = max(max(np.linalg.norm(dyn.A[t] - g0.A[t], 2) for t in range(g0.T)),
-                   max(np.linalg.norm(b[t] - b0[t], 2) for b, b0 in zip(dyn.B, g0.B) for t in range(g0.T)))
+    spectral = max(
+        max(np.linalg.norm(dyn.A[t] - g0.A[t], 2) for t in range(g0.T)),
+        max(np.linalg.norm(b[t] - b0[t], 2) for b, b0 in zip(dyn.B, g0.B) for t in range(g0.T)),
+    )
     rec = env.perturbation
-    assert rec["type"] == "dynamics" and rec["epsilon"] == eps and rec["seed"] == seed and rec["parts"] == "AB"
+    assert (
+        rec["type"] == "dynamics"
+        and rec["epsilon"] == eps
+        and rec["seed"] == seed
+        and rec["parts"] == "AB"
+    )
     assert rec["kind"] == "uniform" and rec["env"] == "linear_gaussian_v0"
     assert rec["dynamics_epsilon"] == pytest.approx(spectral, rel=1e-12)
     assert env.metadata["perturbation"] == rec
@@ -139,7 +166,9 @@ def test_perturbation_is_recorded_in_info_and_attributes():
     assert env.perturbation["epsilon"] == eps
     np.testing.assert_array_equal(env.game.dynamics.A, dyn.A)
     assert env.perturbed_game is env.game
-    assert env.nominal_game.dynamics.A is not None and np.array_equal(env.nominal_game.dynamics.A, g0.A)
+    assert env.nominal_game.dynamics.A is not None and np.array_equal(
+        env.nominal_game.dynamics.A, g0.A
+    )
 
 
 class NoHookRobots(UnicycleRobotsEnv):
@@ -153,20 +182,28 @@ def test_nonlinear_perturbation_uses_the_hook_and_keeps_the_nominal_game():
     env = DynamicsPerturbation(UnicycleRobotsEnv(), eps, seed=seed)
     dyn = perturb_dynamics(UnicycleRobotsEnv().game.dynamics, eps, seed=seed)
     np.testing.assert_array_equal(env.perturbed_game.dynamics.B_all, dyn.B_all)
-    np.testing.assert_array_equal(env.game.dynamics.A, UnicycleRobotsEnv().game.dynamics.A)  # nominal kept
+    np.testing.assert_array_equal(
+        env.game.dynamics.A, UnicycleRobotsEnv().game.dynamics.A
+    )  # nominal kept
     assert env.perturbation["dynamics_epsilon"] > 0
 
 
 def test_dynamics_perturbation_errors():
-    with pytest.raises(ConfigError, match=r"NoHookRobots steps a nonlinear model and has no "
-                                          r"set_dynamics_perturbation\(delta_A, delta_B\) method"):
+    with pytest.raises(
+        ConfigError,
+        match=r"NoHookRobots steps a nonlinear model and has no "
+        r"set_dynamics_perturbation\(delta_A, delta_B\) method",
+    ):
         DynamicsPerturbation(NoHookRobots(), 0.1)
     with pytest.raises(ConfigError, match=r"seed: expected an int, found 1.5"):
         DynamicsPerturbation(linear_env(), 0.1, seed=1.5)
     with pytest.raises(ConfigError, match=r"epsilon: expected a finite real number >= 0"):
         DynamicsPerturbation(linear_env(), -0.1)
-    with pytest.raises(ConfigError, match=r"DynamicsPerturbation expects an env of the suite over an LQ game "
-                                          r"\(declaring is_linear_game\), found Foreign"):
+    with pytest.raises(
+        ConfigError,
+        match=r"DynamicsPerturbation expects an env of the suite over an LQ game "
+        r"\(declaring is_linear_game\), found Foreign",
+    ):
         DynamicsPerturbation(Foreign(), 0.1)
 
 
@@ -186,20 +223,26 @@ def test_surface_epsilon_matches_table_i(surface):
 def test_surface_switch_steps_the_robots_with_the_surface_gains():
     env = SurfaceSwitch(UnicycleRobotsEnv(), "fabric")
     lab = UnicycleRobotsEnv()
-    ep, ep_lab = rollout(env, 3), rollout(lab, 3)
+    _ep, _ep_lab = rollout(env, 3), rollout(lab, 3)
     xs, us = env.unwrapped.trajectory()
     xs_lab, _ = lab.trajectory()
     gains = surface_gains("fabric", 3)
     for t in range(env.unwrapped.T):
         w = xs_lab[t + 1] - unicycle_step(xs_lab[t], us[t], surface_gains("lab_floor", 3))
-        np.testing.assert_allclose(xs[t + 1], unicycle_step(xs[t], us[t], gains) + w, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            xs[t + 1], unicycle_step(xs[t], us[t], gains) + w, rtol=0, atol=1e-12
+        )
     assert not np.allclose(xs, xs_lab)
     # the lab floor is the unwrapped env exactly
-    assert_same_episodes(rollout(SurfaceSwitch(UnicycleRobotsEnv(), "lab_floor"), 4), rollout(UnicycleRobotsEnv(), 4))
+    assert_same_episodes(
+        rollout(SurfaceSwitch(UnicycleRobotsEnv(), "lab_floor"), 4), rollout(UnicycleRobotsEnv(), 4)
+    )
 
 
 def test_surface_switch_errors():
-    with pytest.raises(ConfigError, match=r"SurfaceSwitch expects the robots env \(UnicycleRobotsEnv\)"):
+    with pytest.raises(
+        ConfigError, match=r"SurfaceSwitch expects the robots env \(UnicycleRobotsEnv\)"
+    ):
         SurfaceSwitch(linear_env(), "paper")
 
 
@@ -228,7 +271,9 @@ def test_identified_reward_is_eq2_of_the_given_costs():
     for _ in range(3):
         M = rng.standard_normal((T, n, n))
         Q.append(M @ M.transpose(0, 2, 1))
-    costs = QuadraticCosts(Q, [rng.standard_normal((T, n)) for _ in range(3)], [np.full((T, 1, 1), 0.3)] * 3)
+    costs = QuadraticCosts(
+        Q, [rng.standard_normal((T, n)) for _ in range(3)], [np.full((T, 1, 1), 0.3)] * 3
+    )
     env = IdentifiedReward(base, costs)
     ep = rollout(env, 2)
     xs, us = base.trajectory()
@@ -236,12 +281,17 @@ def test_identified_reward_is_eq2_of_the_given_costs():
     got = np.array([[r[a] for a in env.possible_agents] for _, r, _ in ep[1:]])
     np.testing.assert_allclose(got, -expect, rtol=1e-12, atol=1e-12)
     true = np.array([[i[a]["true_reward"] for a in env.possible_agents] for _, _, i in ep[1:]])
-    np.testing.assert_allclose(true, -by_hand_costs(g.costs, xs, us, g.dynamics.input_slices), rtol=1e-12)
+    np.testing.assert_allclose(
+        true, -by_hand_costs(g.costs, xs, us, g.dynamics.input_slices), rtol=1e-12
+    )
     assert ep[1][2]["agent_0"]["identified_cost"] == pytest.approx(expect[0, 0], rel=1e-12)
 
 
-@pytest.mark.parametrize("make_env", [linear_env, UnicycleRobotsEnv, lambda: IntersectionNonlinearEnv(reward="lq")],
-                         ids=["linear", "robots", "intersection"])
+@pytest.mark.parametrize(
+    "make_env",
+    [linear_env, UnicycleRobotsEnv, lambda: IntersectionNonlinearEnv(reward="lq")],
+    ids=["linear", "robots", "intersection"],
+)
 def test_identified_reward_with_the_true_costs_reproduces_the_lq_rewards(make_env):
     """In game (deviation) coordinates: the nonlinear envs' LQ rewards are recomputed from their states."""
     env = IdentifiedReward(make_env(), make_env().game.costs)
@@ -258,7 +308,9 @@ def test_identified_reward_with_the_true_costs_reproduces_the_lq_rewards(make_en
 def test_identified_reward_scales_with_the_costs():
     g = linear_env().game
     c = 2.5
-    scaled = QuadraticCosts([c * q for q in g.costs.Q], [c * v for v in g.costs.l], [c * r for r in g.costs.R])
+    scaled = QuadraticCosts(
+        [c * q for q in g.costs.Q], [c * v for v in g.costs.l], [c * r for r in g.costs.R]
+    )
     ep = rollout(IdentifiedReward(linear_env(), scaled), 3)
     for _, r, i in ep[1:]:
         for a in r:
@@ -304,7 +356,9 @@ def test_strategy_policy_other_observation_layouts(layout):
             np.testing.assert_allclose(acts[a], u, rtol=1e-6, atol=1e-6)
         obs, *_ = env.step(acts)
     if layout == "full_state":
-        with pytest.raises(ConfigError, match=r"the observation layout 'full_state' carries no time; pass t="):
+        with pytest.raises(
+            ConfigError, match=r"the observation layout 'full_state' carries no time; pass t="
+        ):
             pol("agent_0", obs["agent_0"])
 
 
@@ -326,17 +380,27 @@ def test_strategy_policy_matches_the_env_authors_action_functions():
             expect = env.scenario.absolute_inputs(s, env.t, env.state())
             u = np.concatenate([pol(a, obs[a]) for a in env.possible_agents])
             np.testing.assert_allclose(u, expect, rtol=1e-5, atol=1e-6)
-            obs, *_ = env.step({a: u[2 * i: 2 * i + 2] for i, a in enumerate(env.possible_agents)})
+            obs, *_ = env.step({a: u[2 * i : 2 * i + 2] for i, a in enumerate(env.possible_agents)})
 
 
 def test_game_view_errors():
-    with pytest.raises(ConfigError, match=r"env: expected an env over an LQ game declaring is_linear_game \(or one "
-                                          r"with a game_view\(\) method\), found Foreign"):
+    with pytest.raises(
+        ConfigError,
+        match=r"env: expected an env over an LQ game declaring is_linear_game \(or one "
+        r"with a game_view\(\) method\), found Foreign",
+    ):
         game_view(Foreign())
     pol = StrategyPolicy(linear_env())
-    with pytest.raises(GameDimensionError, match=r"obs: expected shape \(\.\.\., 4\) for the layout 'full_state_time'"):
+    with pytest.raises(
+        GameDimensionError,
+        match=r"obs: expected shape \(\.\.\., 4\) for the layout 'full_state_time'",
+    ):
         pol("agent_0", np.zeros(3))
-    with pytest.raises(ConfigError, match=r"agent: expected one of \['agent_0', 'agent_1', 'agent_2'\], found 'x'"):
+    with pytest.raises(
+        ConfigError, match=r"agent: expected one of \['agent_0', 'agent_1', 'agent_2'\], found 'x'"
+    ):
         pol("x", np.zeros(4))
-    with pytest.raises(GameDimensionError, match=r"t: expected a decision time in 0..19, found 20..20"):
+    with pytest.raises(
+        GameDimensionError, match=r"t: expected a decision time in 0..19, found 20..20"
+    ):
         pol("agent_0", np.r_[np.zeros(3), 20.0])

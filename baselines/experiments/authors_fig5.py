@@ -20,23 +20,22 @@ Outputs in ``--out`` (default ``results/authors_fig5/``): ``authors_fig5.png`` a
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
-from typing import ClassVar
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from baselines.config import ExperimentConfig, param
+from baselines.experiments.reproduce_intersection import Draws, linear_regime
+from baselines.plotting import pyplot, save_figure
+from baselines.results import run_metadata, write_json
 from ilqg_envs.core.inverse import identify, reproduction_errors
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.core.transfer import cost_value_perturbation
 from ilqg_envs.scenarios.authors import authors_game
 from ilqg_envs.scenarios.intersection import intersection_scenario
-from baselines.experiments.reproduce_intersection import Draws, linear_regime
-from baselines.config import ExperimentConfig, param
-from baselines.plotting import pyplot, save_figure
-from baselines.results import run_metadata, write_json
 
 GAMES = ("authors", "ours")
 
@@ -50,12 +49,17 @@ class Config(ExperimentConfig):
 
     out: str = param("results/authors_fig5", "output folder")
     seed: int = param(0, "base seed of every draw", min=0)
-    epsilons: tuple[float, ...] = param((0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2),
-                                        "perturbation sizes (comma-separated)", gt=0.0)
+    epsilons: tuple[float, ...] = param(
+        (0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2),
+        "perturbation sizes (comma-separated)",
+        gt=0.0,
+    )
     realisations: int = param(30, "noise realisations per epsilon", min=1)
     jitter: float = param(1e-4, "jitter of each epsilon (read by the draws)", min=0.0)
     fit_max_epsilon: float = param(0.01, "largest epsilon of the linear fit", gt=0.0)
-    linear_tolerance: float = param(1.5, "the linear regime ends where the median exceeds this x c epsilon", gt=1.0)
+    linear_tolerance: float = param(
+        1.5, "the linear regime ends where the median exceeds this x c epsilon", gt=1.0
+    )
 
     def check(self) -> None:
         object.__setattr__(self, "epsilons", tuple(sorted(self.epsilons)))
@@ -81,16 +85,22 @@ def run_game(name: str, cfg: Config) -> dict:
         raise RuntimeError(f"identify failed on the {name} intersection game: {ident.message}")
     rep = reproduction_errors(ident)
     draws = Draws(cfg, game, ident.costs)
-    samples = {e: [draws.get(e, r).cvp.abs_total for r in range(cfg.realisations)] for e in cfg.epsilons}
+    samples = {
+        e: [draws.get(e, r).cvp.abs_total for r in range(cfg.realisations)] for e in cfg.epsilons
+    }
     med = [float(np.median(samples[e])) for e in cfg.epsilons]
     q = [np.quantile(samples[e], [0.25, 0.75]).tolist() for e in cfg.epsilons]
     expert_total = float(expert.expected_costs.sum())
     return {
-        "T": game.T, "n": game.n_states,
-        "constraint_set": ident.constraint_set, "policy_reproduction_error": float(rep["policy"]),
+        "T": game.T,
+        "n": game.n_states,
+        "constraint_set": ident.constraint_set,
+        "policy_reproduction_error": float(rep["policy"]),
         "expert_total_cost": expert_total,
         "zero_epsilon_total": float(cost_value_perturbation(game, ident.costs, None).total),
-        "epsilons": list(cfg.epsilons), "median_abs_total": med, "quartiles": q,
+        "epsilons": list(cfg.epsilons),
+        "median_abs_total": med,
+        "quartiles": q,
         "median_relative": [m / abs(expert_total) for m in med],
         "samples": {f"{e:g}": v for e, v in samples.items()},
         "regime": linear_regime(cfg.epsilons, med, cfg.fit_max_epsilon, cfg.linear_tolerance),
@@ -106,14 +116,28 @@ def figure(results: dict, path: Path, realisations: int) -> Path:
     for name, r in results.items():
         e = np.asarray(r["epsilons"])
         q = np.asarray(r["quartiles"])
-        ax.plot(e, r["median_abs_total"], "o-", color=colors[name], ms=3,
-                label=f"{labels[name]} (log-log slope {r['regime']['loglog_slope']:.2f} on $\\epsilon \\leq$ "
-                      f"{r['regime']['fit_max_epsilon']:g})")
+        ax.plot(
+            e,
+            r["median_abs_total"],
+            "o-",
+            color=colors[name],
+            ms=3,
+            label=f"{labels[name]} (log-log slope {r['regime']['loglog_slope']:.2f} on $\\epsilon \\leq$ "
+            f"{r['regime']['fit_max_epsilon']:g})",
+        )
         ax.fill_between(e, q[:, 0], q[:, 1], color=colors[name], alpha=0.15)
-        bx.plot(e, r["median_relative"], "o-", color=colors[name], ms=3,
-                label=f"{labels[name]} (expert cost {r['expert_total_cost']:.4g})")
-    for a, yl, title in ((ax, "median |eq. (16)|", "(a) absolute, quartile bands"),
-                         (bx, "median |sum| / expert's total cost", "(b) relative to the expert's cost")):
+        bx.plot(
+            e,
+            r["median_relative"],
+            "o-",
+            color=colors[name],
+            ms=3,
+            label=f"{labels[name]} (expert cost {r['expert_total_cost']:.4g})",
+        )
+    for a, yl, title in (
+        (ax, "median |eq. (16)|", "(a) absolute, quartile bands"),
+        (bx, "median |sum| / expert's total cost", "(b) relative to the expert's cost"),
+    ):
         a.set_xscale("log")
         a.set_yscale("log")
         a.set_xlabel("$\\epsilon$ (cost parameters and dynamics)")
@@ -121,7 +145,9 @@ def figure(results: dict, path: Path, realisations: int) -> Path:
         a.set_title(title, fontsize=10)
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=8)
-    fig.suptitle(f"Fig. 5 on the authors' intersection game and ours ({realisations} draws per $\\epsilon$)")
+    fig.suptitle(
+        f"Fig. 5 on the authors' intersection game and ours ({realisations} draws per $\\epsilon$)"
+    )
     return save_figure(fig, path)
 
 
@@ -132,21 +158,43 @@ def main(argv=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     results = {name: run_game(name, cfg) for name in GAMES}
     files = {"figure": str(figure(results, out / "authors_fig5.png", cfg.realisations))}
-    headline = {name: {"expert cost": r["expert_total_cost"],
-                       "log-log slope (epsilon <= 0.01)": r["regime"]["loglog_slope"],
-                       **{f"median |sum| at epsilon = {e:g}": m for e, m in zip(r["epsilons"], r["median_abs_total"])
-                          if e in (0.001, 0.01, 0.1)}}
-                for name, r in results.items()}
-    files["json"] = str(write_json(out / "authors_fig5.json", {"headline": headline, "games": results, "files": files},
-                                   run_metadata(cfg, seeds={"base": cfg.seed})))
+    headline = {
+        name: {
+            "expert cost": r["expert_total_cost"],
+            "log-log slope (epsilon <= 0.01)": r["regime"]["loglog_slope"],
+            **{
+                f"median |sum| at epsilon = {e:g}": m
+                for e, m in zip(r["epsilons"], r["median_abs_total"])
+                if e in (0.001, 0.01, 0.1)
+            },
+        }
+        for name, r in results.items()
+    }
+    files["json"] = str(
+        write_json(
+            out / "authors_fig5.json",
+            {"headline": headline, "games": results, "files": files},
+            run_metadata(cfg, seeds={"base": cfg.seed}),
+        )
+    )
     for name, r in results.items():
         cells = ", ".join(f"{e:g}: {m:.3g}" for e, m in zip(r["epsilons"], r["median_abs_total"]))
-        print(f"{name}: identify -> {r['constraint_set']} (policy error {r['policy_reproduction_error']:.1e}); "
-              f"expert cost {r['expert_total_cost']:.4g}; slope {r['regime']['slope']:.4g} (log-log slope "
-              f"{r['regime']['loglog_slope']:.3f}); median |sum| {cells}")
+        print(
+            f"{name}: identify -> {r['constraint_set']} (policy error {r['policy_reproduction_error']:.1e}); "
+            f"expert cost {r['expert_total_cost']:.4g}; slope {r['regime']['slope']:.4g} (log-log slope "
+            f"{r['regime']['loglog_slope']:.3f}); median |sum| {cells}"
+        )
     print(f"wrote {files['figure']} and {files['json']}")
-    return {"games": {k: {kk: v[kk] for kk in ("median_abs_total", "constraint_set", "expert_total_cost", "regime")}
-                      for k, v in results.items()}, "files": files}
+    return {
+        "games": {
+            k: {
+                kk: v[kk]
+                for kk in ("median_abs_total", "constraint_set", "expert_total_cost", "regime")
+            }
+            for k, v in results.items()
+        },
+        "files": files,
+    }
 
 
 if __name__ == "__main__":

@@ -32,8 +32,10 @@ _USAGE = __doc__
 
 
 def _bare_run(env, steps: int) -> float:
-    actions = {a: ((env.action_space(a).low + env.action_space(a).high) / 2).astype(np.float32)
-               for a in env.possible_agents}
+    actions = {
+        a: ((env.action_space(a).low + env.action_space(a).high) / 2).astype(np.float32)
+        for a in env.possible_agents
+    }
     env.reset(seed=0)
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -82,7 +84,9 @@ class Config(BenchConfig):
 
     repeats: int = param(5, "timed runs per figure (the median is reported)", min=1)
     steps: int = param(200, "env-steps per timed run", min=1)
-    env: tuple[str, ...] | None = param(None, "env ids (default: every registered env)", choices=tuple(ENV_SPECS))
+    env: tuple[str, ...] | None = param(
+        None, "env ids (default: every registered env)", choices=tuple(ENV_SPECS)
+    )
 
 
 def main(argv=None) -> dict:
@@ -96,13 +100,17 @@ def _measure(cfg: Config) -> dict:
         import torchrl
     except ImportError as exc:
         header = "env-steps/s through TorchRL: not measured (TorchRL is not installed)"
-        results["torchrl"] = f"skipped: {type(exc).__name__}: {exc} (pip install 'ilqg-envs[clients]')"
+        results["torchrl"] = (
+            f"skipped: {type(exc).__name__}: {exc} (pip install 'ilqg-envs[clients]')"
+        )
         print(f"{header}: {results['torchrl']}")
     else:
         ids = list(ENV_SPECS) if cfg.env is None else list(cfg.env)
-        header = (f"env-steps/s, median of {cfg.repeats} runs of {cfg.steps} steps, bare env and TorchRL "
-                  f"{torchrl.__version__} PettingZooWrapper ({platform.processor() or platform.machine()}, "
-                  f"{os.cpu_count()} cores, numpy {np.__version__})")
+        header = (
+            f"env-steps/s, median of {cfg.repeats} runs of {cfg.steps} steps, bare env and TorchRL "
+            f"{torchrl.__version__} PettingZooWrapper ({platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} cores, numpy {np.__version__})"
+        )
         print(header)
         width = max(map(len, ids))
         print(f"  {'env':<{width}}  {'bare':>10}  {'TorchRL':>10}  {'ratio':>6}")
@@ -118,8 +126,15 @@ def _measure(cfg: Config) -> dict:
             results[f"{env_id} TorchRL / bare"] = w / b
             print(f"  {env_id:<{width}}  {b:10.0f}  {w:10.0f}  {w / b:6.2f}")
     if cfg.json:
-        write_json(cfg.json, {"title": "env-steps/s through TorchRL's PettingZooWrapper", "header": header,
-                              "results": results}, run_metadata(cfg))
+        write_json(
+            cfg.json,
+            {
+                "title": "env-steps/s through TorchRL's PettingZooWrapper",
+                "header": header,
+                "results": results,
+            },
+            run_metadata(cfg),
+        )
     return results
 
 

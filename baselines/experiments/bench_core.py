@@ -54,14 +54,14 @@ def solve_nash_loop(game) -> tuple[list, list]:
         rhs_a = np.zeros(off[-1])
         for i in range(N):
             for j in range(N):
-                M[off[i]:off[i + 1], off[j]:off[j + 1]] = B[i].T @ S[i] @ B[j]
-            M[off[i]:off[i + 1], off[i]:off[i + 1]] += costs.R[i][t]
-            rhs_K[off[i]:off[i + 1]] = B[i].T @ S[i] @ A
-            rhs_a[off[i]:off[i + 1]] = B[i].T @ s[i]
+                M[off[i] : off[i + 1], off[j] : off[j + 1]] = B[i].T @ S[i] @ B[j]
+            M[off[i] : off[i + 1], off[i] : off[i + 1]] += costs.R[i][t]
+            rhs_K[off[i] : off[i + 1]] = B[i].T @ S[i] @ A
+            rhs_a[off[i] : off[i + 1]] = B[i].T @ s[i]
         K_all = np.linalg.solve(M, rhs_K)
         a_all = np.linalg.solve(M, rhs_a)
-        K = [K_all[off[i]:off[i + 1]] for i in range(N)]
-        a = [a_all[off[i]:off[i + 1]] for i in range(N)]
+        K = [K_all[off[i] : off[i + 1]] for i in range(N)]
+        a = [a_all[off[i] : off[i + 1]] for i in range(N)]
         F = A - sum(B[j] @ K[j] for j in range(N))
         beta = -sum(B[j] @ a[j] for j in range(N))
         for i in range(N):
@@ -77,7 +77,9 @@ def loop_agrees(game, strategy) -> float:
     K, a = solve_nash_loop(game)
     K_all = np.stack([np.concatenate(K[t], axis=0) for t in range(game.T)])
     a_all = np.stack([np.concatenate(a[t]) for t in range(game.T)])
-    return float(max(np.abs(K_all - strategy.K_all).max(), np.abs(a_all - strategy.alpha_all).max()))
+    return float(
+        max(np.abs(K_all - strategy.K_all).max(), np.abs(a_all - strategy.alpha_all).max())
+    )
 
 
 def main(argv=None) -> dict:
@@ -92,18 +94,26 @@ def _measure(cfg: Config) -> dict:
     for name, g, s in (("paper", paper, s_paper), ("large", large, s_large)):
         gap = loop_agrees(g, s)
         if not gap <= 1e-8 * max(1.0, float(np.abs(s.K_all).max())):
-            raise RuntimeError(f"the per-player loop disagrees with solve_nash on the {name} game by {gap:.2e}")
+            raise RuntimeError(
+                f"the per-player loop disagrees with solve_nash on the {name} game by {gap:.2e}"
+            )
     copies = [paper_linear_game(seed=k, constrained=False) for k in range(100)]
     r = cfg.repeats
     few = max(3, r // 5)
     res = {
-        "solve_nash paper (N=3, n=3, T=20) [ms]": 1e3 * median_time(lambda: il.solve_nash(paper), r),
+        "solve_nash paper (N=3, n=3, T=20) [ms]": 1e3
+        * median_time(lambda: il.solve_nash(paper), r),
         "per-player loop, paper [ms]": 1e3 * median_time(lambda: solve_nash_loop(paper), r),
-        "solve_nash large (N=4, n=16, m=2, T=100) [ms]": 1e3 * median_time(lambda: il.solve_nash(large), r),
+        "solve_nash large (N=4, n=16, m=2, T=100) [ms]": 1e3
+        * median_time(lambda: il.solve_nash(large), r),
         "per-player loop, large [ms]": 1e3 * median_time(lambda: solve_nash_loop(large), r),
-        "expected_costs paper [ms]": 1e3 * median_time(lambda: il.expected_costs(paper, s_paper), r),
-        "expected_costs large [ms]": 1e3 * median_time(lambda: il.expected_costs(large, s_large), r),
-        "simulate paper, 100,000 rollouts [s]": median_time(lambda: il.simulate(paper, s_paper, 100_000, seed=0), few, 1),
+        "expected_costs paper [ms]": 1e3
+        * median_time(lambda: il.expected_costs(paper, s_paper), r),
+        "expected_costs large [ms]": 1e3
+        * median_time(lambda: il.expected_costs(large, s_large), r),
+        "simulate paper, 100,000 rollouts [s]": median_time(
+            lambda: il.simulate(paper, s_paper, 100_000, seed=0), few, 1
+        ),
     }
     loop = median_time(lambda: [il.solve_nash(g) for g in copies], few, 1)
     batch = median_time(lambda: il.solve_nash_batch(copies), few, 1)

@@ -27,8 +27,7 @@ import numpy as np
 from baselines.bench import run_benchmark
 from baselines.config import BenchConfig, param
 from baselines.results import run_metadata, write_json
-
-from ilqg_envs.envs import BatchedLQGameEnv, ENV_SPECS, make
+from ilqg_envs.envs import ENV_SPECS, BatchedLQGameEnv, make
 from ilqg_envs.scenarios import paper_linear_game
 
 
@@ -89,8 +88,13 @@ def bench_batched_world(env_id: str, num_envs: int, repeats: int, calls: int) ->
     env = make_batched(env_id, num_envs, seed=0)
     rng = np.random.default_rng(0)
     ref = env.scenario.reference_inputs
-    pool = [[ref[k, s] + 0.1 * rng.standard_normal((num_envs, s.stop - s.start))
-             for s in env.game.dynamics.input_slices] for k in range(env.T)]
+    pool = [
+        [
+            ref[k, s] + 0.1 * rng.standard_normal((num_envs, s.stop - s.start))
+            for s in env.game.dynamics.input_slices
+        ]
+        for k in range(env.T)
+    ]
     env.reset()
     rates = []
     for _ in range(repeats):
@@ -117,10 +121,16 @@ def bench_dict_loop(repeats: int, steps: int) -> float:
             if t == dyn.T:
                 x, t = dyn.mu0.copy(), 0
             u = pool[k % 64]
-            x = dyn.A[t] @ x + sum(dyn.B[i][t] @ u[a] for i, a in enumerate(agents)) + L @ rng.standard_normal(dyn.n_states)
+            x = (
+                dyn.A[t] @ x
+                + sum(dyn.B[i][t] @ u[a] for i, a in enumerate(agents))
+                + L @ rng.standard_normal(dyn.n_states)
+            )
             obs = {a: x.copy() for a in agents}  # noqa: F841 - what a dict env hands back
-            rew = {a: -(x @ costs.Q[i][t] @ x + costs.l[i][t] @ x + u[a] @ costs.R[i][t] @ u[a])  # noqa: F841
-                   for i, a in enumerate(agents)}
+            {
+                a: -(x @ costs.Q[i][t] @ x + costs.l[i][t] @ x + u[a] @ costs.R[i][t] @ u[a])  # noqa: F841
+                for i, a in enumerate(agents)
+            }
             t += 1
         return time.perf_counter() - t0
 
@@ -138,7 +148,9 @@ class Config(BenchConfig):
     budget: float = param(3.0, "seconds per repetition at most (approximately)", gt=0.0)
     batch: tuple[int, ...] = param((1024,), "num_envs of the batched env", min=1)
     batch_calls: int = param(2000, "step calls per repetition of the batched env", min=1)
-    only: tuple[str, ...] | None = param(None, "env ids to run, 'batched', 'batched_worlds' and/or 'dict-loop' (default: all)")
+    only: tuple[str, ...] | None = param(
+        None, "env ids to run, 'batched', 'batched_worlds' and/or 'dict-loop' (default: all)"
+    )
 
 
 def main(argv=None) -> dict:
@@ -149,8 +161,10 @@ def main(argv=None) -> dict:
 def _measure(args: Config) -> dict:
 
     results: dict[str, float | str] = {}
-    header = (f"env-steps/s, median of {args.repeats} repeats ({platform.processor() or platform.machine()}, "
-              f"{os.cpu_count()} cores, numpy {np.__version__})")
+    header = (
+        f"env-steps/s, median of {args.repeats} repeats ({platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, numpy {np.__version__})"
+    )
     print(header)
     for env_id in ENV_SPECS:
         if args.only is not None and env_id not in args.only:
@@ -159,7 +173,9 @@ def _measure(args: Config) -> dict:
             rate = bench_parallel_env(env_id, args.repeats, args.steps, args.budget)
         except Exception as exc:  # an env that is not there yet, or lacks a dependency
             results[env_id] = f"skipped: {type(exc).__name__}: {exc}"
-            print(f"  {env_id:34s} skipped ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})")
+            print(
+                f"  {env_id:34s} skipped ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})"
+            )
             continue
         results[env_id] = rate
         print(f"  {env_id:34s} {rate:14,.0f}")
@@ -180,14 +196,17 @@ def _measure(args: Config) -> dict:
                 results[key] = rate
                 print(f"  {key:34s} {rate:14,.0f}   single env {single:,.0f}: {rate / single:.0f}x")
 
-
     if args.only is None or "dict-loop" in args.only:
         rate = bench_dict_loop(args.repeats, args.steps)
         key = "dict-loop (bare Python loop, paper's game)"
         results[key] = rate
         print(f"  {key:34s} {rate:14,.0f}")
     if args.json:
-        write_json(args.json, {"title": "env-steps/s", "header": header, "results": results}, run_metadata(args))
+        write_json(
+            args.json,
+            {"title": "env-steps/s", "header": header, "results": results},
+            run_metadata(args),
+        )
     return results
 
 

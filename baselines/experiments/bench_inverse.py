@@ -48,11 +48,14 @@ def _measure(cfg: Config) -> dict:
     first = time.perf_counter() - t0
     X, U = sample_demonstrations(game, st, 1000, input_noise=0.05, seed=0)
     res = {
-        "solve_gne paper (N=3, n=3, T=20, O=40) [ms]": 1e3 * median_time(lambda: solve_gne(game), r),
+        "solve_gne paper (N=3, n=3, T=20, O=40) [ms]": 1e3
+        * median_time(lambda: solve_gne(game), r),
         "identify paper, defaults [ms]": 1e3 * median_time(lambda: identify(dyn, st, cons), r),
-        "identify paper, dual='paper' [ms]": 1e3 * median_time(lambda: identify(dyn, st, cons, dual="paper"), r),
+        "identify paper, dual='paper' [ms]": 1e3
+        * median_time(lambda: identify(dyn, st, cons, dual="paper"), r),
         "identify paper, first call incl. cvxpy compilation [ms]": 1e3 * first,
-        "estimate_strategy, 1000 demonstrations [ms]": 1e3 * median_time(lambda: estimate_strategy(X, U), r),
+        "estimate_strategy, 1000 demonstrations [ms]": 1e3
+        * median_time(lambda: estimate_strategy(X, U), r),
     }
     key = f"solve_gne paper, method='milp' [ms] ({milp_repeats} runs)"
     try:  # the MILP formulation is the comparison; a solver failure is reported, not fatal
@@ -78,11 +81,12 @@ def constrained_intersection_timings(repeats: int) -> dict:
     identify(dyn, st, cons, constraint_set="psd")
     runs = max(1, min(3, repeats // 10))
     return {
-        "solve_gne intersection (N=3, n=12, T=50, O=150) [ms]": 1e3 * median_time(lambda: solve_gne(game), repeats),
-        f"identify intersection, psd [ms] ({runs} runs)":
-            1e3 * median_time(lambda: identify(dyn, st, cons, constraint_set="psd"), runs, 0),
-        f"identify intersection, psd, threads=1 [ms] ({runs} runs)":
-            1e3 * median_time(lambda: identify(dyn, st, cons, constraint_set="psd", threads=1), runs, 0),
+        "solve_gne intersection (N=3, n=12, T=50, O=150) [ms]": 1e3
+        * median_time(lambda: solve_gne(game), repeats),
+        f"identify intersection, psd [ms] ({runs} runs)": 1e3
+        * median_time(lambda: identify(dyn, st, cons, constraint_set="psd"), runs, 0),
+        f"identify intersection, psd, threads=1 [ms] ({runs} runs)": 1e3
+        * median_time(lambda: identify(dyn, st, cons, constraint_set="psd", threads=1), runs, 0),
     }
 
 

@@ -18,8 +18,12 @@ import numpy as np
 
 from baselines.bench import blas_threads, report
 from baselines.config import BenchConfig, param
-
-from ilqg_envs.core.transfer import cost_value_perturbation, perturb_costs, perturb_dynamics, transfer_bound
+from ilqg_envs.core.transfer import (
+    cost_value_perturbation,
+    perturb_costs,
+    perturb_dynamics,
+    transfer_bound,
+)
 from ilqg_envs.scenarios import paper_linear_game, random_game
 
 
@@ -65,12 +69,22 @@ def _measure(cfg: Config) -> dict:
         d = perturb_dynamics(g.dynamics, 1e-2, seed=0)
         c = perturb_costs(g.costs, 1e-2, seed=1).costs
         res[f"{name}: perturb dynamics and costs [ms]"] = 1e3 * median_time(
-            lambda: (perturb_dynamics(g.dynamics, 1e-2, seed=0), perturb_costs(g.costs, 1e-2, seed=1)), repeats)
-        res[f"{name}: cost value perturbation [ms]"] = 1e3 * median_time(lambda: cost_value_perturbation(g, c, d), repeats)
-        res[f"{name}: transfer bound [ms]"] = 1e3 * median_time(lambda: transfer_bound(g, None, 1e-2), repeats)
+            lambda: (
+                perturb_dynamics(g.dynamics, 1e-2, seed=0),
+                perturb_costs(g.costs, 1e-2, seed=1),
+            ),
+            repeats,
+        )
+        res[f"{name}: cost value perturbation [ms]"] = 1e3 * median_time(
+            lambda: cost_value_perturbation(g, c, d), repeats
+        )
+        res[f"{name}: transfer bound [ms]"] = 1e3 * median_time(
+            lambda: transfer_bound(g, None, 1e-2), repeats
+        )
         eps = np.geomspace(1e-3, 0.2, n_eps)
         res[f"{name}: sweep {n_eps} epsilons x {n_real} realisations [s]"] = median_time(
-            lambda: sweep(g, eps, n_real), max(1, repeats // 10))
+            lambda: sweep(g, eps, n_real), max(1, repeats // 10)
+        )
     return report("transferability benchmark", res, cfg)
 
 

@@ -22,8 +22,8 @@ Writes ``reward_recovery.csv``, ``reward_recovery.json``, ``reward_recovery_curv
 from __future__ import annotations
 
 import contextlib
-import io
 import importlib.util
+import io
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,18 +33,26 @@ import numpy as np
 
 from baselines.config import ExperimentConfig, param
 from baselines.expert import InverseLQGExpert
-from ilqg_envs.errors import ConfigError
 from baselines.metrics import fit_affine_strategy, mean_se, run_episodes
+from baselines.results import run_metadata, write_csv, write_json
 from baselines.sb3_agents import PeriodicEvaluation, TrainedModel, train_single_agent
 from ilqg_envs.core.best_response import nash_gap
 from ilqg_envs.core.evaluate import expected_costs
 from ilqg_envs.envs import make_paper_linear_env
-from baselines.results import run_metadata, write_csv, write_json
-from ilqg_envs.wrappers import IdentifiedReward, SingleAgentEnv, StrategyPolicy, equilibrium_strategy, game_view
+from ilqg_envs.errors import ConfigError
+from ilqg_envs.wrappers import (
+    IdentifiedReward,
+    SingleAgentEnv,
+    StrategyPolicy,
+    equilibrium_strategy,
+    game_view,
+)
 
-IMITATION_PIP = ("`pip install imitation` (1.0.1, the latest) would downgrade gymnasium 1.4.0 -> 0.29.1 and "
-                 "stable-baselines3 2.9.2 -> 2.2.1 (its requirements pin gymnasium~=0.29 and stable-baselines3~=2.2.1); "
-                 "`pip install --no-deps imitation==1.0.1` installs without downgrading and its AIRL runs here")
+IMITATION_PIP = (
+    "`pip install imitation` (1.0.1, the latest) would downgrade gymnasium 1.4.0 -> 0.29.1 and "
+    "stable-baselines3 2.9.2 -> 2.2.1 (its requirements pin gymnasium~=0.29 and stable-baselines3~=2.2.1); "
+    "`pip install --no-deps imitation==1.0.1` installs without downgrading and its AIRL runs here"
+)
 
 
 def env_fn():
@@ -55,24 +63,39 @@ def env_fn():
 class Config(ExperimentConfig):
     """Everything the run depends on (recorded in every result file)."""
 
-    QUICK: ClassVar[dict] = dict(timesteps=2048, agents=("agent_0",), eval_episodes=30, demo_episodes=20,
-                                 curve_points=4, curve_episodes=10)
+    QUICK: ClassVar[dict] = dict(
+        timesteps=2048,
+        agents=("agent_0",),
+        eval_episodes=30,
+        demo_episodes=20,
+        curve_points=4,
+        curve_episodes=10,
+    )
     DESCRIPTION: ClassVar[str] = __doc__
 
     out: str = param("results/baselines", "output folder")
     seed: int = param(0, "training seed (agent k uses seed + 1000 k)", min=0)
     timesteps: int = param(150_000, "learner steps per run", min=1)
-    agents: tuple[str, ...] = param(("agent_0", "agent_1", "agent_2"), "learning agents (comma-separated)",
-                                    choices=("agent_0", "agent_1", "agent_2"))
+    agents: tuple[str, ...] = param(
+        ("agent_0", "agent_1", "agent_2"),
+        "learning agents (comma-separated)",
+        choices=("agent_0", "agent_1", "agent_2"),
+    )
     eval_episodes: int = param(300, "final evaluation episodes", min=2)
     demo_episodes: int = param(100, "demonstration episodes of the identification", min=1)
-    irl: str = param("auto", "run AIRL from `imitation` (auto: when importable)", choices=("auto", "airl", "none"))
+    irl: str = param(
+        "auto",
+        "run AIRL from `imitation` (auto: when importable)",
+        choices=("auto", "airl", "none"),
+    )
     curve_points: int = param(12, "points of each training curve", min=1)
     curve_episodes: int = param(30, "evaluation episodes per training-curve point", min=1)
 
     def check(self) -> None:
         if not self.agents:
-            raise ConfigError("agents: expected at least one of agent_0, agent_1, agent_2, found ()")
+            raise ConfigError(
+                "agents: expected at least one of agent_0, agent_1, agent_2, found ()"
+            )
 
 
 def parse(argv=None) -> Config:
@@ -126,21 +149,37 @@ def run_airl(agent, demos_env_seed, args, demonstrator, eval_fn, log_dir):
             obs.append(o)
             acts.append(a)
             done = te or tr
-        trajs.append(types.Trajectory(obs=np.array(obs), acts=np.array(acts), infos=None, terminal=True))
+        trajs.append(
+            types.Trajectory(obs=np.array(obs), acts=np.array(acts), infos=None, terminal=True)
+        )
     venv = DummyVecEnv([lambda: Monitor(SingleAgentEnv(env_fn(), agent)) for _ in range(4)])
-    learner = PPO("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=0, **DEFAULT_HYPERPARAMETERS["PPO"])
-    net = BasicShapedRewardNet(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
-    airl = AIRL(demonstrations=trajs, demo_batch_size=256, gen_replay_buffer_capacity=1024,
-                n_disc_updates_per_round=4, venv=venv, gen_algo=learner, reward_net=net,
-                allow_variable_horizon=True, init_tensorboard=False,
-                custom_logger=imitation_logger.configure(str(log_dir), ["csv"]))
+    learner = PPO(
+        "MlpPolicy", venv, seed=args.seed, device="cpu", verbose=0, **DEFAULT_HYPERPARAMETERS["PPO"]
+    )
+    net = BasicShapedRewardNet(
+        venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+    )
+    airl = AIRL(
+        demonstrations=trajs,
+        demo_batch_size=256,
+        gen_replay_buffer_capacity=1024,
+        n_disc_updates_per_round=4,
+        venv=venv,
+        gen_algo=learner,
+        reward_net=net,
+        allow_variable_horizon=True,
+        init_tensorboard=False,
+        custom_logger=imitation_logger.configure(str(log_dir), ["csv"]),
+    )
     curve = []
     round_steps = airl.gen_train_timesteps
     every = max(1, args.timesteps // args.curve_points // round_steps)
 
     def cb(r):
         if r % every == 0:
-            curve.append(((r + 1) * round_steps, eval_fn(model_policy(learner, view.action_map, agent))))
+            curve.append(
+                ((r + 1) * round_steps, eval_fn(model_policy(learner, view.action_map, agent)))
+            )
 
     t0 = time.perf_counter()
     with contextlib.redirect_stderr(io.StringIO()):  # imitation's own per-round progress bars
@@ -180,13 +219,18 @@ def run(cfg: Config) -> Result:
     demo_seed, eval_seed, curve_seed = 50_000, 10_000, 20_000
 
     t0 = time.perf_counter()
-    expert = InverseLQGExpert.from_demonstrations(env, n_episodes=args.demo_episodes, seed=demo_seed)
+    expert = InverseLQGExpert.from_demonstrations(
+        env, n_episodes=args.demo_episodes, seed=demo_seed
+    )
     ident = expert.identification
     theta = expert.game.costs
-    ident_info = {"success": bool(ident.success), "max_qp_residual": ident.max_qp_residual,
-                  "policy_estimate_relative_residual": float(expert.estimate.relative_residual.max()),
-                  "K_error_vs_truth": float(np.abs(expert.strategy.K_all - nash_s.K_all).max()),
-                  "seconds": time.perf_counter() - t0}
+    ident_info = {
+        "success": bool(ident.success),
+        "max_qp_residual": ident.max_qp_residual,
+        "policy_estimate_relative_residual": float(expert.estimate.relative_residual.max()),
+        "K_error_vs_truth": float(np.abs(expert.strategy.K_all - nash_s.K_all).max()),
+        "seconds": time.perf_counter() - t0,
+    }
 
     irl = args.irl
     irl_status = None
@@ -194,7 +238,9 @@ def run(cfg: Config) -> Result:
         if importlib.util.find_spec("imitation") is None:
             irl_status = f"imitation not importable: {IMITATION_PIP}"
             if irl == "airl":
-                raise ConfigError(f"irl: expected 'auto' or 'none' ('airl' needs imitation), found 'airl'; {irl_status}")
+                raise ConfigError(
+                    f"irl: expected 'auto' or 'none' ('airl' needs imitation), found 'airl'; {irl_status}"
+                )
             irl = "none"
         else:
             irl = "airl"
@@ -202,7 +248,12 @@ def run(cfg: Config) -> Result:
 
     methods = ["ppo_true", "ppo_identified"] + (["airl"] if irl == "airl" else [])
     rows, curves = [], {}
-    bar = tqdm(total=len(args.agents) * len(methods), desc="reward recovery", unit="run", disable=not cfg.progress)
+    bar = tqdm(
+        total=len(args.agents) * len(methods),
+        desc="reward recovery",
+        unit="run",
+        disable=not cfg.progress,
+    )
     for agent in args.agents:
         k = env.possible_agents.index(agent)
         seed_k = args.seed + 1000 * k
@@ -216,9 +267,13 @@ def run(cfg: Config) -> Result:
         for method in methods:
             t0 = time.perf_counter()
             if method == "airl":
-                pol, curve, secs = run_airl(agent, demo_seed, args, nash, eval_fn, out / "logs" / f"airl_{agent}")
+                pol, curve, secs = run_airl(
+                    agent, demo_seed, args, nash, eval_fn, out / "logs" / f"airl_{agent}"
+                )
             else:
-                wrapper = (lambda e: IdentifiedReward(e, theta)) if method == "ppo_identified" else None
+                wrapper = (
+                    (lambda e: IdentifiedReward(e, theta)) if method == "ppo_identified" else None
+                )
                 holder = {}
 
                 def cb_eval(model):
@@ -226,51 +281,104 @@ def run(cfg: Config) -> Result:
 
                 holder["map"] = SingleAgentEnv(env_fn(), agent).action_map
                 cb = PeriodicEvaluation(cb_eval, every)
-                tm = train_single_agent(env_fn, agent, others=None, algo="PPO", total_timesteps=args.timesteps,
-                                        seed=seed_k, n_envs=4, log_dir=out / "logs" / f"{method}_{agent}",
-                                        save_path=out / "models" / f"{method}_{agent}", env_wrapper=wrapper,
-                                        callback=cb)
+                tm = train_single_agent(
+                    env_fn,
+                    agent,
+                    others=None,
+                    algo="PPO",
+                    total_timesteps=args.timesteps,
+                    seed=seed_k,
+                    n_envs=4,
+                    log_dir=out / "logs" / f"{method}_{agent}",
+                    save_path=out / "models" / f"{method}_{agent}",
+                    env_wrapper=wrapper,
+                    callback=cb,
+                )
                 pol, curve, secs = tm.policy(), cb.curve, time.perf_counter() - t0
             ep, r = learner_returns(pol, agent, nash, args.eval_episodes, eval_seed)
             m, se = mean_se(r)
             sub, fit_res = exact_suboptimality(ep, k, game, view)
             base[method] = r
             d_m, d_se = mean_se(r - base["ppo_true"]) if method != "ppo_true" else (0.0, 0.0)
-            rows.append({"agent": agent, "method": method, "return_mean": float(m), "return_se": float(se),
-                         "optimum": float(optimum[k]), "gap_to_optimum": float(m - optimum[k]),
-                         "diff_vs_ppo_true": float(d_m), "diff_vs_ppo_true_se": float(d_se),
-                         "exact_suboptimality": sub, "affine_fit_relative_residual": fit_res,
-                         "equilibrium_mc_return": float(ref.mean()), "timesteps": args.timesteps,
-                         "train_seconds": round(secs, 2)})
+            rows.append(
+                {
+                    "agent": agent,
+                    "method": method,
+                    "return_mean": float(m),
+                    "return_se": float(se),
+                    "optimum": float(optimum[k]),
+                    "gap_to_optimum": float(m - optimum[k]),
+                    "diff_vs_ppo_true": float(d_m),
+                    "diff_vs_ppo_true_se": float(d_se),
+                    "exact_suboptimality": sub,
+                    "affine_fit_relative_residual": fit_res,
+                    "equilibrium_mc_return": float(ref.mean()),
+                    "timesteps": args.timesteps,
+                    "train_seconds": round(secs, 2),
+                }
+            )
             curves[f"{method}/{agent}"] = curve
             bar.update(1)
     bar.close()
 
-    seeds = {"train": args.seed, "demonstrations": demo_seed, "evaluation": eval_seed, "curves": curve_seed}
-    return Result(cfg, rows, curves, ident_info, {"method": irl, "status": irl_status}, methods, optimum,
-                  list(env.possible_agents), seeds)
+    seeds = {
+        "train": args.seed,
+        "demonstrations": demo_seed,
+        "evaluation": eval_seed,
+        "curves": curve_seed,
+    }
+    return Result(
+        cfg,
+        rows,
+        curves,
+        ident_info,
+        {"method": irl, "status": irl_status},
+        methods,
+        optimum,
+        list(env.possible_agents),
+        seeds,
+    )
 
 
 def write_files(result: Result, out) -> dict:
     """``reward_recovery.csv`` and ``reward_recovery.json`` with the run's metadata; {name: path}."""
     out = Path(out)
     meta = run_metadata(result.config, seeds=result.seeds)
-    return {"csv": write_csv(out / "reward_recovery.csv", result.rows, meta),
-            "json": write_json(out / "reward_recovery.json",
-                               {"rows": result.rows, "curves": result.curves, "identification": result.identification,
-                                "irl": result.irl, "optimum": result.optimum.tolist()}, meta)}
+    return {
+        "csv": write_csv(out / "reward_recovery.csv", result.rows, meta),
+        "json": write_json(
+            out / "reward_recovery.json",
+            {
+                "rows": result.rows,
+                "curves": result.curves,
+                "identification": result.identification,
+                "irl": result.irl,
+                "optimum": result.optimum.tolist(),
+            },
+            meta,
+        ),
+    }
 
 
 def make_figures(result: Result, out) -> dict:
     """The training curves and the final returns; {name: path}."""
-    return plot(Path(out), result.rows, result.curves, list(result.config.agents), result.methods, result.optimum,
-                result.all_agents)
+    return plot(
+        Path(out),
+        result.rows,
+        result.curves,
+        list(result.config.agents),
+        result.methods,
+        result.optimum,
+        result.all_agents,
+    )
 
 
 def headline(result: Result) -> str:
-    lines = [f"{r['agent']:8s} {r['method']:15s} return {r['return_mean']:9.3f} +- {r['return_se']:.3f}  "
-             f"optimum {r['optimum']:8.3f}  gap {r['gap_to_optimum']:8.3f}  exact subopt {r['exact_suboptimality']:.4f}"
-             for r in result.rows]
+    lines = [
+        f"{r['agent']:8s} {r['method']:15s} return {r['return_mean']:9.3f} +- {r['return_se']:.3f}  "
+        f"optimum {r['optimum']:8.3f}  gap {r['gap_to_optimum']:8.3f}  exact subopt {r['exact_suboptimality']:.4f}"
+        for r in result.rows
+    ]
     lines += [f"identification: {result.identification}", f"irl: {result.irl['status']}"]
     return "\n".join(lines)
 
@@ -282,7 +390,9 @@ def main(argv=None) -> list:
     write_files(result, cfg.out)
     make_figures(result, cfg.out)
     print(headline(result))
-    print(f"wrote {cfg.out}/reward_recovery.{{csv,json}}, reward_recovery_curves.png, reward_recovery_returns.png")
+    print(
+        f"wrote {cfg.out}/reward_recovery.{{csv,json}}, reward_recovery_curves.png, reward_recovery_returns.png"
+    )
     return result.rows
 
 
@@ -314,8 +424,14 @@ def plot(out, rows, curves, agents, methods, optimum, all_agents):
     x = np.arange(len(agents))
     for j, method in enumerate(methods):
         rs = [next(r for r in rows if r["agent"] == a and r["method"] == method) for a in agents]
-        ax.bar(x + j * width, [r["gap_to_optimum"] for r in rs], width, yerr=[2 * r["return_se"] for r in rs],
-               label=method, capsize=3)
+        ax.bar(
+            x + j * width,
+            [r["gap_to_optimum"] for r in rs],
+            width,
+            yerr=[2 * r["return_se"] for r in rs],
+            label=method,
+            capsize=3,
+        )
     ax.set_xticks(x + 0.4 - width / 2)
     ax.set_xticklabels(agents)
     ax.axhline(0, color="k", lw=0.8)

@@ -39,8 +39,14 @@ from baselines.results import run_metadata, write_csv, write_json
 from baselines.sweep import EXECUTORS, run_sweep
 from ilqg_envs.irl import METHODS, REGIMES, SCENARIOS
 
-METRICS = ("transfer_regret", "nominal_regret", "policy_deviation", "mean_state_deviation", "mean_input_deviation",
-           "epic")
+METRICS = (
+    "transfer_regret",
+    "nominal_regret",
+    "policy_deviation",
+    "mean_state_deviation",
+    "mean_input_deviation",
+    "epic",
+)
 GOAL_SCENARIOS = ("intersection", "robots")
 GOAL_REGIMES = ("partial", "incomplete")
 _USAGE = __doc__
@@ -52,26 +58,49 @@ class Config(ExperimentConfig):
     ``--quick`` value).  The dataset seeds are ``seed .. seed + seeds - 1``; :attr:`method_options`
     go to each method's ``fit``; ``--no-curves`` drops the sample-complexity grid."""
 
-    QUICK: ClassVar[dict] = dict(seeds=1, n_episodes=30, sample_sizes=(10, 30), sample_scenarios=("paper_linear_game",),
-                                 ml_maxiter=50)
+    QUICK: ClassVar[dict] = dict(
+        seeds=1,
+        n_episodes=30,
+        sample_sizes=(10, 30),
+        sample_scenarios=("paper_linear_game",),
+        ml_maxiter=50,
+    )
     DESCRIPTION: ClassVar[str] = _USAGE
 
-    out: str = param("results/irl", "output folder (cells.jsonl, leaderboard, results.json, figures)")
+    out: str = param(
+        "results/irl", "output folder (cells.jsonl, leaderboard, results.json, figures)"
+    )
     seed: int = param(0, "first dataset seed (the cells use seed .. seed + seeds - 1)", min=0)
-    scenarios: tuple[str, ...] = param(SCENARIOS, "scenarios of the leaderboard (comma-separated)", choices=SCENARIOS)
-    regimes: tuple[str, ...] = param(REGIMES, "regimes of the leaderboard (comma-separated)", choices=REGIMES)
-    methods: tuple[str, ...] = param(tuple(METHODS), "methods (comma-separated)", choices=tuple(METHODS))
+    scenarios: tuple[str, ...] = param(
+        SCENARIOS, "scenarios of the leaderboard (comma-separated)", choices=SCENARIOS
+    )
+    regimes: tuple[str, ...] = param(
+        REGIMES, "regimes of the leaderboard (comma-separated)", choices=REGIMES
+    )
+    methods: tuple[str, ...] = param(
+        tuple(METHODS), "methods (comma-separated)", choices=tuple(METHODS)
+    )
     seeds: int = param(5, "dataset seeds per (scenario, regime, method, n)", min=1)
     n_episodes: int = param(100, "episodes n of a leaderboard dataset", min=1)
-    sample_sizes: tuple[int, ...] = param((10, 30, 100, 300, 1000), "episodes n of the sample-complexity grid", min=1)
+    sample_sizes: tuple[int, ...] = param(
+        (10, 30, 100, 300, 1000), "episodes n of the sample-complexity grid", min=1
+    )
     sample_regime: str = param("noisy", "regime of the sample-complexity grid", choices=REGIMES)
-    sample_scenarios: tuple[str, ...] = param(("paper_linear_game", "robots"), "scenarios of the sample-complexity "
-                                              "grid (comma-separated)", choices=SCENARIOS)
+    sample_scenarios: tuple[str, ...] = param(
+        ("paper_linear_game", "robots"),
+        "scenarios of the sample-complexity grid (comma-separated)",
+        choices=SCENARIOS,
+    )
     curves: bool = param(True, "sample-complexity grid", flag="--no-curves")
     ml_maxiter: int = param(200, "max likelihood: maxiter of its optimiser", min=1)
-    joint_fallback: bool = param(False, "Algorithm 1's all-stages fallback problem for a failed stage (minutes on "
-                                        "the intersection's partial-data policies)")
-    epic_episodes: int = param(50, "episodes of the true equilibrium in the EPIC coverage set", min=1)
+    joint_fallback: bool = param(
+        False,
+        "Algorithm 1's all-stages fallback problem for a failed stage (minutes on "
+        "the intersection's partial-data policies)",
+    )
+    epic_episodes: int = param(
+        50, "episodes of the true equilibrium in the EPIC coverage set", min=1
+    )
     bootstrap: int = param(2000, "bootstrap resamples of the confidence intervals", min=1)
     executor: str = param("process", "sweep executor", choices=EXECUTORS)
     workers: int = param(2, "cells at once", min=1)
@@ -88,7 +117,10 @@ class Config(ExperimentConfig):
     @property
     def method_options(self) -> dict:
         """{method: keyword options of its fit} (the methods not named take none)."""
-        return {"max_likelihood": {"maxiter": self.ml_maxiter}, "algorithm1": {"joint_fallback": self.joint_fallback}}
+        return {
+            "max_likelihood": {"maxiter": self.ml_maxiter},
+            "algorithm1": {"joint_fallback": self.joint_fallback},
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,8 +140,17 @@ def cells_of(cfg: Config) -> list[dict]:
         key = (sc, reg, m, n, s)
         if key not in seen:
             seen.add(key)
-            cells.append({"scenario": sc, "regime": reg, "method": m, "n_episodes": int(n), "seed": int(s),
-                          "options": cfg.method_options.get(m, {}), "epic_episodes": cfg.epic_episodes})
+            cells.append(
+                {
+                    "scenario": sc,
+                    "regime": reg,
+                    "method": m,
+                    "n_episodes": int(n),
+                    "seed": int(s),
+                    "options": cfg.method_options.get(m, {}),
+                    "epic_episodes": cfg.epic_episodes,
+                }
+            )
 
     for sc in cfg.scenarios:
         for reg in cfg.regimes:
@@ -141,11 +182,17 @@ def irl_cell(cell: dict) -> dict:
             rec = irl.METHODS[cell["method"]](ds, **cell.get("options", {}))
         out["fit_seconds"] = time.perf_counter() - t0
         s = irl.score(ds, rec)
-        out.update(transfer_regret=s.transfer_regret, nominal_regret=s.nominal_regret,
-                   policy_deviation=s.policy_deviation, mean_state_deviation=s.mean_state_deviation,
-                   mean_input_deviation=s.mean_input_deviation)
+        out.update(
+            transfer_regret=s.transfer_regret,
+            nominal_regret=s.nominal_regret,
+            policy_deviation=s.policy_deviation,
+            mean_state_deviation=s.mean_state_deviation,
+            mean_input_deviation=s.mean_input_deviation,
+        )
         if isinstance(rec, QuadraticCosts) or not hasattr(rec, "K"):
-            cov = coverage_of(ds, n_episodes=cell.get("epic_episodes", 50), seed=10_000 + cell["seed"])
+            cov = coverage_of(
+                ds, n_episodes=cell.get("epic_episodes", 50), seed=10_000 + cell["seed"]
+            )
             d = irl.epic_distance(ds.true_costs, rec, cov)
             out["epic"] = float(np.mean(d))
             out["epic_per_agent"] = d.tolist()
@@ -154,8 +201,10 @@ def irl_cell(cell: dict) -> dict:
         out["error"] = f"{type(exc).__name__}: {exc}"[:300]
         out.setdefault("fit_seconds", time.perf_counter() - t0)
     out["seconds"] = time.perf_counter() - t0
-    return {k: (None if isinstance(v, float) and not np.isfinite(v) and k != "transfer_regret" else v)
-            for k, v in out.items()}
+    return {
+        k: (None if isinstance(v, float) and not np.isfinite(v) and k != "transfer_regret" else v)
+        for k, v in out.items()
+    }
 
 
 def bootstrap_median(values, n_boot: int, seed: int = 0) -> tuple[float, float, float]:
@@ -178,8 +227,14 @@ def leaderboard(cells: list, rows: list, cfg: Config) -> list[dict]:
         groups.setdefault((c["scenario"], c["regime"], c["method"]), []).append(r)
     out = []
     for (sc, reg, m), rs in groups.items():
-        row = {"scenario": sc, "regime": reg, "method": m, "n_episodes": cfg.n_episodes, "seeds": len(rs),
-               "failures": sum(1 for r in rs if r.get("error"))}
+        row = {
+            "scenario": sc,
+            "regime": reg,
+            "method": m,
+            "n_episodes": cfg.n_episodes,
+            "seeds": len(rs),
+            "failures": sum(1 for r in rs if r.get("error")),
+        }
         for k in METRICS:
             vals = [r.get(k) for r in rs]
             if k == "epic" and all(v is None for v in vals):
@@ -201,21 +256,38 @@ def check_goals(board: list, cfg: Config) -> dict:
         for reg in ("policy", "full_state"):
             r = by.get((sc, reg, "algorithm1"))
             if r:
-                goals["algorithm1_exact"][f"{sc}/{reg}"] = {"nominal_regret": r["nominal_regret"],
-                                                           "transfer_regret": r["transfer_regret"],
-                                                           "policy_deviation": r["policy_deviation"]}
+                goals["algorithm1_exact"][f"{sc}/{reg}"] = {
+                    "nominal_regret": r["nominal_regret"],
+                    "transfer_regret": r["transfer_regret"],
+                    "policy_deviation": r["policy_deviation"],
+                }
     for sc in GOAL_SCENARIOS:
         for reg in GOAL_REGIMES:
             ml = by.get((sc, reg, "max_likelihood"))
             if not ml:
                 continue
-            others = {m: by[(sc, reg, m)] for m in cfg.methods if m != "max_likelihood" and (sc, reg, m) in by}
-            wins = {m: bool(ml["transfer_regret_hi"] < o["transfer_regret_lo"]) for m, o in others.items()}
+            others = {
+                m: by[(sc, reg, m)]
+                for m in cfg.methods
+                if m != "max_likelihood" and (sc, reg, m) in by
+            }
+            wins = {
+                m: bool(ml["transfer_regret_hi"] < o["transfer_regret_lo"])
+                for m, o in others.items()
+            }
             goals["max_likelihood_wins"][f"{sc}/{reg}"] = {
-                "max_likelihood": [ml["transfer_regret"], ml["transfer_regret_lo"], ml["transfer_regret_hi"]],
-                "others": {m: [o["transfer_regret"], o["transfer_regret_lo"], o["transfer_regret_hi"]]
-                           for m, o in others.items()},
-                "non_overlapping_win": wins, "all": bool(wins) and all(wins.values())}
+                "max_likelihood": [
+                    ml["transfer_regret"],
+                    ml["transfer_regret_lo"],
+                    ml["transfer_regret_hi"],
+                ],
+                "others": {
+                    m: [o["transfer_regret"], o["transfer_regret_lo"], o["transfer_regret_hi"]]
+                    for m, o in others.items()
+                },
+                "non_overlapping_win": wins,
+                "all": bool(wins) and all(wins.values()),
+            }
     return goals
 
 
@@ -228,8 +300,13 @@ def timing(cells: list, rows: list, cfg: Config, workers: int) -> dict:
     """
     per: dict = {}
     for c, r in zip(cells, rows):
-        per.setdefault((c["scenario"], c["regime"], c["method"]), []).append((c["n_episodes"], r.get("seconds") or 0.0))
-    med = {k: (float(np.median([n for n, _ in v])), float(np.median([s for _, s in v]))) for k, v in per.items()}
+        per.setdefault((c["scenario"], c["regime"], c["method"]), []).append(
+            (c["n_episodes"], r.get("seconds") or 0.0)
+        )
+    med = {
+        k: (float(np.median([n for n, _ in v])), float(np.median([s for _, s in v])))
+        for k, v in per.items()
+    }
     full = Config()
     est, missing = 0.0, 0
     for c in cells_of(full):
@@ -240,23 +317,42 @@ def timing(cells: list, rows: list, cfg: Config, workers: int) -> dict:
         n0, s0 = med[k]
         est += s0 * c["n_episodes"] / n0
     total = float(sum(r.get("seconds") or 0.0 for r in rows))
-    by_method = {m: float(np.median([r.get("seconds") or 0.0 for c, r in zip(cells, rows) if c["method"] == m]))
-                 for m in cfg.methods}
-    return {"cells": len(rows), "cell_seconds_total": total, "median_cell_seconds_by_method": by_method,
-            "full_benchmark_cells": len(cells_of(full)), "full_benchmark_estimate_seconds": est / workers,
-            "full_benchmark_cells_without_measurement": missing, "workers": workers}
+    by_method = {
+        m: float(
+            np.median([r.get("seconds") or 0.0 for c, r in zip(cells, rows) if c["method"] == m])
+        )
+        for m in cfg.methods
+    }
+    return {
+        "cells": len(rows),
+        "cell_seconds_total": total,
+        "median_cell_seconds_by_method": by_method,
+        "full_benchmark_cells": len(cells_of(full)),
+        "full_benchmark_estimate_seconds": est / workers,
+        "full_benchmark_cells_without_measurement": missing,
+        "workers": workers,
+    }
 
 
 def run(cfg: Config) -> IRLBenchmarkResult:
     """Every cell of :func:`cells_of` through the resumable sweep (``cfg.out/cells.jsonl``), then the
     leaderboard, the goal checks and the timings."""
     cells = cells_of(cfg)
-    rows = run_sweep(irl_cell, cells, Path(cfg.out) / "cells.jsonl", executor=cfg.executor, max_workers=cfg.workers,
-                     progress=cfg.progress, desc="irl-benchmark")
+    rows = run_sweep(
+        irl_cell,
+        cells,
+        Path(cfg.out) / "cells.jsonl",
+        executor=cfg.executor,
+        max_workers=cfg.workers,
+        progress=cfg.progress,
+        desc="irl-benchmark",
+    )
     board = leaderboard(cells, rows, cfg)
     goals = check_goals(board, cfg)
     tm = timing(cells, rows, cfg, cfg.workers if cfg.executor != "serial" else 1)
-    return IRLBenchmarkResult(cfg, [dict(cell=c, **r) for c, r in zip(cells, rows)], board, goals, tm)
+    return IRLBenchmarkResult(
+        cfg, [dict(cell=c, **r) for c, r in zip(cells, rows)], board, goals, tm
+    )
 
 
 def _fmt(v) -> str:
@@ -266,12 +362,18 @@ def _fmt(v) -> str:
 
 
 def leaderboard_markdown(board: list) -> str:
-    lines = ["| scenario | regime | method | transfer regret [95% CI] | policy dev. | EPIC | fails |",
-             "|---|---|---|---|---|---|---|"]
-    for r in sorted(board, key=lambda r: (r["scenario"], r["regime"], r.get("transfer_regret", np.inf))):
+    lines = [
+        "| scenario | regime | method | transfer regret [95% CI] | policy dev. | EPIC | fails |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(
+        board, key=lambda r: (r["scenario"], r["regime"], r.get("transfer_regret", np.inf))
+    ):
         ci = f"{_fmt(r['transfer_regret'])} [{_fmt(r['transfer_regret_lo'])}, {_fmt(r['transfer_regret_hi'])}]"
-        lines.append(f"| {r['scenario']} | {r['regime']} | {r['method']} | {ci} | {_fmt(r['policy_deviation'])} | "
-                     f"{_fmt(r.get('epic'))} | {r['failures']}/{r['seeds']} |")
+        lines.append(
+            f"| {r['scenario']} | {r['regime']} | {r['method']} | {ci} | {_fmt(r['policy_deviation'])} | "
+            f"{_fmt(r.get('epic'))} | {r['failures']}/{r['seeds']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -281,8 +383,12 @@ def headline(leaderboard: list[dict]) -> dict:
     for r in leaderboard:
         key = f"{r['scenario']} / {r['regime']}"
         if key not in best or r["transfer_regret"] < best[key]["median transfer regret"]:
-            best[key] = {"best method": r["method"], "median transfer regret": r["transfer_regret"],
-                         "CI low": r["transfer_regret_lo"], "CI high": r["transfer_regret_hi"]}
+            best[key] = {
+                "best method": r["method"],
+                "median transfer regret": r["transfer_regret"],
+                "CI low": r["transfer_regret_lo"],
+                "CI high": r["transfer_regret_hi"],
+            }
     return best
 
 
@@ -290,9 +396,19 @@ def write_outputs(res: IRLBenchmarkResult, out: Path, command: str | None = None
     from ilqg_envs.core.io import atomic_write_bytes
 
     meta = run_metadata(res.config, seeds=list(res.config.dataset_seeds), command=command)
-    paths = [write_csv(out / "leaderboard.csv", res.leaderboard, meta),
-             write_json(out / "results.json", {"headline": headline(res.leaderboard), "leaderboard": res.leaderboard,
-                                               "goals": res.goals, "timing": res.timing}, meta)]
+    paths = [
+        write_csv(out / "leaderboard.csv", res.leaderboard, meta),
+        write_json(
+            out / "results.json",
+            {
+                "headline": headline(res.leaderboard),
+                "leaderboard": res.leaderboard,
+                "goals": res.goals,
+                "timing": res.timing,
+            },
+            meta,
+        ),
+    ]
     md = out / "leaderboard.md"
     atomic_write_bytes(md, leaderboard_markdown(res.leaderboard).encode())
     paths.append(md)
@@ -313,8 +429,14 @@ def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
             for m in cfg.methods:
                 xs, med, lo, hi = [], [], [], []
                 for n in cfg.sample_sizes:
-                    vals = [r["transfer_regret"] for r in res.rows if r["cell"]["scenario"] == sc and r["cell"]["method"] == m
-                            and r["cell"]["regime"] == cfg.sample_regime and r["cell"]["n_episodes"] == n]
+                    vals = [
+                        r["transfer_regret"]
+                        for r in res.rows
+                        if r["cell"]["scenario"] == sc
+                        and r["cell"]["method"] == m
+                        and r["cell"]["regime"] == cfg.sample_regime
+                        and r["cell"]["n_episodes"] == n
+                    ]
                     if vals:
                         a, b, c = bootstrap_median(vals, cfg.bootstrap)
                         if np.isfinite(a):
@@ -331,8 +453,14 @@ def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
         paths.append(save_figure(fig, out / "sample_complexity.png"))
     fig, ax = plt.subplots(figsize=(5, 4))
     for m in cfg.methods:
-        pts = [(r["epic"], r["transfer_regret"]) for r in res.rows if r["cell"]["method"] == m
-               and r.get("epic") is not None and r.get("transfer_regret") is not None and np.isfinite(r["transfer_regret"])]
+        pts = [
+            (r["epic"], r["transfer_regret"])
+            for r in res.rows
+            if r["cell"]["method"] == m
+            and r.get("epic") is not None
+            and r.get("transfer_regret") is not None
+            and np.isfinite(r["transfer_regret"])
+        ]
         if pts:
             e, t = zip(*pts)
             ax.scatter(e, np.maximum(t, 1e-16), s=10, label=m, alpha=0.6)
@@ -357,11 +485,16 @@ def main(argv=None) -> IRLBenchmarkResult:
     import sys
 
     given = sys.argv[1:] if argv is None else list(argv)
-    paths = write_outputs(res, Path(cfg.out),
-                          command="python -m baselines.experiments.irl_benchmark " + " ".join(given))
+    paths = write_outputs(
+        res,
+        Path(cfg.out),
+        command="python -m baselines.experiments.irl_benchmark " + " ".join(given),
+    )
     print(leaderboard_markdown(res.leaderboard))
-    print(f"wall time {time.perf_counter() - t0:.1f} s; estimated full benchmark "
-          f"{res.timing['full_benchmark_estimate_seconds'] / 60:.1f} min on {res.timing['workers']} workers")
+    print(
+        f"wall time {time.perf_counter() - t0:.1f} s; estimated full benchmark "
+        f"{res.timing['full_benchmark_estimate_seconds'] / 60:.1f} min on {res.timing['workers']} workers"
+    )
     for path in paths:
         print(path)
     return res

@@ -19,7 +19,6 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.config import ExperimentConfig, param
-
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.envs import ENV_SPECS, UnicycleRobotsEnv, make
 from ilqg_envs.scenarios.unicycle import SURFACES
@@ -45,6 +44,7 @@ def _nash_policy(env):
     def policy(e):
         us = strategy.act(e.t, e.trajectory()[0][-1])
         return {a: u for a, u in zip(e.possible_agents, us)}
+
     return policy
 
 
@@ -53,12 +53,15 @@ def _robot_policy(env):
 
     def policy(e):
         u = e.scenario.absolute_inputs(strategy, e.t, e.trajectory()[0][-1])
-        return {a: u[2 * i: 2 * i + 2] for i, a in enumerate(e.possible_agents)}
+        return {a: u[2 * i : 2 * i + 2] for i, a in enumerate(e.possible_agents)}
+
     return policy
 
 
-LINEAR = {"ilqg/LinearGaussian-v0": "the paper's 3-player linear-Gaussian game (Sec. IV.A)",
-          "ilqg/RandomLQGame-v0": "a random LQ game"}
+LINEAR = {
+    "ilqg/LinearGaussian-v0": "the paper's 3-player linear-Gaussian game (Sec. IV.A)",
+    "ilqg/RandomLQGame-v0": "a random LQ game",
+}
 
 
 def linear_episode_figure(env, env_id: str, path, seed: int):
@@ -78,14 +81,25 @@ def linear_episode_figure(env, env_id: str, path, seed: int):
         c = f"C{k % 10}"
         ax.fill_between(t_all, mu[:, k] - sd[:, k], mu[:, k] + sd[:, k], color=c, alpha=0.12)
         ax.plot(t_all, mu[:, k], color=c, lw=1, ls="--")
-        ax.plot(np.arange(len(X)), X[:, k], color=c, lw=2, marker="o", ms=3, label=f"state $x^{{{k + 1}}}$")
+        ax.plot(
+            np.arange(len(X)),
+            X[:, k],
+            color=c,
+            lw=2,
+            marker="o",
+            ms=3,
+            label=f"state $x^{{{k + 1}}}$",
+        )
     ax.plot([], [], color="0.4", ls="--", lw=1, label="equilibrium mean $\\pm$ 1 s.d.")
     ax.axvline(len(X) - 1, color="0.6", lw=1, ls=":")
     ax.set_xlim(0, mu.shape[0] - 1)
     ax.set_xlabel("time step t")
     ax.set_ylabel("state")
-    ax.set_title(f"{env_id}: {LINEAR[env_id]}\none seeded episode (seed {seed}) under the feedback Nash policy"
-                 f"{' (constraints dropped)' if env.game.is_constrained else ''}, first {len(X) - 1} steps", fontsize=9)
+    ax.set_title(
+        f"{env_id}: {LINEAR[env_id]}\none seeded episode (seed {seed}) under the feedback Nash policy"
+        f"{' (constraints dropped)' if env.game.is_constrained else ''}, first {len(X) - 1} steps",
+        fontsize=9,
+    )
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
@@ -122,7 +136,9 @@ def main(argv=None) -> dict:
             env = make(env_id, render_mode="rgb_array")
             if env_id in LINEAR:
                 _drive(env, steps, _nash_policy(env), seed=args.seed)
-                figures[name] = linear_episode_figure(env, env_id, os.path.join(args.out, f"{name}.png"), args.seed)
+                figures[name] = linear_episode_figure(
+                    env, env_id, os.path.join(args.out, f"{name}.png"), args.seed
+                )
                 print(f"  {figures[name]}")
             else:
                 saved[name] = _drive(env, steps, None, seed=args.seed)
@@ -133,7 +149,10 @@ def main(argv=None) -> dict:
         path = os.path.join(args.out, f"{key}.png")
         mpimg.imsave(path, frame)
         print(f"  {path}  {frame.shape}")
-    return {**{k: os.path.join(args.out, f"{k}.png") for k in saved}, **{k: str(v) for k, v in figures.items()}}
+    return {
+        **{k: os.path.join(args.out, f"{k}.png") for k in saved},
+        **{k: str(v) for k, v in figures.items()},
+    }
 
 
 if __name__ == "__main__":

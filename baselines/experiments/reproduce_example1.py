@@ -134,12 +134,19 @@ class Result:
     def summary(self) -> dict:
         act = self.true_active
         return dict(
-            active_rows=np.flatnonzero(act).tolist(), structured_active_rows=np.flatnonzero(self.structured_active).tolist(),
-            identify_active_rows=np.flatnonzero(self.identify_active).tolist(), active_match=self.active_match,
-            true_lambda=self.true_lam[act].tolist(), structured_lambda=self.structured_lam[act].tolist(),
-            identify_lambda=self.identify_lam[act].tolist(), lambda_rel_error=self.lam_rel_error,
-            weights=self.weights.tolist(), true_weights=self.true_weights.tolist(), features=list(FEATURES),
-            structured_residual=self.structured_residual, identify_success=self.identify_success,
+            active_rows=np.flatnonzero(act).tolist(),
+            structured_active_rows=np.flatnonzero(self.structured_active).tolist(),
+            identify_active_rows=np.flatnonzero(self.identify_active).tolist(),
+            active_match=self.active_match,
+            true_lambda=self.true_lam[act].tolist(),
+            structured_lambda=self.structured_lam[act].tolist(),
+            identify_lambda=self.identify_lam[act].tolist(),
+            lambda_rel_error=self.lam_rel_error,
+            weights=self.weights.tolist(),
+            true_weights=self.true_weights.tolist(),
+            features=list(FEATURES),
+            structured_residual=self.structured_residual,
+            identify_success=self.identify_success,
             identify_method=self.identify_method,
             displacement_true=self.displacement_true.tolist(),
             displacement_structured=self.displacement_structured.tolist(),
@@ -150,8 +157,10 @@ class Result:
             violation_linear_max=float(self.violation_linear.max()),
             violation_linear_active=self.violation_linear[act].tolist(),
             violation_world_max=float(self.violation_world.max()),
-            violation_world_active=self.violation_world[act].tolist(), violation_se=self.violation_se,
-            delta=self.config.delta, seconds=self.seconds,
+            violation_world_active=self.violation_world[act].tolist(),
+            violation_se=self.violation_se,
+            delta=self.config.delta,
+            seconds=self.seconds,
             active_times=[dict(pair=list(p), k=k) for p, k in self.active_times],
         )
 
@@ -184,8 +193,14 @@ def feature_costs(sc) -> list:
 
     from ilqg_envs.scenarios.intersection import cost_expansion
 
-    base = replace(sc.config, goal_weights=(0.0, 0.0, 0.0, 0.0), speed_weight=0.0, wall_weight=0.0,
-                   proximity_weight=0.0, constrained=False)
+    base = replace(
+        sc.config,
+        goal_weights=(0.0, 0.0, 0.0, 0.0),
+        speed_weight=0.0,
+        wall_weight=0.0,
+        proximity_weight=0.0,
+        constrained=False,
+    )
     cfgs = [replace(base, goal_weights=tuple(float(c == j) for j in range(4))) for c in range(4)]
     cfgs += [replace(base, speed_weight=1.0), replace(base, wall_weight=1.0)]
     S1 = sc.shift[1:]
@@ -246,14 +261,14 @@ def structured_identify(sc, strategy, input_weights) -> tuple[np.ndarray, np.nda
     off = 0
     for i in range(N):
         for j, col in cols[i]:
-            A[off:off + rows[i], j] = col
+            A[off : off + rows[i], j] = col
         off += rows[i]
     bb = np.concatenate(b)
     scale = np.maximum(np.linalg.norm(A, axis=0), 1e-300)
     x, _ = nnls(A / scale, bb, maxiter=50 * A.shape[1])
     x = x / scale
     resid = float(np.linalg.norm(A @ x - bb) / max(np.linalg.norm(bb), 1e-300))
-    return x[: N * F].reshape(N, F), x[N * F:], resid
+    return x[: N * F].reshape(N, F), x[N * F :], resid
 
 
 def _mean_positions(sc, game: LQGame, strategy) -> np.ndarray:
@@ -278,8 +293,12 @@ def run(cfg: Config) -> Result:
     # Monte Carlo: linear game (guaranteed) and the nonlinear world (for comparison)
     z = _linear_rollouts(g, sol.strategy, cfg.mc_rollouts, rng)
     viol_lin = (sc.chance.halfplane_margins(sc.to_absolute(slice(None), z)) < 0).mean(axis=0)
-    X = sc.rollout_strategy(sol.strategy, n_rollouts=cfg.world_rollouts, seed=int(rng.integers(2**31)))
-    viol_world = (sc.chance.halfplane_margins(X.reshape(cfg.world_rollouts, T + 1, -1)) < 0).mean(axis=0)
+    X = sc.rollout_strategy(
+        sol.strategy, n_rollouts=cfg.world_rollouts, seed=int(rng.integers(2**31))
+    )
+    viol_world = (sc.chance.halfplane_margins(X.reshape(cfg.world_rollouts, T + 1, -1)) < 0).mean(
+        axis=0
+    )
     # identification with general costs (Algorithm 1)
     t0 = time.perf_counter()
     ident = identify(g.dynamics, sol.strategy, g.constraints, constraint_set=cfg.constraint_set)
@@ -290,7 +309,9 @@ def run(cfg: Config) -> Result:
     w, lam_s, resid = structured_identify(sc, sol.strategy, input_weights)
     t_si = time.perf_counter() - t0
     cfg_s = sc.config
-    true_w = np.tile(np.r_[np.asarray(cfg_s.goal_weights), cfg_s.speed_weight, cfg_s.wall_weight], (N, 1))
+    true_w = np.tile(
+        np.r_[np.asarray(cfg_s.goal_weights), cfg_s.speed_weight, cfg_s.wall_weight], (N, 1)
+    )
     act = sol.active
     support = lam_s > 1e-6 * max(lam_s.max(), 1e-300)
     rel = float(np.max(np.abs(lam_s[act] - sol.lam[act]) / sol.lam[act])) if act.any() else 0.0
@@ -306,15 +327,30 @@ def run(cfg: Config) -> Result:
     def disp(p):
         return np.linalg.norm(p_gne - p, axis=-1).max(axis=0)
 
-    times = [(tuple(int(v) for v in sc.chance.pairs[o // T]), int(o % T) + 1) for o in np.flatnonzero(act)]
+    times = [
+        (tuple(int(v) for v in sc.chance.pairs[o // T]), int(o % T) + 1)
+        for o in np.flatnonzero(act)
+    ]
     return Result(
-        config=cfg, true_active=act, true_lam=sol.lam, identify_active=np.asarray(ident.active),
-        identify_lam=np.asarray(ident.lam), identify_success=bool(ident.success),
+        config=cfg,
+        true_active=act,
+        true_lam=sol.lam,
+        identify_active=np.asarray(ident.active),
+        identify_lam=np.asarray(ident.lam),
+        identify_success=bool(ident.success),
         identify_method=f"{ident.constraint_set}/{ident.stage_method}/{ident.dual_status}",
-        structured_lam=lam_s, structured_active=support, active_match=bool(np.array_equal(support, act)),
-        lam_rel_error=rel, weights=w, true_weights=true_w, structured_residual=resid,
-        displacement_true=disp(p_true), displacement_structured=disp(p_struct), displacement_identify=disp(p_ident),
-        violation_linear=viol_lin, violation_world=viol_world,
+        structured_lam=lam_s,
+        structured_active=support,
+        active_match=bool(np.array_equal(support, act)),
+        lam_rel_error=rel,
+        weights=w,
+        true_weights=true_w,
+        structured_residual=resid,
+        displacement_true=disp(p_true),
+        displacement_structured=disp(p_struct),
+        displacement_identify=disp(p_ident),
+        violation_linear=viol_lin,
+        violation_world=viol_world,
         violation_se=float(np.sqrt(cfg.delta * (1 - cfg.delta) / cfg.mc_rollouts)),
         seconds=dict(solve_gne=t_gne, identify=t_id, structured_identify=t_si),
         paths=dict(gne=p_gne, goal_true=p_true, goal_structured=p_struct, goal_identify=p_ident),
@@ -332,12 +368,30 @@ def figure(res: Result, path) -> Path:
     for i in range(P["gne"].shape[1]):
         c = colors[i % 3]
         ax.plot(*P["gne"][:, i].T, color=c, lw=2, label=f"car {i + 1}: equilibrium (constrained)")
-        ax.plot(*P["goal_true"][:, i].T, color=c, lw=1.2, ls="--", label=f"car {i + 1}: goal only, true costs")
-        ax.plot(*P["goal_structured"][:, i].T, color="k", lw=0.6, ls=":",
-                label="goal only, identified weights" if i == 0 else None)
+        ax.plot(
+            *P["goal_true"][:, i].T,
+            color=c,
+            lw=1.2,
+            ls="--",
+            label=f"car {i + 1}: goal only, true costs",
+        )
+        ax.plot(
+            *P["goal_structured"][:, i].T,
+            color="k",
+            lw=0.6,
+            ls=":",
+            label="goal only, identified weights" if i == 0 else None,
+        )
     for n, ((i, j), k) in enumerate(res.active_times):
-        ax.plot(*np.stack([P["gne"][k, i], P["gne"][k, j]]).T, color="red", lw=1, marker="o", ms=6, mfc="none",
-                label="active constraint: the pair at x_k" if n == 0 else None)
+        ax.plot(
+            *np.stack([P["gne"][k, i], P["gne"][k, j]]).T,
+            color="red",
+            lw=1,
+            marker="o",
+            ms=6,
+            mfc="none",
+            label="active constraint: the pair at x_k" if n == 0 else None,
+        )
     ax.set_xlabel("p_x [m]")
     ax.set_ylabel("p_y [m]")
     ax.set_aspect("equal")
@@ -351,9 +405,15 @@ def figure(res: Result, path) -> Path:
     bx.plot(x, res.identify_lam[act], "kx", ms=8, label="identify (general costs), its own scale")
     bx.set_xticks(x, labels, fontsize=7)
     bx.set_ylabel("shared dual lambda (true cost units)")
-    bx.set_title(f"Active rows: {act.size} of {res.true_active.size}; recovered support "
-                 f"{'matches' if res.active_match else 'differs'}")
-    bx.set_ylim(0, 1.35 * max(res.true_lam[act].max(initial=0.0), res.structured_lam[act].max(initial=0.0), 1e-9))
+    bx.set_title(
+        f"Active rows: {act.size} of {res.true_active.size}; recovered support "
+        f"{'matches' if res.active_match else 'differs'}"
+    )
+    bx.set_ylim(
+        0,
+        1.35
+        * max(res.true_lam[act].max(initial=0.0), res.structured_lam[act].max(initial=0.0), 1e-9),
+    )
     bx.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return save_figure(fig, path)
@@ -363,11 +423,19 @@ def write_outputs(res: Result, out) -> dict:
     out = Path(out)
     meta = run_metadata(res.config, seeds=dict(seed=res.config.seed))
     figure(res, out / "example1.png")
-    rows = [dict(row=int(o), pair=f"{res.active_times[n][0]}", k=res.active_times[n][1],
-                 true_lambda=float(res.true_lam[o]), structured_lambda=float(res.structured_lam[o]),
-                 identify_lambda=float(res.identify_lam[o]), violation_linear=float(res.violation_linear[o]),
-                 violation_world=float(res.violation_world[o]))
-            for n, o in enumerate(np.flatnonzero(res.true_active))]
+    rows = [
+        dict(
+            row=int(o),
+            pair=f"{res.active_times[n][0]}",
+            k=res.active_times[n][1],
+            true_lambda=float(res.true_lam[o]),
+            structured_lambda=float(res.structured_lam[o]),
+            identify_lambda=float(res.identify_lam[o]),
+            violation_linear=float(res.violation_linear[o]),
+            violation_world=float(res.violation_world[o]),
+        )
+        for n, o in enumerate(np.flatnonzero(res.true_active))
+    ]
     write_csv(out / "lambda.csv", rows, meta)
     summary = res.summary()
     write_json(out / "example1.json", dict(summary=summary, config=asdict(res.config)), meta)
@@ -383,15 +451,21 @@ def main(argv=None) -> dict:
     cfg = parse_args(argv)
     res = run(cfg)
     s = write_outputs(res, cfg.out)
-    print(f"Example 1: {len(s['active_rows'])} active rows of {res.true_active.size}; lambda true "
-          f"{np.round(s['true_lambda'], 2).tolist()}, recovered with the cost features known "
-          f"{np.round(s['structured_lambda'], 2).tolist()} (max rel. error {s['lambda_rel_error']:.1e}, support "
-          f"{'matches' if s['active_match'] else 'DIFFERS'}); identify (general costs): "
-          f"{np.round(s['identify_lambda'], 3).tolist()}")
-    print(f"turned because a constraint was active (> {DISPLACEMENT_THRESHOLD} m): true {s['turned_by_constraint_true']}, "
-          f"features known {s['turned_by_constraint_structured']}, identify {s['turned_by_constraint_identify']}")
-    print(f"violation of the linearised collision constraint (delta = {cfg.delta}): linear game max "
-          f"{s['violation_linear_max']:.4f} (se {s['violation_se']:.4f}), nonlinear world max {s['violation_world_max']:.4f}")
+    print(
+        f"Example 1: {len(s['active_rows'])} active rows of {res.true_active.size}; lambda true "
+        f"{np.round(s['true_lambda'], 2).tolist()}, recovered with the cost features known "
+        f"{np.round(s['structured_lambda'], 2).tolist()} (max rel. error {s['lambda_rel_error']:.1e}, support "
+        f"{'matches' if s['active_match'] else 'DIFFERS'}); identify (general costs): "
+        f"{np.round(s['identify_lambda'], 3).tolist()}"
+    )
+    print(
+        f"turned because a constraint was active (> {DISPLACEMENT_THRESHOLD} m): true {s['turned_by_constraint_true']}, "
+        f"features known {s['turned_by_constraint_structured']}, identify {s['turned_by_constraint_identify']}"
+    )
+    print(
+        f"violation of the linearised collision constraint (delta = {cfg.delta}): linear game max "
+        f"{s['violation_linear_max']:.4f} (se {s['violation_se']:.4f}), nonlinear world max {s['violation_world_max']:.4f}"
+    )
     print(f"results in {cfg.out}/")
     return s
 

@@ -58,12 +58,15 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
-from typing import ClassVar
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from tqdm import tqdm
 
+from baselines.config import ExperimentConfig, param
+from baselines.plotting import pyplot, save_figure
+from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.core.evaluate import propagate
 from ilqg_envs.core.inverse import identify, reproduction_errors
 from ilqg_envs.core.transfer import (
@@ -75,9 +78,6 @@ from ilqg_envs.core.transfer import (
     transfer_bound,
 )
 from ilqg_envs.errors import ConfigError
-from baselines.config import ExperimentConfig, param
-from baselines.plotting import pyplot, save_figure
-from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.scenarios.intersection import intersection_scenario
 
 PARTS = {"jitter": 0, "dynamics": 1, "costs": 2}
@@ -88,37 +88,66 @@ WORLDS = ("nonlinear", "highway")
 class Config(ExperimentConfig):
     """Everything the run depends on (recorded in every result file)."""
 
-    QUICK: ClassVar[dict] = dict(epsilons=(0.001, 0.01, 0.1), realisations=4, fig4_realisations=2,
-                                 nonlinear_epsilons=(0.0, 0.01), nonlinear_realisations=2, nonlinear_rollouts=3,
-                                 highway_epsilons=(0.01,), highway_realisations=1, highway_rollouts=2)
+    QUICK: ClassVar[dict] = dict(
+        epsilons=(0.001, 0.01, 0.1),
+        realisations=4,
+        fig4_realisations=2,
+        nonlinear_epsilons=(0.0, 0.01),
+        nonlinear_realisations=2,
+        nonlinear_rollouts=3,
+        highway_epsilons=(0.01,),
+        highway_realisations=1,
+        highway_rollouts=2,
+    )
     DESCRIPTION: ClassVar[str] = __doc__
 
     out: str = param("results/intersection", "output folder")
     seed: int = param(0, "base seed of every draw", min=0)
-    epsilons: tuple[float, ...] = param((0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2),
-                                        "Fig. 5 grid of nominal noise sizes epsilon (comma-separated, > 0)")
+    epsilons: tuple[float, ...] = param(
+        (0.001, 0.005, 0.01, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2),
+        "Fig. 5 grid of nominal noise sizes epsilon (comma-separated, > 0)",
+    )
     realisations: int = param(30, "noise realisations per epsilon (Fig. 5)", min=1)
-    jitter: float = param(1e-4, "epsilon used = nominal + U[-jitter, jitter] (the paper's)", min=0.0)
-    fig4_epsilons: tuple[float, ...] = param((1e-3, 1e-2, 1e-1), "epsilons drawn in Fig. 4", min=0.0)
-    fig4_realisations: int = param(5, "draws per epsilon in Fig. 4 (draw 0 bold, the others faint)", min=1)
+    jitter: float = param(
+        1e-4, "epsilon used = nominal + U[-jitter, jitter] (the paper's)", min=0.0
+    )
+    fig4_epsilons: tuple[float, ...] = param(
+        (1e-3, 1e-2, 1e-1), "epsilons drawn in Fig. 4", min=0.0
+    )
+    fig4_realisations: int = param(
+        5, "draws per epsilon in Fig. 4 (draw 0 bold, the others faint)", min=1
+    )
     fit_max_epsilon: float = param(0.01, "largest epsilon of the small-epsilon slope fit", gt=0.0)
-    linear_tolerance: float = param(1.5, "growth stops being linear where median > tolerance x the line", gt=1.0)
-    identify_tau: float = param(1.0, "identify(tau=...): scale of the identified costs", gt=0.0, flag="--tau")
-    nonlinear_epsilons: tuple[float, ...] = param((0.0, 0.001, 0.01, 0.05, 0.1), "epsilons of the RK4 world",
-                                                  min=0.0)
+    linear_tolerance: float = param(
+        1.5, "growth stops being linear where median > tolerance x the line", gt=1.0
+    )
+    identify_tau: float = param(
+        1.0, "identify(tau=...): scale of the identified costs", gt=0.0, flag="--tau"
+    )
+    nonlinear_epsilons: tuple[float, ...] = param(
+        (0.0, 0.001, 0.01, 0.05, 0.1), "epsilons of the RK4 world", min=0.0
+    )
     nonlinear_realisations: int = param(10, "draws per epsilon, RK4 world", min=1)
     nonlinear_rollouts: int = param(20, "paired rollouts per draw, RK4 world", min=2)
-    highway_epsilons: tuple[float, ...] = param((0.0, 0.01, 0.1), "epsilons of the highway-env world", min=0.0)
+    highway_epsilons: tuple[float, ...] = param(
+        (0.0, 0.01, 0.1), "epsilons of the highway-env world", min=0.0
+    )
     highway_realisations: int = param(5, "draws per epsilon, highway-env world", min=1)
     highway_rollouts: int = param(4, "paired rollouts per draw, highway-env world", min=2)
-    worlds: tuple[str, ...] = param(WORLDS, "nonlinear worlds to run (comma-separated subset; '' for none)",
-                                    choices=WORLDS)
-    perturb_world: bool = param(False, "also perturb the nonlinear/highway worlds by each draw's (A' - A, B' - B), "
-                                       "added to their transition in the game's deviation coordinates")
+    worlds: tuple[str, ...] = param(
+        WORLDS, "nonlinear worlds to run (comma-separated subset; '' for none)", choices=WORLDS
+    )
+    perturb_world: bool = param(
+        False,
+        "also perturb the nonlinear/highway worlds by each draw's (A' - A, B' - B), "
+        "added to their transition in the game's deviation coordinates",
+    )
 
     def check(self) -> None:
         if not self.epsilons or min(self.epsilons) <= 0:
-            raise ConfigError(f"epsilons: expected a non-empty grid of epsilons > 0, found {self.epsilons}")
+            raise ConfigError(
+                f"epsilons: expected a non-empty grid of epsilons > 0, found {self.epsilons}"
+            )
         object.__setattr__(self, "epsilons", tuple(sorted(self.epsilons)))
 
 
@@ -152,14 +181,23 @@ class Draw:
         costs_only = cost_value_perturbation(game, cp.costs, None)
         dyn_only = cost_value_perturbation(game, identified_costs, self.dynamics)
         return {
-            "epsilon_nominal": self.eps_nominal, "realisation": self.realisation, "epsilon_used": self.eps_used,
+            "epsilon_nominal": self.eps_nominal,
+            "realisation": self.realisation,
+            "epsilon_used": self.eps_used,
             "dynamics_epsilon": dynamics_epsilon(self.dynamics, game.dynamics),
-            "costs_epsilon": cp.theta_epsilon, "projection_max": cp.max_correction, "n_projected": cp.n_projected,
-            "total": v.total, "abs_total": v.abs_total, "sum_abs": v.sum_abs,
+            "costs_epsilon": cp.theta_epsilon,
+            "projection_max": cp.max_correction,
+            "n_projected": cp.n_projected,
+            "total": v.total,
+            "abs_total": v.abs_total,
+            "sum_abs": v.sum_abs,
             **{f"player_{i + 1}": float(x) for i, x in enumerate(v.per_player)},
-            "expert_total_cost": float(v.expert_costs.sum()), "identified_total_cost": float(v.identified_costs.sum()),
-            "policy_gap_K": v.policy_gap_K, "policy_gap_alpha": v.policy_gap_alpha,
-            "abs_total_costs_only": costs_only.abs_total, "abs_total_dynamics_only": dyn_only.abs_total,
+            "expert_total_cost": float(v.expert_costs.sum()),
+            "identified_total_cost": float(v.identified_costs.sum()),
+            "policy_gap_K": v.policy_gap_K,
+            "policy_gap_alpha": v.policy_gap_alpha,
+            "abs_total_costs_only": costs_only.abs_total,
+            "abs_total_dynamics_only": dyn_only.abs_total,
         }
 
 
@@ -174,8 +212,14 @@ class Draws:
         key = (float(eps), int(r))
         if key not in self._cache:
             cfg = self.cfg
-            used = 0.0 if eps == 0 else max(0.0, eps + _rng(cfg, eps, r, "jitter").uniform(-cfg.jitter, cfg.jitter))
-            dyn = perturb_dynamics(self.game.dynamics, used, kind="uniform", seed=_rng(cfg, eps, r, "dynamics"))
+            used = (
+                0.0
+                if eps == 0
+                else max(0.0, eps + _rng(cfg, eps, r, "jitter").uniform(-cfg.jitter, cfg.jitter))
+            )
+            dyn = perturb_dynamics(
+                self.game.dynamics, used, kind="uniform", seed=_rng(cfg, eps, r, "dynamics")
+            )
             cp = perturb_costs(self.costs, used, kind="uniform", seed=_rng(cfg, eps, r, "costs"))
             cvp = cost_value_perturbation(self.game, cp.costs, dyn)
             self._cache[key] = Draw(float(eps), int(r), used, dyn, cp, cvp)
@@ -194,24 +238,35 @@ def linear_regime(epsilons, medians, fit_max: float, tolerance: float) -> dict:
     if not small.any():
         small = e <= e.min()
     c = float(np.sum(m[small] * e[small]) / np.sum(e[small] ** 2))
-    p = float(np.polyfit(np.log(e[small]), np.log(m[small]), 1)[0]) if small.sum() >= 2 else float("nan")
+    p = (
+        float(np.polyfit(np.log(e[small]), np.log(m[small]), 1)[0])
+        if small.sum() >= 2
+        else float("nan")
+    )
     ratio = m / (c * e)
     faster = (~small) & (ratio > tolerance)
     k = int(np.argmax(faster)) if faster.any() else len(e)
     local = np.diff(np.log(m)) / np.diff(np.log(e)) if len(e) > 1 else np.zeros(0)
     return {
-        "slope": c, "loglog_slope": p, "fit_points": e[small].tolist(), "fit_max_epsilon": fit_max,
-        "tolerance": tolerance, "ratio_to_line": ratio.tolist(),
-        "linear_until": float(e[k - 1]), "nonlinear_from": float(e[k]) if k < len(e) else None,
+        "slope": c,
+        "loglog_slope": p,
+        "fit_points": e[small].tolist(),
+        "fit_max_epsilon": fit_max,
+        "tolerance": tolerance,
+        "ratio_to_line": ratio.tolist(),
+        "linear_until": float(e[k - 1]),
+        "nonlinear_from": float(e[k]) if k < len(e) else None,
         "local_loglog_slopes": local.tolist(),
     }
 
 
 def cost_norms(costs) -> dict:
     """max over players and t of ||Q||_2, ||R||_2, ||l||: the scale of a set of cost parameters."""
-    return {"Q": max(float(np.linalg.norm(q, 2, axis=(1, 2)).max()) for q in costs.Q),
-            "R": max(float(np.linalg.norm(r, 2, axis=(1, 2)).max()) for r in costs.R),
-            "l": max(float(np.linalg.norm(v, axis=1).max()) for v in costs.l)}
+    return {
+        "Q": max(float(np.linalg.norm(q, 2, axis=(1, 2)).max()) for q in costs.Q),
+        "R": max(float(np.linalg.norm(r, 2, axis=(1, 2)).max()) for r in costs.R),
+        "l": max(float(np.linalg.norm(v, axis=1).max()) for v in costs.l),
+    }
 
 
 def mean_trajectory(sc, game, strategy) -> np.ndarray:
@@ -249,7 +304,9 @@ def world_costs(env, strategy, seeds) -> dict:
             _, rew, _, _, info = env.step(act())
             for i, a in enumerate(env.possible_agents):
                 lq[k, i] -= rew[a]
-                true[k, i] += info[a].get("true_cost", np.nan)  # the linear env has no nonlinear cost
+                true[k, i] += info[a].get(
+                    "true_cost", np.nan
+                )  # the linear env has no nonlinear cost
                 collided[k] |= bool(info[a].get("collision", False))
     return {"lq": lq, "true": true, "collided": collided}
 
@@ -267,13 +324,20 @@ def run_world(world: str, cfg: Config, sc, draws: Draws, bar) -> list[dict]:
                 d = draws.get(eps, r)
                 if cfg.perturb_world:
                     nominal = draws.game.dynamics
-                    env.set_dynamics_perturbation(d.dynamics.A - nominal.A,
-                                                  [b - b0 for b, b0 in zip(d.dynamics.B, nominal.B)])
+                    env.set_dynamics_perturbation(
+                        d.dynamics.A - nominal.A, [b - b0 for b, b0 in zip(d.dynamics.B, nominal.B)]
+                    )
                 E = world_costs(env, d.cvp.expert_strategy, seeds)
                 I = world_costs(env, d.cvp.identified_strategy, seeds)
-                row = {"world": world, "world_perturbed": bool(cfg.perturb_world),
-                       "epsilon_nominal": float(eps), "realisation": r, "epsilon_used": d.eps_used,
-                       "rollouts": n_roll, "linear_exact_total": d.cvp.total}
+                row = {
+                    "world": world,
+                    "world_perturbed": bool(cfg.perturb_world),
+                    "epsilon_nominal": float(eps),
+                    "realisation": r,
+                    "epsilon_used": d.eps_used,
+                    "rollouts": n_roll,
+                    "linear_exact_total": d.cvp.total,
+                }
                 for kind in ("lq", "true"):
                     finite = np.isfinite(E[kind]).all() and np.isfinite(I[kind]).all()
                     if finite:
@@ -301,18 +365,24 @@ def summarise_world(rows: list[dict]) -> list[dict]:
         mc = np.array([r["mc_total"] for r in rs])
         lin = np.array([r["linear_exact_total"] for r in rs])
         se = np.array([r["mc_se"] for r in rs])
-        out.append({
-            "epsilon": eps, "realisations": len(rs), "median_abs_mc": float(np.nanmedian(np.abs(mc))),
-            "median_mc": float(np.nanmedian(mc)), "median_linear": float(np.median(lin)),
-            "fraction_mc_positive": float(np.mean(mc > 0)),
-            "median_abs_linear": float(np.median(np.abs(lin))), "median_mc_se": float(np.nanmedian(se)),
-            "max_mc_se": float(np.nanmax(se)) if np.isfinite(se).any() else float("nan"),
-            "mc_minus_linear_median_abs": float(np.nanmedian(np.abs(mc - lin))),
-            "median_abs_mc_true": float(np.nanmedian(np.abs([r["mc_true_total"] for r in rs]))),
-            "expert_collisions": int(sum(r["expert_collisions"] for r in rs)),
-            "identified_collisions": int(sum(r["identified_collisions"] for r in rs)),
-            "rollouts_per_policy": int(rs[0]["rollouts"]) * len(rs),
-        })
+        out.append(
+            {
+                "epsilon": eps,
+                "realisations": len(rs),
+                "median_abs_mc": float(np.nanmedian(np.abs(mc))),
+                "median_mc": float(np.nanmedian(mc)),
+                "median_linear": float(np.median(lin)),
+                "fraction_mc_positive": float(np.mean(mc > 0)),
+                "median_abs_linear": float(np.median(np.abs(lin))),
+                "median_mc_se": float(np.nanmedian(se)),
+                "max_mc_se": float(np.nanmax(se)) if np.isfinite(se).any() else float("nan"),
+                "mc_minus_linear_median_abs": float(np.nanmedian(np.abs(mc - lin))),
+                "median_abs_mc_true": float(np.nanmedian(np.abs([r["mc_true_total"] for r in rs]))),
+                "expert_collisions": int(sum(r["expert_collisions"] for r in rs)),
+                "identified_collisions": int(sum(r["identified_collisions"] for r in rs)),
+                "rollouts_per_policy": int(rs[0]["rollouts"]) * len(rs),
+            }
+        )
     return out
 
 
@@ -358,7 +428,9 @@ def figure4(sc, expert_traj, fig4: dict, path: Path):
     bold, the other draws faint."""
     plt = pyplot()
     eps_list = sorted(fig4)
-    fig, axes = plt.subplots(2, len(eps_list), figsize=(4.2 * len(eps_list), 9.0), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        2, len(eps_list), figsize=(4.2 * len(eps_list), 9.0), squeeze=False, layout="constrained"
+    )
     for row, world in enumerate(("linear", "rk4")):
         for ax, eps in zip(axes[row], eps_list):
             _road(ax, sc)
@@ -368,20 +440,44 @@ def figure4(sc, expert_traj, fig4: dict, path: Path):
                     for i in range(sc.n_cars):
                         lab = None
                         if k == 0 and i == 0:
-                            lab = ("Nash of the expert's costs on (A', B')" if j == 0
-                                   else "Nash of the identified costs + noise on (A', B')")
-                        ax.plot(tr[:, i, 0], tr[:, i, 1], color=COLORS[i % 3], ls=ls, lw=lw, alpha=alpha, label=lab)
+                            lab = (
+                                "Nash of the expert's costs on (A', B')"
+                                if j == 0
+                                else "Nash of the identified costs + noise on (A', B')"
+                            )
+                        ax.plot(
+                            tr[:, i, 0],
+                            tr[:, i, 1],
+                            color=COLORS[i % 3],
+                            ls=ls,
+                            lw=lw,
+                            alpha=alpha,
+                            label=lab,
+                        )
             for i in range(sc.n_cars):
-                ax.plot(expert_traj[:, i, 0], expert_traj[:, i, 1], color="k", lw=0.9, ls=":",
-                        label="expert on the nominal (A, B) (the observed behaviour)" if i == 0 else None)
-            ax.set_title(f"{'linear game (mean)' if world == 'linear' else 'RK4 world (noise-free)'}, "
-                         f"$\\epsilon$ = {eps:g}", fontsize=10)
+                ax.plot(
+                    expert_traj[:, i, 0],
+                    expert_traj[:, i, 1],
+                    color="k",
+                    lw=0.9,
+                    ls=":",
+                    label="expert on the nominal (A, B) (the observed behaviour)"
+                    if i == 0
+                    else None,
+                )
+            ax.set_title(
+                f"{'linear game (mean)' if world == 'linear' else 'RK4 world (noise-free)'}, "
+                f"$\\epsilon$ = {eps:g}",
+                fontsize=10,
+            )
             ax.set_xlabel("$p_x$ [m]")
         axes[row][0].set_ylabel("$p_y$ [m]")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
-    fig.suptitle("Fig. 4: the cars' trajectories with uniform noise of size $\\epsilon$ on the identified costs and on "
-                 "(A, B)\n(one colour per car; x: goals; draw 0 bold, other draws faint)")
+    fig.suptitle(
+        "Fig. 4: the cars' trajectories with uniform noise of size $\\epsilon$ on the identified costs and on "
+        "(A, B)\n(one colour per car; x: goals; draw 0 bold, other draws faint)"
+    )
     return save_figure(fig, path)
 
 
@@ -389,32 +485,64 @@ def figure5(epsilons, samples, parts: dict, regime, path: Path):
     """(a) the paper's box plots of |sum| per epsilon; (b) medians (log-log) with the noise on both,
     on the costs only and on the dynamics only, and the small-epsilon line."""
     plt = pyplot()
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.5, 4.6), gridspec_kw=dict(width_ratios=[1.35, 1]),
-                                 layout="constrained")
+    fig, (ax, bx) = plt.subplots(
+        1, 2, figsize=(12.5, 4.6), gridspec_kw=dict(width_ratios=[1.35, 1]), layout="constrained"
+    )
     pos = np.arange(len(epsilons))
-    ax.boxplot([samples[e] for e in epsilons], positions=pos, widths=0.55, showfliers=True,
-               flierprops=dict(markersize=3))
+    ax.boxplot(
+        [samples[e] for e in epsilons],
+        positions=pos,
+        widths=0.55,
+        showfliers=True,
+        flierprops=dict(markersize=3),
+    )
     med = np.array([np.median(samples[e]) for e in epsilons])
     ax.plot(pos, med, "o-", color="tab:orange", ms=3, lw=1, label="median")
-    ax.plot(pos, regime["slope"] * np.asarray(epsilons), "--", color="tab:blue",
-            label=f"c $\\epsilon$, c = {regime['slope']:.3g} (fit on $\\epsilon \\leq$ {regime['fit_max_epsilon']:g})")
+    ax.plot(
+        pos,
+        regime["slope"] * np.asarray(epsilons),
+        "--",
+        color="tab:blue",
+        label=f"c $\\epsilon$, c = {regime['slope']:.3g} (fit on $\\epsilon \\leq$ {regime['fit_max_epsilon']:g})",
+    )
     if regime["nonlinear_from"] is not None:
         k = list(epsilons).index(regime["nonlinear_from"])
-        ax.axvline(k - 0.5, color="tab:red", lw=1, ls=":", label=f"linear until {regime['linear_until']:g}")
+        ax.axvline(
+            k - 0.5, color="tab:red", lw=1, ls=":", label=f"linear until {regime['linear_until']:g}"
+        )
     ax.set_xticks(pos, [f"{e:g}" for e in epsilons], rotation=45)
-    _style(ax, "noise size $\\epsilon$ (on the identified costs and on A, B)",
-           "|cost value perturbation|, summed over cars",
-           f"(a) {len(samples[epsilons[0]])} noise realisations per $\\epsilon$", logy=True)
+    _style(
+        ax,
+        "noise size $\\epsilon$ (on the identified costs and on A, B)",
+        "|cost value perturbation|, summed over cars",
+        f"(a) {len(samples[epsilons[0]])} noise realisations per $\\epsilon$",
+        logy=True,
+    )
     e = np.asarray(epsilons)
     for (name, vals), c in zip(parts.items(), ("tab:orange", "tab:purple", "tab:green")):
         q = np.array([np.quantile(vals[x], [0.25, 0.5, 0.75]) for x in epsilons])
         bx.plot(e, q[:, 1], "o-", color=c, ms=3, label=f"noise on {name}, median")
         bx.fill_between(e, q[:, 0], q[:, 2], color=c, alpha=0.15)
-    bx.plot(e, regime["slope"] * e, "--", color="tab:blue", lw=1, label="c $\\epsilon$ (the line of (a))")
-    _style(bx, "noise size $\\epsilon$", "|cost value perturbation|, summed over cars",
-           title="(b) medians and quartiles, by what is perturbed", logx=True, logy=True)
-    fig.suptitle("Fig. 5: cost value perturbation (eq. (16): expert's costs under the expert's vs the identified "
-                 "costs' equilibrium), linear intersection game")
+    bx.plot(
+        e,
+        regime["slope"] * e,
+        "--",
+        color="tab:blue",
+        lw=1,
+        label="c $\\epsilon$ (the line of (a))",
+    )
+    _style(
+        bx,
+        "noise size $\\epsilon$",
+        "|cost value perturbation|, summed over cars",
+        title="(b) medians and quartiles, by what is perturbed",
+        logx=True,
+        logy=True,
+    )
+    fig.suptitle(
+        "Fig. 5: cost value perturbation (eq. (16): expert's costs under the expert's vs the identified "
+        "costs' equilibrium), linear intersection game"
+    )
     return save_figure(fig, path)
 
 
@@ -423,16 +551,33 @@ def figure_bound(summary, xi: float, path: Path):
     plt = pyplot()
     e = np.array([s["epsilon"] for s in summary])
     fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
-    ax.plot(e, [s["log10_bound_total"] for s in summary], "s-", label="Theorem 1 bound (appendix chain, constants 1)")
-    ax.plot(e, [s["log10_bound_printed_total"] for s in summary], "^-",
-            label="appendix's last displayed bound, times N players")
-    ax.plot(e, np.log10([s["median_abs"] for s in summary]), "o-", label="measured median |cost value perturbation|")
+    ax.plot(
+        e,
+        [s["log10_bound_total"] for s in summary],
+        "s-",
+        label="Theorem 1 bound (appendix chain, constants 1)",
+    )
+    ax.plot(
+        e,
+        [s["log10_bound_printed_total"] for s in summary],
+        "^-",
+        label="appendix's last displayed bound, times N players",
+    )
+    ax.plot(
+        e,
+        np.log10([s["median_abs"] for s in summary]),
+        "o-",
+        label="measured median |cost value perturbation|",
+    )
     gap = [s["log10_bound_over_measured"] for s in summary]
     ax.set_xscale("log")
     ax.set_xlabel("noise size $\\epsilon$ (nominal; the bound is evaluated at the measured size)")
     ax.set_ylabel("log10 of the summed cost value perturbation")
-    ax.set_title(f"Theorem 1 vs measurement (linear intersection game)\nbound / measured = 10^{min(gap):.0f} ... "
-                 f"10^{max(gap):.0f};  $\\xi$ = {xi:.4g} (eq. (14))", fontsize=10)
+    ax.set_title(
+        f"Theorem 1 vs measurement (linear intersection game)\nbound / measured = 10^{min(gap):.0f} ... "
+        f"10^{max(gap):.0f};  $\\xi$ = {xi:.4g} (eq. (14))",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1, frameon=False)
     return save_figure(fig, path)
@@ -442,7 +587,13 @@ def figure_worlds(linear_summary, worlds: dict, path: Path):
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     e = np.array([s["epsilon"] for s in linear_summary])
-    ax.plot(e, [s["median_abs"] for s in linear_summary], "o-", color="k", label="linear game, exact (Fig. 5)")
+    ax.plot(
+        e,
+        [s["median_abs"] for s in linear_summary],
+        "o-",
+        color="k",
+        label="linear game, exact (Fig. 5)",
+    )
     marks = {"nonlinear": ("s", "tab:blue"), "highway": ("^", "tab:red")}
     for world, summ in worlds.items():
         pts = [s for s in summ if s["epsilon"] > 0]
@@ -450,12 +601,32 @@ def figure_worlds(linear_summary, worlds: dict, path: Path):
             continue
         m, c = marks[world]
         x = np.array([s["epsilon"] for s in pts])
-        ax.errorbar(x, [s["median_abs_mc"] for s in pts], yerr=[s["median_mc_se"] for s in pts], fmt=m + "--",
-                    color=c, capsize=3, label=f"{'RK4' if world == 'nonlinear' else 'highway-env'} world, Monte Carlo (median over draws, median s.e.)")
-        ax.plot(x, [s["median_abs_linear"] for s in pts], m + ":", color=c, mfc="none",
-                label=f"linear game, exact, on the {'RK4' if world == 'nonlinear' else 'highway-env'} draws")
-    _style(ax, "noise size $\\epsilon$", "|cost value perturbation| (expert's LQ costs)",
-           "Transfer of the identified costs to the nonlinear worlds", logx=True, logy=True, legend=7)
+        ax.errorbar(
+            x,
+            [s["median_abs_mc"] for s in pts],
+            yerr=[s["median_mc_se"] for s in pts],
+            fmt=m + "--",
+            color=c,
+            capsize=3,
+            label=f"{'RK4' if world == 'nonlinear' else 'highway-env'} world, Monte Carlo (median over draws, median s.e.)",
+        )
+        ax.plot(
+            x,
+            [s["median_abs_linear"] for s in pts],
+            m + ":",
+            color=c,
+            mfc="none",
+            label=f"linear game, exact, on the {'RK4' if world == 'nonlinear' else 'highway-env'} draws",
+        )
+    _style(
+        ax,
+        "noise size $\\epsilon$",
+        "|cost value perturbation| (expert's LQ costs)",
+        "Transfer of the identified costs to the nonlinear worlds",
+        logx=True,
+        logy=True,
+        legend=7,
+    )
     return save_figure(fig, path)
 
 
@@ -503,48 +674,82 @@ def run(cfg: Config) -> Result:
     # Fig. 5 (linear world, exact)
     t0 = time.perf_counter()
     n_lin = len(cfg.epsilons) * cfg.realisations
-    with tqdm(total=n_lin, desc="Fig. 5 linear sweep", disable=not cfg.progress, file=sys.stderr) as bar:
+    with tqdm(
+        total=n_lin, desc="Fig. 5 linear sweep", disable=not cfg.progress, file=sys.stderr
+    ) as bar:
         lin_rows = []
         for eps in cfg.epsilons:
             for r in range(cfg.realisations):
                 lin_rows.append(draws.get(eps, r).row(game, ident.costs))
                 bar.update(1)
+
     def by_eps(key):
-        return {e: np.array([r[key] for r in lin_rows if r["epsilon_nominal"] == e]) for e in cfg.epsilons}
+        return {
+            e: np.array([r[key] for r in lin_rows if r["epsilon_nominal"] == e])
+            for e in cfg.epsilons
+        }
 
     samples = by_eps("abs_total")
-    parts = {"both (paper)": samples, "costs only": by_eps("abs_total_costs_only"),
-             "dynamics only": by_eps("abs_total_dynamics_only")}
+    parts = {
+        "both (paper)": samples,
+        "costs only": by_eps("abs_total_costs_only"),
+        "dynamics only": by_eps("abs_total_dynamics_only"),
+    }
     medians = [float(np.median(samples[e])) for e in cfg.epsilons]
     regime = linear_regime(cfg.epsilons, medians, cfg.fit_max_epsilon, cfg.linear_tolerance)
-    regime_parts = {name: linear_regime(cfg.epsilons, [float(np.median(v[e])) for e in cfg.epsilons],
-                                        cfg.fit_max_epsilon, cfg.linear_tolerance)
-                    for name, v in parts.items() if name != "both (paper)"}
-    size = {e: float(np.median([max(r["dynamics_epsilon"], r["costs_epsilon"]) for r in lin_rows
-                                if r["epsilon_nominal"] == e])) for e in cfg.epsilons}
+    regime_parts = {
+        name: linear_regime(
+            cfg.epsilons,
+            [float(np.median(v[e])) for e in cfg.epsilons],
+            cfg.fit_max_epsilon,
+            cfg.linear_tolerance,
+        )
+        for name, v in parts.items()
+        if name != "both (paper)"
+    }
+    size = {
+        e: float(
+            np.median(
+                [
+                    max(r["dynamics_epsilon"], r["costs_epsilon"])
+                    for r in lin_rows
+                    if r["epsilon_nominal"] == e
+                ]
+            )
+        )
+        for e in cfg.epsilons
+    }
     bound = transfer_bound(game, expert, np.array([size[e] for e in cfg.epsilons]))
     bound_nominal = transfer_bound(game, expert, np.array(cfg.epsilons))
     lin_summary = []
     for k, e in enumerate(cfg.epsilons):
         rs = [r for r in lin_rows if r["epsilon_nominal"] == e]
         s = samples[e]
-        lin_summary.append({
-            "epsilon": e, "median_abs": medians[k], "q25_abs": float(np.quantile(s, 0.25)),
-            "q75_abs": float(np.quantile(s, 0.75)), "mean_abs": float(s.mean()), "max_abs": float(s.max()),
-            "median_signed": float(np.median([r["total"] for r in rs])),
-            "median_abs_costs_only": float(np.median(parts["costs only"][e])),
-            "median_abs_dynamics_only": float(np.median(parts["dynamics only"][e])),
-            "fraction_negative": float(np.mean([r["total"] < 0 for r in rs])),
-            "median_dynamics_epsilon": float(np.median([r["dynamics_epsilon"] for r in rs])),
-            "median_costs_epsilon": float(np.median([r["costs_epsilon"] for r in rs])),
-            "median_projection": float(np.median([r["projection_max"] for r in rs])),
-            "median_policy_gap_K": float(np.median([r["policy_gap_K"] for r in rs])),
-            "measured_size": size[e],
-            "log10_bound_total": float(bound.log10_total[k]),
-            "log10_bound_printed_total": float(bound.log10_nu_printed[k] + np.log10(game.n_players)),
-            "log10_bound_total_at_nominal": float(bound_nominal.log10_total[k]),
-            "log10_bound_over_measured": float(bound.log10_total[k] - np.log10(medians[k])),
-        })
+        lin_summary.append(
+            {
+                "epsilon": e,
+                "median_abs": medians[k],
+                "q25_abs": float(np.quantile(s, 0.25)),
+                "q75_abs": float(np.quantile(s, 0.75)),
+                "mean_abs": float(s.mean()),
+                "max_abs": float(s.max()),
+                "median_signed": float(np.median([r["total"] for r in rs])),
+                "median_abs_costs_only": float(np.median(parts["costs only"][e])),
+                "median_abs_dynamics_only": float(np.median(parts["dynamics only"][e])),
+                "fraction_negative": float(np.mean([r["total"] < 0 for r in rs])),
+                "median_dynamics_epsilon": float(np.median([r["dynamics_epsilon"] for r in rs])),
+                "median_costs_epsilon": float(np.median([r["costs_epsilon"] for r in rs])),
+                "median_projection": float(np.median([r["projection_max"] for r in rs])),
+                "median_policy_gap_K": float(np.median([r["policy_gap_K"] for r in rs])),
+                "measured_size": size[e],
+                "log10_bound_total": float(bound.log10_total[k]),
+                "log10_bound_printed_total": float(
+                    bound.log10_nu_printed[k] + np.log10(game.n_players)
+                ),
+                "log10_bound_total_at_nominal": float(bound_nominal.log10_total[k]),
+                "log10_bound_over_measured": float(bound.log10_total[k] - np.log10(medians[k])),
+            }
+        )
     timing["fig5_linear_s"] = time.perf_counter() - t0
 
     # Fig. 4
@@ -558,21 +763,37 @@ def run(cfg: Config) -> Result:
         for r in range(cfg.fig4_realisations):
             d = draws.get(eps, r)
             g1 = game.replace(dynamics=d.dynamics)
-            lin = [mean_trajectory(sc, g1, st) for st in (d.cvp.expert_strategy, d.cvp.identified_strategy)]
-            rk4 = [sc.rollout_strategy(st) for st in (d.cvp.expert_strategy, d.cvp.identified_strategy)]
+            lin = [
+                mean_trajectory(sc, g1, st)
+                for st in (d.cvp.expert_strategy, d.cvp.identified_strategy)
+            ]
+            rk4 = [
+                sc.rollout_strategy(st) for st in (d.cvp.expert_strategy, d.cvp.identified_strategy)
+            ]
             fig4[eps]["linear"].append(lin)
             fig4[eps]["rk4"].append(rk4)
             rec = {"epsilon": eps, "realisation": r, "epsilon_used": d.eps_used}
             for world, (te, ti) in (("linear", lin), ("rk4", rk4)):
                 pair = np.linalg.norm(ti[:, :, None, :2] - ti[:, None, :, :2], axis=-1)
-                rec.update({
-                    f"{world}_identified_vs_nominal_expert_max_m": float(np.abs(ti - expert_traj)[..., :2].max()),
-                    f"{world}_expert_vs_nominal_expert_max_m": float(np.abs(te - expert_traj)[..., :2].max()),
-                    f"{world}_identified_vs_expert_max_m": float(np.abs(ti - te)[..., :2].max()),
-                    f"{world}_identified_final_goal_distance_max_m":
-                        float(np.linalg.norm(ti[-1, :, :2] - goals, axis=-1).max()),
-                    f"{world}_identified_min_pair_distance_m": float(pair[:, iu[0], iu[1]].min()),
-                })
+                rec.update(
+                    {
+                        f"{world}_identified_vs_nominal_expert_max_m": float(
+                            np.abs(ti - expert_traj)[..., :2].max()
+                        ),
+                        f"{world}_expert_vs_nominal_expert_max_m": float(
+                            np.abs(te - expert_traj)[..., :2].max()
+                        ),
+                        f"{world}_identified_vs_expert_max_m": float(
+                            np.abs(ti - te)[..., :2].max()
+                        ),
+                        f"{world}_identified_final_goal_distance_max_m": float(
+                            np.linalg.norm(ti[-1, :, :2] - goals, axis=-1).max()
+                        ),
+                        f"{world}_identified_min_pair_distance_m": float(
+                            pair[:, iu[0], iu[1]].min()
+                        ),
+                    }
+                )
             fig4_summary.append(rec)
     timing["fig4_s"] = time.perf_counter() - t0
 
@@ -583,57 +804,116 @@ def run(cfg: Config) -> Result:
         eps_grid = cfg.nonlinear_epsilons if world == "nonlinear" else cfg.highway_epsilons
         n_real = cfg.nonlinear_realisations if world == "nonlinear" else cfg.highway_realisations
         total = sum(1 if e == 0 else n_real for e in eps_grid)
-        with tqdm(total=total, desc=f"{world} world", disable=not cfg.progress, file=sys.stderr) as bar:
+        with tqdm(
+            total=total, desc=f"{world} world", disable=not cfg.progress, file=sys.stderr
+        ) as bar:
             rows = run_world(world, cfg, sc, draws, bar)
         world_rows += rows
         world_summary[world] = summarise_world(rows)
         timing[f"{world}_s"] = time.perf_counter() - t0
 
     timing["total_s"] = time.perf_counter() - t_start
-    seeds = {"base": cfg.seed, "draw": "numpy.random.default_rng([seed, round(1e9 * eps), realisation, part]), "
-             "part 0 jitter, 1 dynamics, 2 costs",
-             "rollouts": [10**6 * (cfg.seed + 1) + k for k in range(max(cfg.nonlinear_rollouts, cfg.highway_rollouts))]}
+    seeds = {
+        "base": cfg.seed,
+        "draw": "numpy.random.default_rng([seed, round(1e9 * eps), realisation, part]), "
+        "part 0 jitter, 1 dynamics, 2 costs",
+        "rollouts": [
+            10**6 * (cfg.seed + 1) + k
+            for k in range(max(cfg.nonlinear_rollouts, cfg.highway_rollouts))
+        ],
+    }
     nb = bound.xi_report
     headline = {
-        "slope": regime["slope"], "loglog_slope": regime["loglog_slope"],
-        "linear_until": regime["linear_until"], "nonlinear_from": regime["nonlinear_from"],
-        "by_part": {name: {"slope": rg["slope"], "loglog_slope": rg["loglog_slope"], "linear_until": rg["linear_until"]}
-                    for name, rg in regime_parts.items()},
+        "slope": regime["slope"],
+        "loglog_slope": regime["loglog_slope"],
+        "linear_until": regime["linear_until"],
+        "nonlinear_from": regime["nonlinear_from"],
+        "by_part": {
+            name: {
+                "slope": rg["slope"],
+                "loglog_slope": rg["loglog_slope"],
+                "linear_until": rg["linear_until"],
+            }
+            for name, rg in regime_parts.items()
+        },
         "medians": {f"{e:g}": m for e, m in zip(cfg.epsilons, medians)},
-        "epsilon_zero_total": zero.total, "expert_total_cost": float(zero.expert_costs.sum()),
-        "worlds": {w: {f"{s['epsilon']:g}": {"median_abs_mc": s["median_abs_mc"], "median_mc_se": s["median_mc_se"],
-                                              "median_abs_linear": s["median_abs_linear"]} for s in summ}
-                   for w, summ in world_summary.items()},
-        "xi": nb.xi, "wall_time_s": timing["total_s"],
+        "epsilon_zero_total": zero.total,
+        "expert_total_cost": float(zero.expert_costs.sum()),
+        "worlds": {
+            w: {
+                f"{s['epsilon']:g}": {
+                    "median_abs_mc": s["median_abs_mc"],
+                    "median_mc_se": s["median_mc_se"],
+                    "median_abs_linear": s["median_abs_linear"],
+                }
+                for s in summ
+            }
+            for w, summ in world_summary.items()
+        },
+        "xi": nb.xi,
+        "wall_time_s": timing["total_s"],
     }
     data = {
         "headline": headline,
-        "identification": {"success": ident.success, "constraint_set": ident.constraint_set,
-                           "max_qp_residual": ident.max_qp_residual, "reproduction_errors": rep,
-                           "tau": cfg.identify_tau,
-                           "identified_norms": cost_norms(ident.costs), "expert_norms": cost_norms(game.costs)},
-        "epsilon_zero": {"total": zero.total, "per_player": zero.per_player, "expert_costs": zero.expert_costs},
+        "identification": {
+            "success": ident.success,
+            "constraint_set": ident.constraint_set,
+            "max_qp_residual": ident.max_qp_residual,
+            "reproduction_errors": rep,
+            "tau": cfg.identify_tau,
+            "identified_norms": cost_norms(ident.costs),
+            "expert_norms": cost_norms(game.costs),
+        },
+        "epsilon_zero": {
+            "total": zero.total,
+            "per_player": zero.per_player,
+            "expert_costs": zero.expert_costs,
+        },
         "fig5_linear": {"summary": lin_summary, "regime": regime, "regime_by_part": regime_parts},
         "bound": {"xi": nb.xi, "xi_terms": nb.terms, "T": game.T, "N": game.n_players},
         "fig4": fig4_summary,
         "worlds": world_summary,
         "timing_s": timing,
     }
-    return Result(cfg, sc, expert_traj, fig4, samples, parts, regime, lin_summary, lin_rows, world_rows,
-                  world_summary, float(bound.xi), headline, data, seeds)
+    return Result(
+        cfg,
+        sc,
+        expert_traj,
+        fig4,
+        samples,
+        parts,
+        regime,
+        lin_summary,
+        lin_rows,
+        world_rows,
+        world_summary,
+        float(bound.xi),
+        headline,
+        data,
+        seeds,
+    )
 
 
 def make_figures(result: Result, out) -> dict:
     """Fig. 4, Fig. 5, the bound panel and the worlds' figure, written to ``out``; {name: path}."""
     out = Path(out)
     files = {
-        "fig4": figure4(result.scenario, result.expert_traj, result.fig4, out / "fig4_trajectories.png"),
-        "fig5": figure5(list(result.config.epsilons), result.samples, result.parts, result.regime,
-                        out / "fig5_cost_perturbation.png"),
+        "fig4": figure4(
+            result.scenario, result.expert_traj, result.fig4, out / "fig4_trajectories.png"
+        ),
+        "fig5": figure5(
+            list(result.config.epsilons),
+            result.samples,
+            result.parts,
+            result.regime,
+            out / "fig5_cost_perturbation.png",
+        ),
         "fig5_bound": figure_bound(result.lin_summary, result.xi, out / "fig5_bound.png"),
     }
     if result.world_summary:
-        files["worlds_figure"] = figure_worlds(result.lin_summary, result.world_summary, out / "transfer_worlds.png")
+        files["worlds_figure"] = figure_worlds(
+            result.lin_summary, result.world_summary, out / "transfer_worlds.png"
+        )
     return files
 
 
@@ -650,14 +930,22 @@ def write_files(result: Result, out) -> dict:
 
 def headline(h: dict) -> str:
     """The headline numbers as printed lines."""
-    lines = [f"Fig. 5 (linear game): slope c = {h['slope']:.4g} (log-log slope {h['loglog_slope']:.3f}); "
-             f"linear until eps = {h['linear_until']}, faster from {h['nonlinear_from']}",
-             "  median |sum| per eps: " + ", ".join(f"{e}: {m:.4g}" for e, m in h["medians"].items()),
-             f"  eps = 0: {h['epsilon_zero_total']:.3g} (expert total cost {h['expert_total_cost']:.4g}); "
-             f"xi = {h['xi']:.4g}"]
+    lines = [
+        f"Fig. 5 (linear game): slope c = {h['slope']:.4g} (log-log slope {h['loglog_slope']:.3f}); "
+        f"linear until eps = {h['linear_until']}, faster from {h['nonlinear_from']}",
+        "  median |sum| per eps: " + ", ".join(f"{e}: {m:.4g}" for e, m in h["medians"].items()),
+        f"  eps = 0: {h['epsilon_zero_total']:.3g} (expert total cost {h['expert_total_cost']:.4g}); "
+        f"xi = {h['xi']:.4g}",
+    ]
     for w, d in h["worlds"].items():
-        lines.append(f"  {w}: " + ", ".join(f"{e}: {v['median_abs_mc']:.4g} +- {v['median_mc_se']:.2g} "
-                                            f"(linear {v['median_abs_linear']:.4g})" for e, v in d.items()))
+        lines.append(
+            f"  {w}: "
+            + ", ".join(
+                f"{e}: {v['median_abs_mc']:.4g} +- {v['median_mc_se']:.2g} "
+                f"(linear {v['median_abs_linear']:.4g})"
+                for e, v in d.items()
+            )
+        )
     lines.append(f"wall time {h['wall_time_s']:.1f} s")
     return "\n".join(lines)
 

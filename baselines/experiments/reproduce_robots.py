@@ -41,26 +41,36 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
-from typing import ClassVar
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from tqdm import tqdm
 
+from baselines.config import ExperimentConfig, param
+from baselines.plotting import pyplot, save_figure
+from baselines.results import run_metadata, write_csv, write_json
 from ilqg_envs.core.evaluate import expected_costs, propagate
 from ilqg_envs.core.game import LQGame
 from ilqg_envs.core.inverse import identify, reproduction_errors
 from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.core.transfer import cost_value_perturbation, cost_value_perturbation_mc
 from ilqg_envs.envs.unicycle_env import UnicycleRobotsEnv
-from baselines.config import ExperimentConfig, param
-from baselines.plotting import pyplot, save_figure
-from baselines.results import run_metadata, write_csv, write_json
-from ilqg_envs.scenarios.unicycle import SURFACES, TABLE_I_EPSILON, dynamics_epsilon, unicycle_scenario
+from ilqg_envs.scenarios.unicycle import (
+    SURFACES,
+    TABLE_I_EPSILON,
+    dynamics_epsilon,
+    unicycle_scenario,
+)
 
 #: The paper's Table I, column "Avg. cost value perturbation" (mean over 10 real-robot runs).
 TABLE_I_PERTURBATION = {"lab_floor": 0.77, "paper": 2.46, "fabric": 6.13, "wet_floor": 42.25}
-LABELS = {"lab_floor": "Lab floor (expert)", "paper": "Paper", "fabric": "Fabric", "wet_floor": "Wet floor"}
+LABELS = {
+    "lab_floor": "Lab floor (expert)",
+    "paper": "Paper",
+    "fabric": "Fabric",
+    "wet_floor": "Wet floor",
+}
 COLORS = ("tab:blue", "tab:green", "tab:red")
 
 
@@ -75,10 +85,17 @@ class Config(ExperimentConfig):
     seed: int = param(0, "base seed of the runs", min=0)
     runs: int = param(10, "runs per surface in Table I (the paper's 10)", min=2)
     precision_runs: int = param(200, "runs for the population estimate of avg |Delta|", min=2)
-    integrator: str = param("euler", "nonlinear robots: forward Euler (the linearised model) or RK4",
-                            choices=("euler", "rk4"))
-    surfaces: tuple[str, ...] = param(SURFACES, "surfaces of Table I (comma-separated)", choices=SURFACES)
-    identify_tau: float = param(1.0, "identify(tau=...): scale of the identified costs", gt=0.0, flag="--tau")
+    integrator: str = param(
+        "euler",
+        "nonlinear robots: forward Euler (the linearised model) or RK4",
+        choices=("euler", "rk4"),
+    )
+    surfaces: tuple[str, ...] = param(
+        SURFACES, "surfaces of Table I (comma-separated)", choices=SURFACES
+    )
+    identify_tau: float = param(
+        1.0, "identify(tau=...): scale of the identified costs", gt=0.0, flag="--tau"
+    )
 
 
 def parse_args(argv=None) -> Config:
@@ -98,7 +115,7 @@ def run_episodes(env: UnicycleRobotsEnv, strategy, seeds) -> dict:
         env.reset(seed=int(s))
         while env.agents:
             u = sc.absolute_inputs(strategy, env.t, env.state())
-            _, rew, _, _, info = env.step({a: u[2 * i: 2 * i + 2] for i, a in enumerate(agents)})
+            _, rew, _, _, info = env.step({a: u[2 * i : 2 * i + 2] for i, a in enumerate(agents)})
             for i, a in enumerate(agents):
                 costs[k, i] -= rew[a]
                 clipped[k] += bool(info[a]["clipped"])
@@ -106,7 +123,9 @@ def run_episodes(env: UnicycleRobotsEnv, strategy, seeds) -> dict:
     return {"costs": costs, "states": states, "clipped": clipped}
 
 
-def measure_surface(cfg: Config, lab, surface: str, identified_costs, seeds, precision_seeds) -> dict:
+def measure_surface(
+    cfg: Config, lab, surface: str, identified_costs, seeds, precision_seeds
+) -> dict:
     sc = lab.on_surface(surface)
     game = sc.game
     expert = solve_nash(game).strategy
@@ -126,31 +145,54 @@ def measure_surface(cfg: Config, lab, surface: str, identified_costs, seeds, pre
     goals = sc.goals
     final = run_id["states"][:, -1].reshape(n, -1, 3)[..., :2]
     return {
-        "surface": surface, "scenario": sc, "expected_states": mean_x, "run_states": run_id["states"],
-        "runs": [{"surface": surface, "run": k, "seed": int(seeds[k]), "expected_total": float(J_E.sum()),
-                  "executed_total": float(run_id["costs"][k].sum()), "delta": float(delta[k]),
-                  "abs_delta": float(abs(delta[k])), "expert_executed_total": float(run_ex["costs"][k].sum()),
-                  "paired_difference": float(run_ex["costs"][k].sum() - run_id["costs"][k].sum()),
-                  "clipped_steps": int(run_id["clipped"][k]),
-                  "final_goal_distance_max": float(np.linalg.norm(final[k] - goals, axis=-1).max())}
-                 for k in range(n)],
+        "surface": surface,
+        "scenario": sc,
+        "expected_states": mean_x,
+        "run_states": run_id["states"],
+        "runs": [
+            {
+                "surface": surface,
+                "run": k,
+                "seed": int(seeds[k]),
+                "expected_total": float(J_E.sum()),
+                "executed_total": float(run_id["costs"][k].sum()),
+                "delta": float(delta[k]),
+                "abs_delta": float(abs(delta[k])),
+                "expert_executed_total": float(run_ex["costs"][k].sum()),
+                "paired_difference": float(run_ex["costs"][k].sum() - run_id["costs"][k].sum()),
+                "clipped_steps": int(run_id["clipped"][k]),
+                "final_goal_distance_max": float(np.linalg.norm(final[k] - goals, axis=-1).max()),
+            }
+            for k in range(n)
+        ],
         "summary": {
-            "surface": surface, "epsilon": dynamics_epsilon(game, lab.game), "paper_epsilon": TABLE_I_EPSILON[surface],
-            "gains_left": float(sc.gains[0, 0]), "gains_right": float(sc.gains[0, 1]),
+            "surface": surface,
+            "epsilon": dynamics_epsilon(game, lab.game),
+            "paper_epsilon": TABLE_I_EPSILON[surface],
+            "gains_left": float(sc.gains[0, 0]),
+            "gains_right": float(sc.gains[0, 1]),
             "avg_abs_perturbation": float(np.abs(delta).mean()),
             "paper_perturbation": TABLE_I_PERTURBATION[surface],
-            "mean_perturbation": float(delta.mean()), "se_perturbation": float(delta.std(ddof=1) / np.sqrt(n)),
-            "precision_runs": len(delta_p), "precision_avg_abs": float(np.abs(delta_p).mean()),
+            "mean_perturbation": float(delta.mean()),
+            "se_perturbation": float(delta.std(ddof=1) / np.sqrt(n)),
+            "precision_runs": len(delta_p),
+            "precision_avg_abs": float(np.abs(delta_p).mean()),
             "precision_avg_abs_se": float(np.abs(delta_p).std(ddof=1) / np.sqrt(len(delta_p))),
             "precision_mean": float(delta_p.mean()),
             "precision_mean_se": float(delta_p.std(ddof=1) / np.sqrt(len(delta_p))),
-            "expected_total": float(J_E.sum()), "executed_mean_total": float(run_id["costs"].sum(axis=1).mean()),
-            "def2_exact": exact.total, "def2_mc": mc.total, "def2_mc_se": mc.total_se,
+            "expected_total": float(J_E.sum()),
+            "executed_mean_total": float(run_id["costs"].sum(axis=1).mean()),
+            "def2_exact": exact.total,
+            "def2_mc": mc.total,
+            "def2_mc_se": mc.total_se,
             "policy_gap_K": exact.policy_gap_K,
             "mean_clipped_steps": float(run_id["clipped"].mean()),
-            "mean_final_goal_distance_max": float(np.linalg.norm(final - goals, axis=-1).max(axis=1).mean()),
-            "expected_final_goal_distance_max": float(np.linalg.norm(
-                mean_x[-1].reshape(-1, 3)[:, :2] - goals, axis=-1).max()),
+            "mean_final_goal_distance_max": float(
+                np.linalg.norm(final - goals, axis=-1).max(axis=1).mean()
+            ),
+            "expected_final_goal_distance_max": float(
+                np.linalg.norm(mean_x[-1].reshape(-1, 3)[:, :2] - goals, axis=-1).max()
+            ),
         },
     }
 
@@ -160,7 +202,9 @@ def figure7(results: list[dict], path: Path):
     k = len(results)
     cols = 2 if k > 1 else 1
     rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.4 * rows + 0.5), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.6 * cols, 4.4 * rows + 0.5), squeeze=False, layout="constrained"
+    )
     for ax, res in zip(axes.ravel(), results):
         sc = res["scenario"]
         N = sc.n_robots
@@ -169,15 +213,30 @@ def figure7(results: list[dict], path: Path):
         for i in range(N):
             c = COLORS[i % 3]
             for r, tr in enumerate(runs):
-                ax.plot(tr[:, i, 0], tr[:, i, 1], color=c, alpha=0.35, lw=0.9,
-                        label="executed, identified costs" if (i == 0 and r == 0) else None)
-            ax.plot(ex[:, i, 0], ex[:, i, 1], color=c, lw=2.2, alpha=1.0,
-                    label="expected, expert costs" if i == 0 else None)
+                ax.plot(
+                    tr[:, i, 0],
+                    tr[:, i, 1],
+                    color=c,
+                    alpha=0.35,
+                    lw=0.9,
+                    label="executed, identified costs" if (i == 0 and r == 0) else None,
+                )
+            ax.plot(
+                ex[:, i, 0],
+                ex[:, i, 1],
+                color=c,
+                lw=2.2,
+                alpha=1.0,
+                label="expected, expert costs" if i == 0 else None,
+            )
             ax.plot(*sc.starts[i, :2], "o", color=c, ms=4, label="start" if i == 0 else None)
             ax.plot(*sc.goals[i], "x", color="k", ms=6, label="goal" if i == 0 else None)
         s = res["summary"]
-        ax.set_title(f"{LABELS.get(res['surface'], res['surface'])}: $\\epsilon$ = {s['epsilon']:.3g}\n"
-                     f"mean |cost value perturbation| = {s['avg_abs_perturbation']:.3g}", fontsize=10)
+        ax.set_title(
+            f"{LABELS.get(res['surface'], res['surface'])}: $\\epsilon$ = {s['epsilon']:.3g}\n"
+            f"mean |cost value perturbation| = {s['avg_abs_perturbation']:.3g}",
+            fontsize=10,
+        )
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
         ax.set_xlabel("$p_x$ [m]")
@@ -185,10 +244,18 @@ def figure7(results: list[dict], path: Path):
     for ax in axes.ravel()[k:]:
         ax.axis("off")
     handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, [lab + " (one colour per robot)" if lab.startswith("executed") else lab for lab in labels],
-               loc="outside lower center", ncol=4, fontsize=8, frameon=False)
-    fig.suptitle("Fig. 7: robots on each surface: expected trajectory under the expert's costs (dark) vs\n"
-                 f"{len(results[0]['run_states'])} executed runs under the identified costs (light)")
+    fig.legend(
+        handles,
+        [lab + " (one colour per robot)" if lab.startswith("executed") else lab for lab in labels],
+        loc="outside lower center",
+        ncol=4,
+        fontsize=8,
+        frameon=False,
+    )
+    fig.suptitle(
+        "Fig. 7: robots on each surface: expected trajectory under the expert's costs (dark) vs\n"
+        f"{len(results[0]['run_states'])} executed runs under the identified costs (light)"
+    )
     return save_figure(fig, path)
 
 
@@ -219,20 +286,48 @@ def run(cfg: Config) -> Result:
         results.append(measure_surface(cfg, lab, surface, ident.costs, seeds, precision_seeds))
     table = [r["summary"] for r in results]
     headline = {
-        "table": {s["surface"]: {k: s[k] for k in ("epsilon", "paper_epsilon", "avg_abs_perturbation",
-                                                  "paper_perturbation", "mean_perturbation", "se_perturbation",
-                                                  "precision_avg_abs", "precision_avg_abs_se", "precision_mean",
-                                                  "precision_mean_se", "def2_exact",
-                                                  "def2_mc", "def2_mc_se")} for s in table},
-        "runs": cfg.runs, "precision_runs": cfg.precision_runs, "wall_time_s": time.perf_counter() - t_start,
+        "table": {
+            s["surface"]: {
+                k: s[k]
+                for k in (
+                    "epsilon",
+                    "paper_epsilon",
+                    "avg_abs_perturbation",
+                    "paper_perturbation",
+                    "mean_perturbation",
+                    "se_perturbation",
+                    "precision_avg_abs",
+                    "precision_avg_abs_se",
+                    "precision_mean",
+                    "precision_mean_se",
+                    "def2_exact",
+                    "def2_mc",
+                    "def2_mc_se",
+                )
+            }
+            for s in table
+        },
+        "runs": cfg.runs,
+        "precision_runs": cfg.precision_runs,
+        "wall_time_s": time.perf_counter() - t_start,
     }
-    data = {"headline": headline, "table1": table,
-            "identification": {"success": ident.success, "constraint_set": ident.constraint_set,
-                               "max_qp_residual": ident.max_qp_residual, "reproduction_errors": rep,
-                               "tau": cfg.identify_tau},
-            "runs": [row for r in results for row in r["runs"]]}
-    seed_info = {"base": cfg.seed, "runs": seeds,
-                 "precision_runs": f"10**6 * seed + 500000 + r, r < {cfg.precision_runs}"}
+    data = {
+        "headline": headline,
+        "table1": table,
+        "identification": {
+            "success": ident.success,
+            "constraint_set": ident.constraint_set,
+            "max_qp_residual": ident.max_qp_residual,
+            "reproduction_errors": rep,
+            "tau": cfg.identify_tau,
+        },
+        "runs": [row for r in results for row in r["runs"]],
+    }
+    seed_info = {
+        "base": cfg.seed,
+        "runs": seeds,
+        "precision_runs": f"10**6 * seed + 500000 + r, r < {cfg.precision_runs}",
+    }
     return Result(cfg, results, headline, data, seed_info)
 
 
@@ -245,21 +340,27 @@ def write_files(result: Result, out) -> dict:
     """``table1.csv``, ``runs.csv`` and ``robots.json`` with the run's metadata; {name: path}."""
     out = Path(out)
     meta = run_metadata(result.config, result.seeds)
-    return {"table1_csv": write_csv(out / "table1.csv", result.data["table1"], meta),
-            "runs_csv": write_csv(out / "runs.csv", result.data["runs"], meta),
-            "json": write_json(out / "robots.json", result.data, meta)}
+    return {
+        "table1_csv": write_csv(out / "table1.csv", result.data["table1"], meta),
+        "runs_csv": write_csv(out / "runs.csv", result.data["runs"], meta),
+        "json": write_json(out / "robots.json", result.data, meta),
+    }
 
 
 def headline(h: dict) -> str:
     """Table I as printed lines (ours beside the paper's real robots)."""
-    lines = [f"Table I ({h['runs']} runs per surface; ours vs the paper's real robots)",
-             f"{'surface':20s} {'eps':>7s} {'paper':>7s} {'avg |D|':>9s} {'paper':>7s} {'mean D +- SE':>17s} "
-             f"{'Def.2 exact':>12s} {'Def.2 MC +- SE':>19s}"]
+    lines = [
+        f"Table I ({h['runs']} runs per surface; ours vs the paper's real robots)",
+        f"{'surface':20s} {'eps':>7s} {'paper':>7s} {'avg |D|':>9s} {'paper':>7s} {'mean D +- SE':>17s} "
+        f"{'Def.2 exact':>12s} {'Def.2 MC +- SE':>19s}",
+    ]
     for s, v in h["table"].items():
-        lines.append(f"{LABELS.get(s, s):20s} {v['epsilon']:7.3f} {v['paper_epsilon']:7.3f} "
-                     f"{v['avg_abs_perturbation']:9.4g} {v['paper_perturbation']:7.2f} "
-                     f"{v['mean_perturbation']:9.3g} +- {v['se_perturbation']:<6.2g}"
-                     f"{v['def2_exact']:12.3g} {v['def2_mc']:11.3g} +- {v['def2_mc_se']:<6.2g}")
+        lines.append(
+            f"{LABELS.get(s, s):20s} {v['epsilon']:7.3f} {v['paper_epsilon']:7.3f} "
+            f"{v['avg_abs_perturbation']:9.4g} {v['paper_perturbation']:7.2f} "
+            f"{v['mean_perturbation']:9.3g} +- {v['se_perturbation']:<6.2g}"
+            f"{v['def2_exact']:12.3g} {v['def2_mc']:11.3g} +- {v['def2_mc_se']:<6.2g}"
+        )
     lines.append(f"wall time {h['wall_time_s']:.1f} s")
     return "\n".join(lines)
 

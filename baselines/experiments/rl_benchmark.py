@@ -70,10 +70,38 @@ from baselines.config import ExperimentConfig, param
 from baselines.sweep import EXECUTORS
 from ilqg_envs.errors import ConfigError
 
-__all__ = ["ENVS", "LINEAR_ENVS", "ALGOS", "SHARING", "REFERENCES", "Config", "Result", "train_cell",
-           "reference_cell", "cells_of", "reference_cells", "budgets_of", "hyperparameters_of",
-           "measure_throughput", "aggregate", "finished", "TUNED", "override_entries", "summed_nash_gap", "env_factory", "REGRET_TARGET", "reference_summary", "iqm", "stratified_bootstrap_ci", "run",
-           "make_figures", "write_files", "headline", "parse_args", "main"]
+__all__ = [
+    "ENVS",
+    "LINEAR_ENVS",
+    "ALGOS",
+    "SHARING",
+    "REFERENCES",
+    "Config",
+    "Result",
+    "train_cell",
+    "reference_cell",
+    "cells_of",
+    "reference_cells",
+    "budgets_of",
+    "hyperparameters_of",
+    "measure_throughput",
+    "aggregate",
+    "finished",
+    "TUNED",
+    "override_entries",
+    "summed_nash_gap",
+    "env_factory",
+    "REGRET_TARGET",
+    "reference_summary",
+    "iqm",
+    "stratified_bootstrap_ci",
+    "run",
+    "make_figures",
+    "write_files",
+    "headline",
+    "parse_args",
+    "main",
+]
 
 #: Short name -> registered env id.  ``LinearGaussian`` is made with ``constrained=False``: its
 #: shared constraints are only reported in ``info``, never in the reward, so the game the agents
@@ -111,8 +139,11 @@ TUNED = {
 def override_entries(tuned: dict) -> tuple[str, ...]:
     """``--hyperparameters`` entries ``ALGO.name=value`` of {algo: {name: value}} (the inverse of
     :func:`hyperparameters_of`)."""
-    return tuple(f"{a}.{k}={v if isinstance(v, str) else json.dumps(v)}" for a, kw in tuned.items()
-                 for k, v in kw.items())
+    return tuple(
+        f"{a}.{k}={v if isinstance(v, str) else json.dumps(v)}"
+        for a, kw in tuned.items()
+        for k, v in kw.items()
+    )
 
 
 @dataclass(frozen=True)
@@ -128,43 +159,89 @@ class Config(ExperimentConfig):
     """
 
     QUICK: ClassVar[dict] = dict(
-        envs=("LinearGaussian",), seeds=2, ppo_budget=256, sac_budget=128, sac_envs=("LinearGaussian",),
-        n_copies=1, rounds=1, curve_points=1, curve_episodes=5, executor="serial", bootstrap_reps=200,
-        hyperparameters=override_entries(TUNED) + (
-            "PPO.n_steps=64", "PPO.batch_size=64", "PPO.n_epochs=1", "SAC.learning_starts=32",
-            "SAC.batch_size=32", "SAC.buffer_size=1000"))
+        envs=("LinearGaussian",),
+        seeds=2,
+        ppo_budget=256,
+        sac_budget=128,
+        sac_envs=("LinearGaussian",),
+        n_copies=1,
+        rounds=1,
+        curve_points=1,
+        curve_episodes=5,
+        executor="serial",
+        bootstrap_reps=200,
+        hyperparameters=override_entries(TUNED)
+        + (
+            "PPO.n_steps=64",
+            "PPO.batch_size=64",
+            "PPO.n_epochs=1",
+            "SAC.learning_starts=32",
+            "SAC.batch_size=32",
+            "SAC.buffer_size=1000",
+        ),
+    )
     DESCRIPTION: ClassVar[str] = _USAGE
 
-    out: str = param("results/rl_benchmark", "output folder (the sweep files, models, tables, figures)")
-    seed: int = param(0, "first training seed (runs use seed .. seed + seeds - 1) and the expert's "
-                         "demonstration seed", min=0)
-    measure: bool = param(False, "only measure env-steps/s per algorithm, env and sharing (throughput.json)")
-    report_only: bool = param(False, "train nothing: aggregate the finished cells in --out (a stopped run's "
-                                     "tables and figures; its files say how many cells are finished)")
+    out: str = param(
+        "results/rl_benchmark", "output folder (the sweep files, models, tables, figures)"
+    )
+    seed: int = param(
+        0,
+        "first training seed (runs use seed .. seed + seeds - 1) and the expert's "
+        "demonstration seed",
+        min=0,
+    )
+    measure: bool = param(
+        False, "only measure env-steps/s per algorithm, env and sharing (throughput.json)"
+    )
+    report_only: bool = param(
+        False,
+        "train nothing: aggregate the finished cells in --out (a stopped run's "
+        "tables and figures; its files say how many cells are finished)",
+    )
     envs: tuple[str, ...] = param(tuple(ENVS), "envs (comma-separated)", choices=tuple(ENVS))
     algos: tuple[str, ...] = param(ALGOS, "algorithms (comma-separated)", choices=ALGOS)
-    sharing: tuple[str, ...] = param(SHARING, "parameter sharing modes (comma-separated)", choices=SHARING)
+    sharing: tuple[str, ...] = param(
+        SHARING, "parameter sharing modes (comma-separated)", choices=SHARING
+    )
     seeds: int = param(5, "number of training seeds per (env, algorithm, sharing)", min=2)
-    budget: int | None = param(None, "env steps per run for every (algorithm, env); default: --ppo-budget "
-                                     "on every env, --sac-budget on --sac-envs", min=1)
+    budget: int | None = param(
+        None,
+        "env steps per run for every (algorithm, env); default: --ppo-budget "
+        "on every env, --sac-budget on --sac-envs",
+        min=1,
+    )
     ppo_budget: int = param(250_000, "PPO: env steps per run (when --budget is not given)", min=1)
     sac_budget: int = param(20_000, "SAC: env steps per run (when --budget is not given)", min=1)
-    sac_envs: tuple[str, ...] = param(LINEAR_ENVS, "envs SAC runs on (when --budget is not given)",
-                                      choices=tuple(ENVS))
+    sac_envs: tuple[str, ...] = param(
+        LINEAR_ENVS, "envs SAC runs on (when --budget is not given)", choices=tuple(ENVS)
+    )
     n_copies: int = param(4, "env copies per learner", min=1)
     rounds: int = param(4, "independent: alternating training rounds", min=1)
-    normalize: bool = param(True, "observation and reward normalisation (VecNormalize)", flag="--no-normalize")
-    hyperparameters: tuple[str, ...] = param(override_entries(TUNED),
-                                             "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value (value as "
-                                             "JSON or a bare string, 'linear:<start>' a decaying learning "
-                                             "rate); default: TUNED, the search's choice")
-    eval_episodes: int = param(100, "final evaluation episodes per run and reference (at least "
-                                    "baselines.scores.MIN_EPISODES, 100)", min=1)
+    normalize: bool = param(
+        True, "observation and reward normalisation (VecNormalize)", flag="--no-normalize"
+    )
+    hyperparameters: tuple[str, ...] = param(
+        override_entries(TUNED),
+        "overrides of DEFAULT_HYPERPARAMETERS, ALGO.name=value (value as "
+        "JSON or a bare string, 'linear:<start>' a decaying learning "
+        "rate); default: TUNED, the search's choice",
+    )
+    eval_episodes: int = param(
+        100,
+        "final evaluation episodes per run and reference (at least "
+        "baselines.scores.MIN_EPISODES, 100)",
+        min=1,
+    )
     eval_entropy: int = param(20_261_215, "SeedSequence entropy of the evaluation seeds", min=0)
     curve_points: int = param(5, "evaluations during training", min=1)
     curve_episodes: int = param(20, "episodes per evaluation during training", min=1)
-    br_budget: int = param(20_000, "nonlinear envs: env steps of agent_0's PPO best response (0: none)", min=0)
-    references: bool = param(True, "the Nash and inverse-LQG expert reference rows", flag="--no-references")
+    br_budget: int = param(
+        20_000, "nonlinear envs: env steps of agent_0's PPO best response (0: none)", min=0
+    )
+    references: bool = param(
+        True, "the Nash and inverse-LQG expert reference rows", flag="--no-references"
+    )
     expert_demos: int = param(200, "demonstration episodes of the inverse-LQG expert", min=2)
     executor: str = param("process", "sweep executor", choices=EXECUTORS)
     workers: int = param(2, "cells at once", min=1)
@@ -175,7 +252,9 @@ class Config(ExperimentConfig):
         from baselines.scores import MIN_EPISODES  # here, not at import: it loads the RL stack
 
         if self.eval_episodes < MIN_EPISODES:
-            raise ConfigError(f"eval_episodes: expected an int >= {MIN_EPISODES}, found {self.eval_episodes}")
+            raise ConfigError(
+                f"eval_episodes: expected an int >= {MIN_EPISODES}, found {self.eval_episodes}"
+            )
         from baselines.sb3_agents import parse_schedule
 
         for algo, kw in hyperparameters_of(self).items():  # each override parses, schedules too
@@ -187,8 +266,10 @@ def budgets_of(cfg: Config) -> dict:
     """{algo: {env: env steps per run}} of the configuration; a missing (algo, env) pair is not run."""
     if cfg.budget is not None:
         return {a: dict.fromkeys(cfg.envs, cfg.budget) for a in cfg.algos}
-    table = {"PPO": dict.fromkeys(cfg.envs, cfg.ppo_budget),
-             "SAC": {e: cfg.sac_budget for e in cfg.envs if e in cfg.sac_envs}}
+    table = {
+        "PPO": dict.fromkeys(cfg.envs, cfg.ppo_budget),
+        "SAC": {e: cfg.sac_budget for e in cfg.envs if e in cfg.sac_envs},
+    }
     return {a: table[a] for a in cfg.algos}
 
 
@@ -200,8 +281,10 @@ def hyperparameters_of(cfg: Config) -> dict:
         head, sep, raw = entry.partition("=")
         algo, dot, name = head.partition(".")
         if not sep or not dot or algo not in ALGOS or not name.isidentifier():
-            raise ConfigError(f"hyperparameters: expected entries ALGO.name=value with ALGO in {list(ALGOS)}, "
-                              f"found {entry!r}")
+            raise ConfigError(
+                f"hyperparameters: expected entries ALGO.name=value with ALGO in {list(ALGOS)}, "
+                f"found {entry!r}"
+            )
         try:
             value = json.loads(raw)
         except json.JSONDecodeError:
@@ -242,7 +325,9 @@ def _hyper(algo: str, overrides: dict | None) -> dict:
     kw = dict(DEFAULT_HYPERPARAMETERS[algo])
     kw.update(overrides or {})
     if "learning_rate" in kw:
-        kw["learning_rate"] = parse_schedule(f"hyperparameters {algo}.learning_rate", kw["learning_rate"])
+        kw["learning_rate"] = parse_schedule(
+            f"hyperparameters {algo}.learning_rate", kw["learning_rate"]
+        )
     return kw
 
 
@@ -253,27 +338,42 @@ class _Learner:
         import torch
         from stable_baselines3.common.vec_env import VecNormalize
 
-        torch.set_num_threads(1)  # one core per run: runs are parallel cells (2 threads per run thrash 2 cores)
+        torch.set_num_threads(
+            1
+        )  # one core per run: runs are parallel cells (2 threads per run thrash 2 cores)
 
         from baselines.sb3_agents import algo_class
         from ilqg_envs.wrappers import MultiAgentVecEnv
 
         self.raw = MultiAgentVecEnv(env_fn, n_copies, seed=int(seed), agents=agents, others=others)
-        self.norm = VecNormalize(self.raw, norm_obs=True, norm_reward=True, gamma=1.0) if normalize else None
+        self.norm = (
+            VecNormalize(self.raw, norm_obs=True, norm_reward=True, gamma=1.0)
+            if normalize
+            else None
+        )
         self.algo = algo
-        self.model = algo_class(algo)("MlpPolicy", self.norm or self.raw, seed=int(seed), device="cpu", verbose=0,
-                                       **hyper)
+        self.model = algo_class(algo)(
+            "MlpPolicy", self.norm or self.raw, seed=int(seed), device="cpu", verbose=0, **hyper
+        )
         self.learned = 0  # SB3 timesteps (slot-steps) so far
 
     def trained(self):
         from baselines.sb3_agents import TrainedModel, obs_normalization_from
 
-        return TrainedModel(self.model, self.algo, tuple(self.raw.learners), list(self.raw.action_maps),
-                            self.raw.agent_index, obs_norm=obs_normalization_from(self.norm))
+        return TrainedModel(
+            self.model,
+            self.algo,
+            tuple(self.raw.learners),
+            list(self.raw.action_maps),
+            self.raw.agent_index,
+            obs_norm=obs_normalization_from(self.norm),
+        )
 
     def learn(self, env_steps: int, callback=None):
         steps = int(env_steps) * self.raw.n_learners  # SB3 counts slot-steps
-        self.model.learn(steps, reset_num_timesteps=self.learned == 0, callback=callback, progress_bar=False)
+        self.model.learn(
+            steps, reset_num_timesteps=self.learned == 0, callback=callback, progress_bar=False
+        )
         self.learned += steps
 
 
@@ -295,8 +395,16 @@ class _Curve:
         if self.linear:
             self.Rn, self.Rw = -expected_costs(game, nash).sum(), -expected_costs(game, weak).sum()
         else:
-            self.Rn = run_seeded_episodes(self.env, StrategyPolicy(self.view, nash), self.seeds).returns.sum(1).mean()
-            self.Rw = run_seeded_episodes(self.env, StrategyPolicy(self.view, weak), self.seeds).returns.sum(1).mean()
+            self.Rn = (
+                run_seeded_episodes(self.env, StrategyPolicy(self.view, nash), self.seeds)
+                .returns.sum(1)
+                .mean()
+            )
+            self.Rw = (
+                run_seeded_episodes(self.env, StrategyPolicy(self.view, weak), self.seeds)
+                .returns.sum(1)
+                .mean()
+            )
         self.points: list = []
 
     def __call__(self, env_steps: int, policy) -> None:
@@ -341,7 +449,9 @@ def train_cell(cell: dict) -> dict:
     model_dir = Path(cell["model_dir"])
     t0 = time.perf_counter()
     if cell["sharing"] == "shared":
-        learner = _Learner(env_fn, algo, seed, int(cell["n_copies"]), None, None, cell["normalize"], hyper)
+        learner = _Learner(
+            env_fn, algo, seed, int(cell["n_copies"]), None, None, cell["normalize"], hyper
+        )
         learner.learn(budget, callback=_curve_callback(learner, curve, every))
         tm = learner.trained()
         files = [str(tm.save(model_dir / "shared"))]
@@ -349,10 +459,24 @@ def train_cell(cell: dict) -> dict:
     else:
         holders: dict = {}
         learners = {}
-        for k, a in enumerate(agents):  # the others act through the holders: always their latest snapshot
-            others = {b: (lambda b: lambda ag, obs, t=None: holders[b].act(ag, obs, t))(b) for b in agents if b != a}
-            learners[a] = _Learner(env_fn, algo, seed + 1000 * k, int(cell["n_copies"]), [a], others,
-                                   cell["normalize"], hyper)
+        for k, a in enumerate(
+            agents
+        ):  # the others act through the holders: always their latest snapshot
+            others = {
+                b: (lambda b: lambda ag, obs, t=None: holders[b].act(ag, obs, t))(b)
+                for b in agents
+                if b != a
+            }
+            learners[a] = _Learner(
+                env_fn,
+                algo,
+                seed + 1000 * k,
+                int(cell["n_copies"]),
+                [a],
+                others,
+                cell["normalize"],
+                hyper,
+            )
             holders[a] = learners[a].trained()
         rounds = int(cell["rounds"])
         per = max(1, budget // (len(agents) * rounds))
@@ -368,34 +492,68 @@ def train_cell(cell: dict) -> dict:
         files = [str(holders[a].save(model_dir / a)) for a in agents]
         policy = {a: holders[a].policy() for a in agents}
     train_s = time.perf_counter() - t0
-    score = score_policy(probe, policy, name=f"{algo}-{cell['sharing']}", n_episodes=int(cell["eval_episodes"]),
-                         entropy=int(cell["eval_entropy"]))
+    score = score_policy(
+        probe,
+        policy,
+        name=f"{algo}-{cell['sharing']}",
+        n_episodes=int(cell["eval_episodes"]),
+        entropy=int(cell["eval_entropy"]),
+    )
     br = None
-    if int(cell.get("br_budget", 0)) > 0 and not score.exact_references:  # nonlinear: empirical BR gap
+    if (
+        int(cell.get("br_budget", 0)) > 0 and not score.exact_references
+    ):  # nonlinear: empirical BR gap
         from baselines.scores import empirical_best_response_gap
 
-        br = dataclasses.asdict(empirical_best_response_gap(
-            env_fn, policy, agents[0], int(cell["br_budget"]), algo="PPO", seed=seed + 7,
-            n_episodes=int(cell["eval_episodes"]), entropy=int(cell["eval_entropy"]) + 2,
-            nash_return=float(score.nash_return[0])))
-    return {"env": cell["env"], "algo": algo, "sharing": cell["sharing"], "seed": seed, "budget": budget,
-            "train_seconds": train_s, "env_steps_per_s": budget / train_s, "score": score.to_dict(),
-            "curve": curve.points, "models": files, "best_response_gap": br}
+        br = dataclasses.asdict(
+            empirical_best_response_gap(
+                env_fn,
+                policy,
+                agents[0],
+                int(cell["br_budget"]),
+                algo="PPO",
+                seed=seed + 7,
+                n_episodes=int(cell["eval_episodes"]),
+                entropy=int(cell["eval_entropy"]) + 2,
+                nash_return=float(score.nash_return[0]),
+            )
+        )
+    return {
+        "env": cell["env"],
+        "algo": algo,
+        "sharing": cell["sharing"],
+        "seed": seed,
+        "budget": budget,
+        "train_seconds": train_s,
+        "env_steps_per_s": budget / train_s,
+        "score": score.to_dict(),
+        "curve": curve.points,
+        "models": files,
+        "best_response_gap": br,
+    }
 
 
 # ----------------------------------------------------------------------------------------------
 # throughput
 
 
-def measure_throughput(envs=tuple(ENVS), algos=("PPO", "SAC"), steps: int = 2048, n_copies: int = 4,
-                       sharing=SHARING, printer=print) -> list[dict]:
+def measure_throughput(
+    envs=tuple(ENVS),
+    algos=("PPO", "SAC"),
+    steps: int = 2048,
+    n_copies: int = 4,
+    sharing=SHARING,
+    printer=print,
+) -> list[dict]:
     """Env steps per second of training (``steps`` env steps after a warm-up), per (algo, env,
     sharing), with the benchmark's default hyperparameters and observation/reward normalisation.
     ``independent`` times one agent's learner, the others acting through untrained models (as in
     a run, where every step of a learner's env also queries the frozen others)."""
     rows = []
     for algo in algos:
-        hyper = _hyper(algo, {"learning_starts": 64} if algo == "SAC" else None)  # the benchmark's defaults
+        hyper = _hyper(
+            algo, {"learning_starts": 64} if algo == "SAC" else None
+        )  # the benchmark's defaults
         for env_name in envs:
             env_fn = env_factory(env_name)
             for mode in sharing:
@@ -403,16 +561,32 @@ def measure_throughput(envs=tuple(ENVS), algos=("PPO", "SAC"), steps: int = 2048
                     learner = _Learner(env_fn, algo, 0, n_copies, None, None, True, hyper)
                 else:
                     agents = list(env_fn().possible_agents)
-                    frozen = {b: _Learner(env_fn, algo, 1, 1, [b], None, True, hyper).trained() for b in agents[1:]}
+                    frozen = {
+                        b: _Learner(env_fn, algo, 1, 1, [b], None, True, hyper).trained()
+                        for b in agents[1:]
+                    }
                     others = {b: frozen[b].policy() for b in agents[1:]}
                     learner = _Learner(env_fn, algo, 0, n_copies, [agents[0]], others, True, hyper)
-                learner.learn(128)  # warm-up (SAC: past learning_starts; PPO: one full rollout and update)
+                learner.learn(
+                    128
+                )  # warm-up (SAC: past learning_starts; PPO: one full rollout and update)
                 t0 = time.perf_counter()
                 learner.learn(steps)
                 rate = steps / (time.perf_counter() - t0)
-                rows.append({"algo": algo, "env": env_name, "sharing": mode, "env_steps_per_s": rate,
-                             "n_copies": n_copies, "slots": learner.raw.num_envs, "steps": steps})
-                printer(f"{algo:4s} {env_name:22s} {mode:11s} {rate:9.1f} env steps/s  (n_copies={n_copies})")
+                rows.append(
+                    {
+                        "algo": algo,
+                        "env": env_name,
+                        "sharing": mode,
+                        "env_steps_per_s": rate,
+                        "n_copies": n_copies,
+                        "slots": learner.raw.num_envs,
+                        "steps": steps,
+                    }
+                )
+                printer(
+                    f"{algo:4s} {env_name:22s} {mode:11s} {rate:9.1f} env steps/s  (n_copies={n_copies})"
+                )
     return rows
 
 
@@ -471,22 +645,37 @@ def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> 
     """
     lib = _rliable() if use_rliable in (None, True) else None
     if use_rliable and lib is None:
-        raise ConfigError("use_rliable: rliable is not installed (pip install 'ilqg-envs[benchmark]')")
+        raise ConfigError(
+            "use_rliable: rliable is not installed (pip install 'ilqg-envs[benchmark]')"
+        )
     methods = sorted({f"{r['algo']}-{r['sharing']}" for r in rows})
     envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
 
     def scores(method, env, key):
-        return np.array([r["score"][key] for r in rows if f"{r['algo']}-{r['sharing']}" == method and r["env"] == env])
+        return np.array(
+            [
+                r["score"][key]
+                for r in rows
+                if f"{r['algo']}-{r['sharing']}" == method and r["env"] == env
+            ]
+        )
 
     def interval(x):
         if lib is not None:
             rly, rm = lib
-            pt, ci = rly.get_interval_estimates({"m": x}, lambda s: np.array([rm.aggregate_iqm(s)]), reps=reps)
+            pt, ci = rly.get_interval_estimates(
+                {"m": x}, lambda s: np.array([rm.aggregate_iqm(s)]), reps=reps
+            )
             return float(pt["m"][0]), [float(ci["m"][0, 0]), float(ci["m"][1, 0])]
         return iqm(x), list(stratified_bootstrap_ci(x, reps=reps))
 
-    out = {"backend": "rliable" if lib is not None else "own (rliable not installed)", "per_env": [],
-           "linear": {}, "profiles": {}, "probability_of_improvement": None}
+    out = {
+        "backend": "rliable" if lib is not None else "own (rliable not installed)",
+        "per_env": [],
+        "linear": {},
+        "profiles": {},
+        "probability_of_improvement": None,
+    }
     for env in envs:
         for m in methods:
             for key in ("normalised_total", "regret_total"):
@@ -494,34 +683,62 @@ def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> 
                 if len(x) == 0:
                     continue
                 pt, ci = interval(x[:, None])
-                out["per_env"].append({"env": env, "method": m, "metric": key, "iqm": pt, "ci95": ci, "runs": len(x),
-                                       "median": float(np.median(x)), "min": float(x.min()), "max": float(x.max())})
+                out["per_env"].append(
+                    {
+                        "env": env,
+                        "method": m,
+                        "metric": key,
+                        "iqm": pt,
+                        "ci95": ci,
+                        "runs": len(x),
+                        "median": float(np.median(x)),
+                        "min": float(x.min()),
+                        "max": float(x.max()),
+                    }
+                )
     lin = [e for e in envs if e in LINEAR_ENVS]
     complete = {}
-    for m in methods:  # methods with the same number of runs on every linear env (stratified over envs)
+    for (
+        m
+    ) in methods:  # methods with the same number of runs on every linear env (stratified over envs)
         cols = [scores(m, e, "normalised_total") for e in lin]
         if lin and all(len(c) == len(cols[0]) and len(c) for c in cols):
             complete[m] = np.stack(cols, axis=1)
             pt, ci = interval(complete[m])
-            out["linear"][m] = {"iqm_normalised": pt, "ci95": ci, "envs": lin, "runs_per_env": len(cols[0])}
+            out["linear"][m] = {
+                "iqm_normalised": pt,
+                "ci95": ci,
+                "envs": lin,
+                "runs_per_env": len(cols[0]),
+            }
     taus = np.linspace(-1.0, 1.5, 51)
     for m in methods:
         x = np.concatenate([scores(m, e, "normalised_total") for e in envs])
-        out["profiles"][m] = {"tau": taus.tolist(), "fraction_above": [float(np.mean(x > t)) for t in taus]}
+        out["profiles"][m] = {
+            "tau": taus.tolist(),
+            "fraction_above": [float(np.mean(x > t)) for t in taus],
+        }
     if len(complete) >= 2:
         best = sorted(complete, key=lambda m: -out["linear"][m]["iqm_normalised"])[:2]
         x, y = complete[best[0]], complete[best[1]]
         if lib is not None:
             rly, rm = lib
-            pt, ci = rly.get_interval_estimates({"p": (x, y)}, rm.probability_of_improvement, reps=reps)
-            p, c = float(np.asarray(pt["p"]).ravel()[0]), [float(v) for v in np.asarray(ci["p"]).ravel()[:2]]
+            pt, ci = rly.get_interval_estimates(
+                {"p": (x, y)}, rm.probability_of_improvement, reps=reps
+            )
+            p, c = (
+                float(np.asarray(pt["p"]).ravel()[0]),
+                [float(v) for v in np.asarray(ci["p"]).ravel()[:2]],
+            )
         else:
             p = _prob_improvement(x, y)
             rng = np.random.default_rng(1)
             boots = []
             for _ in range(reps):
                 ix, iy = rng.integers(0, len(x), x.shape), rng.integers(0, len(y), y.shape)
-                boots.append(_prob_improvement(np.take_along_axis(x, ix, 0), np.take_along_axis(y, iy, 0)))
+                boots.append(
+                    _prob_improvement(np.take_along_axis(x, ix, 0), np.take_along_axis(y, iy, 0))
+                )
             c = [float(v) for v in np.quantile(boots, [0.025, 0.975])]
         out["probability_of_improvement"] = {"x": best[0], "y": best[1], "p": p, "ci95": c}
     return out
@@ -556,14 +773,25 @@ def plot_curves(rows, path, reps: int = 500, target: float = REGRET_TARGET):
             k = min(len(c) for c in runs)
             steps = np.mean([[float(c[i][0]) for i in range(k)] for c in runs], axis=0)
             score = np.array([[float(c[i][1]) for i in range(k)] for c in runs])
-            scale = np.array([(r["score"]["nash_return_total"] - r["score"]["weak_return_total"])
-                              / abs(r["score"]["nash_return_total"]) for r in mine])[:, None]
-            gap = np.array([[np.nan if c[i][2] is None else float(c[i][2]) for i in range(k)] for c in runs])
+            scale = np.array(
+                [
+                    (r["score"]["nash_return_total"] - r["score"]["weak_return_total"])
+                    / abs(r["score"]["nash_return_total"])
+                    for r in mine
+                ]
+            )[:, None]
+            gap = np.array(
+                [[np.nan if c[i][2] is None else float(c[i][2]) for i in range(k)] for c in runs]
+            )
             panels = [(0, score)]
             if env in LINEAR_ENVS:
                 panels += [(1, (1.0 - score) * scale), (2, gap)]
             for row, val in panels:
-                ok = [i for i in range(k) if np.all(np.isfinite(val[:, i])) and (row != 1 or steps[i] > 0)]
+                ok = [
+                    i
+                    for i in range(k)
+                    if np.all(np.isfinite(val[:, i])) and (row != 1 or steps[i] > 0)
+                ]
                 if not ok:
                     continue
                 mid = [iqm(val[:, i]) for i in ok]
@@ -577,15 +805,27 @@ def plot_curves(rows, path, reps: int = 500, target: float = REGRET_TARGET):
         if env in LINEAR_ENVS:
             axes[1, j].axhline(target, color="k", lw=0.8, ls="--")
             axes[1, j].set_yscale("symlog", linthresh=1e-2)
-            _label(axes[1, j], f"{env}: regret (target {target:g})", "env steps",
-                   "(J - J_Nash) / |J_Nash|, summed")
+            _label(
+                axes[1, j],
+                f"{env}: regret (target {target:g})",
+                "env steps",
+                "(J - J_Nash) / |J_Nash|, summed",
+            )
             axes[2, j].set_yscale("log")
-            _label(axes[2, j], f"{env}: Nash gap of the fit", "env steps", "sum of gaps / |sum J_Nash|")
+            _label(
+                axes[2, j], f"{env}: Nash gap of the fit", "env steps", "sum of gaps / |sum J_Nash|"
+            )
         else:
             for row in (1, 2):
                 axes[row, j].axis("off")
-            axes[1, j].text(0.5, 0.5, "no exact regret or Nash gap\nduring training (nonlinear world)",
-                            ha="center", va="center", transform=axes[1, j].transAxes)
+            axes[1, j].text(
+                0.5,
+                0.5,
+                "no exact regret or Nash gap\nduring training (nonlinear world)",
+                ha="center",
+                va="center",
+                transform=axes[1, j].transAxes,
+            )
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     return save_figure(fig, path)
@@ -598,7 +838,12 @@ def plot_profiles(agg, path):
     fig, ax = plt.subplots(figsize=(5.2, 3.6))
     for m, prof in agg["profiles"].items():
         ax.plot(prof["tau"], prof["fraction_above"], label=m)
-    _label(ax, "performance profiles (all envs)", "normalised score tau", "fraction of runs with score > tau")
+    _label(
+        ax,
+        "performance profiles (all envs)",
+        "normalised score tau",
+        "fraction of runs with score > tau",
+    )
     return save_figure(fig, path)
 
 
@@ -608,10 +853,16 @@ def plot_iqm(agg, path):
     from baselines.plotting import pyplot, save_figure
 
     plt = pyplot()
-    rows = [(r["env"], r["method"], r["iqm"], r["ci95"], "tab:blue")
-            for r in agg["per_env"] if r["metric"] == "normalised_total"]
-    rows += [(r["env"], r["method"], r["normalised"], r["normalised_ci95"], "tab:gray")
-             for r in agg.get("references", []) if "normalised" in r]
+    rows = [
+        (r["env"], r["method"], r["iqm"], r["ci95"], "tab:blue")
+        for r in agg["per_env"]
+        if r["metric"] == "normalised_total"
+    ]
+    rows += [
+        (r["env"], r["method"], r["normalised"], r["normalised_ci95"], "tab:gray")
+        for r in agg.get("references", [])
+        if "normalised" in r
+    ]
     rows.sort(key=lambda r: list(ENVS).index(r[0]))
     labels = [f"{env}\n{m}" for env, m, *_ in rows]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(rows)), 3.6))
@@ -642,12 +893,25 @@ def cells_of(cfg: Config) -> list[dict]:
             for sharing in cfg.sharing:
                 for seed in range(cfg.seed, cfg.seed + cfg.seeds):
                     name = f"{env}-{algo}-{sharing}-s{seed}-b{budget}"
-                    out.append(dict(env=env, algo=algo, sharing=sharing, seed=int(seed), budget=int(budget),
-                                    n_copies=cfg.n_copies, rounds=cfg.rounds, normalize=cfg.normalize,
-                                    hyperparameters=hyper.get(algo, {}), eval_episodes=cfg.eval_episodes,
-                                    eval_entropy=cfg.eval_entropy, curve_points=cfg.curve_points,
-                                    curve_episodes=cfg.curve_episodes, br_budget=cfg.br_budget,
-                                    model_dir=str(Path(cfg.out) / "models" / name)))
+                    out.append(
+                        dict(
+                            env=env,
+                            algo=algo,
+                            sharing=sharing,
+                            seed=int(seed),
+                            budget=int(budget),
+                            n_copies=cfg.n_copies,
+                            rounds=cfg.rounds,
+                            normalize=cfg.normalize,
+                            hyperparameters=hyper.get(algo, {}),
+                            eval_episodes=cfg.eval_episodes,
+                            eval_entropy=cfg.eval_entropy,
+                            curve_points=cfg.curve_points,
+                            curve_episodes=cfg.curve_episodes,
+                            br_budget=cfg.br_budget,
+                            model_dir=str(Path(cfg.out) / "models" / name),
+                        )
+                    )
     return out
 
 
@@ -655,8 +919,18 @@ def reference_cells(cfg: Config) -> list[dict]:
     """The reference rows of ``cfg``: one :func:`reference_cell` cell per (env, reference)."""
     if not cfg.references:
         return []
-    return [dict(env=env, reference=ref, eval_episodes=cfg.eval_episodes, eval_entropy=cfg.eval_entropy,
-                 expert_demos=cfg.expert_demos, demo_seed=cfg.seed) for env in cfg.envs for ref in REFERENCES]
+    return [
+        dict(
+            env=env,
+            reference=ref,
+            eval_episodes=cfg.eval_episodes,
+            eval_entropy=cfg.eval_entropy,
+            expert_demos=cfg.expert_demos,
+            demo_seed=cfg.seed,
+        )
+        for env in cfg.envs
+        for ref in REFERENCES
+    ]
 
 
 def reference_cell(cell: dict) -> dict:
@@ -679,22 +953,43 @@ def reference_cell(cell: dict) -> dict:
         policy = StrategyPolicy(game_view(env))
     else:
         try:
-            expert = InverseLQGExpert.from_demonstrations(env, n_episodes=int(cell["expert_demos"]),
-                                                          seed=int(cell["demo_seed"]), require_success=False)
+            expert = InverseLQGExpert.from_demonstrations(
+                env,
+                n_episodes=int(cell["expert_demos"]),
+                seed=int(cell["demo_seed"]),
+                require_success=False,
+            )
         except (SolverError, InfeasibleConstraintsError) as e:
             error = f"{type(e).__name__}: {e}"
         else:
             policy = expert.policy
             ident = expert.identification
-            info = {"identified": bool(ident.success), "max_qp_residual": float(ident.max_qp_residual),
-                    "demonstrations": int(cell["expert_demos"]),
-                    "demo_fit_residual": float(np.mean(expert.estimate.relative_residual))}
+            info = {
+                "identified": bool(ident.success),
+                "max_qp_residual": float(ident.max_qp_residual),
+                "demonstrations": int(cell["expert_demos"]),
+                "demo_fit_residual": float(np.mean(expert.estimate.relative_residual)),
+            }
     score = None
     if policy is not None:
-        score = score_policy(env, policy, name=cell["reference"], n_episodes=int(cell["eval_episodes"]),
-                             entropy=int(cell["eval_entropy"])).to_dict()
-    return {"env": cell["env"], "algo": cell["reference"], "sharing": "reference", "seed": None, "budget": 0,
-            "seconds": time.perf_counter() - t0, "score": score, "error": error, "expert": info}
+        score = score_policy(
+            env,
+            policy,
+            name=cell["reference"],
+            n_episodes=int(cell["eval_episodes"]),
+            entropy=int(cell["eval_entropy"]),
+        ).to_dict()
+    return {
+        "env": cell["env"],
+        "algo": cell["reference"],
+        "sharing": "reference",
+        "seed": None,
+        "budget": 0,
+        "seconds": time.perf_counter() - t0,
+        "score": score,
+        "error": error,
+        "expert": info,
+    }
 
 
 def summed_nash_gap(score: dict) -> float | None:
@@ -715,16 +1010,31 @@ def run_rows(rows: list) -> list[dict]:
         br = r.get("best_response_gap")
         for k, a in enumerate(list(s["agents"]) + ["total"]):
             tot = a == "total"
-            flat.append(dict(env=r["env"], algo=r["algo"], sharing=r["sharing"], seed=r["seed"], budget=r["budget"],
-                             agent=a, return_mean=s["return_total"] if tot else s["return_mean"][k],
-                             return_se=s["return_total_se"] if tot else s["return_se"][k],
-                             regret=s["regret_total"] if tot else s["regret"][k],
-                             normalised=s["normalised_total"] if tot else s["normalised"][k],
-                             normalised_se=s["normalised_total_se"] if tot else s["normalised_se"][k],
-                             nash_gap_relative=(None if s["nash_gap_relative"] is None else
-                                                summed_nash_gap(s) if tot else s["nash_gap_relative"][k]),
-                             fit_residual=s["fit_residual"], env_steps_per_s=r.get("env_steps_per_s"),
-                             br_gain_relative=br["relative"] if br and br["agent"] == a else None))
+            flat.append(
+                dict(
+                    env=r["env"],
+                    algo=r["algo"],
+                    sharing=r["sharing"],
+                    seed=r["seed"],
+                    budget=r["budget"],
+                    agent=a,
+                    return_mean=s["return_total"] if tot else s["return_mean"][k],
+                    return_se=s["return_total_se"] if tot else s["return_se"][k],
+                    regret=s["regret_total"] if tot else s["regret"][k],
+                    normalised=s["normalised_total"] if tot else s["normalised"][k],
+                    normalised_se=s["normalised_total_se"] if tot else s["normalised_se"][k],
+                    nash_gap_relative=(
+                        None
+                        if s["nash_gap_relative"] is None
+                        else summed_nash_gap(s)
+                        if tot
+                        else s["nash_gap_relative"][k]
+                    ),
+                    fit_residual=s["fit_residual"],
+                    env_steps_per_s=r.get("env_steps_per_s"),
+                    br_gain_relative=br["relative"] if br and br["agent"] == a else None,
+                )
+            )
     return flat
 
 
@@ -736,11 +1046,23 @@ def reference_summary(refs: list) -> list[dict]:
         s = r["score"]
         row = {"env": r["env"], "method": r["algo"], "error": r.get("error", "")}
         if s is not None:
-            n, n_se, g, g_se = s["normalised_total"], s["normalised_total_se"], s["regret_total"], s["regret_total_se"]
-            row.update(normalised=n, normalised_se=n_se, normalised_ci95=[n - 1.96 * n_se, n + 1.96 * n_se],
-                       regret=g, regret_se=g_se, regret_ci95=[g - 1.96 * g_se, g + 1.96 * g_se],
-                       nash_gap_relative=summed_nash_gap(s),
-                       exact_references=s["exact_references"], n_episodes=s["n_episodes"])
+            n, n_se, g, g_se = (
+                s["normalised_total"],
+                s["normalised_total_se"],
+                s["regret_total"],
+                s["regret_total_se"],
+            )
+            row.update(
+                normalised=n,
+                normalised_se=n_se,
+                normalised_ci95=[n - 1.96 * n_se, n + 1.96 * n_se],
+                regret=g,
+                regret_se=g_se,
+                regret_ci95=[g - 1.96 * g_se, g + 1.96 * g_se],
+                nash_gap_relative=summed_nash_gap(s),
+                exact_references=s["exact_references"],
+                n_episodes=s["n_episodes"],
+            )
         row.update({k: v for k, v in (r.get("expert") or {}).items()})
         out.append(row)
     return out
@@ -758,7 +1080,9 @@ def _certificates(runs: list, reps: int) -> dict:
     if runs:
         worst = [float(np.max(r["score"]["regret"])) for r in runs]
         lo, hi = stratified_bootstrap_ci(np.array(worst), reps=reps)
-        out.update(worst_agent_regret=iqm(worst), worst_agent_regret_lo=lo, worst_agent_regret_hi=hi)
+        out.update(
+            worst_agent_regret=iqm(worst), worst_agent_regret_lo=lo, worst_agent_regret_hi=hi
+        )
     return out
 
 
@@ -778,24 +1102,54 @@ def _headline(cfg: Config, agg: dict, rows: list | None = None) -> dict:
             g = by[(e, m, "regret_total")]
             mine = speed.get((e, m), [])
             extra = _certificates(mine, cfg.bootstrap_reps)
-            table.append({**extra, "env": env, "method": m, "runs": r["runs"], "normalised": r["iqm"],
-                          "normalised_lo": r["ci95"][0], "normalised_hi": r["ci95"][1], "regret": g["iqm"],
-                          "regret_lo": g["ci95"][0], "regret_hi": g["ci95"][1], "interval": "IQM, bootstrap over seeds",
-                          "budget": mine[0]["budget"] if mine else None,
-                          "env_steps_per_s": float(np.median([x["env_steps_per_s"] for x in mine])) if mine else None,
-                          "train_seconds": float(np.median([x["train_seconds"] for x in mine])) if mine else None})
+            table.append(
+                {
+                    **extra,
+                    "env": env,
+                    "method": m,
+                    "runs": r["runs"],
+                    "normalised": r["iqm"],
+                    "normalised_lo": r["ci95"][0],
+                    "normalised_hi": r["ci95"][1],
+                    "regret": g["iqm"],
+                    "regret_lo": g["ci95"][0],
+                    "regret_hi": g["ci95"][1],
+                    "interval": "IQM, bootstrap over seeds",
+                    "budget": mine[0]["budget"] if mine else None,
+                    "env_steps_per_s": float(np.median([x["env_steps_per_s"] for x in mine]))
+                    if mine
+                    else None,
+                    "train_seconds": float(np.median([x["train_seconds"] for x in mine]))
+                    if mine
+                    else None,
+                }
+            )
         for r in agg["references"]:
             if r["env"] != env:
                 continue
             if "normalised" not in r:
                 table.append({"env": env, "method": r["method"], "runs": 0, "error": r["error"]})
                 continue
-            table.append({"env": env, "method": r["method"], "runs": 1, "normalised": r["normalised"],
-                          "normalised_lo": r["normalised_ci95"][0], "normalised_hi": r["normalised_ci95"][1],
-                          "regret": r["regret"], "regret_lo": r["regret_ci95"][0], "regret_hi": r["regret_ci95"][1],
-                          "interval": "+- 1.96 SE over episodes"})
-    return {"table": table, "backend": agg["backend"], "eval_episodes": cfg.eval_episodes,
-            "eval_entropy": cfg.eval_entropy}
+            table.append(
+                {
+                    "env": env,
+                    "method": r["method"],
+                    "runs": 1,
+                    "normalised": r["normalised"],
+                    "normalised_lo": r["normalised_ci95"][0],
+                    "normalised_hi": r["normalised_ci95"][1],
+                    "regret": r["regret"],
+                    "regret_lo": r["regret_ci95"][0],
+                    "regret_hi": r["regret_ci95"][1],
+                    "interval": "+- 1.96 SE over episodes",
+                }
+            )
+    return {
+        "table": table,
+        "backend": agg["backend"],
+        "eval_episodes": cfg.eval_episodes,
+        "eval_entropy": cfg.eval_entropy,
+    }
 
 
 def run(cfg: Config) -> Result:
@@ -808,18 +1162,49 @@ def run(cfg: Config) -> Result:
 
     out = Path(cfg.out)
     if cfg.report_only:
-        rows, refs = finished(cells_of(cfg), out / "runs.jsonl"), finished(reference_cells(cfg), out / "references.jsonl")
+        rows, refs = (
+            finished(cells_of(cfg), out / "runs.jsonl"),
+            finished(reference_cells(cfg), out / "references.jsonl"),
+        )
     else:
-        rows = run_sweep(train_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor,
-                         max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="rl runs")
-        refs = run_sweep(reference_cell, reference_cells(cfg), out / "references.jsonl", executor=cfg.executor,
-                         max_workers=cfg.workers, address=cfg.address, progress=cfg.progress, desc="references")
-    agg = aggregate(rows, reps=cfg.bootstrap_reps) if rows else {"backend": "none (no runs)", "per_env": [],
-                                                                "linear": {}, "profiles": {},
-                                                                "probability_of_improvement": None}
+        rows = run_sweep(
+            train_cell,
+            cells_of(cfg),
+            out / "runs.jsonl",
+            executor=cfg.executor,
+            max_workers=cfg.workers,
+            address=cfg.address,
+            progress=cfg.progress,
+            desc="rl runs",
+        )
+        refs = run_sweep(
+            reference_cell,
+            reference_cells(cfg),
+            out / "references.jsonl",
+            executor=cfg.executor,
+            max_workers=cfg.workers,
+            address=cfg.address,
+            progress=cfg.progress,
+            desc="references",
+        )
+    agg = (
+        aggregate(rows, reps=cfg.bootstrap_reps)
+        if rows
+        else {
+            "backend": "none (no runs)",
+            "per_env": [],
+            "linear": {},
+            "profiles": {},
+            "probability_of_improvement": None,
+        }
+    )
     agg["references"] = reference_summary(refs)
-    agg["cells"] = {"runs_finished": len(rows), "runs_planned": len(cells_of(cfg)),
-                    "references_finished": len(refs), "references_planned": len(reference_cells(cfg))}
+    agg["cells"] = {
+        "runs_finished": len(rows),
+        "runs_planned": len(cells_of(cfg)),
+        "references_finished": len(refs),
+        "references_planned": len(reference_cells(cfg)),
+    }
     return Result(cfg, rows, refs, agg, _headline(cfg, agg, rows))
 
 
@@ -834,10 +1219,15 @@ def finished(cells: list, path) -> list[dict]:
 def _metadata(cfg: Config, command: str | None = None) -> dict:
     from baselines.results import run_metadata
 
-    return run_metadata(cfg, seeds={"training": list(range(cfg.seed, cfg.seed + cfg.seeds)),
-                                    "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
-                                    "expert_demonstrations": f"{cfg.seed} + e, e < {cfg.expert_demos}"},
-                        command=command)
+    return run_metadata(
+        cfg,
+        seeds={
+            "training": list(range(cfg.seed, cfg.seed + cfg.seeds)),
+            "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
+            "expert_demonstrations": f"{cfg.seed} + e, e < {cfg.expert_demos}",
+        },
+        command=command,
+    )
 
 
 def make_figures(result: Result, out) -> dict:
@@ -845,9 +1235,13 @@ def make_figures(result: Result, out) -> dict:
     out = Path(out)
     if not result.runs:
         return {}
-    return {"curves": plot_curves(result.runs, out / "curves.png", reps=min(result.config.bootstrap_reps, 500)),
-            "profiles": plot_profiles(result.aggregate, out / "profiles.png"),
-            "iqm": plot_iqm(result.aggregate, out / "iqm.png")}
+    return {
+        "curves": plot_curves(
+            result.runs, out / "curves.png", reps=min(result.config.bootstrap_reps, 500)
+        ),
+        "profiles": plot_profiles(result.aggregate, out / "profiles.png"),
+        "iqm": plot_iqm(result.aggregate, out / "iqm.png"),
+    }
 
 
 def write_files(result: Result, out) -> dict:
@@ -856,8 +1250,12 @@ def write_files(result: Result, out) -> dict:
 
     out = Path(out)
     meta = _metadata(result.config)
-    return {"runs_csv": write_csv(out / "runs.csv", run_rows(result.runs + result.references), meta),
-            "aggregate": write_json(out / "aggregate.json", {"headline": result.headline, **result.aggregate}, meta)}
+    return {
+        "runs_csv": write_csv(out / "runs.csv", run_rows(result.runs + result.references), meta),
+        "aggregate": write_json(
+            out / "aggregate.json", {"headline": result.headline, **result.aggregate}, meta
+        ),
+    }
 
 
 def _interval(v, lo, hi) -> str:
@@ -867,17 +1265,25 @@ def _interval(v, lo, hi) -> str:
 def headline(h: dict) -> str:
     """The results table as printed lines: IQM normalised score and regret per env and method,
     the reference rows beside them."""
-    lines = [f"{'env':22s} {'method':16s} {'runs':>4s}  {'IQM normalised [95% CI]':30s} {'IQM regret [95% CI]':30s}"]
+    lines = [
+        f"{'env':22s} {'method':16s} {'runs':>4s}  {'IQM normalised [95% CI]':30s} {'IQM regret [95% CI]':30s}"
+    ]
     for r in h["table"]:
         if "normalised" not in r:
-            lines.append(f"{r['env']:22s} {r['method']:16s} {r['runs']:>4}  not available: {r['error']}")
+            lines.append(
+                f"{r['env']:22s} {r['method']:16s} {r['runs']:>4}  not available: {r['error']}"
+            )
             continue
-        lines.append(f"{r['env']:22s} {r['method']:16s} {r['runs']:>4}  "
-                     f"{_interval(r['normalised'], r['normalised_lo'], r['normalised_hi']):30s} "
-                     f"{_interval(r['regret'], r['regret_lo'], r['regret_hi']):30s}")
-    lines.append(f"learned: IQM over training seeds, stratified bootstrap ({h['backend']}); references (Nash, "
-                 f"expert): one evaluation, +- 1.96 SE; {h['eval_episodes']} evaluation episodes, "
-                 f"SeedSequence({h['eval_entropy']})")
+        lines.append(
+            f"{r['env']:22s} {r['method']:16s} {r['runs']:>4}  "
+            f"{_interval(r['normalised'], r['normalised_lo'], r['normalised_hi']):30s} "
+            f"{_interval(r['regret'], r['regret_lo'], r['regret_hi']):30s}"
+        )
+    lines.append(
+        f"learned: IQM over training seeds, stratified bootstrap ({h['backend']}); references (Nash, "
+        f"expert): one evaluation, +- 1.96 SE; {h['eval_episodes']} evaluation episodes, "
+        f"SeedSequence({h['eval_entropy']})"
+    )
     return "\n".join(lines)
 
 

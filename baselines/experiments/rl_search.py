@@ -27,7 +27,19 @@ from baselines.config import ExperimentConfig, param
 from baselines.experiments.rl_benchmark import TUNED, summed_nash_gap
 from baselines.sweep import EXECUTORS
 
-__all__ = ["CANDIDATES", "REFINEMENTS", "STAGES", "CRITERIA", "STAGE_CRITERIA", "Config", "summary_table", "cells_of", "summarise", "run", "main"]
+__all__ = [
+    "CANDIDATES",
+    "REFINEMENTS",
+    "STAGES",
+    "CRITERIA",
+    "STAGE_CRITERIA",
+    "Config",
+    "summary_table",
+    "cells_of",
+    "summarise",
+    "run",
+    "main",
+]
 
 #: {algo: {candidate name: hyperparameter overrides of DEFAULT_HYPERPARAMETERS}}.
 CANDIDATES = {
@@ -45,7 +57,9 @@ CANDIDATES = {
     },
 }
 
-_STAGE1_PPO = TUNED["PPO"]  # stage 1's PPO winner (a test keeps TUNED equal to the committed search's)
+_STAGE1_PPO = TUNED[
+    "PPO"
+]  # stage 1's PPO winner (a test keeps TUNED equal to the committed search's)
 
 #: Stage 2 (``--stage 2``): variations of stage 1's PPO winner at the benchmark's budget.  At
 #: 250k steps the stage-1 winner's learning curves peak near 100-150k steps and then drift back
@@ -72,14 +86,29 @@ STAGES = {1: CANDIDATES, 2: REFINEMENTS}
 class Config(ExperimentConfig):
     """The search's settings (recorded in ``search.json``)."""
 
-    QUICK: ClassVar[dict] = dict(seeds=2, ppo_budget=256, sac_budget=128, n_copies=1, curve_points=1,
-                                 curve_episodes=5, executor="serial", algos=("PPO",))
+    QUICK: ClassVar[dict] = dict(
+        seeds=2,
+        ppo_budget=256,
+        sac_budget=128,
+        n_copies=1,
+        curve_points=1,
+        curve_episodes=5,
+        executor="serial",
+        algos=("PPO",),
+    )
     DESCRIPTION: ClassVar[str] = __doc__
 
-    out: str = param("results/rl_search", "output folder (runs.jsonl, search.json, search.md, models/)")
-    env: str = param("LinearGaussian", "env of the search", choices=("LinearGaussian", "RandomLQGame",
-                                                                     "IntersectionLinear"))
-    algos: tuple[str, ...] = param(("PPO", "SAC"), "algorithms (comma-separated)", choices=("PPO", "SAC"))
+    out: str = param(
+        "results/rl_search", "output folder (runs.jsonl, search.json, search.md, models/)"
+    )
+    env: str = param(
+        "LinearGaussian",
+        "env of the search",
+        choices=("LinearGaussian", "RandomLQGame", "IntersectionLinear"),
+    )
+    algos: tuple[str, ...] = param(
+        ("PPO", "SAC"), "algorithms (comma-separated)", choices=("PPO", "SAC")
+    )
     seed: int = param(100, "first training seed of the search (the benchmark's are 0..4)", min=0)
     seeds: int = param(2, "training seeds per candidate", min=1)
     ppo_budget: int = param(100_000, "PPO: env steps per run", min=1)
@@ -90,8 +119,12 @@ class Config(ExperimentConfig):
     curve_episodes: int = param(20, "episodes per evaluation during training", min=1)
     executor: str = param("process", "sweep executor", choices=EXECUTORS)
     workers: int = param(2, "cells at once", min=1)
-    stage: int = param(1, "1: the candidate settings (CANDIDATES); 2: variations of stage 1's PPO winner "
-                          "(REFINEMENTS), meant for the benchmark's budget", choices=(1, 2))
+    stage: int = param(
+        1,
+        "1: the candidate settings (CANDIDATES); 2: variations of stage 1's PPO winner "
+        "(REFINEMENTS), meant for the benchmark's budget",
+        choices=(1, 2),
+    )
 
     @property
     def candidates(self) -> dict:
@@ -102,11 +135,26 @@ def _benchmark_config(cfg: Config, algo: str, overrides: dict):
     from baselines.experiments import rl_benchmark as rb
 
     hyper = rb.override_entries({algo: overrides})
-    return rb.Config(envs=(cfg.env,), algos=(algo,), sharing=("shared",), seed=cfg.seed, seeds=max(2, cfg.seeds),
-                     ppo_budget=cfg.ppo_budget, sac_budget=cfg.sac_budget, sac_envs=(cfg.env,),
-                     n_copies=cfg.n_copies, hyperparameters=hyper, eval_episodes=cfg.eval_episodes,
-                     curve_points=cfg.curve_points, curve_episodes=cfg.curve_episodes, br_budget=0,
-                     references=False, out=str(Path(cfg.out)), executor=cfg.executor, workers=cfg.workers)
+    return rb.Config(
+        envs=(cfg.env,),
+        algos=(algo,),
+        sharing=("shared",),
+        seed=cfg.seed,
+        seeds=max(2, cfg.seeds),
+        ppo_budget=cfg.ppo_budget,
+        sac_budget=cfg.sac_budget,
+        sac_envs=(cfg.env,),
+        n_copies=cfg.n_copies,
+        hyperparameters=hyper,
+        eval_episodes=cfg.eval_episodes,
+        curve_points=cfg.curve_points,
+        curve_episodes=cfg.curve_episodes,
+        br_budget=0,
+        references=False,
+        out=str(Path(cfg.out)),
+        executor=cfg.executor,
+        workers=cfg.workers,
+    )
 
 
 def cells_of(cfg: Config) -> list[dict]:
@@ -165,47 +213,88 @@ def summarise(rows: list, candidates: dict | None = None, criterion: str = "regr
                 continue
             reg = [r["score"]["regret_total"] for r in mine]
             nor = [r["score"]["normalised_total"] for r in mine]
-            gap = [float("nan") if g is None else g for g in (summed_nash_gap(r["score"]) for r in mine)]
-            row = {"algo": algo, "candidate": name, "hyperparameters": candidates[algo][name],
-                   "seeds": [r["seed"] for r in mine], "budget": mine[0]["budget"], "regret": reg,
-                   "nash_gap": gap, "normalised": nor, "iqm_regret": iqm(reg), "iqm_nash_gap": iqm(gap),
-                   "iqm_normalised": iqm(nor),
-                   "env_steps_per_s": float(np.median([r["env_steps_per_s"] for r in mine]))}
+            gap = [
+                float("nan") if g is None else g
+                for g in (summed_nash_gap(r["score"]) for r in mine)
+            ]
+            row = {
+                "algo": algo,
+                "candidate": name,
+                "hyperparameters": candidates[algo][name],
+                "seeds": [r["seed"] for r in mine],
+                "budget": mine[0]["budget"],
+                "regret": reg,
+                "nash_gap": gap,
+                "normalised": nor,
+                "iqm_regret": iqm(reg),
+                "iqm_nash_gap": iqm(gap),
+                "iqm_normalised": iqm(nor),
+                "env_steps_per_s": float(np.median([r["env_steps_per_s"] for r in mine])),
+            }
             table.append(row)
             if best is None or row[key] < best[key]:
                 best = row
         if best is not None:
-            winners[algo] = {"candidate": best["candidate"], "hyperparameters": best["hyperparameters"]}
+            winners[algo] = {
+                "candidate": best["candidate"],
+                "hyperparameters": best["hyperparameters"],
+            }
     return {"criterion": criterion, "candidates": table, "winners": winners}
 
 
-CRITERION_TEXT = {"regret": "the summed relative regret",
-                  "nash_gap": "the exact Nash gap of the affine fit (summed, relative to |J_Nash|)"}
+CRITERION_TEXT = {
+    "regret": "the summed relative regret",
+    "nash_gap": "the exact Nash gap of the affine fit (summed, relative to |J_Nash|)",
+}
 
 
 def summary_table(summary: dict) -> tuple[str, list[str], list[list[str]]]:
     """(caption, header, rows) of a summary's table; the winners in bold."""
     criterion = summary.get("criterion", "regret")
-    header = ["algo", "candidate", "overrides", "env steps", "IQM regret", "per seed", "IQM Nash gap",
-              "per seed", "IQM normalised", "env-steps/s"]
+    header = [
+        "algo",
+        "candidate",
+        "overrides",
+        "env steps",
+        "IQM regret",
+        "per seed",
+        "IQM Nash gap",
+        "per seed",
+        "IQM normalised",
+        "env-steps/s",
+    ]
     rows = []
     for r in summary["candidates"]:
         win = summary["winners"][r["algo"]]["candidate"] == r["candidate"]
         over = ", ".join(f"{k}={v}" for k, v in r["hyperparameters"].items()) or "(our defaults)"
         gap = r.get("nash_gap")
-        rows.append([r["algo"], f"**{r['candidate']}**" if win else r["candidate"], over, f"{r['budget']:,}",
-                     f"{r['iqm_regret']:.3f}", ", ".join(f"{v:.3f}" for v in r["regret"]),
-                     "-" if gap is None else f"{r['iqm_nash_gap']:.3f}",
-                     "-" if gap is None else ", ".join(f"{v:.3f}" for v in gap),
-                     f"{r['iqm_normalised']:.4f}", f"{r['env_steps_per_s']:.0f}"])
+        rows.append(
+            [
+                r["algo"],
+                f"**{r['candidate']}**" if win else r["candidate"],
+                over,
+                f"{r['budget']:,}",
+                f"{r['iqm_regret']:.3f}",
+                ", ".join(f"{v:.3f}" for v in r["regret"]),
+                "-" if gap is None else f"{r['iqm_nash_gap']:.3f}",
+                "-" if gap is None else ", ".join(f"{v:.3f}" for v in gap),
+                f"{r['iqm_normalised']:.4f}",
+                f"{r['env_steps_per_s']:.0f}",
+            ]
+        )
     caption = f"Winner per algorithm (bold): the lowest IQM of {CRITERION_TEXT[criterion]}."
     return caption, header, rows
 
 
 def markdown(summary: dict, env: str) -> str:
     caption, header, rows = summary_table(summary)
-    lines = [f"Hyperparameter search on {env} (parameter-shared; training seeds disjoint from the benchmark's). "
-             + caption, "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines = [
+        f"Hyperparameter search on {env} (parameter-shared; training seeds disjoint from the benchmark's). "
+        + caption,
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
@@ -217,13 +306,27 @@ def run(cfg: Config) -> dict:
     from ilqg_envs.core.io import atomic_write_bytes
 
     out = Path(cfg.out)
-    rows = run_sweep(search_cell, cells_of(cfg), out / "runs.jsonl", executor=cfg.executor,
-                     max_workers=cfg.workers, progress=cfg.progress, desc="search runs")
+    rows = run_sweep(
+        search_cell,
+        cells_of(cfg),
+        out / "runs.jsonl",
+        executor=cfg.executor,
+        max_workers=cfg.workers,
+        progress=cfg.progress,
+        desc="search runs",
+    )
     summary = summarise(rows, cfg.candidates, STAGE_CRITERIA[cfg.stage])
     meta = run_metadata(cfg, seeds={"training": list(range(cfg.seed, cfg.seed + cfg.seeds))})
-    headline = [{"algo": c["algo"], "candidate": c["candidate"], "iqm_regret": c["iqm_regret"],
-                 "iqm_normalised": c["iqm_normalised"],
-                 "chosen": summary["winners"][c["algo"]]["candidate"] == c["candidate"]} for c in summary["candidates"]]
+    headline = [
+        {
+            "algo": c["algo"],
+            "candidate": c["candidate"],
+            "iqm_regret": c["iqm_regret"],
+            "iqm_normalised": c["iqm_normalised"],
+            "chosen": summary["winners"][c["algo"]]["candidate"] == c["candidate"],
+        }
+        for c in summary["candidates"]
+    ]
     write_json(out / "search.json", {"headline": headline, **summary, "rows": rows}, meta)
     atomic_write_bytes(out / "search.md", markdown(summary, cfg.env).encode())
     return summary

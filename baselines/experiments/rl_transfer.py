@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 from typing import ClassVar
 
@@ -49,8 +49,19 @@ from baselines.config import ExperimentConfig, param
 from baselines.sweep import EXECUTORS
 from ilqg_envs.errors import ConfigError
 
-__all__ = ["LINEAR_WORLDS", "SURFACE_ENVS", "STRATEGY_METHODS", "Config", "learned_runs", "cells_of",
-           "world_cell", "aggregate", "run", "plot", "main"]
+__all__ = [
+    "LINEAR_WORLDS",
+    "SURFACE_ENVS",
+    "STRATEGY_METHODS",
+    "Config",
+    "learned_runs",
+    "cells_of",
+    "world_cell",
+    "aggregate",
+    "run",
+    "plot",
+    "main",
+]
 
 LINEAR_WORLDS = ("LinearGaussian", "RandomLQGame", "IntersectionLinear")
 SURFACE_ENVS = ("UnicycleRobots",)
@@ -61,20 +72,34 @@ STRATEGY_METHODS = ("equilibrium", "expert_transfer", "expert_fixed")
 class Config(ExperimentConfig):
     """The transfer evaluation's settings (recorded in every result file)."""
 
-    QUICK: ClassVar[dict] = dict(epsilons=(0.1,), draws=2, expert_demos=20, executor="serial",
-                                 envs=("LinearGaussian",), bootstrap_reps=200)
+    QUICK: ClassVar[dict] = dict(
+        epsilons=(0.1,),
+        draws=2,
+        expert_demos=20,
+        executor="serial",
+        envs=("LinearGaussian",),
+        bootstrap_reps=200,
+    )
     DESCRIPTION: ClassVar[str] = __doc__
 
-    source: str = param("docs/rl-benchmark/full", "output folder of rl_benchmark (its runs.jsonl and models/)")
-    out: str = param("results/rl_transfer", "output folder (worlds.jsonl, transfer.csv, transfer.json, figure)")
-    envs: tuple[str, ...] = param(LINEAR_WORLDS + SURFACE_ENVS, "envs (comma-separated)",
-                                  choices=LINEAR_WORLDS + SURFACE_ENVS)
-    epsilons: tuple[float, ...] = param((0.05, 0.2), "perturbation sizes of the linear worlds "
-                                                                  "(epsilon 0 is always added)", min=0.0)
+    source: str = param(
+        "docs/rl-benchmark/full", "output folder of rl_benchmark (its runs.jsonl and models/)"
+    )
+    out: str = param(
+        "results/rl_transfer", "output folder (worlds.jsonl, transfer.csv, transfer.json, figure)"
+    )
+    envs: tuple[str, ...] = param(
+        LINEAR_WORLDS + SURFACE_ENVS, "envs (comma-separated)", choices=LINEAR_WORLDS + SURFACE_ENVS
+    )
+    epsilons: tuple[float, ...] = param(
+        (0.05, 0.2), "perturbation sizes of the linear worlds (epsilon 0 is always added)", min=0.0
+    )
     draws: int = param(5, "perturbation seeds per epsilon", min=1)
     eval_episodes: int = param(100, "Monte Carlo episodes per evaluation (at least 100)", min=100)
     eval_entropy: int = param(20_261_215, "SeedSequence entropy of the evaluation seeds", min=0)
-    expert_demos: int = param(200, "demonstration episodes of the expert on the nominal world", min=2)
+    expert_demos: int = param(
+        200, "demonstration episodes of the expert on the nominal world", min=2
+    )
     demo_seed: int = param(0, "the expert's demonstration seed (reset seeds demo_seed + e)", min=0)
     executor: str = param("process", "sweep executor", choices=EXECUTORS)
     workers: int = param(2, "worlds at once", min=1)
@@ -87,13 +112,21 @@ def learned_runs(source) -> list[dict]:
 
     path = Path(source) / "runs.jsonl"
     if not path.is_file():
-        raise ConfigError(f"source: expected an rl_benchmark output folder with runs.jsonl, found {str(source)!r} "
-                          "(run `ilqg reproduce rl-benchmark` or `python -m baselines.experiments.rl_benchmark` first)")
+        raise ConfigError(
+            f"source: expected an rl_benchmark output folder with runs.jsonl, found {str(source)!r} "
+            "(run `ilqg reproduce rl-benchmark` or `python -m baselines.experiments.rl_benchmark` first)"
+        )
     out = []
     for row in load_rows(path).values():
         r = row["result"]
-        out.append({"env": r["env"], "method": f"{r['algo']}-{r['sharing']}", "seed": int(r["seed"]),
-                    "models": list(r["models"])})
+        out.append(
+            {
+                "env": r["env"],
+                "method": f"{r['algo']}-{r['sharing']}",
+                "seed": int(r["seed"]),
+                "models": list(r["models"]),
+            }
+        )
     return sorted(out, key=lambda r: (r["env"], r["method"], r["seed"]))
 
 
@@ -103,8 +136,11 @@ def _worlds(cfg: Config, env: str) -> list[dict]:
 
         return [{"world": "surface", "surface": s, "epsilon": None, "draw": 0} for s in SURFACES]
     eps = sorted(set((0.0,) + tuple(float(e) for e in cfg.epsilons)))
-    return [{"world": "dynamics", "surface": None, "epsilon": e, "draw": d}
-            for e in eps for d in (range(cfg.draws) if e > 0 else [0])]
+    return [
+        {"world": "dynamics", "surface": None, "epsilon": e, "draw": d}
+        for e in eps
+        for d in (range(cfg.draws) if e > 0 else [0])
+    ]
 
 
 def cells_of(cfg: Config, runs: list | None = None) -> list[dict]:
@@ -115,19 +151,29 @@ def cells_of(cfg: Config, runs: list | None = None) -> list[dict]:
     for env in cfg.envs:
         mine = [r for r in runs if r["env"] == env]
         for w in _worlds(cfg, env):
-            cells.append({"env": env, **w, "runs": mine, "eval_episodes": cfg.eval_episodes,
-                          "eval_entropy": cfg.eval_entropy, "expert_demos": cfg.expert_demos,
-                          "demo_seed": cfg.demo_seed})
+            cells.append(
+                {
+                    "env": env,
+                    **w,
+                    "runs": mine,
+                    "eval_episodes": cfg.eval_episodes,
+                    "eval_entropy": cfg.eval_entropy,
+                    "expert_demos": cfg.expert_demos,
+                    "demo_seed": cfg.demo_seed,
+                }
+            )
     return cells
 
 
-@lru_cache(maxsize=None)
+@cache
 def _expert(env: str, demos: int, seed: int):
     """The inverse-LQG expert of an env's nominal world (one per process and env)."""
-    from baselines.expert import InverseLQGExpert
     from baselines.experiments.rl_benchmark import env_factory
+    from baselines.expert import InverseLQGExpert
 
-    return InverseLQGExpert.from_demonstrations(env_factory(env)(), n_episodes=demos, seed=seed, require_success=False)
+    return InverseLQGExpert.from_demonstrations(
+        env_factory(env)(), n_episodes=demos, seed=seed, require_success=False
+    )
 
 
 def _world_env(cell: dict):
@@ -167,30 +213,53 @@ def world_cell(cell: dict) -> dict:
     rows = []
 
     def add(method, seed, score, error=""):
-        rows.append({**world, "method": method, "seed": seed, "error": error,
-                     "normalised": None if score is None else float(score.normalised_total),
-                     "regret": None if score is None else float(score.regret_total),
-                     "return": None if score is None else float(score.return_total),
-                     "return_se": None if score is None else float(score.return_total_se)})
+        rows.append(
+            {
+                **world,
+                "method": method,
+                "seed": seed,
+                "error": error,
+                "normalised": None if score is None else float(score.normalised_total),
+                "regret": None if score is None else float(score.regret_total),
+                "return": None if score is None else float(score.return_total),
+                "return_se": None if score is None else float(score.return_total_se),
+            }
+        )
 
     expert = _expert(cell["env"], int(cell["expert_demos"]), int(cell["demo_seed"]))
-    strategies = {"equilibrium": lambda: equilibrium_strategy(view.game),
-                  "expert_transfer": lambda: expert.transfer(env).strategy,
-                  "expert_fixed": lambda: expert.strategy}
+    strategies = {
+        "equilibrium": lambda: equilibrium_strategy(view.game),
+        "expert_transfer": lambda: expert.transfer(env).strategy,
+        "expert_fixed": lambda: expert.strategy,
+    }
     for method, make in strategies.items():
         try:
             st = make()
         except (SolverError, InfeasibleConstraintsError) as e:
             add(method, None, None, f"{type(e).__name__}: {e}")
             continue
-        score = (exact_scores(view.game, st, name=method) if linear else
-                 score_policy(env, StrategyPolicy(view, st), name=method, n_episodes=n_ep, entropy=entropy,
-                              fit_affine=False))
+        score = (
+            exact_scores(view.game, st, name=method)
+            if linear
+            else score_policy(
+                env,
+                StrategyPolicy(view, st),
+                name=method,
+                n_episodes=n_ep,
+                entropy=entropy,
+                fit_affine=False,
+            )
+        )
         add(method, None, score)
     for run in cell["runs"]:
         policy = _learned_policy(tuple(run["models"]))
-        add(run["method"], run["seed"], score_policy(env, policy, name=run["method"], n_episodes=n_ep,
-                                                     entropy=entropy, fit_affine=False))
+        add(
+            run["method"],
+            run["seed"],
+            score_policy(
+                env, policy, name=run["method"], n_episodes=n_ep, entropy=entropy, fit_affine=False
+            ),
+        )
     return {"world": world, "rows": rows}
 
 
@@ -203,7 +272,12 @@ def aggregate(rows: list, reps: int = 2000) -> list[dict]:
     for r in rows:
         if r["normalised"] is None:
             continue
-        key = (r["env"], r["world"], r["surface"] if r["world"] == "surface" else r["epsilon"], r["method"])
+        key = (
+            r["env"],
+            r["world"],
+            r["surface"] if r["world"] == "surface" else r["epsilon"],
+            r["method"],
+        )
         groups.setdefault(key, []).append(r)
     out = []
     for (env, kind, where, method), rs in groups.items():
@@ -211,10 +285,21 @@ def aggregate(rows: list, reps: int = 2000) -> list[dict]:
         g = np.array([r["regret"] for r in rs])
         lo, hi = stratified_bootstrap_ci(n, reps=reps)
         glo, ghi = stratified_bootstrap_ci(g, reps=reps)
-        out.append({"env": env, "world": kind, "where": where, "method": method, "samples": len(rs),
-                    "draws": len({r["draw"] for r in rs}), "seeds": len({r["seed"] for r in rs}),
-                    "iqm_normalised": iqm(n), "normalised_ci95": [lo, hi], "iqm_regret": iqm(g),
-                    "regret_ci95": [glo, ghi]})
+        out.append(
+            {
+                "env": env,
+                "world": kind,
+                "where": where,
+                "method": method,
+                "samples": len(rs),
+                "draws": len({r["draw"] for r in rs}),
+                "seeds": len({r["seed"] for r in rs}),
+                "iqm_normalised": iqm(n),
+                "normalised_ci95": [lo, hi],
+                "iqm_regret": iqm(g),
+                "regret_ci95": [glo, ghi],
+            }
+        )
     return sorted(out, key=lambda a: (a["env"], a["method"], str(a["where"])))
 
 
@@ -226,18 +311,48 @@ def run(cfg: Config) -> dict:
     out = Path(cfg.out)
     runs = learned_runs(cfg.source)
     cells = cells_of(cfg, runs)
-    results = run_sweep(world_cell, cells, out / "worlds.jsonl", executor=cfg.executor, max_workers=cfg.workers,
-                        progress=cfg.progress, desc="transfer worlds")
+    results = run_sweep(
+        world_cell,
+        cells,
+        out / "worlds.jsonl",
+        executor=cfg.executor,
+        max_workers=cfg.workers,
+        progress=cfg.progress,
+        desc="transfer worlds",
+    )
     rows = [r for res in results for r in res["rows"]]
     agg = aggregate(rows, reps=cfg.bootstrap_reps)
-    meta = run_metadata(cfg, seeds={"perturbations": f"DynamicsPerturbation(seed=draw), draw < {cfg.draws}",
-                                    "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
-                                    "training": sorted({r['seed'] for r in runs})})
-    files = {"csv": write_csv(out / "transfer.csv", rows, meta),
-             "json": write_json(out / "transfer.json", {"headline": [
-                 {"env": a["env"], "where": a["where"], "method": a["method"], "samples": a["samples"],
-                  "iqm_normalised": a["iqm_normalised"], "ci95_lo": a["normalised_ci95"][0],
-                  "ci95_hi": a["normalised_ci95"][1]} for a in agg], "aggregate": agg, "source": str(cfg.source)}, meta)}
+    meta = run_metadata(
+        cfg,
+        seeds={
+            "perturbations": f"DynamicsPerturbation(seed=draw), draw < {cfg.draws}",
+            "evaluation": f"SeedSequence({cfg.eval_entropy}), {cfg.eval_episodes} children",
+            "training": sorted({r["seed"] for r in runs}),
+        },
+    )
+    files = {
+        "csv": write_csv(out / "transfer.csv", rows, meta),
+        "json": write_json(
+            out / "transfer.json",
+            {
+                "headline": [
+                    {
+                        "env": a["env"],
+                        "where": a["where"],
+                        "method": a["method"],
+                        "samples": a["samples"],
+                        "iqm_normalised": a["iqm_normalised"],
+                        "ci95_lo": a["normalised_ci95"][0],
+                        "ci95_hi": a["normalised_ci95"][1],
+                    }
+                    for a in agg
+                ],
+                "aggregate": agg,
+                "source": str(cfg.source),
+            },
+            meta,
+        ),
+    }
     files["figure"] = plot(agg, out / "transfer_scores.png")
     return {"aggregate": agg, "rows": rows, "files": {k: str(v) for k, v in files.items()}}
 
@@ -251,7 +366,9 @@ def plot(agg: list, path) -> Path:
     envs = list(dict.fromkeys(a["env"] for a in agg))
     every = list(dict.fromkeys(a["method"] for a in agg))
     color = {m: f"C{k % 10}" for k, m in enumerate(every)}  # one colour per method in every panel
-    fig, axes = plt.subplots(1, max(1, len(envs)), figsize=(4.6 * max(1, len(envs)), 3.8), squeeze=False)
+    fig, axes = plt.subplots(
+        1, max(1, len(envs)), figsize=(4.6 * max(1, len(envs)), 3.8), squeeze=False
+    )
     for ax, env in zip(axes[0], envs):
         mine = [a for a in agg if a["env"] == env]
         methods = list(dict.fromkeys(a["method"] for a in mine))
@@ -262,8 +379,16 @@ def plot(agg: list, path) -> Path:
                 pts = {a["where"]: a for a in mine if a["method"] == m}
                 xs = [j + k * width for j, w in enumerate(wheres) if w in pts]
                 ys = [pts[w]["iqm_normalised"] for w in wheres if w in pts]
-                err = np.array([[pts[w]["iqm_normalised"] - pts[w]["normalised_ci95"][0],
-                                 pts[w]["normalised_ci95"][1] - pts[w]["iqm_normalised"]] for w in wheres if w in pts]).T
+                err = np.array(
+                    [
+                        [
+                            pts[w]["iqm_normalised"] - pts[w]["normalised_ci95"][0],
+                            pts[w]["normalised_ci95"][1] - pts[w]["iqm_normalised"],
+                        ]
+                        for w in wheres
+                        if w in pts
+                    ]
+                ).T
                 ax.bar(xs, ys, width, yerr=err, label=m, capsize=2, color=color[m])
             ax.set_xticks([j + 0.4 - width / 2 for j in range(len(wheres))], wheres, rotation=20)
             ax.set_xlabel("floor surface")
@@ -273,8 +398,13 @@ def plot(agg: list, path) -> Path:
                 pts = sorted((a for a in mine if a["method"] == m), key=lambda a: a["where"])
                 x = [a["where"] for a in pts]
                 ax.plot(x, [a["iqm_normalised"] for a in pts], marker="o", label=m, color=color[m])
-                ax.fill_between(x, [a["normalised_ci95"][0] for a in pts], [a["normalised_ci95"][1] for a in pts],
-                                alpha=0.2, color=color[m])
+                ax.fill_between(
+                    x,
+                    [a["normalised_ci95"][0] for a in pts],
+                    [a["normalised_ci95"][1] for a in pts],
+                    alpha=0.2,
+                    color=color[m],
+                )
             ax.set_xlabel("perturbation size epsilon")
         ax.set_title(env)
         ax.set_ylabel("normalised score (world's Nash = 1)")
@@ -288,8 +418,10 @@ def main(argv=None) -> dict:
     res = run(cfg)
     for a in res["aggregate"]:
         lo, hi = a["normalised_ci95"]
-        print(f"{a['env']:20s} {str(a['where']):10s} {a['method']:18s} n={a['samples']:3d}  "
-              f"IQM normalised {a['iqm_normalised']:8.4f} [{lo:.4f}, {hi:.4f}]")
+        print(
+            f"{a['env']:20s} {str(a['where']):10s} {a['method']:18s} n={a['samples']:3d}  "
+            f"IQM normalised {a['iqm_normalised']:8.4f} [{lo:.4f}, {hi:.4f}]"
+        )
     print(json.dumps(res["files"]))
     return res
 

@@ -26,8 +26,14 @@ from .lcp import infeasible_rows, solve_lcp
 from .lqr import lqr_affine
 from .validation import check_game_strategy
 
-__all__ = ["others_fixed", "best_response_costs", "constrained_best_response_costs", "nash_gap",
-           "BEST_RESPONSE_CLARABEL", "FIT_TOL"]
+__all__ = [
+    "others_fixed",
+    "best_response_costs",
+    "constrained_best_response_costs",
+    "nash_gap",
+    "BEST_RESPONSE_CLARABEL",
+    "FIT_TOL",
+]
 
 
 def others_fixed(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, i: int):
@@ -39,7 +45,9 @@ def others_fixed(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, i: 
     others = np.ones(dynamics.B_all.shape[-1], dtype=bool)
     others[strategy.input_slices[i]] = False
     Bo = dynamics.B_all[..., others]
-    return dynamics.A - Bo @ strategy.K_all[:, others], -np.einsum("tnm,tm->tn", Bo, strategy.alpha_all[:, others])
+    return dynamics.A - Bo @ strategy.K_all[:, others], -np.einsum(
+        "tnm,tm->tn", Bo, strategy.alpha_all[:, others]
+    )
 
 
 def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
@@ -51,7 +59,9 @@ def best_response_costs(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
     out = np.empty(game.n_players)
     for i in range(game.n_players):
         A_i, drift = others_fixed(dyn, strategy, i)
-        out[i] = lqr_affine(A_i, dyn.B[i], costs.Q[i], costs.l[i], costs.R[i], dyn.W, dyn.mu0, dyn.Sigma0, drift)[2]
+        out[i] = lqr_affine(
+            A_i, dyn.B[i], costs.Q[i], costs.l[i], costs.R[i], dyn.W, dyn.mu0, dyn.Sigma0, drift
+        )[2]
     return out
 
 
@@ -66,8 +76,6 @@ def nash_gap(game: LQGame, strategy: AffineStrategy) -> np.ndarray:
     if game.is_constrained:
         return expected_costs(game, strategy) - constrained_best_response_costs(game, strategy)
     return expected_costs(game, strategy) - best_response_costs(game, strategy)
-
-
 
 
 def _condensed_mean(A, drift, B, mu0):
@@ -92,11 +100,14 @@ FIT_TOL = 1e-6
 
 #: Clarabel settings of the best-response QPs: tight, because the Nash gap is a small difference
 #: of two costs (with Clarabel's defaults the gap at an exact GNE is off by ~1e-7 relative).
-BEST_RESPONSE_CLARABEL = dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10)
+BEST_RESPONSE_CLARABEL = dict(
+    tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10
+)
 
 
-def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solver: str = "CLARABEL",
-                                    **solver_options) -> np.ndarray:
+def constrained_best_response_costs(
+    game: LQGame, strategy: AffineStrategy, solver: str = "CLARABEL", **solver_options
+) -> np.ndarray:
     """(N,) each player's least expected cost over its own affine policy, the others fixed,
     subject to the shared constraints on the expected state.
 
@@ -153,18 +164,24 @@ def constrained_best_response_costs(game: LQGame, strategy: AffineStrategy, solv
             bcon = np.where((own > bcon) & (own <= bcon + slack), own, bcon)
         try:
             value = _convex_qp_value(H, f, Acon, bcon)
-            if value is None:  # the exact route did not certify a solution: an interior-point solve, polished
+            if (
+                value is None
+            ):  # the exact route did not certify a solution: an interior-point solve, polished
                 value = _cvxpy_qp_value(H, f, Acon, bcon, i, solver, solver_options)
             if Acon is not None and np.all(Acon @ v0 <= bcon):
                 stay = float(v0 @ H @ v0 + f @ v0)
                 if value > stay + 1e-9 * (1.0 + abs(stay)):
-                    raise SolverError(f"constrained_best_response_costs: player {i}: the QP returned {value:.6g}, "
-                                      f"worse than the feasible current inputs ({stay:.6g})")
+                    raise SolverError(
+                        f"constrained_best_response_costs: player {i}: the QP returned {value:.6g}, "
+                        f"worse than the feasible current inputs ({stay:.6g})"
+                    )
         except InfeasibleConstraintsError:
             rows = infeasible_rows(Acon, bcon, nonneg=False)
             raise InfeasibleConstraintsError(
                 f"constrained_best_response_costs: player {i} cannot meet the shared constraints with "
-                f"the other players' strategies fixed; rows {rows} cannot hold together", rows) from None
+                f"the other players' strategies fixed; rows {rows} cannot hold together",
+                rows,
+            ) from None
         out[i] = value + c0 + cov
     return out
 
@@ -213,7 +230,9 @@ def _cvxpy_qp_value(H, f, A, b, i, solver, solver_options) -> float:
     if status in ("infeasible", "infeasible_inaccurate"):
         raise InfeasibleConstraintsError("infeasible", None)
     if status not in ("optimal", "optimal_inaccurate"):
-        raise SolverError(f"constrained_best_response_costs: player {i}: QP status {status!r} (solver {solver})")
+        raise SolverError(
+            f"constrained_best_response_costs: player {i}: QP status {status!r} (solver {solver})"
+        )
     return _polished_value(H, f, A, b, np.asarray(v.value))
 
 
@@ -225,7 +244,11 @@ def _solve_with_fallback(prob, solver, solver_options) -> str:
     """
     import cvxpy as cp
 
-    attempts = [dict(solver_options)] if solver_options or solver != "CLARABEL" else [dict(BEST_RESPONSE_CLARABEL), {}]
+    attempts = (
+        [dict(solver_options)]
+        if solver_options or solver != "CLARABEL"
+        else [dict(BEST_RESPONSE_CLARABEL), {}]
+    )
     status = "solver_error"
     for opts in attempts:
         try:
@@ -246,6 +269,7 @@ def _polished_value(H, f, A, b, v) -> float:
     Solves the KKT system [2H A_a'; A_a 0] [v; mu] = [-f; b_a] of the rows active at ``v``; the
     refined point is used when it is feasible with mu >= 0 (then it is the exact optimum).
     """
+
     def obj(x):
         return float(x @ H @ x + f @ x)
 

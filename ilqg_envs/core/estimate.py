@@ -28,20 +28,25 @@ __all__ = ["estimate_strategy", "identify_from_demonstrations", "sample_demonstr
 def _check_demos(states, inputs):
     X = as_float(states, "states")
     if X.ndim != 3 or X.shape[1] < 2:
-        raise GameDimensionError(f"states: expected shape (n_traj, T+1, n) with T >= 1, found {X.shape}")
+        raise GameDimensionError(
+            f"states: expected shape (n_traj, T+1, n) with T >= 1, found {X.shape}"
+        )
     n_traj, T1, n = X.shape
     if isinstance(inputs, np.ndarray) and inputs.ndim == 3:
         inputs = [inputs]
     try:
         U = [as_float(u, f"inputs[{i}]") for i, u in enumerate(inputs)]
     except TypeError:
-        raise GameDimensionError(f"inputs: expected a sequence of (n_traj, T, m_i) arrays, found "
-                                 f"{type(inputs).__name__}") from None
+        raise GameDimensionError(
+            f"inputs: expected a sequence of (n_traj, T, m_i) arrays, found {type(inputs).__name__}"
+        ) from None
     if not U:
         raise GameDimensionError("inputs: expected at least one player, found an empty sequence")
     for i, u in enumerate(U):
         if u.ndim != 3 or u.shape[:2] != (n_traj, T1 - 1) or u.shape[2] < 1:
-            raise GameDimensionError(f"inputs[{i}]: expected shape ({n_traj}, {T1 - 1}, m_{i}), found {u.shape}")
+            raise GameDimensionError(
+                f"inputs[{i}]: expected shape ({n_traj}, {T1 - 1}, m_{i}), found {u.shape}"
+            )
     return X, U
 
 
@@ -69,7 +74,8 @@ def estimate_strategy(states, inputs, rcond: float | None = None) -> AffineStrat
     if n_traj < n + 1:
         raise InsufficientDataError(
             f"estimate_strategy: {n_traj} trajectories cannot determine an affine policy in n = {n} states "
-            f"at t = 0..{T - 1}: expected at least n + 1 = {n + 1}")
+            f"at t = 0..{T - 1}: expected at least n + 1 = {n + 1}"
+        )
     U_all = np.concatenate(U, axis=2)  # (n_traj, T, M)
     M = U_all.shape[2]
     K = np.empty((T, M, n))
@@ -82,16 +88,20 @@ def estimate_strategy(states, inputs, rcond: float | None = None) -> AffineStrat
             raise InsufficientDataError(
                 f"estimate_strategy: the regressor [x_t, 1] is rank deficient at t = {t} (rank {rank} < "
                 f"n + 1 = {n + 1}; smallest singular value {sv[-1]:.3g}): the states at t = {t} do not "
-                "spread over every direction (e.g. a deterministic x_0), so K_t is not determined")
+                "spread over every direction (e.g. a deterministic x_0), so K_t is not determined"
+            )
         K[t] = -coef[:n].T
         alpha[t] = -coef[n]
     offs = np.concatenate([[0], np.cumsum([u.shape[2] for u in U])]).astype(int)
-    return AffineStrategy([K[:, offs[i]:offs[i + 1]] for i in range(len(U))],
-                          [alpha[:, offs[i]:offs[i + 1]] for i in range(len(U))])
+    return AffineStrategy(
+        [K[:, offs[i] : offs[i + 1]] for i in range(len(U))],
+        [alpha[:, offs[i] : offs[i + 1]] for i in range(len(U))],
+    )
 
 
-def sample_demonstrations(game: LQGame, strategy: AffineStrategy, n_traj: int, input_noise: float = 0.0,
-                          seed=0) -> tuple[np.ndarray, list]:
+def sample_demonstrations(
+    game: LQGame, strategy: AffineStrategy, n_traj: int, input_noise: float = 0.0, seed=0
+) -> tuple[np.ndarray, list]:
     """Demonstrations of ``strategy`` in ``game``: exact rollouts, with optional noise on the recorded inputs.
 
     Args:
@@ -110,12 +120,21 @@ def sample_demonstrations(game: LQGame, strategy: AffineStrategy, n_traj: int, i
         raise InvalidGameError(f"input_noise: expected a finite number >= 0, found {input_noise!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     roll = simulate(game, strategy, n_traj, seed=rng)
-    inputs = [u + input_noise * rng.standard_normal(u.shape) for u in roll.inputs] if input_noise > 0 else list(roll.inputs)
+    inputs = (
+        [u + input_noise * rng.standard_normal(u.shape) for u in roll.inputs]
+        if input_noise > 0
+        else list(roll.inputs)
+    )
     return roll.states, inputs
 
 
-def identify_from_demonstrations(dynamics: LinearGaussianDynamics, states, inputs,
-                                 constraints: SharedConstraints | None = None, **options):
+def identify_from_demonstrations(
+    dynamics: LinearGaussianDynamics,
+    states,
+    inputs,
+    constraints: SharedConstraints | None = None,
+    **options,
+):
     """Estimate the policy from demonstrations (:func:`estimate_strategy`) and identify costs from it.
 
     Args:
@@ -132,6 +151,8 @@ def identify_from_demonstrations(dynamics: LinearGaussianDynamics, states, input
     from .inverse import identify
 
     if not isinstance(dynamics, LinearGaussianDynamics):
-        raise GameDimensionError(f"dynamics: expected LinearGaussianDynamics, found {type(dynamics).__name__}")
+        raise GameDimensionError(
+            f"dynamics: expected LinearGaussianDynamics, found {type(dynamics).__name__}"
+        )
     strategy = estimate_strategy(states, inputs)
     return identify(dynamics, strategy, constraints, **options)

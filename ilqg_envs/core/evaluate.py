@@ -64,7 +64,9 @@ def _propagate(dyn: LinearGaussianDynamics, strategy: AffineStrategy) -> Propaga
 def _require_finite(where: str, **arrays) -> None:
     for name, arr in arrays.items():
         if not np.all(np.isfinite(arr)):
-            raise SolverError(f"{where}: {name} overflowed (not finite); the closed loop is too unstable for this horizon")
+            raise SolverError(
+                f"{where}: {name} overflowed (not finite); the closed loop is too unstable for this horizon"
+            )
 
 
 def propagate(game: LQGame | LinearGaussianDynamics, strategy: AffineStrategy) -> Propagation:
@@ -75,7 +77,9 @@ def propagate(game: LQGame | LinearGaussianDynamics, strategy: AffineStrategy) -
     """
     dyn = game.dynamics if isinstance(game, LQGame) else game
     if not isinstance(dyn, LinearGaussianDynamics):
-        raise GameDimensionError(f"game: expected an LQGame or LinearGaussianDynamics, found {type(game).__name__}")
+        raise GameDimensionError(
+            f"game: expected an LQGame or LinearGaussianDynamics, found {type(game).__name__}"
+        )
     check_game_strategy(dyn, strategy, need_game=False)
     return _propagate(dyn, strategy)
 
@@ -87,7 +91,11 @@ def _expected_costs_from(game: LQGame, strategy: AffineStrategy, prop: Propagati
     for i in range(game.n_players):
         Q, l, R, K = costs.Q[i], costs.l[i], costs.R[i], strategy.K[i]
         ubar = prop.mean_inputs[i]
-        state = np.einsum("tn,tnk,tk->", mu[1:], Q, mu[1:]) + np.einsum("tnk,tkn->", Q, S[1:]) + np.einsum("tn,tn->", l, mu[1:])
+        state = (
+            np.einsum("tn,tnk,tk->", mu[1:], Q, mu[1:])
+            + np.einsum("tnk,tkn->", Q, S[1:])
+            + np.einsum("tn,tn->", l, mu[1:])
+        )
         KSK = K @ S[:-1] @ np.swapaxes(K, -1, -2)
         inp = np.einsum("tm,tmk,tk->", ubar, R, ubar) + np.einsum("tmk,tkm->", R, KSK)
         out[i] = state + inp
@@ -159,5 +167,7 @@ _MOVED = ("nash_gap", "others_fixed", "best_response_costs")
 
 def __getattr__(name):
     if name in _MOVED:
-        raise AttributeError(f"ilqg_envs.core.evaluate.{name} moved to ilqg_envs.core.best_response.{name}")
+        raise AttributeError(
+            f"ilqg_envs.core.evaluate.{name} moved to ilqg_envs.core.best_response.{name}"
+        )
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -28,9 +28,9 @@ into an :class:`LQGame`, which broadcasts it to the dynamics' horizon.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Sequence
 
 import numpy as np
 
@@ -66,10 +66,14 @@ def as_float(value, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidGameError(f"{name}: expected an array of real numbers, found {type(value).__name__} ({exc})") from None
+        raise InvalidGameError(
+            f"{name}: expected an array of real numbers, found {type(value).__name__} ({exc})"
+        ) from None
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise InvalidGameError(f"{name}: expected finite values, found {arr[tuple(bad)]} at index {tuple(int(b) for b in bad)}")
+        raise InvalidGameError(
+            f"{name}: expected finite values, found {arr[tuple(bad)]} at index {tuple(int(b) for b in bad)}"
+        )
     return arr
 
 
@@ -101,7 +105,11 @@ def _broadcast_time(arr: np.ndarray, T: int) -> np.ndarray:
             f"horizon: expected T * (entries per step) <= {MAX_ARRAY_ENTRIES:.0e}, found T = {T} "
             f"with per-step shape {arr.shape[1:]}"
         )
-    return _readonly(np.broadcast_to(arr, (T,) + arr.shape[1:])) if arr.shape[0] != T else _readonly(arr)
+    return (
+        _readonly(np.broadcast_to(arr, (T,) + arr.shape[1:]))
+        if arr.shape[0] != T
+        else _readonly(arr)
+    )
 
 
 def _check_symmetric(arr: np.ndarray, name: str) -> np.ndarray:
@@ -137,18 +145,24 @@ def _check_definite(arr: np.ndarray, name: str, strict: bool) -> None:
 def _player_list(value, name: str) -> list:
     if isinstance(value, np.ndarray):
         if value.ndim < 2:
-            raise GameDimensionError(f"{name}: expected a sequence of per-player arrays, found an array of shape {value.shape}")
+            raise GameDimensionError(
+                f"{name}: expected a sequence of per-player arrays, found an array of shape {value.shape}"
+            )
         return list(value)
     try:
         items = list(value)
     except TypeError:
-        raise GameDimensionError(f"{name}: expected a sequence of per-player arrays, found {type(value).__name__}") from None
+        raise GameDimensionError(
+            f"{name}: expected a sequence of per-player arrays, found {type(value).__name__}"
+        ) from None
     if len(items) == 0:
         raise GameDimensionError(f"{name}: expected at least one player, found an empty sequence")
     return items
 
 
-def _resolve_horizon(candidates: list[tuple[str, np.ndarray, bool]], horizon: int | None, owner: str) -> int | None:
+def _resolve_horizon(
+    candidates: list[tuple[str, np.ndarray, bool]], horizon: int | None, owner: str
+) -> int | None:
     """Pick T from the time-varying arrays (all must agree) or from ``horizon``."""
     T = horizon
     first = None
@@ -209,9 +223,15 @@ class LinearGaussianDynamics:
         for i, b in enumerate(Bs):
             b = as_float(b, f"B[{i}]")
             if b.ndim not in (2, 3) or b.shape[-2] != n:
-                raise GameDimensionError(f"B[{i}]: expected shape (T, {n}, m_{i}) or ({n}, m_{i}), found {b.shape}")
+                raise GameDimensionError(
+                    f"B[{i}]: expected shape (T, {n}, m_{i}) or ({n}, m_{i}), found {b.shape}"
+                )
             B_list.append(_time_array(b, f"B[{i}]", b.shape[-2:], None))
-        W, w_var = (np.zeros((1, n, n)), False) if self.W is None else _time_array(self.W, "W", (n, n), None)
+        W, w_var = (
+            (np.zeros((1, n, n)), False)
+            if self.W is None
+            else _time_array(self.W, "W", (n, n), None)
+        )
         mu0 = np.zeros(n) if self.mu0 is None else as_float(self.mu0, "mu0")
         if mu0.shape != (n,):
             raise GameDimensionError(f"mu0: expected shape ({n},), found {mu0.shape}")
@@ -219,7 +239,9 @@ class LinearGaussianDynamics:
         if S0.shape != (n, n):
             raise GameDimensionError(f"Sigma0: expected shape ({n}, {n}), found {S0.shape}")
         T = _resolve_horizon(
-            [("A", A, a_var)] + [(f"B[{i}]", b, v) for i, (b, v) in enumerate(B_list)] + [("W", W, w_var)],
+            [("A", A, a_var)]
+            + [(f"B[{i}]", b, v) for i, (b, v) in enumerate(B_list)]
+            + [("W", W, w_var)],
             self.horizon,
             "LinearGaussianDynamics",
         )
@@ -263,17 +285,21 @@ class LinearGaussianDynamics:
         """Slices of the stacked input vector (length M) owned by each player."""
         return input_slices_of(self.input_dims)
 
-    def with_horizon(self, T: int) -> "LinearGaussianDynamics":
+    def with_horizon(self, T: int) -> LinearGaussianDynamics:
         """Return these dynamics broadcast to horizon T (self when T already matches)."""
         if self.horizon == T:
             return self
         if self.horizon is not None:
             raise GameDimensionError(f"dynamics: expected horizon T = {T}, found {self.horizon}")
-        return LinearGaussianDynamics(self.A[0], [b[0] for b in self.B], self.W[0], self.mu0, self.Sigma0, horizon=T)
+        return LinearGaussianDynamics(
+            self.A[0], [b[0] for b in self.B], self.W[0], self.mu0, self.Sigma0, horizon=T
+        )
 
-    def replace(self, **changes) -> "LinearGaussianDynamics":
+    def replace(self, **changes) -> LinearGaussianDynamics:
         """A validated copy with some fields replaced (e.g. ``B=...`` for another surface)."""
-        kw = dict(A=self.A, B=self.B, W=self.W, mu0=self.mu0, Sigma0=self.Sigma0, horizon=self.horizon)
+        kw = dict(
+            A=self.A, B=self.B, W=self.W, mu0=self.mu0, Sigma0=self.Sigma0, horizon=self.horizon
+        )
         kw.update(changes)
         return LinearGaussianDynamics(**kw)
 
@@ -308,7 +334,11 @@ class QuadraticCosts:
         if self.l is None:
             l_list = [(np.zeros((1, n)), False) for _ in range(N)]
         else:
-            ls = _player_list(self.l, "l") if not (isinstance(self.l, np.ndarray) and self.l.ndim == 1) else [self.l]
+            ls = (
+                _player_list(self.l, "l")
+                if not (isinstance(self.l, np.ndarray) and self.l.ndim == 1)
+                else [self.l]
+            )
             if len(ls) != N:
                 raise GameDimensionError(f"l: expected {N} players (as in Q), found {len(ls)}")
             l_list = [_time_array(v, f"l[{i}]", (n,), None) for i, v in enumerate(ls)]
@@ -316,7 +346,9 @@ class QuadraticCosts:
         for i, r in enumerate(Rs):
             r = as_float(r, f"R[{i}]")
             if r.ndim not in (2, 3) or r.shape[-1] != r.shape[-2]:
-                raise GameDimensionError(f"R[{i}]: expected shape (T, m_{i}, m_{i}) or (m_{i}, m_{i}), found {r.shape}")
+                raise GameDimensionError(
+                    f"R[{i}]: expected shape (T, m_{i}, m_{i}) or (m_{i}, m_{i}), found {r.shape}"
+                )
             R_list.append(_time_array(r, f"R[{i}]", r.shape[-2:], None))
         cands = (
             [(f"Q[{i}]", a, v) for i, (a, v) in enumerate(Q_list)]
@@ -368,14 +400,16 @@ class QuadraticCosts:
             out[:, s, s] = r
         return _readonly(out)
 
-    def with_horizon(self, T: int) -> "QuadraticCosts":
+    def with_horizon(self, T: int) -> QuadraticCosts:
         if self.horizon == T:
             return self
         if self.horizon is not None:
             raise GameDimensionError(f"costs: expected horizon T = {T}, found {self.horizon}")
-        return QuadraticCosts([q[0] for q in self.Q], [v[0] for v in self.l], [r[0] for r in self.R], horizon=T)
+        return QuadraticCosts(
+            [q[0] for q in self.Q], [v[0] for v in self.l], [r[0] for r in self.R], horizon=T
+        )
 
-    def replace(self, **changes) -> "QuadraticCosts":
+    def replace(self, **changes) -> QuadraticCosts:
         kw = dict(Q=self.Q, l=self.l, R=self.R, horizon=self.horizon)
         kw.update(changes)
         return QuadraticCosts(**kw)
@@ -436,29 +470,47 @@ class LQGame:
 
     def __post_init__(self):
         if not isinstance(self.dynamics, LinearGaussianDynamics):
-            raise GameDimensionError(f"dynamics: expected LinearGaussianDynamics, found {type(self.dynamics).__name__}")
+            raise GameDimensionError(
+                f"dynamics: expected LinearGaussianDynamics, found {type(self.dynamics).__name__}"
+            )
         if not isinstance(self.costs, QuadraticCosts):
-            raise GameDimensionError(f"costs: expected QuadraticCosts, found {type(self.costs).__name__}")
+            raise GameDimensionError(
+                f"costs: expected QuadraticCosts, found {type(self.costs).__name__}"
+            )
         if self.constraints is not None and not isinstance(self.constraints, SharedConstraints):
-            raise GameDimensionError(f"constraints: expected SharedConstraints or None, found {type(self.constraints).__name__}")
+            raise GameDimensionError(
+                f"constraints: expected SharedConstraints or None, found {type(self.constraints).__name__}"
+            )
         dyn, costs = self.dynamics, self.costs
         T = dyn.T or costs.T or (self.constraints.T if self.constraints is not None else None)
         if T is None:
-            raise GameDimensionError("LQGame: the horizon T is not fixed by any part; pass horizon= to the dynamics or costs")
+            raise GameDimensionError(
+                "LQGame: the horizon T is not fixed by any part; pass horizon= to the dynamics or costs"
+            )
         if dyn.T is not None and costs.T is not None and dyn.T != costs.T:
-            raise GameDimensionError(f"costs: expected horizon T = {dyn.T} (from dynamics), found {costs.T}")
+            raise GameDimensionError(
+                f"costs: expected horizon T = {dyn.T} (from dynamics), found {costs.T}"
+            )
         if costs.n_players != dyn.n_players:
-            raise GameDimensionError(f"costs: expected {dyn.n_players} players (from dynamics), found {costs.n_players}")
+            raise GameDimensionError(
+                f"costs: expected {dyn.n_players} players (from dynamics), found {costs.n_players}"
+            )
         if costs.n_states != dyn.n_states:
-            raise GameDimensionError(f"costs: expected n = {dyn.n_states} states (from dynamics), found {costs.n_states}")
+            raise GameDimensionError(
+                f"costs: expected n = {dyn.n_states} states (from dynamics), found {costs.n_states}"
+            )
         if costs.input_dims != dyn.input_dims:
-            raise GameDimensionError(f"costs.R: expected input sizes {dyn.input_dims} (from dynamics.B), found {costs.input_dims}")
+            raise GameDimensionError(
+                f"costs.R: expected input sizes {dyn.input_dims} (from dynamics.B), found {costs.input_dims}"
+            )
         c = self.constraints
         if c is not None:
             if c.T != T:
                 raise GameDimensionError(f"constraints.C: expected horizon T = {T}, found {c.T}")
             if c.n_states != dyn.n_states:
-                raise GameDimensionError(f"constraints.C: expected n = {dyn.n_states} states, found {c.n_states}")
+                raise GameDimensionError(
+                    f"constraints.C: expected n = {dyn.n_states} states, found {c.n_states}"
+                )
         object.__setattr__(self, "dynamics", dyn.with_horizon(T))
         object.__setattr__(self, "costs", costs.with_horizon(T))
 
@@ -482,7 +534,7 @@ class LQGame:
     def is_constrained(self) -> bool:
         return self.constraints is not None and self.constraints.n_constraints > 0
 
-    def replace(self, **changes) -> "LQGame":
+    def replace(self, **changes) -> LQGame:
         """A validated copy with ``dynamics``, ``costs`` or ``constraints`` replaced."""
         kw = dict(dynamics=self.dynamics, costs=self.costs, constraints=self.constraints)
         kw.update(changes)
@@ -512,18 +564,30 @@ class AffineStrategy:
         T, n = K_list[0].shape[0], K_list[0].shape[2]
         for i, k in enumerate(K_list):
             if k.shape[0] != T or k.shape[2] != n:
-                raise GameDimensionError(f"K[{i}]: expected shape ({T}, m_{i}, {n}), found {k.shape}")
+                raise GameDimensionError(
+                    f"K[{i}]: expected shape ({T}, m_{i}, {n}), found {k.shape}"
+                )
         if self.alpha is None:
             a_list = [np.zeros((T, k.shape[1])) for k in K_list]
         else:
-            As = _player_list(self.alpha, "alpha") if not (isinstance(self.alpha, np.ndarray) and self.alpha.ndim == 2 and len(K_list) == 1) else [self.alpha]
+            As = (
+                _player_list(self.alpha, "alpha")
+                if not (
+                    isinstance(self.alpha, np.ndarray) and self.alpha.ndim == 2 and len(K_list) == 1
+                )
+                else [self.alpha]
+            )
             if len(As) != len(K_list):
-                raise GameDimensionError(f"alpha: expected {len(K_list)} players (as in K), found {len(As)}")
+                raise GameDimensionError(
+                    f"alpha: expected {len(K_list)} players (as in K), found {len(As)}"
+                )
             a_list = []
             for i, a in enumerate(As):
                 a = as_float(a, f"alpha[{i}]")
                 if a.shape != (T, K_list[i].shape[1]):
-                    raise GameDimensionError(f"alpha[{i}]: expected shape {(T, K_list[i].shape[1])}, found {a.shape}")
+                    raise GameDimensionError(
+                        f"alpha[{i}]: expected shape {(T, K_list[i].shape[1])}, found {a.shape}"
+                    )
                 a_list.append(a)
         object.__setattr__(self, "K", tuple(_readonly(k) for k in K_list))
         object.__setattr__(self, "alpha", tuple(_readonly(a) for a in a_list))
@@ -567,15 +631,23 @@ class AffineStrategy:
             raise GameDimensionError(f"t: expected an integer in [0, {self.T - 1}], found {t!r}")
         x = as_float(x, "x")
         if x.shape[-1:] != (self.n_states,) or x.ndim > 2:
-            raise GameDimensionError(f"x: expected shape ({self.n_states},) or (b, {self.n_states}), found {x.shape}")
+            raise GameDimensionError(
+                f"x: expected shape ({self.n_states},) or (b, {self.n_states}), found {x.shape}"
+            )
         u = -(x @ self.K_all[t].T) - self.alpha_all[t]
         return [u[..., s] for s in self.input_slices]
 
-    def check_compatible(self, game: "LQGame | LinearGaussianDynamics", name: str = "strategy") -> None:
+    def check_compatible(
+        self, game: LQGame | LinearGaussianDynamics, name: str = "strategy"
+    ) -> None:
         """Raise GameDimensionError unless T, n and the input sizes match ``game``."""
         if self.T != game.T:
             raise GameDimensionError(f"{name}: expected horizon T = {game.T}, found {self.T}")
         if self.n_states != game.n_states:
-            raise GameDimensionError(f"{name}: expected n = {game.n_states} states, found {self.n_states}")
+            raise GameDimensionError(
+                f"{name}: expected n = {game.n_states} states, found {self.n_states}"
+            )
         if self.input_dims != game.input_dims:
-            raise GameDimensionError(f"{name}: expected input sizes {game.input_dims}, found {self.input_dims}")
+            raise GameDimensionError(
+                f"{name}: expected input sizes {game.input_dims}, found {self.input_dims}"
+            )

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError, SolverError
+
 # constrained_best_response_costs lived here before best_response owned it; it stays importable from
 # here (no cycle: best_response never imports gne)
 from .best_response import constrained_best_response_costs  # noqa: F401
@@ -54,7 +55,14 @@ from .nash import NashSolution, solve_nash
 from .threads import with_single_blas_thread
 from .validation import require_constrained
 
-__all__ = ["GNESolution", "GNELinearization", "solve_gne", "gne_linearization", "augmented_linear_terms", "ACTIVE_TOL"]
+__all__ = [
+    "GNESolution",
+    "GNELinearization",
+    "solve_gne",
+    "gne_linearization",
+    "augmented_linear_terms",
+    "ACTIVE_TOL",
+]
 
 
 #: A constraint row counts as active when g_o >= -ACTIVE_TOL * (1 + |d_o| + |C_o| |E x|_inf).
@@ -67,7 +75,9 @@ def augmented_linear_terms(costs: QuadraticCosts, constraints, lam: np.ndarray) 
     return tuple(l + shift for l in costs.l)
 
 
-def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarray, mu0_cols: np.ndarray):
+def _offset_response(
+    game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarray, mu0_cols: np.ndarray
+):
     """Offsets and mean trajectories for r sets of linear terms with the gains fixed.
 
     The column recursion of docs/derivations.md, "The generalized Nash equilibrium: C~, d~ and the LCP".
@@ -93,10 +103,14 @@ def _offset_response(game: LQGame, K_all: np.ndarray, P: np.ndarray, L: np.ndarr
     FT = np.swapaxes(F, -1, -2)
     R_all = costs.R_all
     r = L.shape[-1]
-    own = np.repeat(np.eye(N), dims, axis=1)[:, :, None]  # (N, M, 1): input row j belongs to player i
+    own = np.repeat(np.eye(N), dims, axis=1)[
+        :, :, None
+    ]  # (N, M, 1): input row j belongs to player i
     BT = np.swapaxes(B, -1, -2)  # (T, M, n)
     # Phi_t = [B^i' P^i_{t+1} B_t]_i (block rows) + blkdiag(R_t), for every t at once
-    BtP = np.concatenate([BT[:, s] @ P[i, 1:] for i, s in enumerate(dyn.input_slices)], axis=1)  # (T, M, n)
+    BtP = np.concatenate(
+        [BT[:, s] @ P[i, 1:] for i, s in enumerate(dyn.input_slices)], axis=1
+    )  # (T, M, n)
     Phi = BtP @ B + R_all
     KT = np.swapaxes(K_all, -1, -2)  # (T, n, M)
     Z = L[:, T - 1].copy()  # (N, n, r)
@@ -197,7 +211,11 @@ class GNESolution:
 
 def row_scale(constraints, mean_states) -> np.ndarray:
     """(O,) the size of each row's terms, 1 + |d_o| + sum|C_o| max|E x|: the scale of its tolerances."""
-    return 1.0 + np.abs(constraints.d) + np.abs(constraints.C).sum(axis=(1, 2)) * np.abs(mean_states).max()
+    return (
+        1.0
+        + np.abs(constraints.d)
+        + np.abs(constraints.C).sum(axis=(1, 2)) * np.abs(mean_states).max()
+    )
 
 
 def active_mask(constraints, mean_states, g, tol):
@@ -206,8 +224,12 @@ def active_mask(constraints, mean_states, g, tol):
 
 
 @with_single_blas_thread
-def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL,
-              milp_time_limit: float = 10.0) -> GNESolution:
+def solve_gne(
+    game: LQGame,
+    method: str = "auto",
+    active_tol: float = ACTIVE_TOL,
+    milp_time_limit: float = 10.0,
+) -> GNESolution:
     """Generalized Nash equilibrium of a game with shared constraints (exact LCP on C~, d~).
 
     When -C~ is not a P-matrix the LCP, hence the generalized equilibrium with a shared dual, need
@@ -239,8 +261,20 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
     if not game.is_constrained:
         sol = solve_nash(game.replace(constraints=None))
         e = np.zeros(0)
-        return GNESolution(sol.strategy, e, e, 0.0, 0.0, np.zeros(0, bool), tuple(game.costs.l),
-                           np.zeros((0, 0)), e, sol, sol.expected_costs, None)
+        return GNESolution(
+            sol.strategy,
+            e,
+            e,
+            0.0,
+            0.0,
+            np.zeros(0, bool),
+            tuple(game.costs.l),
+            np.zeros((0, 0)),
+            e,
+            sol,
+            sol.expected_costs,
+            None,
+        )
     lin = gne_linearization(game)
     Ct, dt = lin.C_tilde, lin.d_tilde
     milp_opts = dict(time_limit=milp_time_limit)
@@ -253,13 +287,16 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
         if rows:
             raise InfeasibleConstraintsError(
                 f"solve_gne: the shared constraints cannot be met by any lambda >= 0; rows {rows} "
-                f"cannot hold together (LCP {lcp.method} ended with status {lcp.status!r})", rows)
+                f"cannot hold together (LCP {lcp.method} ended with status {lcp.status!r})",
+                rows,
+            )
         if method == "auto":
             lcp = solve_lcp(-Ct, -dt, method="milp", **milp_opts)
         if not lcp.success:
             raise SolverError(
                 f"solve_gne: the constraints are feasible but no complementary lambda was found "
-                f"(LCP {lcp.method} status {lcp.status!r}, complementarity {lcp.complementarity:.3g})")
+                f"(LCP {lcp.method} status {lcp.status!r}, complementarity {lcp.complementarity:.3g})"
+            )
     lam = lcp.z
     lbar = augmented_linear_terms(game.costs, game.constraints, lam)
     aug = game.replace(costs=game.costs.replace(l=lbar), constraints=None)
@@ -269,7 +306,16 @@ def solve_gne(game: LQGame, method: str = "auto", active_tol: float = ACTIVE_TOL
     comp = float(np.max(np.abs(lam * g)))
     feas = float(max(0.0, g.max()))
     return GNESolution(
-        strategy=nash.strategy, lam=lam, constraint_values=g, complementarity_residual=comp,
-        feasibility_residual=feas, active=active_mask(game.constraints, mean, g, active_tol), lbar=lbar,
-        C_tilde=Ct, d_tilde=dt, nash=nash, expected_costs=expected_costs(game, nash.strategy), lcp=lcp,
+        strategy=nash.strategy,
+        lam=lam,
+        constraint_values=g,
+        complementarity_residual=comp,
+        feasibility_residual=feas,
+        active=active_mask(game.constraints, mean, g, active_tol),
+        lbar=lbar,
+        C_tilde=Ct,
+        d_tilde=dt,
+        nash=nash,
+        expected_costs=expected_costs(game, nash.strategy),
+        lcp=lcp,
     )

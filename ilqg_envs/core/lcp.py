@@ -45,7 +45,14 @@ from ..errors import ConfigError, GameDimensionError, InvalidGameError
 __all__ = ["LCPResult", "solve_lcp", "lcp_residuals", "lemke", "lcp_milp", "infeasible_rows"]
 
 #: Statuses an :class:`LCPResult` can carry.
-STATUSES = ("solved", "ray_termination", "max_iterations", "infeasible", "bound_reached", "solver_failed")
+STATUSES = (
+    "solved",
+    "ray_termination",
+    "max_iterations",
+    "infeasible",
+    "bound_reached",
+    "solver_failed",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,8 +118,14 @@ def _result(M, q, z, status, method, iterations, basis=None) -> LCPResult:
     return LCPResult(z, w, status, method, int(iterations), comp, feas, basis)
 
 
-def _lexmin_rows(cand: np.ndarray, col: np.ndarray, tab: np.ndarray, key_cols, tie: float,
-                 prefer: int | None = None) -> int:
+def _lexmin_rows(
+    cand: np.ndarray,
+    col: np.ndarray,
+    tab: np.ndarray,
+    key_cols,
+    tie: float,
+    prefer: int | None = None,
+) -> int:
     """Lexicographic minimum ratio test over rows ``cand`` (all with col > 0).
 
     The keys are the tableau columns ``key_cols`` in order, [rhs, B^{-1}[:, 0], ...] (read from the
@@ -170,7 +183,9 @@ def _resolve_basis(M: np.ndarray, q: np.ndarray, basis: np.ndarray, rhs: np.ndar
     return np.maximum(z, 0.0)
 
 
-def lemke(M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: float = 1e-10) -> LCPResult:
+def lemke(
+    M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: float = 1e-10
+) -> LCPResult:
     """Lemke's algorithm with the lexicographic anti-cycling rule (see the module docstring).
 
     Args:
@@ -208,7 +223,9 @@ def lemke(M, q, max_iter: int | None = None, pivot_tol: float = 1e-11, tie_tol: 
     status = "max_iterations"
     it = 1
     while it < max_iter:
-        entering = leaving + n if leaving < n else leaving - n  # complement of the variable that left
+        entering = (
+            leaving + n if leaving < n else leaving - n
+        )  # complement of the variable that left
         col = tab[:, entering]
         cmax = np.abs(col).max()
         cand = np.flatnonzero(col > pivot_tol * max(cmax, 1e-300))
@@ -259,11 +276,13 @@ def lcp_milp(M, q, bound: float | None = None, time_limit: float = 60.0) -> LCPR
     Wb = np.maximum(Wb, 0.0)
     # variables [z (n), y (n)];  w = M z + q >= 0;  z <= U y;  M z + q <= Wb (1 - y)
     I = np.eye(n)
-    A = np.vstack([
-        np.hstack([M, np.zeros((n, n))]),
-        np.hstack([I, -U * I]),
-        np.hstack([M, np.diag(Wb)]),
-    ])
+    A = np.vstack(
+        [
+            np.hstack([M, np.zeros((n, n))]),
+            np.hstack([I, -U * I]),
+            np.hstack([M, np.diag(Wb)]),
+        ]
+    )
     lb = np.concatenate([-q, np.full(n, -np.inf), np.full(n, -np.inf)])
     ub = np.concatenate([np.full(n, np.inf), np.zeros(n), Wb - q])
     res = milp(
@@ -328,8 +347,11 @@ def infeasible_rows(A: np.ndarray, b: np.ndarray, nonneg: bool, tol: float = 1e-
 
     O, k = A.shape
     ones = np.ones((1, O))
-    kw = dict(A_ub=-A.T, b_ub=np.zeros(k)) if nonneg else dict(A_eq=np.vstack([A.T, ones]),
-                                                              b_eq=np.concatenate([np.zeros(k), [1.0]]))
+    kw = (
+        dict(A_ub=-A.T, b_ub=np.zeros(k))
+        if nonneg
+        else dict(A_eq=np.vstack([A.T, ones]), b_eq=np.concatenate([np.zeros(k), [1.0]]))
+    )
     if nonneg:
         kw.update(A_eq=ones, b_eq=[1.0])
     res = linprog(b, bounds=[(0, None)] * O, method="highs-ds", **kw)

@@ -30,8 +30,8 @@ The recursion is written once, on arrays with a leading batch axis, and serves b
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
@@ -43,7 +43,14 @@ from .validation import require_unconstrained
 #: Largest condition number of a stacked matrix Phi_t that the solver accepts.
 MAX_CONDITION = 1e12
 
-__all__ = ["NashSolution", "NashBatchSolution", "solve_nash", "solve_nash_batch", "riccati_backward", "MAX_CONDITION"]
+__all__ = [
+    "NashSolution",
+    "NashBatchSolution",
+    "solve_nash",
+    "solve_nash_batch",
+    "riccati_backward",
+    "MAX_CONDITION",
+]
 
 
 def _solve(Phi, rhs, t):
@@ -59,7 +66,8 @@ def _solve(Phi, rhs, t):
         cond = float(np.max(np.linalg.cond(Phi, 1)))
         raise SingularSystemError(
             f"solve_nash: the stacked matrix Phi_t is singular at t = {t} (condition number {cond:.3g})",
-            t=t, condition_number=cond,
+            t=t,
+            condition_number=cond,
         ) from None
 
 
@@ -85,7 +93,9 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     N = len(input_dims)
     n1 = n + 1
     starts = np.concatenate([[0], np.cumsum(input_dims)[:-1]]).astype(int)
-    own = np.repeat(np.eye(N), input_dims, axis=1)  # (N, M): own[i, j] = 1 if input row j is player i's
+    own = np.repeat(
+        np.eye(N), input_dims, axis=1
+    )  # (N, M): own[i, j] = 1 if input row j is player i's
     # Augmented form (the same recursion, fewer operations; docs/derivations.md, "The coupled Riccati
     # recursion"): with z = [x; 1] each player's value is
     # z' V z, V = [[P, zeta/2], [zeta'/2, c]]; the closed loop is z' = Ft z with
@@ -125,7 +135,9 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below, as an error
         for t in range(T - 1, -1, -1):
             Vn = V_l[t + 1]  # (..., N, n1, n1)
-            H = Bd_l[t] @ (Vn[..., :n, :].reshape(lead + (N * n, n1)) @ BAe_l[t])  # [B'PB | B'PA | B'zeta/2]
+            H = Bd_l[t] @ (
+                Vn[..., :n, :].reshape(lead + (N * n, n1)) @ BAe_l[t]
+            )  # [B'PB | B'PA | B'zeta/2]
             Phi = H[..., :M] + R_l[t]
             Phi_l[t][...] = Phi
             Y = _solve(Phi, np.concatenate((H[..., M:], eye), axis=-1), t)
@@ -133,7 +145,9 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
             X_l[t][...] = X
             Inv_l[t][...] = Y[..., n1:]
             Ft = (At_l[t] - Bt_l[t] @ X)[..., None, :, :]
-            XRX = (sw(X)[..., None, :, :] * ownT) @ (R_l[t] @ X)[..., None, :, :]  # (..., N, n1, n1)
+            XRX = (sw(X)[..., None, :, :] * ownT) @ (R_l[t] @ X)[
+                ..., None, :, :
+            ]  # (..., N, n1, n1)
             Vt = sw(Ft) @ Vn @ Ft + XRX
             if t >= 1:
                 Vt += Qt_l[t - 1]
@@ -147,10 +161,18 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
     c = V[..., n, n].copy()
     c[:, :, :T] += np.cumsum(noise[:, :, ::-1], axis=2)[:, :, ::-1]
 
-    for name, arr, t_axis in (("P", P, 2), ("zeta", zeta, 2), ("c", c, 2), ("K", K, 1), ("alpha", alpha, 1)):
+    for name, arr, t_axis in (
+        ("P", P, 2),
+        ("zeta", zeta, 2),
+        ("c", c, 2),
+        ("K", K, 1),
+        ("alpha", alpha, 1),
+    ):
         if not np.all(np.isfinite(arr)):
             bad = np.argwhere(~np.isfinite(arr))
-            t_bad = int(bad[:, t_axis].max())  # the recursion runs backward: the first failure is the latest t
+            t_bad = int(
+                bad[:, t_axis].max()
+            )  # the recursion runs backward: the first failure is the latest t
             raise SolverError(
                 f"solve_nash: the Riccati recursion overflowed ({name} is not finite at t = {t_bad}); "
                 "the game is too unstable for this horizon or badly scaled"
@@ -163,10 +185,17 @@ def riccati_backward(A, B_all, Q, l, R_all, W, input_dims, max_condition: float 
             f"solve_nash: the stacked matrix Phi_t is badly conditioned at t = {int(bad[1])} "
             f"(condition number {cond[tuple(bad)]:.3g} > {max_condition:.0e})"
             + (f" in game {int(bad[0])} of the batch" if b > 1 else ""),
-            t=int(bad[1]), condition_number=float(cond[tuple(bad)]),
+            t=int(bad[1]),
+            condition_number=float(cond[tuple(bad)]),
         )
-    return dict(K=np.ascontiguousarray(K), alpha=np.ascontiguousarray(alpha), P=np.ascontiguousarray(P),
-                zeta=np.ascontiguousarray(zeta), c=c, cond=cond)
+    return dict(
+        K=np.ascontiguousarray(K),
+        alpha=np.ascontiguousarray(alpha),
+        P=np.ascontiguousarray(P),
+        zeta=np.ascontiguousarray(zeta),
+        c=c,
+        cond=cond,
+    )
 
 
 def _value_costs(P0, zeta0, c0, mu0, Sigma0):
@@ -223,8 +252,12 @@ class NashBatchSolution:
 
     def solution(self, k: int) -> NashSolution:
         """The k-th game's result as a :class:`NashSolution`."""
-        return _to_solution({key: getattr(self, key)[k : k + 1] for key in ("K", "alpha", "P", "zeta", "c")},
-                            self.expected_costs[k], self.condition_numbers[k], self.input_dims)
+        return _to_solution(
+            {key: getattr(self, key)[k : k + 1] for key in ("K", "alpha", "P", "zeta", "c")},
+            self.expected_costs[k],
+            self.condition_numbers[k],
+            self.input_dims,
+        )
 
 
 def _to_solution(arrays, costs, cond, input_dims) -> NashSolution:
@@ -281,7 +314,9 @@ def solve_nash(game: LQGame, max_condition: float = MAX_CONDITION) -> NashSoluti
     return _to_solution(out, costs, out["cond"][0], game.input_dims)
 
 
-def solve_nash_batch(games: Sequence[LQGame], max_condition: float = MAX_CONDITION) -> NashBatchSolution:
+def solve_nash_batch(
+    games: Sequence[LQGame], max_condition: float = MAX_CONDITION
+) -> NashBatchSolution:
     """Solve b unconstrained games of equal shape (T, n, m_i) at once, vectorised over the batch.
 
     Returns a :class:`NashBatchSolution` of stacked arrays; ``.solution(k)`` gives game k's
@@ -302,6 +337,12 @@ def solve_nash_batch(games: Sequence[LQGame], max_condition: float = MAX_CONDITI
     out = riccati_backward(A, B_all, Q, l, R_all, W, g0.input_dims, max_condition)
     costs = _value_costs(out["P"][:, :, 0], out["zeta"][:, :, 0], out["c"][:, :, 0], mu0, S0)
     return NashBatchSolution(
-        K=out["K"], alpha=out["alpha"], P=out["P"], zeta=out["zeta"], c=out["c"],
-        expected_costs=costs, condition_numbers=out["cond"], input_dims=tuple(g0.input_dims),
+        K=out["K"],
+        alpha=out["alpha"],
+        P=out["P"],
+        zeta=out["zeta"],
+        c=out["c"],
+        expected_costs=costs,
+        condition_numbers=out["cond"],
+        input_dims=tuple(g0.input_dims),
     )

@@ -27,18 +27,25 @@ def check_game_strategy(game, strategy, need_game: bool = True) -> None:
     if need_game and not isinstance(game, LQGame):
         raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
     if not isinstance(strategy, AffineStrategy):
-        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+        raise GameDimensionError(
+            f"strategy: expected an AffineStrategy, found {type(strategy).__name__}"
+        )
     strategy.check_compatible(game)
 
 
-def require_unconstrained(game, name: str = "game",
-                          why: str = "solve_nash is for unconstrained games, use solve_gne for the generalized Nash "
-                                     "equilibrium") -> None:
+def require_unconstrained(
+    game,
+    name: str = "game",
+    why: str = "solve_nash is for unconstrained games, use solve_gne for the generalized Nash "
+    "equilibrium",
+) -> None:
     """Raise unless ``game`` is an LQGame without shared constraints; ``why`` ends the message."""
     if not isinstance(game, LQGame):
         raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
     if game.is_constrained:
-        raise ConstrainedGameError(f"{name}: has {game.constraints.n_constraints} shared constraints; {why}")
+        raise ConstrainedGameError(
+            f"{name}: has {game.constraints.n_constraints} shared constraints; {why}"
+        )
 
 
 def require_constrained(game, name: str = "game") -> None:

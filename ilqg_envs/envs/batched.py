@@ -2,21 +2,29 @@
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..core.linalg import psd_sqrt
 from ..core.game import LQGame
+from ..core.linalg import psd_sqrt
 from ..errors import ConfigError, GameDimensionError, InvalidActionError
-from .lq_env import (DEFAULT_BOUNDS, OBSERVATION_LAYOUTS, check_agent_keys, constraint_schedule, is_default_bounds,
-                     parse_bounds, spawn_generator, equilibrium_action_bounds)
+from .lq_env import (
+    DEFAULT_BOUNDS,
+    OBSERVATION_LAYOUTS,
+    check_agent_keys,
+    constraint_schedule,
+    equilibrium_action_bounds,
+    is_default_bounds,
+    parse_bounds,
+    spawn_generator,
+)
 
 __all__ = ["BatchedLQGameEnv"]
 
 #: Episodes of noise drawn per generator call, and the cap on that buffer's size (bytes).
 EPISODES_PER_DRAW = 16
-NOISE_BUFFER_BYTES = 32 * 2 ** 20
+NOISE_BUFFER_BYTES = 32 * 2**20
 
 
 class BatchedLQGameEnv:
@@ -67,19 +75,35 @@ class BatchedLQGameEnv:
     Bad actions raise :class:`~ilqg_envs.errors.InvalidActionError` before any state changes.
     """
 
-    def __init__(self, game: LQGame, num_envs: int, seed=0, *, action_low=DEFAULT_BOUNDS, action_high=DEFAULT_BOUNDS,
-                 clip_actions: bool = True, observation: str = "full_state_time", dtype=np.float64):
+    def __init__(
+        self,
+        game: LQGame,
+        num_envs: int,
+        seed=0,
+        *,
+        action_low=DEFAULT_BOUNDS,
+        action_high=DEFAULT_BOUNDS,
+        clip_actions: bool = True,
+        observation: str = "full_state_time",
+        dtype=np.float64,
+    ):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
-        if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
+        if (
+            not isinstance(num_envs, (int, np.integer))
+            or isinstance(num_envs, bool)
+            or num_envs < 1
+        ):
             raise ConfigError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
         if observation not in OBSERVATION_LAYOUTS:
-            raise ConfigError(f"observation: expected one of {list(OBSERVATION_LAYOUTS)}, found {observation!r}")
+            raise ConfigError(
+                f"observation: expected one of {list(OBSERVATION_LAYOUTS)}, found {observation!r}"
+            )
         if np.dtype(dtype) not in (np.dtype(np.float32), np.dtype(np.float64)):
             raise ConfigError(f"dtype: expected float32 or float64, found {np.dtype(dtype)}")
         self.game = game
         self.num_envs = B = int(num_envs)
-        self.T = T = game.T
+        self.T = game.T
         self.n_agents = N = game.n_players
         self.possible_agents = [f"agent_{i}" for i in range(N)]
         self.observation_layout = observation
@@ -104,8 +128,12 @@ class BatchedLQGameEnv:
         self._bounded = bool(np.isfinite(np.concatenate([self._low, self._high])).any())
 
         # per-t matrices for right-multiplying row-stacked states: X_{t+1} = [X | U] @ AB_T[t] + W[t]
-        self._ABt = np.ascontiguousarray(np.swapaxes(np.concatenate([dyn.A, dyn.B_all], axis=-1), 1, 2))
-        self._Qcat = np.ascontiguousarray(np.concatenate(costs.Q, axis=-1))  # (T, n, N n): x'[Q_1 .. Q_N]
+        self._ABt = np.ascontiguousarray(
+            np.swapaxes(np.concatenate([dyn.A, dyn.B_all], axis=-1), 1, 2)
+        )
+        self._Qcat = np.ascontiguousarray(
+            np.concatenate(costs.Q, axis=-1)
+        )  # (T, n, N n): x'[Q_1 .. Q_N]
         self._Lt = np.ascontiguousarray(np.swapaxes(np.stack(costs.l, axis=1), 1, 2))  # (T, n, N)
         self._Rbd = costs.R_all
         S = np.zeros((M, N))
@@ -138,7 +166,9 @@ class BatchedLQGameEnv:
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             ss = np.random.SeedSequence(int(seed))
         else:
-            raise ConfigError(f"seed: expected an int or a numpy.random.SeedSequence, found {seed!r}")
+            raise ConfigError(
+                f"seed: expected an int or a numpy.random.SeedSequence, found {seed!r}"
+            )
         self.seed_sequences = ss.spawn(self.num_envs)
         self.generators = [np.random.Generator(np.random.PCG64(c)) for c in self.seed_sequences]
         per_episode = self.num_envs * (self.T + 1) * self._n * 8
@@ -159,7 +189,9 @@ class BatchedLQGameEnv:
     @property
     def obs_dim(self) -> int:
         lay = self.observation_layout
-        return self._n + (1 if lay == "full_state_time" else 0 if lay == "full_state" else self.T + 1)
+        return self._n + (
+            1 if lay == "full_state_time" else 0 if lay == "full_state" else self.T + 1
+        )
 
     def _observe(self) -> np.ndarray:
         B, n, t, lay = self.num_envs, self._n, self._t, self.observation_layout
@@ -172,7 +204,7 @@ class BatchedLQGameEnv:
         return obs
 
     def _new_episode(self) -> None:
-        T, n, B = self.T, self._n, self.num_envs
+        _T, _n, _B = self.T, self._n, self.num_envs
         if self._z_next >= self._z_buf.shape[1]:
             # refill K episodes per copy in one call per generator: a Generator's normals drawn
             # in one call equal those drawn in K consecutive calls, so copy b's stream is unchanged
@@ -192,8 +224,13 @@ class BatchedLQGameEnv:
 
     def _info0(self) -> dict:
         B, N = self.num_envs, self.n_agents
-        info = {"t": 0, "state_cost": np.zeros((B, N)), "linear_cost": np.zeros((B, N)),
-                "input_cost": np.zeros((B, N)), "clipped": np.zeros((B, N), dtype=bool)}
+        info = {
+            "t": 0,
+            "state_cost": np.zeros((B, N)),
+            "linear_cost": np.zeros((B, N)),
+            "input_cost": np.zeros((B, N)),
+            "clipped": np.zeros((B, N), dtype=bool),
+        }
         if self._constrained:
             info["constraint_values"] = self._g_val.copy()
             info["constraint_complete"] = self._g_known.copy()
@@ -204,7 +241,9 @@ class BatchedLQGameEnv:
         state = self.__dict__.copy()
         state["generators"] = [spawn_generator(g) for g in self.generators]
         state["_z_buf"] = np.empty_like(self._z_buf)
-        state["_z_next"] = self._z_buf.shape[1]  # the copy draws its next episodes from its own streams
+        state["_z_next"] = self._z_buf.shape[
+            1
+        ]  # the copy draws its next episodes from its own streams
         return state
 
     def __setstate__(self, state):
@@ -222,23 +261,35 @@ class BatchedLQGameEnv:
         if isinstance(actions, Mapping):
             check_agent_keys(actions, self.possible_agents, self.possible_agents)
             actions = [actions[a] for a in self.possible_agents]
-        elif not isinstance(actions, Sequence) and not (isinstance(actions, np.ndarray) and actions.ndim == 3):
-            raise InvalidActionError(f"actions: expected a sequence of {N} arrays (num_envs, m_i), found "
-                                     f"{type(actions).__name__}")
+        elif not isinstance(actions, Sequence) and not (
+            isinstance(actions, np.ndarray) and actions.ndim == 3
+        ):
+            raise InvalidActionError(
+                f"actions: expected a sequence of {N} arrays (num_envs, m_i), found "
+                f"{type(actions).__name__}"
+            )
         if len(actions) != N:
-            raise InvalidActionError(f"actions: expected {N} arrays (one per agent), found {len(actions)}")
-        U = self._XU[:, self._n:]
-        for i, (a, s, m) in enumerate(zip(actions, self._slices, self._dims)):
+            raise InvalidActionError(
+                f"actions: expected {N} arrays (one per agent), found {len(actions)}"
+            )
+        U = self._XU[:, self._n :]
+        for i, (a, m) in enumerate(zip(actions, self._dims)):
             try:
                 arr = np.asarray(a, dtype=np.float64)
             except (TypeError, ValueError):
-                raise InvalidActionError(f"actions[{i}]: expected an array of real numbers of shape ({B}, {m}), "
-                                         f"found {type(a).__name__}") from None
+                raise InvalidActionError(
+                    f"actions[{i}]: expected an array of real numbers of shape ({B}, {m}), "
+                    f"found {type(a).__name__}"
+                ) from None
             if arr.shape != (B, m):
-                raise InvalidActionError(f"actions[{i}]: expected shape ({B}, {m}), found {arr.shape}")
+                raise InvalidActionError(
+                    f"actions[{i}]: expected shape ({B}, {m}), found {arr.shape}"
+                )
             if not np.isfinite(arr).all():
                 b, k = np.argwhere(~np.isfinite(arr))[0]
-                raise InvalidActionError(f"actions[{i}]: expected finite values, found {arr[b, k]} at copy {b}")
+                raise InvalidActionError(
+                    f"actions[{i}]: expected finite values, found {arr[b, k]} at copy {b}"
+                )
         # validated: only now write into the scratch buffer
         for a, s in zip(actions, self._slices):
             U[:, s] = a
@@ -267,8 +318,10 @@ class BatchedLQGameEnv:
                 if not self.clip_actions:
                     b, k = np.argwhere(out)[0]
                     i = next(j for j, s in enumerate(self._slices) if s.start <= k < s.stop)
-                    raise InvalidActionError(f"actions[{i}]: expected values in [{self._low[k]}, {self._high[k]}], "
-                                             f"found {U[b, k]} at copy {b}")
+                    raise InvalidActionError(
+                        f"actions[{i}]: expected values in [{self._low[k]}, {self._high[k]}], "
+                        f"found {U[b, k]} at copy {b}"
+                    )
                 clipped = (out.astype(np.float64) @ self._Sel) > 0
                 U[:] = Uc
         X1 = self._advance(t, U)
@@ -280,11 +333,19 @@ class BatchedLQGameEnv:
         self._ret += rewards
         self._X = X1
         self._t = t + 1
-        info = {"t": t + 1, "state_cost": sc, "linear_cost": lc, "input_cost": ic, "clipped": clipped}
+        info = {
+            "t": t + 1,
+            "state_cost": sc,
+            "linear_cost": lc,
+            "input_cost": ic,
+            "clipped": clipped,
+        }
         if self._constrained:
             rows = self._c_active[t]
             if rows.size:
-                self._g_run[:, rows] += dX1 @ self._c_CactT[t]  # game coordinates (deviations in the worlds)
+                self._g_run[:, rows] += (
+                    dX1 @ self._c_CactT[t]
+                )  # game coordinates (deviations in the worlds)
             done_rows = self._c_done[t]
             self._g_val[:, done_rows] = self._g_run[:, done_rows] + self._c_d[done_rows]
             self._g_known[done_rows] = True

@@ -82,11 +82,17 @@ class BatchedWorldEnv(BatchedLQGameEnv):
     ``states`` are absolute; ``info["final_state"]`` too.
     """
 
-    def __init__(self, scenario, num_envs: int, seed=0, *, world, coordinates: str = "absolute", **kwargs):
+    def __init__(
+        self, scenario, num_envs: int, seed=0, *, world, coordinates: str = "absolute", **kwargs
+    ):
         if coordinates not in ("absolute", "deviation"):
-            raise ConfigError(f"coordinates: expected 'absolute' or 'deviation', found {coordinates!r}")
+            raise ConfigError(
+                f"coordinates: expected 'absolute' or 'deviation', found {coordinates!r}"
+            )
         if not callable(world):
-            raise ConfigError(f"world: expected a callable (t, X, U) -> X1, found {type(world).__name__}")
+            raise ConfigError(
+                f"world: expected a callable (t, X, U) -> X1, found {type(world).__name__}"
+            )
         self.scenario = scenario
         self.coordinates = coordinates
         self._world = world
@@ -137,8 +143,10 @@ def make_batched(env_id: str, num_envs: int, seed=0, **kwargs):
     if env_id not in ENV_SPECS:
         raise ConfigError(f"env_id: expected one of {sorted(ENV_SPECS)}, found {env_id!r}")
     if env_id not in BATCHED_KINDS:
-        raise ConfigError(f"env_id: {env_id!r} has no batched version (highway-env steps one simulator per env); "
-                          f"expected one of {sorted(BATCHED_KINDS)}")
+        raise ConfigError(
+            f"env_id: {env_id!r} has no batched version (highway-env steps one simulator per env); "
+            f"expected one of {sorted(BATCHED_KINDS)}"
+        )
     batched_kw = {k: kwargs.pop(k) for k in _BATCHED_KEYS if k in kwargs}
     single = make(env_id, **kwargs)
     single = getattr(single, "unwrapped", single)
@@ -158,9 +166,13 @@ def make_batched(env_id: str, num_envs: int, seed=0, **kwargs):
 
         def world(t, X, U):
             return unicycle_rk4_batched(X, U, dt, N)
+
         return BatchedWorldEnv(sc, num_envs, seed, world=world, **batched_kw)
     integrator = single.integrator
 
     def robots(t, X, U):
         return sc.nonlinear_step(t, X, U, integrator=integrator)
-    return BatchedWorldEnv(sc, num_envs, seed, world=robots, coordinates=single.coordinates, **batched_kw)
+
+    return BatchedWorldEnv(
+        sc, num_envs, seed, world=robots, coordinates=single.coordinates, **batched_kw
+    )

@@ -59,13 +59,13 @@ def _core_class():
     global _CORE
     if _CORE is not None:
         return _CORE
+    from gymnasium import spaces
     from highway_env.envs.common.abstract import AbstractEnv
     from highway_env.envs.common.action import action_factory
     from highway_env.envs.common.graphics import EnvViewer
     from highway_env.envs.common.observation import ObservationType
     from highway_env.envs.intersection_env import IntersectionEnv
     from highway_env.road.road import Road
-    from gymnasium import spaces
 
     class _NoObservation(ObservationType):
         """We read the vehicles' states ourselves: skip highway-env's (pandas-based) observations."""
@@ -79,23 +79,43 @@ def _core_class():
     class ScenarioIntersectionEnv(IntersectionEnv):
         """highway-env's intersection with exactly the given cars as controlled vehicles and no traffic."""
 
-        car_states: np.ndarray = np.zeros((0, 4))  # (N, 4) highway-env (X, Y, psi, speed), set before reset
+        car_states: np.ndarray = np.zeros(
+            (0, 4)
+        )  # (N, 4) highway-env (X, Y, psi, speed), set before reset
         car_class = None
 
         @classmethod
         def default_config(cls) -> dict:
             cfg = super().default_config()
-            cfg.update({
-                "action": {"type": "MultiAgentAction",
-                           "action_config": {"type": "ContinuousAction", "longitudinal": True, "lateral": True,
-                                             "acceleration_range": ACCELERATION_RANGE,
-                                             "steering_range": STEERING_RANGE, "dynamical": False, "clip": True}},
-                "observation": {"type": "none"},
-                "controlled_vehicles": 3, "initial_vehicle_count": 0, "spawn_probability": 0.0,
-                "simulation_frequency": 15, "policy_frequency": 5, "duration": 10.0,
-                "screen_width": 600, "screen_height": 600, "centering_position": [0.5, 0.5],
-                "scaling": 30.0, "show_trajectories": True, "offroad_terminal": False,
-            })
+            cfg.update(
+                {
+                    "action": {
+                        "type": "MultiAgentAction",
+                        "action_config": {
+                            "type": "ContinuousAction",
+                            "longitudinal": True,
+                            "lateral": True,
+                            "acceleration_range": ACCELERATION_RANGE,
+                            "steering_range": STEERING_RANGE,
+                            "dynamical": False,
+                            "clip": True,
+                        },
+                    },
+                    "observation": {"type": "none"},
+                    "controlled_vehicles": 3,
+                    "initial_vehicle_count": 0,
+                    "spawn_probability": 0.0,
+                    "simulation_frequency": 15,
+                    "policy_frequency": 5,
+                    "duration": 10.0,
+                    "screen_width": 600,
+                    "screen_height": 600,
+                    "centering_position": [0.5, 0.5],
+                    "scaling": 30.0,
+                    "show_trajectories": True,
+                    "offroad_terminal": False,
+                }
+            )
             return cfg
 
         def define_spaces(self) -> None:
@@ -108,14 +128,21 @@ def _core_class():
             super()._make_road()
             # a plain Road: the RegulatedRoad's priority rules only act on IDM-like vehicles and
             # deep-copy every vehicle (with the road) twice a second
-            self.road = Road(network=self.road.network, np_random=self.np_random,
-                             record_history=self.config["show_trajectories"])
+            self.road = Road(
+                network=self.road.network,
+                np_random=self.np_random,
+                record_history=self.config["show_trajectories"],
+            )
 
         def _make_vehicles(self, n_vehicles: int = 0) -> None:
             self.controlled_vehicles = []
             for k, (X, Y, psi, speed) in enumerate(self.car_states):
-                v = self.car_class(self.road, np.array([X, Y]), heading=float(psi), speed=float(speed))
-                v.color = color(k)  # the suite's colour of car k (highway-env draws all egos yellow)
+                v = self.car_class(
+                    self.road, np.array([X, Y]), heading=float(psi), speed=float(speed)
+                )
+                v.color = color(
+                    k
+                )  # the suite's colour of car k (highway-env draws all egos yellow)
                 self.road.vehicles.append(v)
                 self.controlled_vehicles.append(v)
 
@@ -150,7 +177,7 @@ def _core_class():
 _CORE = None
 
 
-def _highway_frame(env: "HighwayIntersectionEnv") -> np.ndarray:
+def _highway_frame(env: HighwayIntersectionEnv) -> np.ndarray:
     return env.core.render()
 
 
@@ -223,18 +250,37 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
     * v0: initial version.
     """
 
-    def __init__(self, scenario: IntersectionScenario | None = None, reward: str = "lq", scale: float = 2.0,
-                 simulation_frequency: int = 15, process_noise: bool = True, render_size: int = 600, **kwargs):
+    def __init__(
+        self,
+        scenario: IntersectionScenario | None = None,
+        reward: str = "lq",
+        scale: float = 2.0,
+        simulation_frequency: int = 15,
+        process_noise: bool = True,
+        render_size: int = 600,
+        **kwargs,
+    ):
         if not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
             raise ConfigError(f"scale: expected a finite number > 0, found {scale!r}")
         if not isinstance(render_size, (int, np.integer)) or render_size < 64:
             raise ConfigError(f"render_size: expected an integer >= 64, found {render_size!r}")
-        super().__init__(scenario, reward=reward, name="intersection_highway_v0", renderer=_highway_frame, **kwargs)
+        super().__init__(
+            scenario,
+            reward=reward,
+            name="intersection_highway_v0",
+            renderer=_highway_frame,
+            **kwargs,
+        )
         dt = self._cfg.dt
-        if not isinstance(simulation_frequency, (int, np.integer)) or simulation_frequency < 1 \
-                or abs(simulation_frequency * dt - round(simulation_frequency * dt)) > 1e-9:
-            raise ConfigError(f"simulation_frequency: expected an integer multiple of 1/dt = {1 / dt:g} Hz, "
-                              f"found {simulation_frequency!r}")
+        if (
+            not isinstance(simulation_frequency, (int, np.integer))
+            or simulation_frequency < 1
+            or abs(simulation_frequency * dt - round(simulation_frequency * dt)) > 1e-9
+        ):
+            raise ConfigError(
+                f"simulation_frequency: expected an integer multiple of 1/dt = {1 / dt:g} Hz, "
+                f"found {simulation_frequency!r}"
+            )
         self.scale = float(scale)
         self.process_noise = bool(process_noise)
         core_cls = _core_class()
@@ -242,25 +288,46 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
 
         from .intersection_env import IntersectionRenderer
 
-        length, width = self.scale * IntersectionRenderer.CAR_LENGTH, self.scale * IntersectionRenderer.CAR_WIDTH
+        length, width = (
+            self.scale * IntersectionRenderer.CAR_LENGTH,
+            self.scale * IntersectionRenderer.CAR_WIDTH,
+        )
         self.car_length = length
-        core_cls_local = type("ScenarioIntersection", (core_cls,), {
-            "car_class": type("ScenarioCar", (Vehicle,), {"LENGTH": length, "WIDTH": width}),
-            "car_states": to_highway(np.asarray(self._cfg.starts), self.scale),
-        })
-        extent = 7.5 * self.scale  # the drawn square, +-7.5 of our metres (the junction and its entries)
-        config = {"controlled_vehicles": self._N_cars, "simulation_frequency": int(simulation_frequency),
-                  "policy_frequency": round(1.0 / dt), "duration": self._cfg.horizon * dt,
-                  "screen_width": int(render_size), "screen_height": int(render_size),
-                  "scaling": render_size / (2.0 * extent)}
+        core_cls_local = type(
+            "ScenarioIntersection",
+            (core_cls,),
+            {
+                "car_class": type("ScenarioCar", (Vehicle,), {"LENGTH": length, "WIDTH": width}),
+                "car_states": to_highway(np.asarray(self._cfg.starts), self.scale),
+            },
+        )
+        extent = (
+            7.5 * self.scale
+        )  # the drawn square, +-7.5 of our metres (the junction and its entries)
+        config = {
+            "controlled_vehicles": self._N_cars,
+            "simulation_frequency": int(simulation_frequency),
+            "policy_frequency": round(1.0 / dt),
+            "duration": self._cfg.horizon * dt,
+            "screen_width": int(render_size),
+            "screen_height": int(render_size),
+            "scaling": render_size / (2.0 * extent),
+        }
         if abs(round(1.0 / dt) * dt - 1.0) > 1e-9:
-            raise ConfigError(f"dt: highway-env needs 1/dt to be an integer (policy frequency), found dt = {dt}")
+            raise ConfigError(
+                f"dt: highway-env needs 1/dt to be an integer (policy frequency), found dt = {dt}"
+            )
         self.core = core_cls_local(config=config, render_mode="rgb_array")
         self._applied = None
 
     # --- the world ------------------------------------------------------------------------------
     def _read_state(self) -> np.ndarray:
-        h = np.array([[v.position[0], v.position[1], v.heading, v.speed] for v in self.core.controlled_vehicles])
+        h = np.array(
+            [
+                [v.position[0], v.position[1], v.heading, v.speed]
+                for v in self.core.controlled_vehicles
+            ]
+        )
         return from_highway(h, self.scale).reshape(-1)
 
     def _write_state(self, x: np.ndarray) -> None:
@@ -283,13 +350,22 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
         steer = bicycle_steering(-u[:, 0], speed, self.car_length)
         a_norm = acc / ACCELERATION_RANGE[1]
         s_norm = steer / STEERING_RANGE[1]
-        achieved = np.abs(-u[:, 0] * self.car_length / (2.0 * np.where(np.abs(speed) > 1e-6, speed, 1.0)))
-        saturated = (np.abs(a_norm) > 1.0) | (np.abs(s_norm) > 1.0) | (achieved > 1.0) \
+        achieved = np.abs(
+            -u[:, 0] * self.car_length / (2.0 * np.where(np.abs(speed) > 1e-6, speed, 1.0))
+        )
+        saturated = (
+            (np.abs(a_norm) > 1.0)
+            | (np.abs(s_norm) > 1.0)
+            | (achieved > 1.0)
             | ((np.abs(speed) <= 1e-6) & (u[:, 0] != 0.0))
+        )
         actions = tuple(np.array([a, s], dtype=np.float32) for a, s in zip(a_norm, s_norm))
         self.core.step(actions)
-        self._applied = (np.clip(a_norm, -1, 1) * ACCELERATION_RANGE[1], np.clip(s_norm, -1, 1) * STEERING_RANGE[1],
-                         saturated)
+        self._applied = (
+            np.clip(a_norm, -1, 1) * ACCELERATION_RANGE[1],
+            np.clip(s_norm, -1, 1) * STEERING_RANGE[1],
+            saturated,
+        )
         x1 = self._read_state()
         if self.process_noise:
             x1 = x1 + w
@@ -311,8 +387,12 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
         observations, rewards, terminations, truncations, infos = super().step(actions)
         acc, steer, sat = self._applied
         for i, (a, v) in enumerate(zip(self.possible_agents, self.core.controlled_vehicles)):
-            infos[a].update(crashed=bool(v.crashed), acceleration=float(acc[i]), steering=float(steer[i]),
-                            saturated=bool(sat[i]))
+            infos[a].update(
+                crashed=bool(v.crashed),
+                acceleration=float(acc[i]),
+                steering=float(steer[i]),
+                saturated=bool(sat[i]),
+            )
         return observations, rewards, terminations, truncations, infos
 
     def close(self):

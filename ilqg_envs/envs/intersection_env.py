@@ -14,19 +14,32 @@
 from __future__ import annotations
 
 import inspect
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from ..core.game import AffineStrategy
 from ..errors import ConfigError, GameDimensionError
-from ..scenarios.intersection import IntersectionScenario, intersection_scenario, pair_distances, stage_costs
+from ..scenarios.intersection import (
+    IntersectionScenario,
+    intersection_scenario,
+    pair_distances,
+    stage_costs,
+)
 from .batched_worlds import unicycle_rk4_batched
 from .lq_env import LQGameParallelEnv
 from .rendering import Canvas, Viewport, color, lighten
 
-__all__ = ["make_intersection_linear_env", "IntersectionNonlinearEnv", "IntersectionWorldEnv", "IntersectionRenderer",
-           "lq_action_fn", "HEADING_RATE_LIMIT", "ACCELERATION_LIMIT", "car_input_bounds"]
+__all__ = [
+    "make_intersection_linear_env",
+    "IntersectionNonlinearEnv",
+    "IntersectionWorldEnv",
+    "IntersectionRenderer",
+    "lq_action_fn",
+    "HEADING_RATE_LIMIT",
+    "ACCELERATION_LIMIT",
+    "car_input_bounds",
+]
 
 #: Default actuator limits of every car (the envs' default action bounds): |theta_dot| <= 2.5 rad/s
 #: (about 140 deg/s, a car turning hard at walking pace) and |v_dot| <= 2.5 m/s^2 (highway-env's
@@ -53,9 +66,13 @@ def car_input_bounds(scenario: IntersectionScenario, coordinates: str = "absolut
     low, high = -lim - ref.min(axis=(0, 1)), lim - ref.max(axis=(0, 1))
     return [low.copy() for _ in range(N)], [high.copy() for _ in range(N)]
 
+
 #: Keyword arguments that go to the env rather than to the scenario's configuration.
-_ENV_KEYS = tuple(p for p in inspect.signature(LQGameParallelEnv.__init__).parameters
-                  if p not in ("self", "game", "renderer", "name"))
+_ENV_KEYS = tuple(
+    p
+    for p in inspect.signature(LQGameParallelEnv.__init__).parameters
+    if p not in ("self", "game", "renderer", "name")
+)
 
 
 def _split_kwargs(kwargs: dict) -> tuple[dict, dict]:
@@ -67,9 +84,13 @@ def _scenario(scenario, scenario_kw) -> IntersectionScenario:
     if scenario is None:
         return intersection_scenario(**scenario_kw)
     if not isinstance(scenario, IntersectionScenario):
-        raise ConfigError(f"scenario: expected an IntersectionScenario, found {type(scenario).__name__}")
+        raise ConfigError(
+            f"scenario: expected an IntersectionScenario, found {type(scenario).__name__}"
+        )
     if scenario_kw:
-        raise ConfigError(f"scenario: given together with scenario options {sorted(scenario_kw)}; pass one or the other")
+        raise ConfigError(
+            f"scenario: given together with scenario options {sorted(scenario_kw)}; pass one or the other"
+        )
     return scenario
 
 
@@ -92,10 +113,17 @@ class IntersectionRenderer:
     CAR_WIDTH = 0.4
     ROAD_HALF_WIDTH = 2.0  # two lanes of 2 m, lane centres at +-1 m
 
-    def __init__(self, scenario: IntersectionScenario, coordinates: str = "absolute", size: int = 400,
-                 extent: float = 5.0):
+    def __init__(
+        self,
+        scenario: IntersectionScenario,
+        coordinates: str = "absolute",
+        size: int = 400,
+        extent: float = 5.0,
+    ):
         if coordinates not in ("absolute", "deviation"):
-            raise ConfigError(f"coordinates: expected 'absolute' or 'deviation', found {coordinates!r}")
+            raise ConfigError(
+                f"coordinates: expected 'absolute' or 'deviation', found {coordinates!r}"
+            )
         if not isinstance(size, (int, np.integer)) or size < 64:
             raise ConfigError(f"render_size: expected an integer >= 64, found {size!r}")
         self.scenario = scenario
@@ -193,7 +221,9 @@ def _fill_convex(c: Canvas, xs: np.ndarray, ys: np.ndarray, rgb) -> None:
     yy, xx = np.mgrid[y_lo:y_hi, x_lo:x_hi]
     x0, y0 = xs, ys
     x1, y1 = np.roll(xs, -1), np.roll(ys, -1)
-    cross = (x1 - x0)[:, None, None] * (yy - y0[:, None, None]) - (y1 - y0)[:, None, None] * (xx - x0[:, None, None])
+    cross = (x1 - x0)[:, None, None] * (yy - y0[:, None, None]) - (y1 - y0)[:, None, None] * (
+        xx - x0[:, None, None]
+    )
     inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
     c.image[y_lo:y_hi, x_lo:x_hi][inside] = rgb
 
@@ -202,8 +232,9 @@ def _fill_convex(c: Canvas, xs: np.ndarray, ys: np.ndarray, rgb) -> None:
 # the linear env
 
 
-def make_intersection_linear_env(scenario: IntersectionScenario | None = None, render_size: int = 400,
-                                 **kwargs) -> LQGameParallelEnv:
+def make_intersection_linear_env(
+    scenario: IntersectionScenario | None = None, render_size: int = 400, **kwargs
+) -> LQGameParallelEnv:
     """``ilqg/IntersectionLinear-v0``: the intersection LQ game as a :class:`LQGameParallelEnv`.
 
     The env steps the game's coordinates (re-centred, see :mod:`ilqg_envs.scenarios.intersection`):
@@ -226,14 +257,21 @@ def make_intersection_linear_env(scenario: IntersectionScenario | None = None, r
     """
     env_kw, scen_kw = _split_kwargs(kwargs)
     sc = _scenario(scenario, scen_kw)
-    if env_kw.get("action_low", "default") == "default" or env_kw.get("action_high", "default") == "default":
+    if (
+        env_kw.get("action_low", "default") == "default"
+        or env_kw.get("action_high", "default") == "default"
+    ):
         low, high = car_input_bounds(sc, "deviation")
         if isinstance(env_kw.get("action_low", "default"), str):
             env_kw["action_low"] = low
         if isinstance(env_kw.get("action_high", "default"), str):
             env_kw["action_high"] = high
-    env = LQGameParallelEnv(sc.game, renderer=IntersectionRenderer(sc, "deviation", render_size),
-                            name="intersection_linear_v0", **env_kw)
+    env = LQGameParallelEnv(
+        sc.game,
+        renderer=IntersectionRenderer(sc, "deviation", render_size),
+        name="intersection_linear_v0",
+        **env_kw,
+    )
     env.scenario = sc
     return env
 
@@ -255,8 +293,15 @@ class IntersectionWorldEnv(LQGameParallelEnv):
     REWARDS = ("lq", "true")
     is_linear_game = False  # absolute coordinates of the cars; ``scenario`` maps to the game's
 
-    def __init__(self, scenario: IntersectionScenario | None = None, reward: str = "lq", render_size: int = 400,
-                 name: str = "intersection_world_v0", renderer: Callable | None = None, **kwargs):
+    def __init__(
+        self,
+        scenario: IntersectionScenario | None = None,
+        reward: str = "lq",
+        render_size: int = 400,
+        name: str = "intersection_world_v0",
+        renderer: Callable | None = None,
+        **kwargs,
+    ):
         env_kw, scen_kw = _split_kwargs(kwargs)
         sc = _scenario(scenario, scen_kw)
         if reward not in self.REWARDS:
@@ -284,7 +329,9 @@ class IntersectionWorldEnv(LQGameParallelEnv):
             # absolute states x, so sum_k C[o, k] z_{k+1} + d[o] = sum_k C[o, k] x_{k+1} + d'[o] with
             # d' = d - sum_k C[o, k] reference_states[k+1]: the reported values are the game's
             ref = self.scenario.reference_states[1:]
-            self._c_d = np.asarray(self.game.constraints.d) - np.einsum("okn,kn->o", self.game.constraints.C, ref)
+            self._c_d = np.asarray(self.game.constraints.d) - np.einsum(
+                "okn,kn->o", self.game.constraints.C, ref
+            )
 
     def default_action_bounds(self):
         """The cars' actuator limits (:func:`car_input_bounds`, absolute inputs)."""
@@ -292,10 +339,23 @@ class IntersectionWorldEnv(LQGameParallelEnv):
 
     def _reset_info_extras(self) -> list[dict]:
         """The keys :meth:`step` adds, at reset: costs 0.0 (none paid yet), distances of x_0."""
-        dmin = stage_costs(self._cfg, 0, self._x.reshape(self._N_cars, 4), np.zeros((self._N_cars, 2)))["min_distance"]
+        dmin = stage_costs(
+            self._cfg, 0, self._x.reshape(self._N_cars, 4), np.zeros((self._N_cars, 2))
+        )["min_distance"]
         cd = self._cfg.collision_distance
-        return [dict(goal_cost=0.0, speed_cost=0.0, wall_cost=0.0, proximity_cost=0.0, true_input_cost=0.0,
-                     true_cost=0.0, min_distance=float(d), collision=bool(d < cd)) for d in dmin]
+        return [
+            dict(
+                goal_cost=0.0,
+                speed_cost=0.0,
+                wall_cost=0.0,
+                proximity_cost=0.0,
+                true_input_cost=0.0,
+                true_cost=0.0,
+                min_distance=float(d),
+                collision=bool(d < cd),
+            )
+            for d in dmin
+        ]
 
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
         # the game's mu0 and Sigma0 are those of z_0 = x_0 - reference_states[0]
@@ -311,13 +371,21 @@ class IntersectionWorldEnv(LQGameParallelEnv):
     def step(self, actions):
         observations, rewards, terminations, truncations, infos = super().step(actions)
         c = self._last_terms
-        goal, inp, speed, wall, prox, dmin = (c[k].tolist() for k in ("goal", "input", "speed", "wall", "proximity",
-                                                                       "min_distance"))
+        goal, inp, speed, wall, prox, dmin = (
+            c[k].tolist() for k in ("goal", "input", "speed", "wall", "proximity", "min_distance")
+        )
         cd = self._cfg.collision_distance
         for i, a in enumerate(self.possible_agents):
-            infos[a].update(goal_cost=goal[i], speed_cost=speed[i], wall_cost=wall[i], proximity_cost=prox[i],
-                            true_input_cost=inp[i], true_cost=goal[i] + inp[i] + speed[i] + wall[i] + prox[i],
-                            min_distance=dmin[i], collision=dmin[i] < cd)
+            infos[a].update(
+                goal_cost=goal[i],
+                speed_cost=speed[i],
+                wall_cost=wall[i],
+                proximity_cost=prox[i],
+                true_input_cost=inp[i],
+                true_cost=goal[i] + inp[i] + speed[i] + wall[i] + prox[i],
+                min_distance=dmin[i],
+                collision=dmin[i] < cd,
+            )
         return observations, rewards, terminations, truncations, infos
 
     def deviation(self) -> np.ndarray:
@@ -409,9 +477,20 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
     * v0: initial version.
     """
 
-    def __init__(self, scenario: IntersectionScenario | None = None, reward: str = "lq", render_size: int = 400,
-                 **kwargs):
-        super().__init__(scenario, reward=reward, render_size=render_size, name="intersection_nonlinear_v0", **kwargs)
+    def __init__(
+        self,
+        scenario: IntersectionScenario | None = None,
+        reward: str = "lq",
+        render_size: int = 400,
+        **kwargs,
+    ):
+        super().__init__(
+            scenario,
+            reward=reward,
+            render_size=render_size,
+            name="intersection_nonlinear_v0",
+            **kwargs,
+        )
         dt = self._cfg.dt
         self._dt = dt
 
@@ -442,10 +521,14 @@ def lq_action_fn(env, strategy: AffineStrategy | None = None) -> Callable[..., d
     """
     sc = getattr(env, "scenario", None)
     if not isinstance(sc, IntersectionScenario) or not isinstance(env, LQGameParallelEnv):
-        raise ConfigError(f"env: expected an intersection env (linear or nonlinear), found {type(env).__name__}")
+        raise ConfigError(
+            f"env: expected an intersection env (linear or nonlinear), found {type(env).__name__}"
+        )
     strategy = sc.nash_strategy() if strategy is None else strategy
     if not isinstance(strategy, AffineStrategy):
-        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+        raise GameDimensionError(
+            f"strategy: expected an AffineStrategy, found {type(strategy).__name__}"
+        )
     strategy.check_compatible(sc.game)
     K, alpha = strategy.K_all, strategy.alpha_all
     agents = list(env.possible_agents)
@@ -455,11 +538,13 @@ def lq_action_fn(env, strategy: AffineStrategy | None = None) -> Callable[..., d
     def act(observations=None) -> dict:
         t = env.t
         if t >= sc.T:
-            raise GameDimensionError(f"lq_action_fn: the episode is over (t = {t}); call env.reset()")
+            raise GameDimensionError(
+                f"lq_action_fn: the episode is over (t = {t}); call env.reset()"
+            )
         dx = env.deviation() if absolute else env.state().astype(np.float64)
         u = -(K[t] @ dx) - alpha[t]
         if absolute:
             u = u + ref_u[t]
-        return {a: u[2 * i: 2 * i + 2].astype(np.float32) for i, a in enumerate(agents)}
+        return {a: u[2 * i : 2 * i + 2].astype(np.float32) for i, a in enumerate(agents)}
 
     return act

@@ -10,7 +10,12 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..scenarios.intersection import pair_distances
-from ..scenarios.lane_change import LANE_CENTRES, LANE_WIDTH, LaneChangeScenario, lane_change_scenario
+from ..scenarios.lane_change import (
+    LANE_CENTRES,
+    LANE_WIDTH,
+    LaneChangeScenario,
+    lane_change_scenario,
+)
 from .intersection_env import ACCELERATION_LIMIT, HEADING_RATE_LIMIT, IntersectionRenderer
 from .lq_env import LQGameParallelEnv
 from .rendering import Canvas
@@ -26,8 +31,13 @@ class LaneChangeRenderer(IntersectionRenderer):
     Args as :class:`~ilqg_envs.envs.intersection_env.IntersectionRenderer` (``extent`` 4.5 m).
     """
 
-    def __init__(self, scenario: LaneChangeScenario, coordinates: str = "absolute", size: int = 400,
-                 extent: float = 4.5):
+    def __init__(
+        self,
+        scenario: LaneChangeScenario,
+        coordinates: str = "absolute",
+        size: int = 400,
+        extent: float = 4.5,
+    ):
         super().__init__(scenario, coordinates, size, extent)
 
     def _draw_background(self) -> np.ndarray:
@@ -116,20 +126,30 @@ class LaneChangeEnv(LQGameParallelEnv):
 
     is_linear_game = False
 
-    def __init__(self, scenario: LaneChangeScenario | None = None, render_size: int = 400, **kwargs):
+    def __init__(
+        self, scenario: LaneChangeScenario | None = None, render_size: int = 400, **kwargs
+    ):
         scen_kw = {k: kwargs.pop(k) for k in _SCENARIO_KEYS if k in kwargs}
         if scenario is None:
             scenario = lane_change_scenario(**scen_kw)
         elif not isinstance(scenario, LaneChangeScenario):
-            raise ConfigError(f"scenario: expected a LaneChangeScenario, found {type(scenario).__name__}")
+            raise ConfigError(
+                f"scenario: expected a LaneChangeScenario, found {type(scenario).__name__}"
+            )
         elif scen_kw:
-            raise ConfigError(f"scenario: given together with scenario options {sorted(scen_kw)}; pass one or the other")
+            raise ConfigError(
+                f"scenario: given together with scenario options {sorted(scen_kw)}; pass one or the other"
+            )
         self.scenario = scenario
         self._ref_x = np.ascontiguousarray(scenario.reference_states)
         self._ref_u = np.ascontiguousarray(scenario.reference_inputs)
         self._collision = scenario.config.collision_distance
-        super().__init__(scenario.game, renderer=LaneChangeRenderer(scenario, "absolute", render_size),
-                         name="lane_change_v0", **kwargs)
+        super().__init__(
+            scenario.game,
+            renderer=LaneChangeRenderer(scenario, "absolute", render_size),
+            name="lane_change_v0",
+            **kwargs,
+        )
 
     def _linear_coords(self, t: int, x: np.ndarray, u: np.ndarray):
         return x - self._ref_x[t], u - self._ref_u[t]
@@ -147,7 +167,9 @@ class LaneChangeEnv(LQGameParallelEnv):
         """The cars' actuator limits on the absolute inputs: |theta_dot| <= HEADING_RATE_LIMIT [rad/s],
         |v_dot| <= ACCELERATION_LIMIT [m/s^2] (as the intersection's cars)."""
         lim = np.array([HEADING_RATE_LIMIT, ACCELERATION_LIMIT])
-        return [-lim.copy() for _ in self.possible_agents], [lim.copy() for _ in self.possible_agents]
+        return [-lim.copy() for _ in self.possible_agents], [
+            lim.copy() for _ in self.possible_agents
+        ]
 
     def _distance_infos(self) -> list[dict]:
         d = pair_distances(self._x.reshape(3, 4))  # pairs (0,1), (0,2), (1,2)
@@ -178,7 +200,9 @@ def nash_episode_frames(env: LaneChangeEnv, seed: int = 0, at=(16, 31, 49)) -> l
     while env.agents:
         t = env.t
         u = sc.absolute_inputs(st, t, env.deviation() + sc.reference_states[t])
-        env.step({a: u[2 * i:2 * i + 2].astype(np.float32) for i, a in enumerate(env.possible_agents)})
+        env.step(
+            {a: u[2 * i : 2 * i + 2].astype(np.float32) for i, a in enumerate(env.possible_agents)}
+        )
         if env.t in at:
             frames.append(env.render())
     return frames
@@ -199,7 +223,9 @@ def save_picture(path="docs/images/lanechange_v0.png", seed: int = 0) -> str:
         ax.imshow(f)
         ax.set_axis_off()
         ax.set_title(f"t = {t} ({t * env.scenario.dt:.1f} s)")
-    fig.suptitle(f"ilqg/LaneChange-v0: Nash strategy of the authors' lane-change game on the RK4 world (seed {seed})")
+    fig.suptitle(
+        f"ilqg/LaneChange-v0: Nash strategy of the authors' lane-change game on the RK4 world (seed {seed})"
+    )
     fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
     return str(path)

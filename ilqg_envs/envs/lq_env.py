@@ -6,7 +6,7 @@ Also the entry points of ``ilqg/LinearGaussian-v0`` (:func:`make_paper_linear_en
 
 from __future__ import annotations
 
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
 import gymnasium
 import numpy as np
@@ -15,13 +15,20 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from ..core.evaluate import propagate
-from ..core.linalg import psd_sqrt
 from ..core.game import LQGame
+from ..core.linalg import psd_sqrt
 from ..errors import ConfigError, GameDimensionError, IlqgError, InvalidActionError
 from .rendering import time_series_frame
 
-__all__ = ["LQGameParallelEnv", "OBSERVATION_LAYOUTS", "DEFAULT_BOUNDS", "EQUILIBRIUM_BOUND_SIGMAS",
-           "equilibrium_action_bounds", "make_paper_linear_env", "make_random_game_env"]
+__all__ = [
+    "LQGameParallelEnv",
+    "OBSERVATION_LAYOUTS",
+    "DEFAULT_BOUNDS",
+    "EQUILIBRIUM_BOUND_SIGMAS",
+    "equilibrium_action_bounds",
+    "make_paper_linear_env",
+    "make_random_game_env",
+]
 
 #: Observation layouts of :class:`LQGameParallelEnv` (every agent sees the same vector).
 OBSERVATION_LAYOUTS = ("full_state_time", "full_state", "full_state_onehot_time")
@@ -51,7 +58,9 @@ def _equilibrium(game: LQGame):
     return solve_nash(game).strategy
 
 
-def equilibrium_action_bounds(game: LQGame, n_sigma: float = EQUILIBRIUM_BOUND_SIGMAS, strategy=None):
+def equilibrium_action_bounds(
+    game: LQGame, n_sigma: float = EQUILIBRIUM_BOUND_SIGMAS, strategy=None
+):
     """Symmetric action bounds that contain a strategy's inputs with a wide margin.
 
     Under the affine strategy u_t = -K_t x_t - alpha_t (default: the game's equilibrium, generalized
@@ -84,14 +93,18 @@ def parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndar
     if isinstance(value, Mapping):
         unknown = sorted(set(value) - set(agents))
         if unknown:
-            raise ConfigError(f"{name}: expected keys among {list(agents)}, found unknown {unknown}")
+            raise ConfigError(
+                f"{name}: expected keys among {list(agents)}, found unknown {unknown}"
+            )
         items = [value.get(a) for a in agents]
     elif np.isscalar(value):
         items = [value] * len(agents)
     else:
         items = list(value)
         if len(items) != len(agents):
-            raise ConfigError(f"{name}: expected a scalar, a dict or {len(agents)} per-agent bounds, found {len(items)}")
+            raise ConfigError(
+                f"{name}: expected a scalar, a dict or {len(agents)} per-agent bounds, found {len(items)}"
+            )
     out = []
     for a, m, v in zip(agents, dims, items):
         if v is None:
@@ -100,7 +113,9 @@ def parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndar
         try:
             arr = np.broadcast_to(np.asarray(v, dtype=np.float64), (m,)).copy()
         except (TypeError, ValueError):
-            raise ConfigError(f"{name}[{a!r}]: expected a number or an array of shape ({m},), found {v!r}") from None
+            raise ConfigError(
+                f"{name}[{a!r}]: expected a number or an array of shape ({m},), found {v!r}"
+            ) from None
         if np.isnan(arr).any():
             raise ConfigError(f"{name}[{a!r}]: expected numbers, found NaN")
         out.append(arr)
@@ -117,8 +132,11 @@ def constraint_schedule(game: LQGame):
     nz = np.abs(C).sum(axis=2) > 0  # (O, T)
     last = np.where(nz.any(axis=1), T - 1 - np.argmax(nz[:, ::-1], axis=1), 0)
     active = [np.flatnonzero(nz[:, t]) for t in range(T)]
-    return active, [np.ascontiguousarray(C[rows, t]) for t, rows in enumerate(active)], \
-        [np.flatnonzero(last == t) for t in range(T)]
+    return (
+        active,
+        [np.ascontiguousarray(C[rows, t]) for t, rows in enumerate(active)],
+        [np.flatnonzero(last == t) for t in range(T)],
+    )
 
 
 def is_default_bounds(value) -> bool:
@@ -132,7 +150,9 @@ def spawn_generator(gen: np.random.Generator) -> np.random.Generator:
     try:
         return gen.spawn(1)[0]
     except TypeError:
-        return np.random.Generator(np.random.PCG64(np.random.SeedSequence(gen.integers(2 ** 63, size=4))))
+        return np.random.Generator(
+            np.random.PCG64(np.random.SeedSequence(gen.integers(2**63, size=4)))
+        )
 
 
 def spawned_spaces(spaces_by_agent: dict) -> dict:
@@ -152,7 +172,9 @@ def check_agent_keys(actions: Mapping, possible_agents, live_agents) -> None:
     """Raise InvalidActionError on the first unknown key of ``actions`` or missing live agent."""
     unknown = [a for a in actions if a not in possible_agents]
     if unknown:
-        raise InvalidActionError(f"actions: unknown agent {unknown[0]!r}; expected keys {list(possible_agents)}")
+        raise InvalidActionError(
+            f"actions: unknown agent {unknown[0]!r}; expected keys {list(possible_agents)}"
+        )
     missing = [a for a in live_agents if a not in actions]
     if missing:
         raise InvalidActionError(f"actions: missing action for agent {missing[0]!r}")
@@ -283,8 +305,12 @@ class LQGameParallelEnv(ParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "name": "lq_game_v0", "is_parallelizable": True,
-                "render_fps": 5}
+    metadata = {
+        "render_modes": ["rgb_array", "human"],
+        "name": "lq_game_v0",
+        "is_parallelizable": True,
+        "render_fps": 5,
+    }
 
     #: What the env is (the declaration the wrappers and metrics read): True when it steps its
     #: ``game``'s linear dynamics in the game's coordinates; subclasses with another world set False.
@@ -292,25 +318,43 @@ class LQGameParallelEnv(ParallelEnv):
     #: The :class:`~ilqg_envs.scenarios.base.Scenario` the env steps (None: the game itself).
     scenario = None
 
-    def __init__(self, game: LQGame, *, action_low=DEFAULT_BOUNDS, action_high=DEFAULT_BOUNDS,
-                 clip_actions: bool = True,
-                 observation: str = "full_state_time", render_mode: str | None = None,
-                 renderer: Callable[["LQGameParallelEnv"], np.ndarray] | None = None, name: str = "lq_game",
-                 seed: int | None = None, max_cycles: int | None = None, dtype=np.float32):
+    def __init__(
+        self,
+        game: LQGame,
+        *,
+        action_low=DEFAULT_BOUNDS,
+        action_high=DEFAULT_BOUNDS,
+        clip_actions: bool = True,
+        observation: str = "full_state_time",
+        render_mode: str | None = None,
+        renderer: Callable[[LQGameParallelEnv], np.ndarray] | None = None,
+        name: str = "lq_game",
+        seed: int | None = None,
+        max_cycles: int | None = None,
+        dtype=np.float32,
+    ):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
         if observation not in OBSERVATION_LAYOUTS:
-            raise ConfigError(f"observation: expected one of {list(OBSERVATION_LAYOUTS)}, found {observation!r}")
+            raise ConfigError(
+                f"observation: expected one of {list(OBSERVATION_LAYOUTS)}, found {observation!r}"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode: expected None or one of {self.metadata['render_modes']}, found {render_mode!r}")
+            raise ConfigError(
+                f"render_mode: expected None or one of {self.metadata['render_modes']}, found {render_mode!r}"
+            )
         if renderer is not None and not callable(renderer):
-            raise ConfigError(f"renderer: expected a callable(env) -> (H, W, 3) uint8 array, found {type(renderer).__name__}")
+            raise ConfigError(
+                f"renderer: expected a callable(env) -> (H, W, 3) uint8 array, found {type(renderer).__name__}"
+            )
         if np.dtype(dtype) not in (np.dtype(np.float32), np.dtype(np.float64)):
             raise ConfigError(f"dtype: expected float32 or float64, found {np.dtype(dtype)}")
         if seed is not None and not isinstance(seed, (int, np.integer)):
             raise ConfigError(f"seed: expected an int or None, found {seed!r}")
         T = game.T
-        if max_cycles is not None and (not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1):
+        if max_cycles is not None and (
+            not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1
+        ):
             raise ConfigError(f"max_cycles: expected an integer >= 1 or None, found {max_cycles!r}")
 
         self.game = game
@@ -338,8 +382,10 @@ class LQGameParallelEnv(ParallelEnv):
         for a, lo, hi in zip(self.possible_agents, low, high):
             if np.any(lo > hi):
                 raise ConfigError(f"action_low[{a!r}]: expected <= action_high, found {lo} > {hi}")
-        self.action_spaces = {a: spaces.Box(lo.astype(np.float32), hi.astype(np.float32), (m,), np.float32)
-                              for a, lo, hi, m in zip(self.possible_agents, low, high, dims)}
+        self.action_spaces = {
+            a: spaces.Box(lo.astype(np.float32), hi.astype(np.float32), (m,), np.float32)
+            for a, lo, hi, m in zip(self.possible_agents, low, high, dims)
+        }
         self._bounded = bool(np.isfinite(np.concatenate(low + high)).any())
         self._low, self._high = np.concatenate(low), np.concatenate(high)
         obs_space = self._make_observation_space()
@@ -368,7 +414,10 @@ class LQGameParallelEnv(ParallelEnv):
         elif self.observation_layout == "full_state_time":
             low, high = np.r_[np.full(n, -np.inf), 0.0], np.r_[np.full(n, np.inf), float(T)]
         else:
-            low, high = np.r_[np.full(n, -np.inf), np.zeros(T + 1)], np.r_[np.full(n, np.inf), np.ones(T + 1)]
+            low, high = (
+                np.r_[np.full(n, -np.inf), np.zeros(T + 1)],
+                np.r_[np.full(n, np.inf), np.ones(T + 1)],
+            )
         return spaces.Box(low.astype(self.dtype), high.astype(self.dtype), dtype=self.dtype)
 
     def default_action_bounds(self):
@@ -390,18 +439,24 @@ class LQGameParallelEnv(ParallelEnv):
         if (game.T, game.n_states, game.input_dims) != (old.T, old.n_states, old.input_dims):
             raise GameDimensionError(
                 f"game: expected sizes (T, n, m) = {(old.T, old.n_states, old.input_dims)}, "
-                f"found {(game.T, game.n_states, game.input_dims)}")
+                f"found {(game.T, game.n_states, game.input_dims)}"
+            )
         if game.is_constrained != old.is_constrained or (
-                game.is_constrained and game.constraints.n_constraints != old.constraints.n_constraints):
-            raise GameDimensionError("game: expected the same shared constraints layout as the env's game")
+            game.is_constrained and game.constraints.n_constraints != old.constraints.n_constraints
+        ):
+            raise GameDimensionError(
+                "game: expected the same shared constraints layout as the env's game"
+            )
         self.game = game
         self._precompute()
 
     def _precompute(self) -> None:
         """Per-t matrices of the hot path, contiguous float64."""
-        g, n, N = self.game, self._n, self._N
+        g, _n, _N = self.game, self._n, self._N
         dyn, costs = g.dynamics, g.costs
-        self._AB = np.ascontiguousarray(np.concatenate([dyn.A, dyn.B_all], axis=-1))  # (T, n, n + M)
+        self._AB = np.ascontiguousarray(
+            np.concatenate([dyn.A, dyn.B_all], axis=-1)
+        )  # (T, n, n + M)
         self._Qs = np.ascontiguousarray(np.stack(costs.Q, axis=1))  # (T, N, n, n)
         self._Ls = np.ascontiguousarray(np.stack(costs.l, axis=1))  # (T, N, n)
         self._Rbd = costs.R_all
@@ -432,7 +487,9 @@ class LQGameParallelEnv(ParallelEnv):
     @np_random.setter
     def np_random(self, value: np.random.Generator) -> None:
         if not isinstance(value, np.random.Generator):
-            raise ConfigError(f"np_random: expected a numpy.random.Generator, found {type(value).__name__}")
+            raise ConfigError(
+                f"np_random: expected a numpy.random.Generator, found {type(value).__name__}"
+            )
         self._np_random, self._np_random_seed = value, -1
 
     # --- spaces ----------------------------------------------------------------------------------
@@ -469,17 +526,23 @@ class LQGameParallelEnv(ParallelEnv):
         T, n = self.game.T, self.game.n_states
         dA = None if delta_A is None else np.asarray(delta_A, dtype=np.float64)
         if dA is not None and (dA.shape != (T, n, n) or not np.isfinite(dA).all()):
-            raise GameDimensionError(f"delta_A: expected finite values of shape {(T, n, n)}, found {dA.shape}")
+            raise GameDimensionError(
+                f"delta_A: expected finite values of shape {(T, n, n)}, found {dA.shape}"
+            )
         dB = None
         if delta_B is not None:
             parts = list(delta_B)
             dims = self.game.input_dims
             if len(parts) != len(dims):
-                raise GameDimensionError(f"delta_B: expected {len(dims)} arrays (one per player), found {len(parts)}")
+                raise GameDimensionError(
+                    f"delta_B: expected {len(dims)} arrays (one per player), found {len(parts)}"
+                )
             for i, (b, m) in enumerate(zip(parts, dims)):
                 b = np.asarray(b, dtype=np.float64)
                 if b.shape != (T, n, m) or not np.isfinite(b).all():
-                    raise GameDimensionError(f"delta_B[{i}]: expected finite values of shape {(T, n, m)}, found {b.shape}")
+                    raise GameDimensionError(
+                        f"delta_B[{i}]: expected finite values of shape {(T, n, m)}, found {b.shape}"
+                    )
             dB = np.concatenate([np.asarray(b, dtype=np.float64) for b in parts], axis=-1)
         self._dyn_delta = None if dA is None and dB is None else (dA, dB)
 
@@ -487,7 +550,9 @@ class LQGameParallelEnv(ParallelEnv):
         """The game's coordinates (dx_t, du_t) of a state and input (identity for a linear env)."""
         return x, u
 
-    def _perturb_transition(self, t: int, x: np.ndarray, u: np.ndarray, x1: np.ndarray) -> np.ndarray:
+    def _perturb_transition(
+        self, t: int, x: np.ndarray, u: np.ndarray, x1: np.ndarray
+    ) -> np.ndarray:
         dA, dB = self._dyn_delta
         dx, du = self._linear_coords(t, x, u)
         if dA is not None:
@@ -540,8 +605,15 @@ class LQGameParallelEnv(ParallelEnv):
         extras = self._reset_info_extras()
         infos = {}
         for i, (a, s) in enumerate(zip(self.possible_agents, self._slices)):
-            info = {"t": 0, "cost": 0.0, "state_cost": 0.0, "linear_cost": 0.0, "input_cost": 0.0, "clipped": False,
-                    "applied_action": np.zeros(s.stop - s.start)}
+            info = {
+                "t": 0,
+                "cost": 0.0,
+                "state_cost": 0.0,
+                "linear_cost": 0.0,
+                "input_cost": 0.0,
+                "clipped": False,
+                "applied_action": np.zeros(s.stop - s.start),
+            }
             if self._constrained:
                 info["constraint_values"] = self._g_val.copy()
                 info["constraint_complete"] = self._g_known.copy()
@@ -555,16 +627,22 @@ class LQGameParallelEnv(ParallelEnv):
     def _action_error(self, actions) -> None:
         """Raise the InvalidActionError that describes what is wrong with ``actions`` (slow path)."""
         if not isinstance(actions, Mapping):
-            raise InvalidActionError(f"actions: expected a dict {{agent: action}}, found {type(actions).__name__}")
+            raise InvalidActionError(
+                f"actions: expected a dict {{agent: action}}, found {type(actions).__name__}"
+            )
         check_agent_keys(actions, self.possible_agents, self.agents)
         for a, m in zip(self.possible_agents, self._dims):
             try:
                 arr = np.asarray(actions[a], dtype=np.float64)
             except (TypeError, ValueError):
-                raise InvalidActionError(f"actions[{a!r}]: expected an array of real numbers of shape ({m},), "
-                                         f"found {type(actions[a]).__name__}") from None
+                raise InvalidActionError(
+                    f"actions[{a!r}]: expected an array of real numbers of shape ({m},), "
+                    f"found {type(actions[a]).__name__}"
+                ) from None
             if arr.shape != (m,) and not (m == 1 and arr.shape == ()):
-                raise InvalidActionError(f"actions[{a!r}]: expected shape ({m},), found {arr.shape}")
+                raise InvalidActionError(
+                    f"actions[{a!r}]: expected shape ({m},), found {arr.shape}"
+                )
             if not np.isfinite(arr).all():
                 bad = arr.reshape(-1)[~np.isfinite(arr.reshape(-1))][0]
                 raise InvalidActionError(f"actions[{a!r}]: expected finite values, found {bad}")
@@ -592,7 +670,9 @@ class LQGameParallelEnv(ParallelEnv):
 
     def step(self, actions):
         if not self.agents:
-            raise InvalidActionError("step: the episode is over (or reset() was never called); call reset() first")
+            raise InvalidActionError(
+                "step: the episode is over (or reset() was never called); call reset() first"
+            )
         u = self._gather(actions)
         clipped = None
         if self._bounded:
@@ -604,7 +684,8 @@ class LQGameParallelEnv(ParallelEnv):
                     i = int(np.searchsorted(self._offsets, k, side="right") - 1)
                     raise InvalidActionError(
                         f"actions[{self.possible_agents[i]!r}]: expected values in [{self._low[k]}, {self._high[k]}], "
-                        f"found {u[k]}")
+                        f"found {u[k]}"
+                    )
                 clipped = [bool(out[s].any()) for s in self._slices]
             u = uc
         t = self._t
@@ -627,9 +708,18 @@ class LQGameParallelEnv(ParallelEnv):
         terminations = dict.fromkeys(agents, t1 >= self.T)  # the game's own end
         truncations = dict.fromkeys(agents, done and t1 < self.T)  # an external limit (max_cycles)
         scl, lcl, icl = sc.tolist(), lc.tolist(), ic.tolist()
-        infos = {a: {"t": t1, "cost": cl[i], "state_cost": scl[i], "linear_cost": lcl[i], "input_cost": icl[i],
-                     "clipped": False if clipped is None else clipped[i], "applied_action": u[s].copy()}
-                 for i, (a, s) in enumerate(zip(agents, self._slices))}
+        infos = {
+            a: {
+                "t": t1,
+                "cost": cl[i],
+                "state_cost": scl[i],
+                "linear_cost": lcl[i],
+                "input_cost": icl[i],
+                "clipped": False if clipped is None else clipped[i],
+                "applied_action": u[s].copy(),
+            }
+            for i, (a, s) in enumerate(zip(agents, self._slices))
+        }
         if self._constrained:
             rows = self._c_active[t]
             if rows.size:
@@ -677,10 +767,15 @@ class LQGameParallelEnv(ParallelEnv):
     # --- rendering -------------------------------------------------------------------------------
     def render(self):
         if self.render_mode is None:
-            gymnasium.logger.warn("You are calling render method without specifying any render mode.")
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode."
+            )
             return None
-        frame = self.renderer(self) if self.renderer is not None else time_series_frame(
-            self._states[: self._t + 1], self.T)
+        frame = (
+            self.renderer(self)
+            if self.renderer is not None
+            else time_series_frame(self._states[: self._t + 1], self.T)
+        )
         if self.render_mode == "human":
             self._show(frame)
             return None
@@ -707,8 +802,13 @@ class LQGameParallelEnv(ParallelEnv):
             self._human_fig = None
 
 
-def make_paper_linear_env(game_seed: int = 0, constrained: bool = True, horizon: int = 20, noise: float = 0.01,
-                          **env_kwargs) -> LQGameParallelEnv:
+def make_paper_linear_env(
+    game_seed: int = 0,
+    constrained: bool = True,
+    horizon: int = 20,
+    noise: float = 0.01,
+    **env_kwargs,
+) -> LQGameParallelEnv:
     """``ilqg/LinearGaussian-v0``: :func:`~ilqg_envs.scenarios.paper_linear_game` as an env.
 
     ``game_seed`` draws the game's random costs (``paper_linear_game(seed=game_seed, ...)``);
@@ -722,9 +822,16 @@ def make_paper_linear_env(game_seed: int = 0, constrained: bool = True, horizon:
     return LQGameParallelEnv(game, **env_kwargs)
 
 
-def make_random_game_env(n_players: int = 3, n_states: int = 4, n_inputs=2, horizon: int = 20, game_seed: int = 0,
-                         constrained: bool = False, n_constraints: int | None = None,
-                         **env_kwargs) -> LQGameParallelEnv:
+def make_random_game_env(
+    n_players: int = 3,
+    n_states: int = 4,
+    n_inputs=2,
+    horizon: int = 20,
+    game_seed: int = 0,
+    constrained: bool = False,
+    n_constraints: int | None = None,
+    **env_kwargs,
+) -> LQGameParallelEnv:
     """``ilqg/RandomLQGame-v0``: :func:`~ilqg_envs.scenarios.random_game` (N = 3, n = 4, m_i = 2, T = 20 by default).
 
     ``game_seed`` draws the game (``random_game(..., seed=game_seed)``); ``env_kwargs`` go to
@@ -732,7 +839,14 @@ def make_random_game_env(n_players: int = 3, n_states: int = 4, n_inputs=2, hori
     """
     from ..scenarios.linear_gaussian import random_game
 
-    game = random_game(n_players, n_states, n_inputs, horizon, seed=game_seed, constrained=constrained,
-                       n_constraints=n_constraints)
+    game = random_game(
+        n_players,
+        n_states,
+        n_inputs,
+        horizon,
+        seed=game_seed,
+        constrained=constrained,
+        n_constraints=n_constraints,
+    )
     env_kwargs.setdefault("name", "random_lq_game_v0")
     return LQGameParallelEnv(game, **env_kwargs)

@@ -15,39 +15,52 @@ import importlib
 import pettingzoo
 
 #: True when the installed PettingZoo has a registry (pettingzoo >= 1.27).
-HAS_PETTINGZOO_REGISTRY = hasattr(pettingzoo, "parallel_registry") and hasattr(pettingzoo, "register")
+HAS_PETTINGZOO_REGISTRY = hasattr(pettingzoo, "parallel_registry") and hasattr(
+    pettingzoo, "register"
+)
 
 #: id -> (entry point, default kwargs, one-line description)
 ENV_SPECS: dict[str, tuple[str, dict, str]] = {
     "ilqg/LinearGaussian-v0": (
-        "ilqg_envs.envs.lq_env:make_paper_linear_env", {},
+        "ilqg_envs.envs.lq_env:make_paper_linear_env",
+        {},
         "The paper's 3-player linear-Gaussian game (Section IV.A), shared constraints reported in info",
     ),
     "ilqg/RandomLQGame-v0": (
-        "ilqg_envs.envs.lq_env:make_random_game_env", {},
+        "ilqg_envs.envs.lq_env:make_random_game_env",
+        {},
         "A random time-varying LQG game (ilqg_envs.scenarios.random_game)",
     ),
     "ilqg/IntersectionLinear-v0": (
-        "ilqg_envs.envs.intersection_env:make_intersection_linear_env", {},
+        "ilqg_envs.envs.intersection_env:make_intersection_linear_env",
+        {},
         "Three cars at an unsignalised intersection, stepping the linearised LQ game",
     ),
     "ilqg/IntersectionConstrained-v0": (
-        "ilqg_envs.envs.intersection_env:make_intersection_linear_env", {"constrained": True},
+        "ilqg_envs.envs.intersection_env:make_intersection_linear_env",
+        {"constrained": True},
         "The paper's Example 1: the linear intersection game with collision chance constraints, values in info",
     ),
     "ilqg/IntersectionNonlinear-v0": (
-        "ilqg_envs.envs.intersection_env:IntersectionNonlinearEnv", {},
+        "ilqg_envs.envs.intersection_env:IntersectionNonlinearEnv",
+        {},
         "Three cars at an unsignalised intersection, nonlinear unicycle model (RK4)",
     ),
     "ilqg/IntersectionHighway-v0": (
-        "ilqg_envs.envs.highway_intersection:HighwayIntersectionEnv", {},
+        "ilqg_envs.envs.highway_intersection:HighwayIntersectionEnv",
+        {},
         "Three cars in highway-env's intersection (kinematic bicycle), headless frames",
     ),
     "ilqg/UnicycleRobots-v0": (
-        "ilqg_envs.envs.unicycle_env:UnicycleRobotsEnv", {},
+        "ilqg_envs.envs.unicycle_env:UnicycleRobotsEnv",
+        {},
         "Three differential-drive robots (JetBots) on a chosen surface, nonlinear model",
     ),
-    "ilqg/LaneChange-v0": ("ilqg_envs.envs.lane_change_env:LaneChangeEnv", {}, "Three cars changing lanes along the authors' reference, nonlinear unicycles (RK4)"),
+    "ilqg/LaneChange-v0": (
+        "ilqg_envs.envs.lane_change_env:LaneChangeEnv",
+        {},
+        "Three cars changing lanes along the authors' reference, nonlinear unicycles (RK4)",
+    ),
 }
 
 

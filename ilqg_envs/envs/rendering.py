@@ -12,8 +12,18 @@ import numpy as np
 
 #: A colour cycle for players / state components (RGB, uint8).
 PALETTE = np.array(
-    [(31, 119, 180), (44, 160, 44), (214, 39, 40), (255, 127, 14), (148, 103, 189),
-     (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)],
+    [
+        (31, 119, 180),
+        (44, 160, 44),
+        (214, 39, 40),
+        (255, 127, 14),
+        (148, 103, 189),
+        (140, 86, 75),
+        (227, 119, 194),
+        (127, 127, 127),
+        (188, 189, 34),
+        (23, 190, 207),
+    ],
     dtype=np.uint8,
 )
 
@@ -43,7 +53,7 @@ class Canvas:
         xs = np.rint(xs).astype(np.int64)
         ys = np.rint(ys).astype(np.int64)
         if r > 0:
-            dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+            dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
             xs = (xs[:, None] + dx.ravel()[None, :]).ravel()
             ys = (ys[:, None] + dy.ravel()[None, :]).ravel()
         keep = (xs >= 0) & (xs < self.width) & (ys >= 0) & (ys < self.height)
@@ -66,7 +76,9 @@ class Canvas:
         # clamp far-off points so that a diverged state cannot make us allocate huge arrays
         lim = 4.0 * max(self.width, self.height)
         x0, x1, y0, y1 = (np.clip(v, -lim, lim) for v in (x0, x1, y0, y1))
-        steps = np.maximum(np.ceil(np.maximum(np.abs(x1 - x0), np.abs(y1 - y0))).astype(np.int64), 1)
+        steps = np.maximum(
+            np.ceil(np.maximum(np.abs(x1 - x0), np.abs(y1 - y0))).astype(np.int64), 1
+        )
         seg = np.repeat(np.arange(x0.size), steps + 1)
         start = np.repeat(np.cumsum(steps + 1) - (steps + 1), steps + 1)
         frac = (np.arange(seg.size) - start) / np.repeat(steps, steps + 1)
@@ -128,8 +140,13 @@ class Viewport:
         return px, py
 
 
-def time_series_frame(values: np.ndarray, horizon: int, height: int = 240, width: int = 320,
-                      y_range: tuple[float, float] | None = None) -> np.ndarray:
+def time_series_frame(
+    values: np.ndarray,
+    horizon: int,
+    height: int = 240,
+    width: int = 320,
+    y_range: tuple[float, float] | None = None,
+) -> np.ndarray:
     """A line chart of ``values`` (k+1, d) against time 0..k on a fixed time axis 0..``horizon``.
 
     One colour per column (state component); a grey cursor marks the current time k.
@@ -142,7 +159,9 @@ def time_series_frame(values: np.ndarray, horizon: int, height: int = 240, width
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
         pad = 0.1 * max(hi - lo, 1e-6)
         y_range = (lo - pad, hi + pad)
-    view = Viewport((0.0, float(max(horizon, 1)), y_range[0], y_range[1]), (left, top, right, bottom))
+    view = Viewport(
+        (0.0, float(max(horizon, 1)), y_range[0], y_range[1]), (left, top, right, bottom)
+    )
     canvas.rect(left, top, right, bottom, (248, 248, 248))
     zx, zy = view([0.0, float(horizon)], [0.0, 0.0])
     if top <= zy[0] <= bottom:

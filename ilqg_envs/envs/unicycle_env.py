@@ -12,8 +12,13 @@ from .rendering import Canvas, Viewport, color, lighten
 __all__ = ["UnicycleRobotsEnv", "FLOOR_COLORS"]
 
 #: Floor colour of each surface in the rendered frames.
-FLOOR_COLORS = {"lab_floor": (205, 203, 196), "paper": (248, 246, 238), "fabric": (128, 146, 178),
-                "wet_floor": (172, 204, 228), "custom": (215, 215, 215)}
+FLOOR_COLORS = {
+    "lab_floor": (205, 203, 196),
+    "paper": (248, 246, 238),
+    "fabric": (128, 146, 178),
+    "wet_floor": (172, 204, 228),
+    "custom": (215, 215, 215),
+}
 #: Drawn robot radius and heading-tick length, metres (a JetBot is about 0.1 m wide).
 ROBOT_RADIUS = 0.05
 
@@ -76,30 +81,63 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "name": "unicycle_robots_v0", "is_parallelizable": True,
-                "render_fps": 5}
+    metadata = {
+        "render_modes": ["rgb_array", "human"],
+        "name": "unicycle_robots_v0",
+        "is_parallelizable": True,
+        "render_fps": 5,
+    }
     is_linear_game = False  # the nonlinear robots; ``scenario`` maps to the game's coordinates
 
-    def __init__(self, surface="lab_floor", *, scenario: UnicycleScenario | None = None, integrator: str = "euler",
-                 coordinates: str = "absolute", observation: str = "full_state_time", clip_actions: bool = True,
-                 render_mode: str | None = None, seed: int | None = None, max_cycles: int | None = None,
-                 dtype=np.float32, frame_size: tuple[int, int] = (320, 320), **scenario_kwargs):
+    def __init__(
+        self,
+        surface="lab_floor",
+        *,
+        scenario: UnicycleScenario | None = None,
+        integrator: str = "euler",
+        coordinates: str = "absolute",
+        observation: str = "full_state_time",
+        clip_actions: bool = True,
+        render_mode: str | None = None,
+        seed: int | None = None,
+        max_cycles: int | None = None,
+        dtype=np.float32,
+        frame_size: tuple[int, int] = (320, 320),
+        **scenario_kwargs,
+    ):
         if integrator not in ("euler", "rk4"):
             raise ConfigError(f"integrator: expected 'euler' or 'rk4', found {integrator!r}")
         if coordinates not in ("absolute", "deviation"):
-            raise ConfigError(f"coordinates: expected 'absolute' or 'deviation', found {coordinates!r}")
+            raise ConfigError(
+                f"coordinates: expected 'absolute' or 'deviation', found {coordinates!r}"
+            )
         if scenario is not None and not isinstance(scenario, UnicycleScenario):
-            raise ConfigError(f"scenario: expected a UnicycleScenario or None, found {type(scenario).__name__}")
+            raise ConfigError(
+                f"scenario: expected a UnicycleScenario or None, found {type(scenario).__name__}"
+            )
         if scenario is not None and scenario_kwargs:
-            raise ConfigError(f"scenario_kwargs: expected none when scenario= is given, found {sorted(scenario_kwargs)}")
-        self.scenario = scenario if scenario is not None else unicycle_scenario(surface, **scenario_kwargs)
+            raise ConfigError(
+                f"scenario_kwargs: expected none when scenario= is given, found {sorted(scenario_kwargs)}"
+            )
+        self.scenario = (
+            scenario if scenario is not None else unicycle_scenario(surface, **scenario_kwargs)
+        )
         self.integrator = integrator
         self.coordinates = coordinates
         self.frame_size = tuple(int(v) for v in frame_size)
-        super().__init__(self.scenario.game, action_low=-WHEEL_COMMAND_LIMIT, action_high=WHEEL_COMMAND_LIMIT,
-                         clip_actions=clip_actions, observation=observation, render_mode=render_mode,
-                         renderer=_robots_frame, name="unicycle_robots_v0", seed=seed, max_cycles=max_cycles,
-                         dtype=dtype)
+        super().__init__(
+            self.scenario.game,
+            action_low=-WHEEL_COMMAND_LIMIT,
+            action_high=WHEEL_COMMAND_LIMIT,
+            clip_actions=clip_actions,
+            observation=observation,
+            render_mode=render_mode,
+            renderer=_robots_frame,
+            name="unicycle_robots_v0",
+            seed=seed,
+            max_cycles=max_cycles,
+            dtype=dtype,
+        )
         sc = self.scenario
         self._xbar = np.ascontiguousarray(sc.reference_states)
         self._ubar = np.ascontiguousarray(sc.reference_inputs)
@@ -180,6 +218,8 @@ def _robots_frame(env: UnicycleRobotsEnv) -> np.ndarray:
         x, y, phi = traj[-1, i]
         cx, cy = view([x], [y])
         canvas.disc(cx[0], cy[0], r_px, c)
-        hx, hy = view([x + 1.6 * ROBOT_RADIUS * np.cos(phi)], [y + 1.6 * ROBOT_RADIUS * np.sin(phi)])
+        hx, hy = view(
+            [x + 1.6 * ROBOT_RADIUS * np.cos(phi)], [y + 1.6 * ROBOT_RADIUS * np.sin(phi)]
+        )
         canvas.line(cx[0], cy[0], hx[0], hy[0], (30, 30, 30), 2)
     return canvas.image

@@ -11,7 +11,14 @@ See docs/irl.md.
 """
 
 from .datasets import (
-    REGIMES, SCENARIOS, Dataset, HeldOut, held_out_dynamics, load_dataset, make_dataset, save_dataset,
+    REGIMES,
+    SCENARIOS,
+    Dataset,
+    HeldOut,
+    held_out_dynamics,
+    load_dataset,
+    make_dataset,
+    save_dataset,
 )
 from .epic import epic_distance
 from .methods import METHODS
@@ -19,6 +26,20 @@ from .rewards import Coverage, coverage_of, fit_quadratic, quadratic_rewards
 from .scoring import Score, score
 
 __all__ = [
-    "make_dataset", "save_dataset", "load_dataset", "Dataset", "HeldOut", "held_out_dynamics", "REGIMES", "SCENARIOS",
-    "score", "Score", "epic_distance", "Coverage", "coverage_of", "fit_quadratic", "quadratic_rewards", "METHODS",
+    "make_dataset",
+    "save_dataset",
+    "load_dataset",
+    "Dataset",
+    "HeldOut",
+    "held_out_dynamics",
+    "REGIMES",
+    "SCENARIOS",
+    "score",
+    "Score",
+    "epic_distance",
+    "Coverage",
+    "coverage_of",
+    "fit_quadratic",
+    "quadratic_rewards",
+    "METHODS",
 ]

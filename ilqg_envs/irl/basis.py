@@ -77,7 +77,7 @@ class CostBasis:
 
     def player(self, theta, i: int):
         o = self.offsets
-        return theta[..., o[i]:o[i + 1]]
+        return theta[..., o[i] : o[i + 1]]
 
     def r_features(self, i: int) -> np.ndarray:
         """Indices of player i's features with a nonzero R part."""
@@ -93,14 +93,28 @@ class CostBasis:
     def arrays(self, theta):
         """theta (D, P) -> Q (D, N, T, n, n), l (D, N, T, n), R_all (D, T, M, M) block diagonal."""
         D = theta.shape[0]
-        Q = np.stack([np.einsum("dk,ktab->dtab", self.player(theta, i), self.Q[i]) for i in range(self.n_players)], 1)
-        l = np.stack([np.einsum("dk,kta->dta", self.player(theta, i), self.l[i]) for i in range(self.n_players)], 1)
+        Q = np.stack(
+            [
+                np.einsum("dk,ktab->dtab", self.player(theta, i), self.Q[i])
+                for i in range(self.n_players)
+            ],
+            1,
+        )
+        l = np.stack(
+            [
+                np.einsum("dk,kta->dta", self.player(theta, i), self.l[i])
+                for i in range(self.n_players)
+            ],
+            1,
+        )
         dims = [r.shape[-1] for r in self.R]
         M = sum(dims)
         R = np.zeros((D, self.T, M, M), dtype=theta.dtype)
         o = 0
         for i, m in enumerate(dims):
-            R[:, :, o:o + m, o:o + m] = np.einsum("dk,ktab->dtab", self.player(theta, i), self.R[i])
+            R[:, :, o : o + m, o : o + m] = np.einsum(
+                "dk,ktab->dtab", self.player(theta, i), self.R[i]
+            )
             o += m
         return Q, l, R
 
@@ -123,8 +137,16 @@ class CostBasis:
         out = []
         for i in range(self.n_players):
             k = self.sizes[i]
-            F = np.hstack([self.Q[i].reshape(k, -1), self.l[i].reshape(k, -1), self.R[i].reshape(k, -1)]).T
-            y = np.concatenate([np.asarray(costs.Q[i]).ravel(), np.asarray(costs.l[i]).ravel(), np.asarray(costs.R[i]).ravel()])
+            F = np.hstack(
+                [self.Q[i].reshape(k, -1), self.l[i].reshape(k, -1), self.R[i].reshape(k, -1)]
+            ).T
+            y = np.concatenate(
+                [
+                    np.asarray(costs.Q[i]).ravel(),
+                    np.asarray(costs.l[i]).ravel(),
+                    np.asarray(costs.R[i]).ravel(),
+                ]
+            )
             w, *_ = np.linalg.lstsq(F, y, rcond=None)
             out.append(np.maximum(w, self.lower[i]))
         return np.concatenate(out)
@@ -145,7 +167,13 @@ def diagonal_basis(n: int, input_dims, T: int) -> CostBasis:
         ls.append(l)
         Rs.append(R)
         lows.append(np.concatenate([np.zeros(n), np.full(n, -np.inf), np.full(m, R_MIN)]))
-        names.append(tuple([f"q{j}" for j in range(n)] + [f"l{j}" for j in range(n)] + [f"r{j}" for j in range(m)]))
+        names.append(
+            tuple(
+                [f"q{j}" for j in range(n)]
+                + [f"l{j}" for j in range(n)]
+                + [f"r{j}" for j in range(m)]
+            )
+        )
     return CostBasis("diagonal", tuple(Qs), tuple(ls), tuple(Rs), tuple(lows), tuple(names))
 
 
@@ -169,8 +197,14 @@ def _intersection_features():
     # R are linear in the weights: the shift s depends on the dynamics and reference inputs only)
     sc = intersection_scenario()
     cfg, xs, us = sc.config, sc.linearisation_car_states, sc.linearisation_car_inputs
-    zero = dataclasses.replace(cfg, goal_weights=(0.0, 0.0, 0.0, 0.0), input_weight=1.0, speed_weight=0.0,
-                               wall_weight=0.0, proximity_weight=0.0)
+    zero = dataclasses.replace(
+        cfg,
+        goal_weights=(0.0, 0.0, 0.0, 0.0),
+        input_weight=1.0,
+        speed_weight=0.0,
+        wall_weight=0.0,
+        proximity_weight=0.0,
+    )
 
     def exp(c):
         g = lq_game_along(c, xs, us).costs
@@ -211,16 +245,24 @@ _CACHE: dict = {}
 def scenario_basis(name: str) -> tuple[CostBasis, str]:
     """(the scenario's feature basis, the fingerprint of its nominal dynamics) (module docstring)."""
     if name not in _SCENARIO_FEATURES:
-        raise ConfigError(f"basis: 'scenario' is defined for {sorted(_SCENARIO_FEATURES)}, found scenario {name!r}")
+        raise ConfigError(
+            f"basis: 'scenario' is defined for {sorted(_SCENARIO_FEATURES)}, found scenario {name!r}"
+        )
     if name not in _CACHE:
         dyn, feats, names = _SCENARIO_FEATURES[name]()
         lows = []
-        for Q, l, R in feats:
+        for Q, _l, _R in feats:
             low = np.zeros(Q.shape[0])
             low[-1] = R_MIN
             lows.append(low)
-        basis = CostBasis("scenario", tuple(f[0] for f in feats), tuple(f[1] for f in feats), tuple(f[2] for f in feats),
-                          tuple(lows), tuple(names for _ in feats))
+        basis = CostBasis(
+            "scenario",
+            tuple(f[0] for f in feats),
+            tuple(f[1] for f in feats),
+            tuple(f[2] for f in feats),
+            tuple(lows),
+            tuple(names for _ in feats),
+        )
         _CACHE[name] = (basis, fingerprint(dyn))
     return _CACHE[name]
 
@@ -234,8 +276,12 @@ def cost_basis(dataset: Dataset, kind: str = "auto") -> CostBasis:
         if fp == dataset.fingerprint:
             return basis
         if kind == "scenario":
-            raise ConfigError(f"basis: the dataset's dynamics are not those of the default {dataset.scenario!r} "
-                              "scenario, so its feature basis does not apply")
+            raise ConfigError(
+                f"basis: the dataset's dynamics are not those of the default {dataset.scenario!r} "
+                "scenario, so its feature basis does not apply"
+            )
     elif kind == "scenario":
-        raise ConfigError(f"basis: 'scenario' is defined for {sorted(_SCENARIO_FEATURES)}, found {dataset.scenario!r}")
+        raise ConfigError(
+            f"basis: 'scenario' is defined for {sorted(_SCENARIO_FEATURES)}, found {dataset.scenario!r}"
+        )
     return diagonal_basis(dataset.n_states, dataset.input_dims, dataset.T)

@@ -53,11 +53,30 @@ from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, Quadrati
 from ..core.io import atomic_write_bytes
 from ..core.nash import solve_nash
 from ..core.transfer import perturb_dynamics
-from ..errors import ConfigError, DatasetError, FileFormatError, GameDimensionError, InvalidGameError
+from ..errors import (
+    ConfigError,
+    DatasetError,
+    FileFormatError,
+    GameDimensionError,
+    InvalidGameError,
+)
 
-__all__ = ["Dataset", "HeldOut", "make_dataset", "save_dataset", "load_dataset", "held_out_dynamics",
-           "resolve_scenario", "REGIMES", "SCENARIOS", "DEFAULT_NOISE", "HELD_OUT_EPSILONS", "HELD_OUT_SEEDS",
-           "FORMAT_TAG", "FORMAT_VERSION"]
+__all__ = [
+    "Dataset",
+    "HeldOut",
+    "make_dataset",
+    "save_dataset",
+    "load_dataset",
+    "held_out_dynamics",
+    "resolve_scenario",
+    "REGIMES",
+    "SCENARIOS",
+    "DEFAULT_NOISE",
+    "HELD_OUT_EPSILONS",
+    "HELD_OUT_SEEDS",
+    "FORMAT_TAG",
+    "FORMAT_VERSION",
+]
 
 REGIMES = ("policy", "full_state", "noisy", "partial", "incomplete")
 SCENARIOS = ("paper_linear_game", "random_game", "intersection", "robots")
@@ -65,8 +84,13 @@ DEFAULT_NOISE = 0.05
 FORMAT_TAG = "ilqg-envs/irl-dataset"
 FORMAT_VERSION = 1
 #: Sizes of the held-out perturbations (uniform entries in [-eps, eps] on A and B, per step).
-HELD_OUT_EPSILONS = {"paper_linear_game": (0.02, 0.05, 0.1), "random_game": (0.02, 0.05, 0.1),
-                     "intersection": (0.005, 0.01, 0.02), "robots": (0.005, 0.01, 0.02), "custom": (0.01, 0.02, 0.05)}
+HELD_OUT_EPSILONS = {
+    "paper_linear_game": (0.02, 0.05, 0.1),
+    "random_game": (0.02, 0.05, 0.1),
+    "intersection": (0.005, 0.01, 0.02),
+    "robots": (0.005, 0.01, 0.02),
+    "custom": (0.01, 0.02, 0.05),
+}
 #: Seeds of the held-out perturbations (one per size and seed), fixed for the benchmark.
 HELD_OUT_SEEDS = (90001, 90002, 90003)
 _OPTIONS = ("noise", "game_seed")
@@ -87,11 +111,16 @@ def resolve_scenario(game_or_scenario, game_seed: int = 0) -> tuple[str, LQGame]
 
     g = game_or_scenario
     if isinstance(g, str):
-        builders = {"paper_linear_game": lambda: paper_linear_game(seed=game_seed, constrained=False),
-                    "random_game": lambda: random_game(3, 4, 1, 20, seed=game_seed),
-                    "intersection": intersection_game, "robots": lambda: unicycle_game("lab_floor")}
+        builders = {
+            "paper_linear_game": lambda: paper_linear_game(seed=game_seed, constrained=False),
+            "random_game": lambda: random_game(3, 4, 1, 20, seed=game_seed),
+            "intersection": intersection_game,
+            "robots": lambda: unicycle_game("lab_floor"),
+        }
         if g not in builders:
-            raise ConfigError(f"game_or_scenario: expected one of {SCENARIOS}, an LQGame or a scenario object, found {g!r}")
+            raise ConfigError(
+                f"game_or_scenario: expected one of {SCENARIOS}, an LQGame or a scenario object, found {g!r}"
+            )
         name, game = g, builders[g]()
     elif isinstance(g, IntersectionScenario):
         name, game = "intersection", g.game
@@ -100,11 +129,15 @@ def resolve_scenario(game_or_scenario, game_seed: int = 0) -> tuple[str, LQGame]
     elif isinstance(g, LQGame):
         name, game = "custom", g
     else:
-        raise ConfigError(f"game_or_scenario: expected a scenario name {SCENARIOS}, a scenario object or an LQGame, "
-                          f"found {type(g).__name__}")
+        raise ConfigError(
+            f"game_or_scenario: expected a scenario name {SCENARIOS}, a scenario object or an LQGame, "
+            f"found {type(g).__name__}"
+        )
     if game.is_constrained:
-        raise DatasetError(f"game_or_scenario: the game has {game.constraints.n_constraints} shared constraints; "
-                           "ilqg_envs.irl datasets are for unconstrained games")
+        raise DatasetError(
+            f"game_or_scenario: the game has {game.constraints.n_constraints} shared constraints; "
+            "ilqg_envs.irl datasets are for unconstrained games"
+        )
     return name, game
 
 
@@ -189,9 +222,13 @@ class Dataset:
     @property
     def exact_observations(self) -> bool:
         """States observed exactly (C = I, no noise) with their exact inputs (over the observed steps)."""
-        return (self.inputs is not None and self.observation_matrix.shape[0] == self.n_states
-                and np.array_equal(self.observation_matrix, np.eye(self.n_states))
-                and not np.any(self.obs_noise_std) and not np.any(self.input_noise_std))
+        return (
+            self.inputs is not None
+            and self.observation_matrix.shape[0] == self.n_states
+            and np.array_equal(self.observation_matrix, np.eye(self.n_states))
+            and not np.any(self.obs_noise_std)
+            and not np.any(self.input_noise_std)
+        )
 
     @property
     def full_state(self) -> bool:
@@ -202,19 +239,35 @@ class Dataset:
     def fingerprint(self) -> str:
         return fingerprint(self.dynamics)
 
-    def validate(self) -> "Dataset":
+    def validate(self) -> Dataset:
         """Raise unless the arrays fit together and are finite (a hand-edited dataset); return self."""
-        E, T1, p = np.shape(self.observations) if np.ndim(self.observations) == 3 else (None, None, None)
+        E, T1, p = (
+            np.shape(self.observations) if np.ndim(self.observations) == 3 else (None, None, None)
+        )
         if E is None or T1 < 2 or T1 - 1 > self.T:
-            raise GameDimensionError(f"observations: expected shape (E, T_obs + 1, p) with 1 <= T_obs <= {self.T}, "
-                                     f"found {np.shape(self.observations)}")
-        if np.shape(self.observation_matrix) != (p, self.n_states) or np.shape(self.obs_noise_std) != (p,):
-            raise GameDimensionError(f"observation_matrix: expected shape ({p}, {self.n_states}) and obs_noise_std "
-                                     f"({p},), found {np.shape(self.observation_matrix)} and {np.shape(self.obs_noise_std)}")
+            raise GameDimensionError(
+                f"observations: expected shape (E, T_obs + 1, p) with 1 <= T_obs <= {self.T}, "
+                f"found {np.shape(self.observations)}"
+            )
+        if np.shape(self.observation_matrix) != (p, self.n_states) or np.shape(
+            self.obs_noise_std
+        ) != (p,):
+            raise GameDimensionError(
+                f"observation_matrix: expected shape ({p}, {self.n_states}) and obs_noise_std "
+                f"({p},), found {np.shape(self.observation_matrix)} and {np.shape(self.obs_noise_std)}"
+            )
         M = sum(self.input_dims)
         if self.inputs is not None and np.shape(self.inputs) != (E, T1 - 1, M):
-            raise GameDimensionError(f"inputs: expected shape ({E}, {T1 - 1}, {M}), found {np.shape(self.inputs)}")
-        for name in ("observations", "inputs", "observation_matrix", "obs_noise_std", "input_noise_std"):
+            raise GameDimensionError(
+                f"inputs: expected shape ({E}, {T1 - 1}, {M}), found {np.shape(self.inputs)}"
+            )
+        for name in (
+            "observations",
+            "inputs",
+            "observation_matrix",
+            "obs_noise_std",
+            "input_noise_std",
+        ):
             a = getattr(self, name)
             if a is not None and not np.all(np.isfinite(a)):
                 raise InvalidGameError(f"{name}: expected finite values, found NaN or inf")
@@ -231,30 +284,47 @@ class Dataset:
         return [self.inputs[..., s] for s in self.dynamics.input_slices]
 
     def provenance(self) -> dict:
-        return {"format": FORMAT_TAG, "format_version": FORMAT_VERSION, "package_version": _version(),
-                "scenario": self.scenario, "regime": self.regime, "seed": int(self.seed),
-                "n_episodes": int(self.n_episodes), "T": int(self.T), "T_obs": int(self.T_obs),
-                "input_dims": list(self.input_dims), "options": dict(self.options), "fingerprint": self.fingerprint,
-                "inputs_observed": self.inputs is not None, "has_policy": self.strategy is not None}
+        return {
+            "format": FORMAT_TAG,
+            "format_version": FORMAT_VERSION,
+            "package_version": _version(),
+            "scenario": self.scenario,
+            "regime": self.regime,
+            "seed": int(self.seed),
+            "n_episodes": int(self.n_episodes),
+            "T": int(self.T),
+            "T_obs": int(self.T_obs),
+            "input_dims": list(self.input_dims),
+            "options": dict(self.options),
+            "fingerprint": self.fingerprint,
+            "inputs_observed": self.inputs is not None,
+            "has_policy": self.strategy is not None,
+        }
 
 
 def _rms_scale(game: LQGame, strategy: AffineStrategy):
     prop = propagate(game, strategy)
     mu, S = prop.mean_states, prop.covariances
-    xs = np.sqrt(np.mean(mu ** 2 + np.diagonal(S, axis1=1, axis2=2), axis=0))
+    xs = np.sqrt(np.mean(mu**2 + np.diagonal(S, axis1=1, axis2=2), axis=0))
     K = strategy.K_all
     u = np.concatenate(prop.mean_inputs, axis=1)
     uvar = np.einsum("tmn,tnk,tjk->tmj", K, S[:-1], K)
-    us = np.sqrt(np.mean(u ** 2 + np.diagonal(uvar, axis1=1, axis2=2), axis=0))
+    us = np.sqrt(np.mean(u**2 + np.diagonal(uvar, axis1=1, axis2=2), axis=0))
     return xs, us
 
 
 def _check_count(n_episodes):
-    if not isinstance(n_episodes, (int, np.integer)) or isinstance(n_episodes, bool) or n_episodes < 1:
+    if (
+        not isinstance(n_episodes, (int, np.integer))
+        or isinstance(n_episodes, bool)
+        or n_episodes < 1
+    ):
         raise ConfigError(f"n_episodes: expected an integer >= 1, found {n_episodes!r}")
 
 
-def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, **options) -> Dataset:
+def make_dataset(
+    game_or_scenario, regime: str, n_episodes: int, seed: int = 0, **options
+) -> Dataset:
     """Demonstrations of the feedback Nash equilibrium of a game or built-in scenario.
 
     Args:
@@ -280,9 +350,16 @@ def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, 
         raise ConfigError(f"seed: expected an integer >= 0, found {seed!r}")
     unknown = sorted(set(options) - set(_OPTIONS))
     if unknown:
-        raise ConfigError(f"make_dataset: unknown option(s) {unknown}; expected some of {list(_OPTIONS)}")
+        raise ConfigError(
+            f"make_dataset: unknown option(s) {unknown}; expected some of {list(_OPTIONS)}"
+        )
     noise = options.get("noise", DEFAULT_NOISE)
-    if not isinstance(noise, (int, float)) or isinstance(noise, bool) or not np.isfinite(noise) or noise < 0:
+    if (
+        not isinstance(noise, (int, float))
+        or isinstance(noise, bool)
+        or not np.isfinite(noise)
+        or noise < 0
+    ):
         raise ConfigError(f"noise: expected a finite number >= 0, found {noise!r}")
     game_seed = options.get("game_seed", 0)
     name, game = resolve_scenario(game_or_scenario, game_seed)
@@ -300,7 +377,9 @@ def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, 
         sx, su = noise * xs, noise * us
     if regime == "partial":
         C = observation_matrix(name, n)
-        sx = noise * np.sqrt((C ** 2) @ (xs ** 2))  # the RMS of each observed mixture, coordinates independent
+        sx = noise * np.sqrt(
+            (C**2) @ (xs**2)
+        )  # the RMS of each observed mixture, coordinates independent
     if regime == "incomplete":
         T_obs = game.T // 2
         if T_obs < 1:
@@ -311,10 +390,22 @@ def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, 
     if regime != "partial":
         inputs = U[:, :T_obs] + su * rng.standard_normal(U[:, :T_obs].shape)
     opts = {"noise": float(noise), "game_seed": int(game_seed)}
-    return Dataset(scenario=name, regime=regime, seed=int(seed), dynamics=game.dynamics, observation_matrix=C,
-                   obs_noise_std=sx, input_noise_std=su, observations=Y, inputs=inputs,
-                   strategy=strategy if regime == "policy" else None, true_costs=game.costs,
-                   true_strategy=strategy, options=opts, version=_version())
+    return Dataset(
+        scenario=name,
+        regime=regime,
+        seed=int(seed),
+        dynamics=game.dynamics,
+        observation_matrix=C,
+        obs_noise_std=sx,
+        input_noise_std=su,
+        observations=Y,
+        inputs=inputs,
+        strategy=strategy if regime == "policy" else None,
+        true_costs=game.costs,
+        true_strategy=strategy,
+        options=opts,
+        version=_version(),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -323,11 +414,22 @@ def make_dataset(game_or_scenario, regime: str, n_episodes: int, seed: int = 0, 
 
 def _arrays(ds: Dataset) -> dict:
     d, c, st = ds.dynamics, ds.true_costs, ds.true_strategy
-    out = {"A": d.A, "B_all": d.B_all, "W": d.W, "mu0": d.mu0, "Sigma0": d.Sigma0,
-           "observation_matrix": ds.observation_matrix, "obs_noise_std": ds.obs_noise_std,
-           "input_noise_std": ds.input_noise_std, "observations": ds.observations,
-           "true_Q": np.stack(c.Q), "true_l": np.stack(c.l), "true_R_all": np.array(c.R_all),
-           "true_K_all": st.K_all, "true_alpha_all": st.alpha_all}
+    out = {
+        "A": d.A,
+        "B_all": d.B_all,
+        "W": d.W,
+        "mu0": d.mu0,
+        "Sigma0": d.Sigma0,
+        "observation_matrix": ds.observation_matrix,
+        "obs_noise_std": ds.obs_noise_std,
+        "input_noise_std": ds.input_noise_std,
+        "observations": ds.observations,
+        "true_Q": np.stack(c.Q),
+        "true_l": np.stack(c.l),
+        "true_R_all": np.array(c.R_all),
+        "true_K_all": st.K_all,
+        "true_alpha_all": st.alpha_all,
+    }
     if ds.inputs is not None:
         out["inputs"] = ds.inputs
     if ds.strategy is not None:
@@ -374,16 +476,24 @@ def load_dataset(path) -> Dataset:
     try:
         meta = json.loads(js.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise FileFormatError(f"{js}: expected a dataset provenance JSON file, could not read it ({exc})") from None
+        raise FileFormatError(
+            f"{js}: expected a dataset provenance JSON file, could not read it ({exc})"
+        ) from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_TAG:
-        raise FileFormatError(f"{js}: expected format {FORMAT_TAG!r}, found {meta.get('format') if isinstance(meta, dict) else meta!r}")
+        raise FileFormatError(
+            f"{js}: expected format {FORMAT_TAG!r}, found {meta.get('format') if isinstance(meta, dict) else meta!r}"
+        )
     if meta.get("format_version") != FORMAT_VERSION:
-        raise FileFormatError(f"{js}: expected format_version {FORMAT_VERSION}, found {meta.get('format_version')!r}")
+        raise FileFormatError(
+            f"{js}: expected format_version {FORMAT_VERSION}, found {meta.get('format_version')!r}"
+        )
     try:
         with np.load(npz, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as exc:  # noqa: BLE001 -- zip/npz errors of every kind
-        raise FileFormatError(f"{npz}: expected a dataset .npz file, could not read it ({exc})") from None
+        raise FileFormatError(
+            f"{npz}: expected a dataset .npz file, could not read it ({exc})"
+        ) from None
     try:
         E, T, T_obs = int(meta["n_episodes"]), int(meta["T"]), int(meta["T_obs"])
         dims = [int(m) for m in meta["input_dims"]]
@@ -394,41 +504,70 @@ def load_dataset(path) -> Dataset:
         if key not in arrays:
             raise FileFormatError(f"{npz}: expected array {key!r}, not found")
         if list(arrays[key].shape) != list(shape):
-            raise FileFormatError(f"{npz}: array {key!r}: expected shape {tuple(shape)}, found {arrays[key].shape}")
+            raise FileFormatError(
+                f"{npz}: array {key!r}: expected shape {tuple(shape)}, found {arrays[key].shape}"
+            )
     A = arrays["A"]
     n, M = A.shape[-1], sum(dims)
     p = arrays["observation_matrix"].shape[0]
-    expect = {"A": (T, n, n), "B_all": (T, n, M), "observations": (E, T_obs + 1, p), "true_Q": (len(dims), T, n, n),
-              "true_K_all": (T, M, n), "observation_matrix": (p, n)}
+    expect = {
+        "A": (T, n, n),
+        "B_all": (T, n, M),
+        "observations": (E, T_obs + 1, p),
+        "true_Q": (len(dims), T, n, n),
+        "true_K_all": (T, M, n),
+        "observation_matrix": (p, n),
+    }
     if meta.get("inputs_observed"):
         expect["inputs"] = (E, T_obs, M)
     for key, shape in expect.items():
         if key not in arrays or arrays[key].shape != shape:
-            raise FileFormatError(f"{npz}: array {key!r}: expected shape {shape}, found "
-                                  f"{arrays[key].shape if key in arrays else 'nothing'}")
+            raise FileFormatError(
+                f"{npz}: array {key!r}: expected shape {shape}, found "
+                f"{arrays[key].shape if key in arrays else 'nothing'}"
+            )
     for key, a in arrays.items():
         if not np.all(np.isfinite(a)):
             raise FileFormatError(f"{npz}: array {key!r}: expected finite values, found NaN or inf")
     try:
-        dyn = LinearGaussianDynamics(A, _split(arrays["B_all"], dims, 2), arrays["W"], arrays["mu0"], arrays["Sigma0"])
+        dyn = LinearGaussianDynamics(
+            A, _split(arrays["B_all"], dims, 2), arrays["W"], arrays["mu0"], arrays["Sigma0"]
+        )
         R_all = arrays["true_R_all"]
         offs = np.concatenate([[0], np.cumsum(dims)]).astype(int)
-        R = [R_all[:, offs[i]:offs[i + 1], offs[i]:offs[i + 1]] for i in range(len(dims))]
+        R = [R_all[:, offs[i] : offs[i + 1], offs[i] : offs[i + 1]] for i in range(len(dims))]
         costs = QuadraticCosts(list(arrays["true_Q"]), list(arrays["true_l"]), R)
-        truth = AffineStrategy(_split(arrays["true_K_all"], dims, 1), _split(arrays["true_alpha_all"], dims, 1))
+        truth = AffineStrategy(
+            _split(arrays["true_K_all"], dims, 1), _split(arrays["true_alpha_all"], dims, 1)
+        )
         strategy = None
         if "K_all" in arrays:
-            strategy = AffineStrategy(_split(arrays["K_all"], dims, 1), _split(arrays["alpha_all"], dims, 1))
+            strategy = AffineStrategy(
+                _split(arrays["K_all"], dims, 1), _split(arrays["alpha_all"], dims, 1)
+            )
     except (GameDimensionError, InvalidGameError) as exc:
         raise FileFormatError(f"{npz}: the arrays do not form a valid game ({exc})") from None
-    ds = Dataset(scenario=str(meta["scenario"]), regime=str(meta["regime"]), seed=int(meta["seed"]), dynamics=dyn,
-                 observation_matrix=arrays["observation_matrix"], obs_noise_std=arrays["obs_noise_std"],
-                 input_noise_std=arrays["input_noise_std"], observations=arrays["observations"],
-                 inputs=arrays.get("inputs"), strategy=strategy, true_costs=costs, true_strategy=truth,
-                 options=dict(meta.get("options", {})), version=str(meta.get("package_version", "")))
+    ds = Dataset(
+        scenario=str(meta["scenario"]),
+        regime=str(meta["regime"]),
+        seed=int(meta["seed"]),
+        dynamics=dyn,
+        observation_matrix=arrays["observation_matrix"],
+        obs_noise_std=arrays["obs_noise_std"],
+        input_noise_std=arrays["input_noise_std"],
+        observations=arrays["observations"],
+        inputs=arrays.get("inputs"),
+        strategy=strategy,
+        true_costs=costs,
+        true_strategy=truth,
+        options=dict(meta.get("options", {})),
+        version=str(meta.get("package_version", "")),
+    )
     if ds.fingerprint != meta.get("fingerprint"):
-        raise FileFormatError(f"{npz}: the dynamics do not match the provenance fingerprint "
-                              f"(expected {meta.get('fingerprint')}, found {ds.fingerprint})")
+        raise FileFormatError(
+            f"{npz}: the dynamics do not match the provenance fingerprint "
+            f"(expected {meta.get('fingerprint')}, found {ds.fingerprint})"
+        )
     return ds
 
 
@@ -456,8 +595,10 @@ class HeldOut:
     def check(self, dataset: Dataset) -> None:
         """Raise DatasetError unless these held-out dynamics were made from ``dataset``'s nominal dynamics."""
         if self.scenario != dataset.scenario or self.fingerprint != dataset.fingerprint:
-            raise DatasetError(f"held_out: expected perturbations of the dataset's scenario {dataset.scenario!r} "
-                               f"(fingerprint {dataset.fingerprint}), found {self.scenario!r} ({self.fingerprint})")
+            raise DatasetError(
+                f"held_out: expected perturbations of the dataset's scenario {dataset.scenario!r} "
+                f"(fingerprint {dataset.fingerprint}), found {self.scenario!r} ({self.fingerprint})"
+            )
 
 
 def held_out_dynamics(dataset_or_scenario, epsilons=None, seeds=HELD_OUT_SEEDS) -> HeldOut:
@@ -471,7 +612,14 @@ def held_out_dynamics(dataset_or_scenario, epsilons=None, seeds=HELD_OUT_SEEDS) 
     else:
         name, game = resolve_scenario(dataset_or_scenario)
         dyn = game.dynamics
-    eps = tuple(float(e) for e in (HELD_OUT_EPSILONS.get(name, HELD_OUT_EPSILONS["custom"]) if epsilons is None else epsilons))
+    eps = tuple(
+        float(e)
+        for e in (
+            HELD_OUT_EPSILONS.get(name, HELD_OUT_EPSILONS["custom"])
+            if epsilons is None
+            else epsilons
+        )
+    )
     items, E, S = [], [], []
     for e in eps:
         for s in seeds:

@@ -55,7 +55,9 @@ def canonicalise(rewards, coverage, n_samples: int = 32, seed: int = 0) -> np.nd
     base = evaluate_rewards(rw, x, u, xn, t, "reward")
     # E[r(x, U_t, X_{t+1}, t)]
     rep = lambda a: np.repeat(a, k, axis=0)  # noqa: E731
-    cur = evaluate_rewards(rw, rep(x), Us[t].reshape(b * k, -1), Xs[t].reshape(b * k, -1), rep(t), "reward")
+    cur = evaluate_rewards(
+        rw, rep(x), Us[t].reshape(b * k, -1), Xs[t].reshape(b * k, -1), rep(t), "reward"
+    )
     cur = cur.reshape(-1, b, k).mean(axis=2)
     # E[r(x', U_{t+1}, X_{t+2}, t+1)], zero at t + 1 = T
     nxt = np.zeros_like(base)
@@ -63,7 +65,14 @@ def canonicalise(rewards, coverage, n_samples: int = 32, seed: int = 0) -> np.nd
     if np.any(keep):
         tk = t[keep] + 1
         bk = int(keep.sum())
-        v = evaluate_rewards(rw, rep(xn[keep]), Us[tk].reshape(bk * k, -1), Xs[tk].reshape(bk * k, -1), rep(tk), "reward")
+        v = evaluate_rewards(
+            rw,
+            rep(xn[keep]),
+            Us[tk].reshape(bk * k, -1),
+            Xs[tk].reshape(bk * k, -1),
+            rep(tk),
+            "reward",
+        )
         nxt[:, keep] = v.reshape(-1, bk, k).mean(axis=2)
     D = base + nxt - cur
     out = np.empty_like(D)
@@ -77,7 +86,7 @@ def pearson_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """sqrt((1 - rho) / 2) row by row for (N, S) arrays; 0.5 (rho = 0) when a row is constant."""
     a = a - a.mean(axis=1, keepdims=True)
     b = b - b.mean(axis=1, keepdims=True)
-    den = np.sqrt((a ** 2).sum(axis=1) * (b ** 2).sum(axis=1))
+    den = np.sqrt((a**2).sum(axis=1) * (b**2).sum(axis=1))
     rho = np.where(den > 0, (a * b).sum(axis=1) / np.where(den > 0, den, 1.0), 0.0)
     return np.sqrt(np.clip((1.0 - rho) / 2.0, 0.0, 1.0))
 

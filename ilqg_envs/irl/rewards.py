@@ -14,8 +14,8 @@ the true equilibrium on the nominal dynamics (``n_episodes`` = max(E, 100), seed
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -23,7 +23,14 @@ from ..core.evaluate import simulate
 from ..core.game import QuadraticCosts, input_slices_of
 from ..errors import GameDimensionError, InvalidGameError
 
-__all__ = ["Coverage", "coverage_of", "quadratic_rewards", "as_rewards", "evaluate_rewards", "fit_quadratic"]
+__all__ = [
+    "Coverage",
+    "coverage_of",
+    "quadratic_rewards",
+    "as_rewards",
+    "evaluate_rewards",
+    "fit_quadratic",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,9 +44,13 @@ class Coverage:
     def __post_init__(self):
         X, U = np.asarray(self.states, float), np.asarray(self.inputs, float)
         if X.ndim != 3 or U.ndim != 3 or U.shape[:2] != (X.shape[0], X.shape[1] - 1):
-            raise GameDimensionError(f"coverage: expected states (E, T+1, n) and inputs (E, T, M), found {X.shape} and {U.shape}")
+            raise GameDimensionError(
+                f"coverage: expected states (E, T+1, n) and inputs (E, T, M), found {X.shape} and {U.shape}"
+            )
         if sum(self.input_dims) != U.shape[2]:
-            raise GameDimensionError(f"coverage: expected input sizes summing to M = {U.shape[2]}, found {self.input_dims}")
+            raise GameDimensionError(
+                f"coverage: expected input sizes summing to M = {U.shape[2]}, found {self.input_dims}"
+            )
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
             raise InvalidGameError("coverage: expected finite states and inputs, found NaN or inf")
         object.__setattr__(self, "states", X)
@@ -58,8 +69,12 @@ class Coverage:
         """(x (E T, n), u (E T, M), x_next (E T, n), t (E T,)), time-major within each episode."""
         E, T = self.inputs.shape[:2]
         t = np.tile(np.arange(T), E)
-        return (self.states[:, :-1].reshape(E * T, -1), self.inputs.reshape(E * T, -1),
-                self.states[:, 1:].reshape(E * T, -1), t)
+        return (
+            self.states[:, :-1].reshape(E * T, -1),
+            self.inputs.reshape(E * T, -1),
+            self.states[:, 1:].reshape(E * T, -1),
+            t,
+        )
 
 
 def coverage_of(source, n_episodes: int | None = None, seed: int | None = None) -> Coverage:
@@ -69,11 +84,15 @@ def coverage_of(source, n_episodes: int | None = None, seed: int | None = None) 
     if isinstance(source, Coverage):
         return source
     if not isinstance(source, Dataset):
-        raise GameDimensionError(f"coverage: expected a Dataset or a Coverage, found {type(source).__name__}")
+        raise GameDimensionError(
+            f"coverage: expected a Dataset or a Coverage, found {type(source).__name__}"
+        )
     if source.full_state and n_episodes is None:
         return Coverage(source.observations, source.inputs, source.input_dims)
     E = max(source.n_episodes, 100) if n_episodes is None else int(n_episodes)
-    roll = simulate(source.true_game(), source.true_strategy, E, seed=source.seed + 1 if seed is None else seed)
+    roll = simulate(
+        source.true_game(), source.true_strategy, E, seed=source.seed + 1 if seed is None else seed
+    )
     return Coverage(roll.states, np.concatenate(roll.inputs, axis=2), source.input_dims)
 
 
@@ -88,8 +107,11 @@ def quadratic_rewards(costs: QuadraticCosts) -> list:
             ui = u[:, s]
             if Q.shape[0] == 1:  # time-invariant costs without a fixed horizon
                 t = np.zeros_like(t)
-            return -(np.einsum("bn,bnk,bk->b", x_next, Q[t], x_next) + np.einsum("bn,bn->b", l[t], x_next)
-                     + np.einsum("bm,bmk,bk->b", ui, R[t], ui))
+            return -(
+                np.einsum("bn,bnk,bk->b", x_next, Q[t], x_next)
+                + np.einsum("bn,bn->b", l[t], x_next)
+                + np.einsum("bm,bmk,bk->b", ui, R[t], ui)
+            )
 
         reward.__name__ = f"quadratic_reward_{i}"
         return reward
@@ -101,15 +123,21 @@ def as_rewards(rewards, n_players: int, name: str = "rewards") -> list:
     """A :class:`QuadraticCosts` or a sequence of N callables -> list of N callables (validated)."""
     if isinstance(rewards, QuadraticCosts):
         if rewards.n_players != n_players:
-            raise GameDimensionError(f"{name}: expected costs of {n_players} players, found {rewards.n_players}")
+            raise GameDimensionError(
+                f"{name}: expected costs of {n_players} players, found {rewards.n_players}"
+            )
         return quadratic_rewards(rewards)
     if callable(rewards) or not isinstance(rewards, Sequence):
-        raise GameDimensionError(f"{name}: expected QuadraticCosts or a sequence of {n_players} reward callables, "
-                                 f"found {type(rewards).__name__}")
+        raise GameDimensionError(
+            f"{name}: expected QuadraticCosts or a sequence of {n_players} reward callables, "
+            f"found {type(rewards).__name__}"
+        )
     items = list(rewards)
     if len(items) != n_players or not all(callable(r) for r in items):
-        raise GameDimensionError(f"{name}: expected {n_players} reward callables r_i(x, u, x_next, t), found "
-                                 f"{len(items)} items of types {[type(r).__name__ for r in items]}")
+        raise GameDimensionError(
+            f"{name}: expected {n_players} reward callables r_i(x, u, x_next, t), found "
+            f"{len(items)} items of types {[type(r).__name__ for r in items]}"
+        )
     return items
 
 
@@ -120,8 +148,10 @@ def evaluate_rewards(rewards: list, x, u, x_next, t, name: str = "rewards") -> n
     for i, r in enumerate(rewards):
         v = np.asarray(r(x, u, x_next, t), dtype=float)
         if v.shape != (b,):
-            raise GameDimensionError(f"{name}[{i}]: expected the reward callable to return shape ({b},) for a batch of "
-                                     f"{b} transitions, found {v.shape}")
+            raise GameDimensionError(
+                f"{name}[{i}]: expected the reward callable to return shape ({b},) for a batch of "
+                f"{b} transitions, found {v.shape}"
+            )
         if not np.all(np.isfinite(v)):
             raise InvalidGameError(f"{name}[{i}]: expected finite rewards, found NaN or inf")
         out[i] = v
@@ -165,11 +195,11 @@ def fit_quadratic(rewards, coverage: Coverage, input_dims) -> tuple[QuadraticCos
         coef, *_ = np.linalg.lstsq(Phi, -rw[i], rcond=None)
         res = -rw[i] - Phi @ coef
         tot = np.sum((rw[i] - rw[i].mean()) ** 2)
-        r2[i] = 1.0 - np.sum(res ** 2) / tot if tot > 0 else float(np.sum(res ** 2) == 0)
+        r2[i] = 1.0 - np.sum(res**2) / tot if tot > 0 else float(np.sum(res**2) == 0)
         nq = n * (n + 1) // 2
         Qi = _unpack_sym(coef[:nq], n)
-        Ri = _unpack_sym(coef[nq + n:nq + n + m * (m + 1) // 2], m)
+        Ri = _unpack_sym(coef[nq + n : nq + n + m * (m + 1) // 2], m)
         Q.append(_project(Qi, 0.0))
-        l.append(coef[nq:nq + n])
+        l.append(coef[nq : nq + n])
         R.append(_project(Ri, 1e-8 * max(np.abs(Ri).max(), 1e-12)))
     return QuadraticCosts(Q, l, R, horizon=T), r2

@@ -86,10 +86,16 @@ class Score:
 
 
 def _check_costs(costs: QuadraticCosts, ds: Dataset, name: str) -> QuadraticCosts:
-    if costs.n_players != ds.n_players or costs.n_states != ds.n_states or costs.input_dims != ds.input_dims:
-        raise GameDimensionError(f"{name}: expected costs of {ds.n_players} players, n = {ds.n_states}, inputs "
-                                 f"{ds.input_dims} (the dataset's {ds.scenario!r}), found {costs.n_players} players, "
-                                 f"n = {costs.n_states}, inputs {costs.input_dims}")
+    if (
+        costs.n_players != ds.n_players
+        or costs.n_states != ds.n_states
+        or costs.input_dims != ds.input_dims
+    ):
+        raise GameDimensionError(
+            f"{name}: expected costs of {ds.n_players} players, n = {ds.n_states}, inputs "
+            f"{ds.input_dims} (the dataset's {ds.scenario!r}), found {costs.n_players} players, "
+            f"n = {costs.n_states}, inputs {costs.input_dims}"
+        )
     if costs.T is not None and costs.T != ds.T:
         raise GameDimensionError(f"{name}: expected horizon T = {ds.T}, found {costs.T}")
     return costs.with_horizon(ds.T)
@@ -116,7 +122,9 @@ def _rms(prop, strategy) -> tuple[float, float]:
     u = np.concatenate(prop.mean_inputs, axis=1)
     K = strategy.K_all
     uvar = np.einsum("tmn,tnk,tmk->", K, S[:-1], K)
-    return float(np.sqrt(np.sum(mu ** 2) + np.trace(S, axis1=1, axis2=2).sum())), float(np.sqrt(np.sum(u ** 2) + uvar))
+    return float(np.sqrt(np.sum(mu**2) + np.trace(S, axis1=1, axis2=2).sum())), float(
+        np.sqrt(np.sum(u**2) + uvar)
+    )
 
 
 def _policy_on(dyn, costs_or_strategy):
@@ -142,7 +150,9 @@ def score(dataset: Dataset, recovered, held_out: HeldOut | None = None) -> Score
     dataset.validate()
     held = held_out_dynamics(dataset) if held_out is None else held_out
     if not isinstance(held, HeldOut):
-        raise DatasetError(f"held_out: expected a HeldOut (held_out_dynamics), found {type(held).__name__}")
+        raise DatasetError(
+            f"held_out: expected a HeldOut (held_out_dynamics), found {type(held).__name__}"
+        )
     held.check(dataset)
     kind, rec, r2 = recovered_costs(dataset, recovered)
     game = dataset.true_game()

@@ -66,14 +66,23 @@ from ..core.game import LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..errors import ConfigError, FileFormatError
 
 __all__ = [
-    "AUTHORS_GAMES", "AUTHORS_FILES", "SOURCE_REPOSITORY", "SOURCE_COMMIT", "AuthorsGame",
-    "authors_game", "load_authors_arrays", "project_l_onto_range",
+    "AUTHORS_GAMES",
+    "AUTHORS_FILES",
+    "SOURCE_REPOSITORY",
+    "SOURCE_COMMIT",
+    "AuthorsGame",
+    "authors_game",
+    "load_authors_arrays",
+    "project_l_onto_range",
 ]
 
 #: The names accepted by :func:`authors_game`.
 AUTHORS_GAMES = ("intersection", "lane_change")
 #: Packaged file of each game (in ``ilqg_envs/data``).
-AUTHORS_FILES = {"intersection": "authors_intersection_3car.npz", "lane_change": "authors_lane_change_3car.npz"}
+AUTHORS_FILES = {
+    "intersection": "authors_intersection_3car.npz",
+    "lane_change": "authors_lane_change_3car.npz",
+}
 SOURCE_REPOSITORY = "renkai99/safe-CCLQGGame"
 SOURCE_COMMIT = "392eb1317f09c86295291e800cb9ec24548ad405"
 
@@ -82,9 +91,15 @@ N_CARS, NX, NU = 3, 4, 2
 FILE_HORIZON = 50
 #: Expected shape of every array in the files.
 FILE_SHAPES = {
-    "A": (FILE_HORIZON, 12, 12), "B": (3, FILE_HORIZON, 12, 2), "Q": (3, FILE_HORIZON, 12, 12),
-    "l": (3, FILE_HORIZON, 12), "R": (3, FILE_HORIZON, 2, 2), "R_cross": (3, 3, FILE_HORIZON, 2, 2),
-    "xs": (3, FILE_HORIZON, 4), "us": (3, FILE_HORIZON, 2), "sigmas": (FILE_HORIZON, 12, 12),
+    "A": (FILE_HORIZON, 12, 12),
+    "B": (3, FILE_HORIZON, 12, 2),
+    "Q": (3, FILE_HORIZON, 12, 12),
+    "l": (3, FILE_HORIZON, 12),
+    "R": (3, FILE_HORIZON, 2, 2),
+    "R_cross": (3, 3, FILE_HORIZON, 2, 2),
+    "xs": (3, FILE_HORIZON, 4),
+    "us": (3, FILE_HORIZON, 2),
+    "sigmas": (FILE_HORIZON, 12, 12),
     "lambdas": (3, 2),
 }
 #: Their start and goal states (p_x, p_y, theta, v), one row per car.
@@ -181,27 +196,39 @@ def load_authors_arrays(name: str, path: str | Path | None = None) -> dict:
 
 def _read_npz(p: Path, label: str) -> dict:
     if not p.is_file():
-        raise FileFormatError(f"{label}: expected an existing .npz file, found nothing at {str(p)!r}")
+        raise FileFormatError(
+            f"{label}: expected an existing .npz file, found nothing at {str(p)!r}"
+        )
     try:
         with np.load(p, allow_pickle=False) as z:
             files = set(z.files)
             missing = [k for k in FILE_SHAPES if k not in files]
             if missing:
-                raise FileFormatError(f"{label}: expected keys {sorted(FILE_SHAPES)}, missing {missing}")
+                raise FileFormatError(
+                    f"{label}: expected keys {sorted(FILE_SHAPES)}, missing {missing}"
+                )
             raw = {k: z[k] for k in FILE_SHAPES}
     except FileFormatError:
         raise
-    except Exception as exc:  # np.load raises ValueError (pickles), OSError, BadZipFile, EOFError ...
-        raise FileFormatError(f"{label}: could not be read as a plain-array .npz ({type(exc).__name__}: {exc})") from None
+    except (
+        Exception
+    ) as exc:  # np.load raises ValueError (pickles), OSError, BadZipFile, EOFError ...
+        raise FileFormatError(
+            f"{label}: could not be read as a plain-array .npz ({type(exc).__name__}: {exc})"
+        ) from None
     out = {}
     for k, shape in FILE_SHAPES.items():
         a = raw[k]
         if a.dtype.kind not in "fiu":
-            raise FileFormatError(f"{label}: key {k!r} expected real numbers, found dtype {a.dtype}")
+            raise FileFormatError(
+                f"{label}: key {k!r} expected real numbers, found dtype {a.dtype}"
+            )
         if a.shape != shape:
             raise FileFormatError(f"{label}: key {k!r} expected shape {shape}, found {a.shape}")
         if not np.all(np.isfinite(a)):
-            raise FileFormatError(f"{label}: key {k!r} expected finite values, found {int(np.sum(~np.isfinite(a)))} non-finite")
+            raise FileFormatError(
+                f"{label}: key {k!r} expected finite values, found {int(np.sum(~np.isfinite(a)))} non-finite"
+            )
         out[k] = _ro(a)
     return out
 
@@ -230,8 +257,14 @@ def _goal_cost_start(raw: dict, goals: np.ndarray) -> int:
     return start
 
 
-def authors_game(name: str, *, noise_std: float = DEFAULT_NOISE_STD, initial_std: float | None = None,
-                 bounded: bool = True, path: str | Path | None = None) -> AuthorsGame:
+def authors_game(
+    name: str,
+    *,
+    noise_std: float = DEFAULT_NOISE_STD,
+    initial_std: float | None = None,
+    bounded: bool = True,
+    path: str | Path | None = None,
+) -> AuthorsGame:
     """One of the authors' published games, as an :class:`AuthorsGame` in our convention.
 
     Args:
@@ -248,7 +281,10 @@ def authors_game(name: str, *, noise_std: float = DEFAULT_NOISE_STD, initial_std
     """
     if name not in AUTHORS_GAMES:
         raise ConfigError(f"name: expected one of {AUTHORS_GAMES}, found {name!r}")
-    for label, v, may_be_none in (("noise_std", noise_std, False), ("initial_std", initial_std, True)):
+    for label, v, may_be_none in (
+        ("noise_std", noise_std, False),
+        ("initial_std", initial_std, True),
+    ):
         if v is None and may_be_none:
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
@@ -256,20 +292,32 @@ def authors_game(name: str, *, noise_std: float = DEFAULT_NOISE_STD, initial_std
     if not isinstance(bounded, bool):
         raise ConfigError(f"bounded: expected True or False, found {bounded!r}")
     if path is None:
-        return _packaged(name, float(noise_std), None if initial_std is None else float(initial_std), bounded)
-    return _build(name, load_authors_arrays(name, path), float(noise_std),
-                  None if initial_std is None else float(initial_std), bounded, Path(path).name)
+        return _packaged(
+            name, float(noise_std), None if initial_std is None else float(initial_std), bounded
+        )
+    return _build(
+        name,
+        load_authors_arrays(name, path),
+        float(noise_std),
+        None if initial_std is None else float(initial_std),
+        bounded,
+        Path(path).name,
+    )
 
 
 @functools.lru_cache(maxsize=16)
 def _packaged(name, noise_std, initial_std, bounded) -> AuthorsGame:
-    return _build(name, load_authors_arrays(name), noise_std, initial_std, bounded, AUTHORS_FILES[name])
+    return _build(
+        name, load_authors_arrays(name), noise_std, initial_std, bounded, AUTHORS_FILES[name]
+    )
 
 
-def _build(name: str, raw: dict, noise_std: float, initial_std: float | None, bounded: bool, source: str) -> AuthorsGame:
+def _build(
+    name: str, raw: dict, noise_std: float, initial_std: float | None, bounded: bool, source: str
+) -> AuthorsGame:
     T = FILE_HORIZON - 1
     n = N_CARS * NX
-    Q = 0.5 * (raw["Q"] + np.swapaxes(raw["Q"], -1, -2))[:, 1:]       # weighs x_1..x_49
+    Q = 0.5 * (raw["Q"] + np.swapaxes(raw["Q"], -1, -2))[:, 1:]  # weighs x_1..x_49
     l = 2.0 * raw["l"][:, 1:]
     removed = 0.0
     if bounded:
@@ -278,20 +326,36 @@ def _build(name: str, raw: dict, noise_std: float, initial_std: float | None, bo
         l = l_fixed
     R = 0.5 * (raw["R"] + np.swapaxes(raw["R"], -1, -2))[:, :T]
     R_cross = raw["R_cross"]
-    off = max(float(np.abs(R_cross[i, j]).max()) for i in range(N_CARS) for j in range(N_CARS) if i != j)
+    off = max(
+        float(np.abs(R_cross[i, j]).max()) for i in range(N_CARS) for j in range(N_CARS) if i != j
+    )
     if off != 0.0:
-        raise FileFormatError(f"{source}: key 'R_cross' expected zero off-diagonal blocks, found max |R^ij| = {off:.3g}")
+        raise FileFormatError(
+            f"{source}: key 'R_cross' expected zero off-diagonal blocks, found max |R^ij| = {off:.3g}"
+        )
     Sigma0 = raw["sigmas"][0] if initial_std is None else initial_std**2 * np.eye(n)
     dyn = LinearGaussianDynamics(
-        raw["A"][:T], [raw["B"][i, :T] for i in range(N_CARS)], W=noise_std**2 * np.eye(n),
-        mu0=np.zeros(n), Sigma0=Sigma0,
+        raw["A"][:T],
+        [raw["B"][i, :T] for i in range(N_CARS)],
+        W=noise_std**2 * np.eye(n),
+        mu0=np.zeros(n),
+        Sigma0=Sigma0,
     )
     costs = QuadraticCosts(list(Q), list(l), list(R))
     xs = raw["xs"].transpose(1, 0, 2).reshape(FILE_HORIZON, n)
     us = raw["us"].transpose(1, 0, 2).reshape(FILE_HORIZON, N_CARS * NU)[:T]
     goals = np.array(GOALS[name])
     return AuthorsGame(
-        name=name, game=LQGame(dyn, costs), ref_states=_ro(xs), ref_inputs=_ro(us), dt=DT,
-        starts=_ro(STARTS[name]), goals=_ro(goals), goal_cost_start=_goal_cost_start(raw, goals),
-        lambdas=_ro(raw["lambdas"]), l_removed=removed, collision_distance=COLLISION_DISTANCE, source=source,
+        name=name,
+        game=LQGame(dyn, costs),
+        ref_states=_ro(xs),
+        ref_inputs=_ro(us),
+        dt=DT,
+        starts=_ro(STARTS[name]),
+        goals=_ro(goals),
+        goal_cost_start=_goal_cost_start(raw, goals),
+        lambdas=_ro(raw["lambdas"]),
+        l_removed=removed,
+        collision_distance=COLLISION_DISTANCE,
+        source=source,
     )

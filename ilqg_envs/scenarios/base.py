@@ -136,7 +136,9 @@ class ReferenceScenario:
         if rng is None:
             return x1
         if not isinstance(rng, np.random.Generator):
-            raise ConfigError(f"rng: expected a numpy.random.Generator or None, found {type(rng).__name__}")
+            raise ConfigError(
+                f"rng: expected a numpy.random.Generator or None, found {type(rng).__name__}"
+            )
         return x1 + _noise(self.game, t, x1.shape, rng)
 
 
@@ -161,5 +163,8 @@ class LinearScenario(ReferenceScenario):
     def nonlinear_step(self, t: int, x, u, rng: np.random.Generator | None = None) -> np.ndarray:
         """x_{t+1} = A_t x_t + B_t u_t (+ w_t): the game's own dynamics (eq. (1))."""
         d = self.game.dynamics
-        x1 = np.asarray(x, dtype=np.float64) @ d.A[t].T + np.asarray(u, dtype=np.float64) @ d.B_all[t].T
+        x1 = (
+            np.asarray(x, dtype=np.float64) @ d.A[t].T
+            + np.asarray(u, dtype=np.float64) @ d.B_all[t].T
+        )
         return self._add_noise(t, x1, rng)

@@ -42,10 +42,14 @@ class BoundedBelowReport:
 
     @property
     def bounded(self) -> bool:
-        return bool(np.all(self.min_eigenvalue >= -self.tol) and np.all(self.null_residual <= self.tol))
+        return bool(
+            np.all(self.min_eigenvalue >= -self.tol) and np.all(self.null_residual <= self.tol)
+        )
 
 
-def check_bounded_below(game: LQGame, tol: float = BOUNDED_BELOW_TOL, raise_error: bool = True) -> BoundedBelowReport:
+def check_bounded_below(
+    game: LQGame, tol: float = BOUNDED_BELOW_TOL, raise_error: bool = True
+) -> BoundedBelowReport:
     """Check that every player's stage cost x'Q^i_t x + l^i_t'x is bounded below, for every t.
 
     Criterion (scale-free, per player i and array index t = 0..T-1, which weighs x_{t+1}):
@@ -75,7 +79,9 @@ def check_bounded_below(game: LQGame, tol: float = BOUNDED_BELOW_TOL, raise_erro
     min_eig = w[..., 0] / scale
     coef = np.einsum("...nk,...n->...k", V, l)  # l in the eigenbasis
     null = w <= tol * scale[..., None]
-    resid = np.sqrt(np.sum(np.where(null, coef, 0.0) ** 2, axis=-1)) / np.maximum(1.0, np.linalg.norm(l, axis=-1))
+    resid = np.sqrt(np.sum(np.where(null, coef, 0.0) ** 2, axis=-1)) / np.maximum(
+        1.0, np.linalg.norm(l, axis=-1)
+    )
     inv = np.where(null, 0.0, 1.0 / np.where(null, 1.0, w))
     lower = -0.25 * np.sum(coef**2 * inv, axis=-1)
     lower = np.where(resid <= tol, lower, -np.inf)
@@ -83,10 +89,14 @@ def check_bounded_below(game: LQGame, tol: float = BOUNDED_BELOW_TOL, raise_erro
     if raise_error and not report.bounded:
         bad = (min_eig < -tol) | (resid > tol)
         i, t = (int(v) for v in np.argwhere(bad)[0])
-        what = (f"Q is not positive semidefinite (smallest eigenvalue {min_eig[i, t] * scale[i, t]:.3g})"
-                if min_eig[i, t] < -tol else
-                f"l has a component {resid[i, t]:.3g} (relative) in the null space of Q")
-        raise InvalidGameError(f"game: expected stage costs bounded below (Q PSD, l in range(Q)); player {i}, "
-                               f"array index t = {t} (weighing x_{t + 1}): {what}; {int(bad.sum())} (player, t) "
-                               "pairs fail")
+        what = (
+            f"Q is not positive semidefinite (smallest eigenvalue {min_eig[i, t] * scale[i, t]:.3g})"
+            if min_eig[i, t] < -tol
+            else f"l has a component {resid[i, t]:.3g} (relative) in the null space of Q"
+        )
+        raise InvalidGameError(
+            f"game: expected stage costs bounded below (Q PSD, l in range(Q)); player {i}, "
+            f"array index t = {t} (weighing x_{t + 1}): {what}; {int(bad.sum())} (player, t) "
+            "pairs fail"
+        )
     return report

@@ -73,24 +73,46 @@ from __future__ import annotations
 
 import functools
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
-from typing import Callable
 
 import numpy as np
 
-from ..core.game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
+from ..core.game import (
+    AffineStrategy,
+    LinearGaussianDynamics,
+    LQGame,
+    QuadraticCosts,
+    SharedConstraints,
+)
 from ..core.nash import solve_nash
 from ..errors import ConfigError, GameDimensionError
 from .base import ReferenceScenario
 from .checks import check_bounded_below
 
 __all__ = [
-    "IntersectionConfig", "IntersectionScenario", "intersection_scenario", "intersection_game",
-    "unicycle_rhs", "rk4_step", "rk4_jacobians", "expm_jacobians", "rollout", "stage_costs",
-    "pair_distances", "linearise", "cost_expansion", "ChanceConstraints", "chance_constraints",
-    "closed_loop_covariances", "recentring_shift", "lq_game_along", "deviation_strategy",
+    "IntersectionConfig",
+    "IntersectionScenario",
+    "intersection_scenario",
+    "intersection_game",
+    "unicycle_rhs",
+    "rk4_step",
+    "rk4_jacobians",
+    "expm_jacobians",
+    "rollout",
+    "stage_costs",
+    "pair_distances",
+    "linearise",
+    "cost_expansion",
+    "ChanceConstraints",
+    "chance_constraints",
+    "closed_loop_covariances",
+    "recentring_shift",
+    "lq_game_along",
+    "deviation_strategy",
     "compute_reference",
-    "STATE_NAMES", "INPUT_NAMES",
+    "STATE_NAMES",
+    "INPUT_NAMES",
 ]
 
 STATE_NAMES = ("p_x", "p_y", "theta", "v")
@@ -165,17 +187,32 @@ class IntersectionConfig:
             raise ConfigError(f"union_bound: expected True or False, found {self.union_bound!r}")
         object.__setattr__(self, "constrained", bool(self.constrained))
         object.__setattr__(self, "union_bound", bool(self.union_bound))
-        if self.proximity_weight is None:  # the soft collision cost is off by default in the constrained game
-            object.__setattr__(self, "proximity_weight", 0.0 if self.constrained else PROXIMITY_WEIGHT)
+        if (
+            self.proximity_weight is None
+        ):  # the soft collision cost is off by default in the constrained game
+            object.__setattr__(
+                self, "proximity_weight", 0.0 if self.constrained else PROXIMITY_WEIGHT
+            )
         d = self.delta
-        if not isinstance(d, (int, float, np.integer, np.floating)) or isinstance(d, bool) or not 0.0 < d < 0.5:
+        if (
+            not isinstance(d, (int, float, np.integer, np.floating))
+            or isinstance(d, bool)
+            or not 0.0 < d < 0.5
+        ):
             raise ConfigError(f"delta: expected a number in (0, 0.5), found {d!r}")
         object.__setattr__(self, "delta", float(d))
+
         def positive(name, strict=True):
             v = getattr(self, name)
-            if not isinstance(v, (int, float, np.integer, np.floating)) or isinstance(v, bool) or not np.isfinite(v) \
-                    or (v <= 0 if strict else v < 0):
-                raise ConfigError(f"{name}: expected a finite number {'>' if strict else '>='} 0, found {v!r}")
+            if (
+                not isinstance(v, (int, float, np.integer, np.floating))
+                or isinstance(v, bool)
+                or not np.isfinite(v)
+                or (v <= 0 if strict else v < 0)
+            ):
+                raise ConfigError(
+                    f"{name}: expected a finite number {'>' if strict else '>='} 0, found {v!r}"
+                )
             object.__setattr__(self, name, float(v))
 
         def integer(name, lo):
@@ -184,10 +221,24 @@ class IntersectionConfig:
                 raise ConfigError(f"{name}: expected an integer >= {lo}, found {v!r}")
             object.__setattr__(self, name, int(v))
 
-        for name in ("dt", "input_weight", "proximity_distance", "collision_distance", "ilq_tolerance",
-                     "ilq_trust_region", "radius"):
+        for name in (
+            "dt",
+            "input_weight",
+            "proximity_distance",
+            "collision_distance",
+            "ilq_tolerance",
+            "ilq_trust_region",
+            "radius",
+        ):
             positive(name)
-        for name in ("speed_weight", "wall_weight", "wall_half_size", "proximity_weight", "initial_std", "noise_std"):
+        for name in (
+            "speed_weight",
+            "wall_weight",
+            "wall_half_size",
+            "proximity_weight",
+            "initial_std",
+            "noise_std",
+        ):
             positive(name, strict=False)
         integer("horizon", 1)
         integer("goal_cost_start", 0)
@@ -197,17 +248,27 @@ class IntersectionConfig:
             try:
                 a = np.asarray(getattr(self, name), dtype=float)
             except (TypeError, ValueError):
-                raise ConfigError(f"{name}: expected an (N, 4) array of numbers, found {getattr(self, name)!r}") from None
+                raise ConfigError(
+                    f"{name}: expected an (N, 4) array of numbers, found {getattr(self, name)!r}"
+                ) from None
             if a.ndim != 2 or a.shape[1] != NX or a.shape[0] < 1 or not np.all(np.isfinite(a)):
-                raise ConfigError(f"{name}: expected a finite (N, 4) array of (p_x, p_y, theta, v), found shape {a.shape}")
+                raise ConfigError(
+                    f"{name}: expected a finite (N, 4) array of (p_x, p_y, theta, v), found shape {a.shape}"
+                )
             states[name] = a
         if states["goals"].shape != states["starts"].shape:
-            raise ConfigError(f"goals: expected shape {states['starts'].shape} (as starts), found {states['goals'].shape}")
+            raise ConfigError(
+                f"goals: expected shape {states['starts'].shape} (as starts), found {states['goals'].shape}"
+            )
         gw = np.asarray(self.goal_weights, dtype=float)
         if gw.shape != (NX,) or not np.all(np.isfinite(gw)) or np.any(gw < 0):
-            raise ConfigError(f"goal_weights: expected 4 finite weights >= 0, found {self.goal_weights!r}")
+            raise ConfigError(
+                f"goal_weights: expected 4 finite weights >= 0, found {self.goal_weights!r}"
+            )
         if self.discretisation not in ("rk4", "expm"):
-            raise ConfigError(f"discretisation: expected 'rk4' or 'expm', found {self.discretisation!r}")
+            raise ConfigError(
+                f"discretisation: expected 'rk4' or 'expm', found {self.discretisation!r}"
+            )
         # canonical hashable tuples (the scenario cache is keyed on the config)
         object.__setattr__(self, "starts", tuple(map(tuple, states["starts"].tolist())))
         object.__setattr__(self, "goals", tuple(map(tuple, states["goals"].tolist())))
@@ -222,12 +283,14 @@ class IntersectionConfig:
         return NX * self.n_cars
 
     @classmethod
-    def from_kwargs(cls, **kwargs) -> "IntersectionConfig":
+    def from_kwargs(cls, **kwargs) -> IntersectionConfig:
         """Build from keyword overrides, rejecting unknown keys with a ConfigError."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(kwargs) - known)
         if unknown:
-            raise ConfigError(f"intersection config: unknown key(s) {unknown}; expected some of {sorted(known)}")
+            raise ConfigError(
+                f"intersection config: unknown key(s) {unknown}; expected some of {sorted(known)}"
+            )
         return cls(**kwargs)
 
 
@@ -338,7 +401,9 @@ def stage_costs(config: IntersectionConfig, k: int, s_next: np.ndarray, u: np.nd
     prox = config.proximity_weight * np.sum(pen, axis=-1)
     total = goal + inp + speed + wall + prox
     dmin = np.min(r + np.diag(np.full(N, np.inf)), axis=-1)
-    return dict(goal=goal, input=inp, speed=speed, wall=wall, proximity=prox, total=total, min_distance=dmin)
+    return dict(
+        goal=goal, input=inp, speed=speed, wall=wall, proximity=prox, total=total, min_distance=dmin
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -361,10 +426,14 @@ def _check_reference(config: IntersectionConfig, states, inputs) -> tuple[np.nda
     if us.shape == (T, NU * N):
         us = us.reshape(T, N, NU)
     if xs.shape != (T + 1, N, NX):
-        raise GameDimensionError(f"reference states: expected shape {(T + 1, N, NX)} or {(T + 1, NX * N)}, "
-                                 f"found {xs.shape}")
+        raise GameDimensionError(
+            f"reference states: expected shape {(T + 1, N, NX)} or {(T + 1, NX * N)}, "
+            f"found {xs.shape}"
+        )
     if us.shape != (T, N, NU):
-        raise GameDimensionError(f"reference inputs: expected shape {(T, N, NU)} or {(T, NU * N)}, found {us.shape}")
+        raise GameDimensionError(
+            f"reference inputs: expected shape {(T, N, NU)} or {(T, NU * N)}, found {us.shape}"
+        )
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
         raise GameDimensionError("reference: expected finite states and inputs, found NaN or inf")
     return xs, us
@@ -425,7 +494,9 @@ def cost_expansion(config: IntersectionConfig, ref_states: np.ndarray, ref_input
         act = e > 0
         for c in range(2):
             Q[i][:, o + c, o + c] += config.wall_weight * act[:, c]
-            l[i][:, o + c] += 2.0 * config.wall_weight * np.where(act[:, c], e[:, c] * np.sign(p[:, c]), 0.0)
+            l[i][:, o + c] += (
+                2.0 * config.wall_weight * np.where(act[:, c], e[:, c] * np.sign(p[:, c]), 0.0)
+            )
         # proximity: w max(0, d - r)^2; gradient -2 w (d - r) a, Gauss-Newton Hessian 2 w a a'
         for j in range(N):
             if j == i:
@@ -479,17 +550,22 @@ def _expand(config: IntersectionConfig, xs: np.ndarray, us: np.ndarray) -> _Expa
     s = recentring_shift(A, Bs, us.reshape(T, -1))
     S1 = s[1:]  # index k weighs z_{k+1}
     l = l_dx + 2.0 * np.einsum("itab,tb->ita", Q, S1)
-    cx = np.stack([stage_costs(config, k + 1, xs[k + 1], np.zeros((N, NU)))["total"] for k in range(T)])  # (T, N)
+    cx = np.stack(
+        [stage_costs(config, k + 1, xs[k + 1], np.zeros((N, NU)))["total"] for k in range(T)]
+    )  # (T, N)
     offsets = cx + np.einsum("ita,ta->ti", l_dx, S1) + np.einsum("ta,itab,tb->ti", S1, Q, S1)
     mu0 = (np.asarray(config.starts) - xs[0]).reshape(n) - s[0]  # the start in z = dx - s
-    dyn = LinearGaussianDynamics(A, Bs, W=config.noise_std**2 * np.eye(n), mu0=mu0,
-                                 Sigma0=config.initial_std**2 * np.eye(n))
+    dyn = LinearGaussianDynamics(
+        A, Bs, W=config.noise_std**2 * np.eye(n), mu0=mu0, Sigma0=config.initial_std**2 * np.eye(n)
+    )
     game = LQGame(dyn, QuadraticCosts(list(Q), list(l), list(R)))
     check_bounded_below(game)
     return _Expansion(game, s, offsets)
 
 
-def lq_game_along(config: IntersectionConfig, ref_states: np.ndarray, ref_inputs: np.ndarray) -> LQGame:
+def lq_game_along(
+    config: IntersectionConfig, ref_states: np.ndarray, ref_inputs: np.ndarray
+) -> LQGame:
     """The (re-centred) LQ game along (ref_states (T+1, N, 4), ref_inputs (T, N, 2)).
 
     Its state is z = x - (x_bar + s) and its inputs are the absolute inputs (module docstring);
@@ -499,7 +575,9 @@ def lq_game_along(config: IntersectionConfig, ref_states: np.ndarray, ref_inputs
     return _expand(config, xs, us).game
 
 
-def deviation_strategy(strategy: AffineStrategy, shift: np.ndarray, ref_inputs_flat: np.ndarray) -> AffineStrategy:
+def deviation_strategy(
+    strategy: AffineStrategy, shift: np.ndarray, ref_inputs_flat: np.ndarray
+) -> AffineStrategy:
     """A strategy of the re-centred game, v = -K z - a, written in (dx, du) = (x - x_bar, u - u_bar):
     du = -K dx - (a + u_bar - K s).  Returns that :class:`AffineStrategy` (same K)."""
     K = strategy.K_all  # (T, M, n)
@@ -560,8 +638,12 @@ def closed_loop_covariances(game: LQGame, K_all: np.ndarray) -> np.ndarray:
     return S
 
 
-def chance_constraints(config: IntersectionConfig, game: LQGame, origin_states: np.ndarray,
-                       linearisation_car_states: np.ndarray) -> ChanceConstraints:
+def chance_constraints(
+    config: IntersectionConfig,
+    game: LQGame,
+    origin_states: np.ndarray,
+    linearisation_car_states: np.ndarray,
+) -> ChanceConstraints:
     """Linearised, covariance-tightened collision chance constraints for every pair of cars and k = 1..T.
 
     Args:
@@ -592,19 +674,23 @@ def chance_constraints(config: IntersectionConfig, game: LQGame, origin_states: 
         dist = np.linalg.norm(diff, axis=-1)
         if np.any(dist <= 1e-9):
             k = int(np.argmin(dist))
-            raise ConfigError(f"constrained: cars {i} and {j} coincide at x_{k + 1} of the linearisation "
-                              "trajectory; the chance constraint's direction is undefined")
+            raise ConfigError(
+                f"constrained: cars {i} and {j} coincide at x_{k + 1} of the linearisation "
+                "trajectory; the chance constraint's direction is undefined"
+            )
         nv = diff / dist[:, None]
         dirs[p] = nv
         for k in range(T):
             a = np.zeros(n)
-            a[NX * i: NX * i + 2] = nv[k]
-            a[NX * j: NX * j + 2] = -nv[k]
+            a[NX * i : NX * i + 2] = nv[k]
+            a[NX * j : NX * j + 2] = -nv[k]
             sig[p, k] = np.sqrt(max(float(a @ Sig[k + 1] @ a), 0.0))
             o = p * T + k
             C[o, k] = -a
             d[o] = config.radius + zq * sig[p, k] - a @ origin_states[k + 1]
-    return ChanceConstraints(SharedConstraints(C, d), pairs, dirs, sig, zq, float(delta_row), config.radius)
+    return ChanceConstraints(
+        SharedConstraints(C, d), pairs, dirs, sig, zq, float(delta_row), config.radius
+    )
 
 
 def _closed_loop_rollout(config, xs, us, K, alpha, eta):
@@ -645,7 +731,7 @@ def compute_reference(config: IntersectionConfig) -> tuple[np.ndarray, np.ndarra
         return deviation_strategy(solve_nash(ex.game).strategy, ex.shift, us.reshape(T, -1))
 
     change, it, converged = np.inf, 0, False
-    for it in range(1, config.ilq_max_iterations + 1):
+    for it in range(1, config.ilq_max_iterations + 1):  # noqa: B007 (read after the loop)
         strat = local_nash(xs, us)
         eta = 1.0
         while True:
@@ -663,9 +749,15 @@ def compute_reference(config: IntersectionConfig) -> tuple[np.ndarray, np.ndarra
         warnings.warn(
             f"intersection reference: the LQ-game iteration did not converge in {config.ilq_max_iterations} "
             f"iterations (last input change {change:.3g}, max |alpha| {residual:.3g}); the game is the "
-            "linearisation along the last iterate", RuntimeWarning, stacklevel=3,
+            "linearisation along the last iterate",
+            RuntimeWarning,
+            stacklevel=3,
         )
-    return xs, us, ReferenceInfo(iterations=it, converged=converged, input_change=change, residual=residual)
+    return (
+        xs,
+        us,
+        ReferenceInfo(iterations=it, converged=converged, input_change=change, residual=residual),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -772,14 +864,18 @@ class IntersectionScenario(ReferenceScenario):
         x1 = rk4_step(x.reshape(x.shape[:-1] + (N, NX)), u.reshape(u.shape[:-1] + (N, NU)), self.dt)
         return self._add_noise(t, x1.reshape(x.shape), rng)
 
-    def controller(self, strategy: AffineStrategy | None = None) -> Callable[[int, np.ndarray], np.ndarray]:
+    def controller(
+        self, strategy: AffineStrategy | None = None
+    ) -> Callable[[int, np.ndarray], np.ndarray]:
         """A function (t, absolute state (..., N, 4) or (..., n)) -> absolute inputs (..., N, 2).
 
         ``strategy`` defaults to :meth:`nash_strategy`; it must be a strategy of :attr:`game`.
         """
         strategy = self.nash_strategy() if strategy is None else strategy
         if not isinstance(strategy, AffineStrategy):
-            raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+            raise GameDimensionError(
+                f"strategy: expected an AffineStrategy, found {type(strategy).__name__}"
+            )
         strategy.check_compatible(self.game)
 
         def ctrl(t, x):
@@ -788,7 +884,9 @@ class IntersectionScenario(ReferenceScenario):
 
         return ctrl
 
-    def rollout_strategy(self, strategy: AffineStrategy | None = None, n_rollouts: int = 0, seed=0) -> np.ndarray:
+    def rollout_strategy(
+        self, strategy: AffineStrategy | None = None, n_rollouts: int = 0, seed=0
+    ) -> np.ndarray:
         """Roll a strategy out on the nonlinear model (RK4).
 
         With ``n_rollouts = 0``: one noise-free rollout from the starts, (T+1, N, 4).  Otherwise
@@ -819,7 +917,9 @@ def _reference_config(config: IntersectionConfig) -> IntersectionConfig:
     if not config.constrained:
         return config
     w = config.proximity_weight if config.proximity_weight > 0 else PROXIMITY_WEIGHT
-    return replace(config, constrained=False, proximity_weight=w, delta=0.05, radius=1.0, union_bound=False)
+    return replace(
+        config, constrained=False, proximity_weight=w, delta=0.05, radius=1.0, union_bound=False
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -846,13 +946,23 @@ def _make_scenario(config, xs, us, info):
     arrays = (xbar, ubar, ref_x, ref_u, ex.shift, ex.offsets)
     for a in arrays:
         a.flags.writeable = False
-    return IntersectionScenario(config=config, game=game, reference_states=ref_x, reference_inputs=ref_u,
-                                linearisation_states=xbar, linearisation_inputs=ubar, shift=ex.shift,
-                                stage_cost_offsets=ex.offsets, reference_info=info, chance=chance)
+    return IntersectionScenario(
+        config=config,
+        game=game,
+        reference_states=ref_x,
+        reference_inputs=ref_u,
+        linearisation_states=xbar,
+        linearisation_inputs=ubar,
+        shift=ex.shift,
+        stage_cost_offsets=ex.offsets,
+        reference_info=info,
+        chance=chance,
+    )
 
 
-def intersection_scenario(reference: tuple | None = None, config: IntersectionConfig | None = None,
-                          **overrides) -> IntersectionScenario:
+def intersection_scenario(
+    reference: tuple | None = None, config: IntersectionConfig | None = None, **overrides
+) -> IntersectionScenario:
     """The intersection scenario: the LQ game, its reference trajectory and configuration.
 
     Args:
@@ -866,7 +976,9 @@ def intersection_scenario(reference: tuple | None = None, config: IntersectionCo
         GameDimensionError: a reference of the wrong shape.
     """
     if config is not None and overrides:
-        raise ConfigError(f"intersection_scenario: pass either config= or keyword overrides, found both ({sorted(overrides)})")
+        raise ConfigError(
+            f"intersection_scenario: pass either config= or keyword overrides, found both ({sorted(overrides)})"
+        )
     if config is None:
         config = IntersectionConfig.from_kwargs(**overrides)
     elif not isinstance(config, IntersectionConfig):

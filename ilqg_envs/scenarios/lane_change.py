@@ -45,7 +45,13 @@ from .base import ReferenceScenario
 from .checks import check_bounded_below
 from .intersection import NU, NX, IntersectionScenario, rk4_jacobians, rk4_step
 
-__all__ = ["LaneChangeConfig", "LaneChangeScenario", "lane_change_scenario", "LINEARISATIONS", "LANE_CENTRES"]
+__all__ = [
+    "LaneChangeConfig",
+    "LaneChangeScenario",
+    "lane_change_scenario",
+    "LINEARISATIONS",
+    "LANE_CENTRES",
+]
 
 LINEARISATIONS = ("rk4", "authors")
 #: Lane centre lines (m) of the road the renderer draws: three lanes of width 2 m.
@@ -75,7 +81,9 @@ class LaneChangeConfig:
 
     def __post_init__(self):
         if self.linearisation not in LINEARISATIONS:
-            raise ConfigError(f"linearisation: expected one of {LINEARISATIONS}, found {self.linearisation!r}")
+            raise ConfigError(
+                f"linearisation: expected one of {LINEARISATIONS}, found {self.linearisation!r}"
+            )
 
     @property
     def n_cars(self) -> int:
@@ -134,8 +142,11 @@ class LaneChangeScenario(ReferenceScenario):
         return self._add_noise(t, x1.reshape(x.shape), rng)
 
 
-def lane_change_scenario(noise_std: float = DEFAULT_NOISE_STD, initial_std: float | None = None,
-                         linearisation: str = "rk4") -> LaneChangeScenario:
+def lane_change_scenario(
+    noise_std: float = DEFAULT_NOISE_STD,
+    initial_std: float | None = None,
+    linearisation: str = "rk4",
+) -> LaneChangeScenario:
     """The lane-change scenario (cached per argument set).
 
     Raises:
@@ -147,8 +158,12 @@ def lane_change_scenario(noise_std: float = DEFAULT_NOISE_STD, initial_std: floa
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
             raise ConfigError(f"{name}: expected a finite number >= 0, found {v!r}")
     if linearisation not in LINEARISATIONS:
-        raise ConfigError(f"linearisation: expected one of {LINEARISATIONS}, found {linearisation!r}")
-    return _build(float(noise_std), None if initial_std is None else float(initial_std), linearisation)
+        raise ConfigError(
+            f"linearisation: expected one of {LINEARISATIONS}, found {linearisation!r}"
+        )
+    return _build(
+        float(noise_std), None if initial_std is None else float(initial_std), linearisation
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -159,7 +174,9 @@ def _build(noise_std, initial_std, linearisation) -> LaneChangeScenario:
     X, U = xs.reshape(T + 1, 3, NX), us.reshape(T, 3, NU)
     drift = np.abs(rk4_step(X[:-1], U, ag.dt) - X[1:]).max()
     if drift > 1e-9:
-        raise GameDimensionError(f"lane_change: the authors' reference is not an RK4 trajectory (max residual {drift:.3g})")
+        raise GameDimensionError(
+            f"lane_change: the authors' reference is not an RK4 trajectory (max residual {drift:.3g})"
+        )
     game = ag.game
     if linearisation == "rk4":
         A_c, B_c = rk4_jacobians(X[:-1], U, ag.dt)  # (T, 3, 4, 4), (T, 3, 4, 2)
@@ -171,7 +188,15 @@ def _build(noise_std, initial_std, linearisation) -> LaneChangeScenario:
             Bs[i][:, s] = B_c[:, i]
         game = game.replace(dynamics=game.dynamics.replace(A=A, B=Bs))
     check_bounded_below(game)
-    cfg = LaneChangeConfig(noise_std=noise_std, initial_std=initial_std, linearisation=linearisation, dt=ag.dt,
-                           collision_distance=ag.collision_distance,
-                           starts=tuple(map(tuple, ag.starts)), goals=tuple(map(tuple, ag.goals)))
-    return LaneChangeScenario(config=cfg, game=game, reference_states=xs, reference_inputs=us, authors=ag)
+    cfg = LaneChangeConfig(
+        noise_std=noise_std,
+        initial_std=initial_std,
+        linearisation=linearisation,
+        dt=ag.dt,
+        collision_distance=ag.collision_distance,
+        starts=tuple(map(tuple, ag.starts)),
+        goals=tuple(map(tuple, ag.goals)),
+    )
+    return LaneChangeScenario(
+        config=cfg, game=game, reference_states=xs, reference_inputs=us, authors=ag
+    )

@@ -12,7 +12,7 @@ Every number the paper leaves open is a named module constant, documented here:
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,8 +40,9 @@ def paper_constraints(horizon: int = PAPER_T, gap: float = PAPER_GAP) -> SharedC
     return SharedConstraints(C, np.full(2 * horizon, gap))
 
 
-def paper_linear_game(seed: int = 0, constrained: bool = True, horizon: int = PAPER_T,
-                      noise: float = PAPER_NOISE) -> LQGame:
+def paper_linear_game(
+    seed: int = 0, constrained: bool = True, horizon: int = PAPER_T, noise: float = PAPER_NOISE
+) -> LQGame:
     """The 3-player game of Section IV.A: x in R^3, u^i in R, A = I, B^i = e_i, l = 0.
 
     Args:
@@ -51,8 +52,14 @@ def paper_linear_game(seed: int = 0, constrained: bool = True, horizon: int = PA
     """
     rng = np.random.default_rng(seed)
     lo, hi = PAPER_COST_RANGE
-    dyn = LinearGaussianDynamics(np.eye(3), [np.eye(3)[:, [i]] for i in range(3)], W=noise * np.eye(3),
-                                 mu0=np.array(PAPER_MU0), Sigma0=np.eye(3), horizon=horizon)
+    dyn = LinearGaussianDynamics(
+        np.eye(3),
+        [np.eye(3)[:, [i]] for i in range(3)],
+        W=noise * np.eye(3),
+        mu0=np.array(PAPER_MU0),
+        Sigma0=np.eye(3),
+        horizon=horizon,
+    )
     Q = [np.diag(rng.uniform(lo, hi, 3)) for _ in range(3)]
     R = [np.diag(rng.uniform(lo, hi, 1)) for _ in range(3)]
     costs = QuadraticCosts(Q, None, R, horizon=horizon)
@@ -61,8 +68,15 @@ def paper_linear_game(seed: int = 0, constrained: bool = True, horizon: int = PA
     return game
 
 
-def random_game(n_players: int, n_states: int, n_inputs: int | Sequence[int], horizon: int, seed: int = 0,
-                constrained: bool = False, n_constraints: int | None = None) -> LQGame:
+def random_game(
+    n_players: int,
+    n_states: int,
+    n_inputs: int | Sequence[int],
+    horizon: int,
+    seed: int = 0,
+    constrained: bool = False,
+    n_constraints: int | None = None,
+) -> LQGame:
     """A random time-varying LQG game with documented distributions (all from ``seed``).
 
     * A_t = I + G_0 / (2 sqrt n) + G_t / (10 sqrt n), G standard normal (a drifting random system).
@@ -79,11 +93,17 @@ def random_game(n_players: int, n_states: int, n_inputs: int | Sequence[int], ho
             raise GameDimensionError(f"{name}: expected an integer >= 1, found {v!r}")
     m = [int(n_inputs)] * n_players if np.isscalar(n_inputs) else [int(v) for v in n_inputs]
     if len(m) != n_players or min(m) < 1:
-        raise GameDimensionError(f"n_inputs: expected an int >= 1 or {n_players} of them, found {n_inputs!r}")
+        raise GameDimensionError(
+            f"n_inputs: expected an int >= 1 or {n_players} of them, found {n_inputs!r}"
+        )
     rng = np.random.default_rng(seed)
     n, T = n_states, horizon
     s = np.sqrt(n)
-    A = np.eye(n) + rng.standard_normal((n, n)) / (2 * s) + rng.standard_normal((T, n, n)) / (10 * s)
+    A = (
+        np.eye(n)
+        + rng.standard_normal((n, n)) / (2 * s)
+        + rng.standard_normal((T, n, n)) / (10 * s)
+    )
     B = [rng.standard_normal((n, mi)) / s + rng.standard_normal((T, n, mi)) / (10 * s) for mi in m]
     Q, l, R = [], [], []
     for mi in m:
@@ -92,14 +112,18 @@ def random_game(n_players: int, n_states: int, n_inputs: int | Sequence[int], ho
         l.append(rng.standard_normal((T, n)))
         U = rng.standard_normal((mi, mi))
         R.append(U @ U.T / mi + 0.5 * np.eye(mi))
-    dyn = LinearGaussianDynamics(A, B, W=0.01 * np.eye(n), mu0=rng.standard_normal(n), Sigma0=0.1 * np.eye(n))
+    dyn = LinearGaussianDynamics(
+        A, B, W=0.01 * np.eye(n), mu0=rng.standard_normal(n), Sigma0=0.1 * np.eye(n)
+    )
     game = LQGame(dyn, QuadraticCosts(Q, l, R))
     check_bounded_below(game)
     if not constrained:
         return game
     O = min(3, T) if n_constraints is None else int(n_constraints)
     if not 1 <= O <= T:
-        raise GameDimensionError(f"n_constraints: expected an integer in [1, {T}], found {n_constraints!r}")
+        raise GameDimensionError(
+            f"n_constraints: expected an integer in [1, {T}], found {n_constraints!r}"
+        )
     mean = propagate(game, solve_nash(game).strategy).mean_states
     times = rng.choice(T, size=O, replace=False)
     violated = rng.random(O) < 0.5

@@ -7,14 +7,14 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from ..errors import ConfigError
 from .base import LinearScenario, Scenario
 from .intersection import intersection_scenario
+from .lane_change import lane_change_scenario
 from .linear_gaussian import paper_linear_game, random_game
 from .unicycle import unicycle_scenario
-from .lane_change import lane_change_scenario
 
 __all__ = ["SCENARIOS", "make_scenario"]
 
@@ -23,7 +23,9 @@ def _paper_linear(**kwargs) -> LinearScenario:
     return LinearScenario(paper_linear_game(**kwargs))
 
 
-def _random(n_players: int = 3, n_states: int = 4, n_inputs=2, horizon: int = 20, **kwargs) -> LinearScenario:
+def _random(
+    n_players: int = 3, n_states: int = 4, n_inputs=2, horizon: int = 20, **kwargs
+) -> LinearScenario:
     return LinearScenario(random_game(n_players, n_states, n_inputs, horizon, **kwargs))
 
 

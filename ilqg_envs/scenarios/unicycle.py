@@ -73,10 +73,27 @@ from .base import ReferenceScenario
 from .checks import check_bounded_below
 
 __all__ = [
-    "WHEEL_RADIUS", "AXLE_LENGTH", "DT", "HORIZON", "N_ROBOTS", "LAB_FLOOR_GAIN", "WHEEL_COMMAND_LIMIT",
-    "SURFACES", "TABLE_I_EPSILON", "SURFACE_SLIP_PROFILE", "SURFACE_GAINS",
-    "UnicycleScenario", "unicycle_scenario", "unicycle_game", "surface_gains", "calibrate_surface_gains",
-    "epsilon_from_gains", "dynamics_epsilon", "unicycle_step", "linearize", "default_starts_goals",
+    "WHEEL_RADIUS",
+    "AXLE_LENGTH",
+    "DT",
+    "HORIZON",
+    "N_ROBOTS",
+    "LAB_FLOOR_GAIN",
+    "WHEEL_COMMAND_LIMIT",
+    "SURFACES",
+    "TABLE_I_EPSILON",
+    "SURFACE_SLIP_PROFILE",
+    "SURFACE_GAINS",
+    "UnicycleScenario",
+    "unicycle_scenario",
+    "unicycle_game",
+    "surface_gains",
+    "calibrate_surface_gains",
+    "epsilon_from_gains",
+    "dynamics_epsilon",
+    "unicycle_step",
+    "linearize",
+    "default_starts_goals",
 ]
 
 WHEEL_RADIUS = 0.032
@@ -101,8 +118,12 @@ SURFACES = ("lab_floor", "paper", "fabric", "wet_floor")
 #: The paper's Table I, column epsilon (eq. (15), against the lab floor).
 TABLE_I_EPSILON = {"lab_floor": 0.0, "paper": 0.195, "fabric": 0.618, "wet_floor": 2.81}
 #: How a surface lowers the lab gains: (dk^l, dk^r) = -delta * profile, delta calibrated.
-SURFACE_SLIP_PROFILE = {"lab_floor": (1.0, 1.0), "paper": (1.0, 1.0), "fabric": (1.0, 0.85),
-                        "wet_floor": (1.0, 1.0)}
+SURFACE_SLIP_PROFILE = {
+    "lab_floor": (1.0, 1.0),
+    "paper": (1.0, 1.0),
+    "fabric": (1.0, 0.85),
+    "wet_floor": (1.0, 1.0),
+}
 #: (k^l, k^r) per surface, the same for every robot; from :func:`calibrate_surface_gains`
 #: (rounded to 4 decimals; epsilon then matches Table I to < 1e-5).
 SURFACE_GAINS = {
@@ -132,7 +153,9 @@ def _rhs(s: np.ndarray, v: np.ndarray, om: np.ndarray) -> np.ndarray:
     return out
 
 
-def unicycle_step(x, u, gains, dt: float = DT, integrator: str = "euler", substeps: int = 4) -> np.ndarray:
+def unicycle_step(
+    x, u, gains, dt: float = DT, integrator: str = "euler", substeps: int = 4
+) -> np.ndarray:
     """One step of the nonlinear robots.
 
     Args:
@@ -194,7 +217,10 @@ def linearize(nominal_states, nominal_inputs, lab_gains, gains, dt: float = DT):
         Bi = np.zeros((T, 3 * N, 2))
         Bi[:, r, 0], Bi[:, r, 1] = half * kl * c[:, i], half * kr * c[:, i]
         Bi[:, r + 1, 0], Bi[:, r + 1, 1] = half * kl * s[:, i], half * kr * s[:, i]
-        Bi[:, r + 2, 0], Bi[:, r + 2, 1] = -half * 2.0 * kl / AXLE_LENGTH, half * 2.0 * kr / AXLE_LENGTH
+        Bi[:, r + 2, 0], Bi[:, r + 2, 1] = (
+            -half * 2.0 * kl / AXLE_LENGTH,
+            half * 2.0 * kr / AXLE_LENGTH,
+        )
         B.append(Bi)
     return A, B
 
@@ -214,8 +240,9 @@ def epsilon_from_gains(gains, lab_gains, dt: float = DT) -> float:
     return out
 
 
-def calibrate_surface_gains(epsilon: float, profile=(1.0, 1.0), lab_gain: float = LAB_FLOOR_GAIN,
-                            dt: float = DT) -> tuple[float, float]:
+def calibrate_surface_gains(
+    epsilon: float, profile=(1.0, 1.0), lab_gain: float = LAB_FLOOR_GAIN, dt: float = DT
+) -> tuple[float, float]:
     """Gains (k^l, k^r) = lab_gain - delta * profile whose epsilon (vs the lab floor) equals ``epsilon``.
 
     delta is found by Brent's method on :func:`epsilon_from_gains` (monotone in delta); raises
@@ -223,7 +250,9 @@ def calibrate_surface_gains(epsilon: float, profile=(1.0, 1.0), lab_gain: float 
     """
     p = np.asarray(profile, dtype=np.float64)
     if p.shape != (2,) or np.any(p < 0) or not np.any(p > 0):
-        raise ConfigError(f"profile: expected two non-negative numbers, not both zero, found {profile!r}")
+        raise ConfigError(
+            f"profile: expected two non-negative numbers, not both zero, found {profile!r}"
+        )
     if epsilon < 0:
         raise ConfigError(f"epsilon: expected >= 0, found {epsilon!r}")
     if epsilon == 0:
@@ -235,8 +264,10 @@ def calibrate_surface_gains(epsilon: float, profile=(1.0, 1.0), lab_gain: float 
 
     d_max = lab_gain / p.max()
     if gap(d_max) < 0:
-        raise ConfigError(f"epsilon: {epsilon} needs a wheel gain below zero (largest reachable "
-                          f"{gap(d_max) + epsilon:.4g} with lab gain {lab_gain})")
+        raise ConfigError(
+            f"epsilon: {epsilon} needs a wheel gain below zero (largest reachable "
+            f"{gap(d_max) + epsilon:.4g} with lab gain {lab_gain})"
+        )
     delta = brentq(gap, 0.0, d_max, xtol=1e-12, rtol=1e-14)
     k = lab - delta * p
     return float(k[0]), float(k[1])
@@ -246,16 +277,22 @@ def surface_gains(surface, n_robots: int = N_ROBOTS) -> np.ndarray:
     """(N, 2) gains (k^l, k^r) of a preset surface name, or of a given (2,) / (N, 2) array."""
     if isinstance(surface, str):
         if surface not in SURFACE_GAINS:
-            raise ConfigError(f"surface: expected one of {list(SURFACES)} or an (N, 2) gain array, found {surface!r}")
+            raise ConfigError(
+                f"surface: expected one of {list(SURFACES)} or an (N, 2) gain array, found {surface!r}"
+            )
         return np.tile(np.array(SURFACE_GAINS[surface], dtype=np.float64), (n_robots, 1))
     try:
         g = np.asarray(surface, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ConfigError(f"surface: expected a surface name or an (N, 2) gain array, found {surface!r}") from None
+        raise ConfigError(
+            f"surface: expected a surface name or an (N, 2) gain array, found {surface!r}"
+        ) from None
     if g.shape == (2,):
         g = np.tile(g, (n_robots, 1))
     if g.shape != (n_robots, 2) or not np.all(np.isfinite(g)):
-        raise ConfigError(f"surface: expected gains of shape ({n_robots}, 2) or (2,), found {g.shape}")
+        raise ConfigError(
+            f"surface: expected gains of shape ({n_robots}, 2) or (2,), found {g.shape}"
+        )
     return g
 
 
@@ -265,7 +302,9 @@ def dynamics_epsilon(a, b) -> float:
     max over t and i of ||A^a_t - A^b_t||_2 and ||B^{a,i}_t - B^{b,i}_t||_2; ``a`` and ``b`` are
     :class:`~ilqg_envs.LQGame` or :class:`~ilqg_envs.LinearGaussianDynamics` of equal sizes.
     """
-    return _dynamics_epsilon(a.dynamics if isinstance(a, LQGame) else a, b.dynamics if isinstance(b, LQGame) else b)
+    return _dynamics_epsilon(
+        a.dynamics if isinstance(a, LQGame) else a, b.dynamics if isinstance(b, LQGame) else b
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -316,8 +355,9 @@ class UnicycleScenario(ReferenceScenario):
     def n_robots(self) -> int:
         return self.gains.shape[0]
 
-    def nonlinear_step(self, t: int, x, u, rng: np.random.Generator | None = None,
-                       integrator: str = "euler") -> np.ndarray:
+    def nonlinear_step(
+        self, t: int, x, u, rng: np.random.Generator | None = None, integrator: str = "euler"
+    ) -> np.ndarray:
         """The nonlinear robots on this surface (:func:`unicycle_step`): x (..., 3N), absolute wheel
         commands u (..., 2N) -> x_{t+1}; with ``rng`` the game's process noise N(0, W) is added."""
         return self._add_noise(t, unicycle_step(x, u, self.gains, self.dt, integrator), rng)
@@ -328,16 +368,26 @@ class UnicycleScenario(ReferenceScenario):
         d[..., 2::3] = (d[..., 2::3] + np.pi) % (2 * np.pi) - np.pi
         return d
 
-    def on_surface(self, surface) -> "UnicycleScenario":
+    def on_surface(self, surface) -> UnicycleScenario:
         """The same scenario (nominal, A, costs) on another surface (only B changes)."""
         return unicycle_scenario(surface, **self.params)
 
 
-def unicycle_scenario(surface="lab_floor", *, starts=None, goals=None, horizon: int = HORIZON,
-                      goal_weight: float = GOAL_WEIGHT, terminal_goal_weight: float = TERMINAL_GOAL_WEIGHT,
-                      heading_weight: float = HEADING_WEIGHT, coupling_weight: float = COUPLING_WEIGHT,
-                      input_weight: float = INPUT_WEIGHT, initial_std=INITIAL_STD, process_std=PROCESS_STD,
-                      lab_gain: float = LAB_FLOOR_GAIN) -> UnicycleScenario:
+def unicycle_scenario(
+    surface="lab_floor",
+    *,
+    starts=None,
+    goals=None,
+    horizon: int = HORIZON,
+    goal_weight: float = GOAL_WEIGHT,
+    terminal_goal_weight: float = TERMINAL_GOAL_WEIGHT,
+    heading_weight: float = HEADING_WEIGHT,
+    coupling_weight: float = COUPLING_WEIGHT,
+    input_weight: float = INPUT_WEIGHT,
+    initial_std=INITIAL_STD,
+    process_std=PROCESS_STD,
+    lab_gain: float = LAB_FLOOR_GAIN,
+) -> UnicycleScenario:
     """The three-robot game on ``surface`` (a name in ``SURFACES`` or an (N, 2) / (2,) gain array).
 
     ``starts`` (N, 3) and ``goals`` (N, 2) default to :func:`default_starts_goals`; the other
@@ -355,8 +405,12 @@ def unicycle_scenario(surface="lab_floor", *, starts=None, goals=None, horizon: 
         raise GameDimensionError(f"goals: expected shape ({N}, 2), found {goals.shape}")
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ConfigError(f"horizon: expected an integer >= 1, found {horizon!r}")
-    for name, w in (("goal_weight", goal_weight), ("terminal_goal_weight", terminal_goal_weight),
-                    ("heading_weight", heading_weight), ("coupling_weight", coupling_weight)):
+    for name, w in (
+        ("goal_weight", goal_weight),
+        ("terminal_goal_weight", terminal_goal_weight),
+        ("heading_weight", heading_weight),
+        ("coupling_weight", coupling_weight),
+    ):
         if not np.isfinite(w) or w < 0:
             raise ConfigError(f"{name}: expected a finite number >= 0, found {w!r}")
     if not np.isfinite(input_weight) or input_weight <= 0:
@@ -364,19 +418,32 @@ def unicycle_scenario(surface="lab_floor", *, starts=None, goals=None, horizon: 
     T, dt = int(horizon), DT
     lab = np.full((N, 2), float(lab_gain))
     gains = surface_gains(surface, N)
-    params = dict(starts=starts, goals=goals, horizon=T, goal_weight=goal_weight,
-                  terminal_goal_weight=terminal_goal_weight, heading_weight=heading_weight,
-                  coupling_weight=coupling_weight, input_weight=input_weight, initial_std=initial_std,
-                  process_std=process_std, lab_gain=lab_gain)
+    params = dict(
+        starts=starts,
+        goals=goals,
+        horizon=T,
+        goal_weight=goal_weight,
+        terminal_goal_weight=terminal_goal_weight,
+        heading_weight=heading_weight,
+        coupling_weight=coupling_weight,
+        input_weight=input_weight,
+        initial_std=initial_std,
+        process_std=process_std,
+        lab_gain=lab_gain,
+    )
 
     # nominal: straight line at constant speed, heading towards the goal, equal wheel commands
     delta = goals - starts[:, :2]
     heading = np.arctan2(delta[:, 1], delta[:, 0])
     speed = np.linalg.norm(delta, axis=1) / (T * dt)
-    ubar_wheel = speed / (WHEEL_RADIUS * lab[:, 0])  # v = R_w k u when u^l = u^r = u and k^l = k^r = k
+    ubar_wheel = speed / (
+        WHEEL_RADIUS * lab[:, 0]
+    )  # v = R_w k u when u^l = u^r = u and k^l = k^r = k
     frac = np.arange(T + 1)[:, None, None] / T
     pos = starts[None, :, :2] + frac * delta[None]
-    xbar = np.concatenate([pos, np.broadcast_to(heading, (T + 1, N))[..., None]], axis=2).reshape(T + 1, 3 * N)
+    xbar = np.concatenate([pos, np.broadcast_to(heading, (T + 1, N))[..., None]], axis=2).reshape(
+        T + 1, 3 * N
+    )
     ubar = np.repeat(ubar_wheel, 2)[None].repeat(T, axis=0)
 
     A, B = linearize(xbar, ubar, lab, gains, dt)
@@ -392,7 +459,7 @@ def unicycle_scenario(surface="lab_floor", *, starts=None, goals=None, horizon: 
         r = 3 * i
         for a in (0, 1):
             Qi[:, r + a, r + a] += w
-        li[:, r:r + 2] = 2.0 * w[:, None] * (pbar[:, i] - goals[i])
+        li[:, r : r + 2] = 2.0 * w[:, None] * (pbar[:, i] - goals[i])
         offsets[:, i] = w * ((pbar[:, i] - goals[i]) ** 2).sum(axis=1)
         Qi[:, r + 2, r + 2] += heading_weight
         for j in range(N):
@@ -409,7 +476,9 @@ def unicycle_scenario(surface="lab_floor", *, starts=None, goals=None, horizon: 
         R.append(input_weight * np.eye(2))
     init_std = np.tile(np.broadcast_to(np.asarray(initial_std, dtype=np.float64), (3,)), N)
     proc_std = np.tile(np.broadcast_to(np.asarray(process_std, dtype=np.float64), (3,)), N)
-    dyn = LinearGaussianDynamics(A, B, W=np.diag(proc_std ** 2), mu0=np.zeros(n), Sigma0=np.diag(init_std ** 2))
+    dyn = LinearGaussianDynamics(
+        A, B, W=np.diag(proc_std**2), mu0=np.zeros(n), Sigma0=np.diag(init_std**2)
+    )
     game = LQGame(dyn, QuadraticCosts(Q, l, R))
     check_bounded_below(game)
     name = surface if isinstance(surface, str) else "custom"

@@ -5,7 +5,13 @@ from .policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 from .sb3 import MultiAgentVecEnv, SingleAgentEnv
 
 __all__ = [
-    "SingleAgentEnv", "MultiAgentVecEnv",
-    "DynamicsPerturbation", "SurfaceSwitch", "IdentifiedReward",
-    "GameView", "game_view", "StrategyPolicy", "equilibrium_strategy",
+    "SingleAgentEnv",
+    "MultiAgentVecEnv",
+    "DynamicsPerturbation",
+    "SurfaceSwitch",
+    "IdentifiedReward",
+    "GameView",
+    "game_view",
+    "StrategyPolicy",
+    "equilibrium_strategy",
 ]

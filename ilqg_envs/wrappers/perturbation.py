@@ -44,9 +44,13 @@ __all__ = ["DynamicsPerturbation", "SurfaceSwitch", "IdentifiedReward"]
 def _lq_base(env, who: str):
     """The unwrapped env, which must be over an LQ game and declare ``is_linear_game``."""
     base = getattr(env, "unwrapped", env)
-    if not isinstance(getattr(base, "game", None), LQGame) or not isinstance(getattr(base, "is_linear_game", None), bool):
-        raise ConfigError(f"env: {who} expects an env of the suite over an LQ game (declaring is_linear_game), "
-                          f"found {type(base).__name__}")
+    if not isinstance(getattr(base, "game", None), LQGame) or not isinstance(
+        getattr(base, "is_linear_game", None), bool
+    ):
+        raise ConfigError(
+            f"env: {who} expects an env of the suite over an LQ game (declaring is_linear_game), "
+            f"found {type(base).__name__}"
+        )
     return base
 
 
@@ -111,15 +115,30 @@ class DynamicsPerturbation(_RecordingWrapper):
             the game with those dynamics (the true costs).
     """
 
-    def __init__(self, env, epsilon: float, kind: str = "uniform", seed: int = 0, parts: str = "AB",
-                 per_step: bool = True, direction=None):
+    def __init__(
+        self,
+        env,
+        epsilon: float,
+        kind: str = "uniform",
+        seed: int = 0,
+        parts: str = "AB",
+        per_step: bool = True,
+        direction=None,
+    ):
         super().__init__(env)
         base = _lq_base(env, "DynamicsPerturbation")
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise ConfigError(f"seed: expected an int, found {seed!r}")
         nominal = base.game
-        dyn = perturb_dynamics(nominal.dynamics, epsilon, kind=kind, seed=int(seed), parts=parts,
-                               direction=direction, per_step=per_step)
+        dyn = perturb_dynamics(
+            nominal.dynamics,
+            epsilon,
+            kind=kind,
+            seed=int(seed),
+            parts=parts,
+            direction=direction,
+            per_step=per_step,
+        )
         self.perturbed_game = nominal.replace(dynamics=dyn)
         if _is_linear(base):
             _set_game(base, self.perturbed_game)
@@ -128,15 +147,25 @@ class DynamicsPerturbation(_RecordingWrapper):
             if not callable(hook):
                 raise ConfigError(
                     f"env: {type(base).__name__} steps a nonlinear model and has no "
-                    "set_dynamics_perturbation(delta_A, delta_B) method, so DynamicsPerturbation cannot perturb it")
+                    "set_dynamics_perturbation(delta_A, delta_B) method, so DynamicsPerturbation cannot perturb it"
+                )
             dA = None if "A" not in parts else dyn.A - nominal.dynamics.A
             dB = None if "B" not in parts else [b - b0 for b, b0 in zip(dyn.B, nominal.dynamics.B)]
             hook(dA, dB)
         self.nominal_game = nominal
         self.perturbed_dynamics = dyn
-        self._record({"type": "dynamics", "epsilon": float(epsilon), "kind": kind, "seed": int(seed), "parts": parts,
-                      "per_step": bool(per_step), "dynamics_epsilon": dynamics_epsilon(dyn, nominal.dynamics),
-                      "env": _env_name(env)})
+        self._record(
+            {
+                "type": "dynamics",
+                "epsilon": float(epsilon),
+                "kind": kind,
+                "seed": int(seed),
+                "parts": parts,
+                "per_step": bool(per_step),
+                "dynamics_epsilon": dynamics_epsilon(dyn, nominal.dynamics),
+                "env": _env_name(env),
+            }
+        )
 
 
 class SurfaceSwitch(_RecordingWrapper):
@@ -164,15 +193,22 @@ class SurfaceSwitch(_RecordingWrapper):
         base = getattr(env, "unwrapped", env)
         hook = getattr(base, "set_surface", None)
         if not callable(hook):
-            raise ConfigError(f"env: SurfaceSwitch expects the robots env (UnicycleRobotsEnv) or an env with "
-                              f"set_surface(surface), found {type(base).__name__}")
+            raise ConfigError(
+                f"env: SurfaceSwitch expects the robots env (UnicycleRobotsEnv) or an env with "
+                f"set_surface(surface), found {type(base).__name__}"
+            )
         hook(surface)
         sc = base.scenario
         self.nominal_game = sc.on_surface("lab_floor").game
-        self._record({"type": "surface", "surface": sc.surface,
-                      "gains": tuple(tuple(float(v) for v in row) for row in np.asarray(sc.gains)),
-                      "dynamics_epsilon": dynamics_epsilon(sc.game.dynamics, self.nominal_game.dynamics),
-                      "env": _env_name(env)})
+        self._record(
+            {
+                "type": "surface",
+                "surface": sc.surface,
+                "gains": tuple(tuple(float(v) for v in row) for row in np.asarray(sc.gains)),
+                "dynamics_epsilon": dynamics_epsilon(sc.game.dynamics, self.nominal_game.dynamics),
+                "env": _env_name(env),
+            }
+        )
 
 
 class IdentifiedReward(BaseParallelWrapper):
@@ -196,7 +232,9 @@ class IdentifiedReward(BaseParallelWrapper):
         super().__init__(env)
         base = _lq_base(env, "IdentifiedReward")
         if not isinstance(costs, QuadraticCosts):
-            raise GameDimensionError(f"costs: expected QuadraticCosts, found {type(costs).__name__}")
+            raise GameDimensionError(
+                f"costs: expected QuadraticCosts, found {type(costs).__name__}"
+            )
         game = base.game
         try:
             self._game = LQGame(game.dynamics, costs)

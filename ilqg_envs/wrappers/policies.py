@@ -25,8 +25,8 @@ accept for fixed opponents); :class:`StrategyPolicy` makes one from an
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -84,9 +84,15 @@ class GameView:
         """
         o = np.asarray(obs, dtype=np.float64)
         n, lay = self.n_obs_states, self.observation_layout
-        want = {"full_state": n, "full_state_time": n + 1, "full_state_onehot_time": n + self.T + 1}[lay]
+        want = {
+            "full_state": n,
+            "full_state_time": n + 1,
+            "full_state_onehot_time": n + self.T + 1,
+        }[lay]
         if o.ndim < 1 or o.shape[-1] != want:
-            raise GameDimensionError(f"obs: expected shape (..., {want}) for the layout {lay!r}, found {o.shape}")
+            raise GameDimensionError(
+                f"obs: expected shape (..., {want}) for the layout {lay!r}, found {o.shape}"
+            )
         y = o[..., :n]
         if lay == "full_state_time":
             tt = np.rint(o[..., n]).astype(int)
@@ -98,10 +104,14 @@ class GameView:
             tt = np.broadcast_to(np.asarray(t, dtype=int), o.shape[:-1])
         tt = np.asarray(tt)
         if np.any(tt < 0) or np.any(tt >= self.T):
-            raise GameDimensionError(f"t: expected a decision time in 0..{self.T - 1}, found {tt.min()}..{tt.max()}")
+            raise GameDimensionError(
+                f"t: expected a decision time in 0..{self.T - 1}, found {tt.min()}..{tt.max()}"
+            )
         if tt.ndim == 0:
             return tt, self.obs_state_to_game(int(tt), y)
-        dx = np.stack([self.obs_state_to_game(int(k), yk) for k, yk in zip(tt.reshape(-1), y.reshape(-1, n))])
+        dx = np.stack(
+            [self.obs_state_to_game(int(k), yk) for k, yk in zip(tt.reshape(-1), y.reshape(-1, n))]
+        )
         return tt, dx.reshape(y.shape[:-1] + (dx.shape[-1],))
 
     def strategy_inputs(self, strategy: AffineStrategy, t, dx) -> np.ndarray:
@@ -111,7 +121,10 @@ class GameView:
         K, a = strategy.K_all, strategy.alpha_all
         if t.ndim == 0:
             return self.inputs_to_env(int(t), -(dx @ K[int(t)].T) - a[int(t)])
-        du = -np.einsum("bmn,bn->bm", K[t.reshape(-1)], dx.reshape(-1, dx.shape[-1])) - a[t.reshape(-1)]
+        du = (
+            -np.einsum("bmn,bn->bm", K[t.reshape(-1)], dx.reshape(-1, dx.shape[-1]))
+            - a[t.reshape(-1)]
+        )
         u = np.stack([self.inputs_to_env(int(k), d) for k, d in zip(t.reshape(-1), du)])
         return u.reshape(dx.shape[:-1] + (u.shape[-1],))
 
@@ -134,8 +147,10 @@ def game_view(env) -> GameView:
     game = getattr(base, "game", None)
     linear = getattr(base, "is_linear_game", None)
     if not isinstance(game, LQGame) or not isinstance(linear, bool):
-        raise ConfigError(f"env: expected an env over an LQ game declaring is_linear_game (or one with a "
-                          f"game_view() method), found {type(base).__name__}")
+        raise ConfigError(
+            f"env: expected an env over an LQ game declaring is_linear_game (or one with a "
+            f"game_view() method), found {type(base).__name__}"
+        )
     agents = tuple(base.possible_agents)
     lay = base.observation_layout
     n = game.n_states
@@ -143,12 +158,24 @@ def game_view(env) -> GameView:
         return GameView(game, agents, lay, n)
     sc = getattr(base, "scenario", None)
     if not is_scenario(sc):
-        raise ConfigError(f"env: {type(base).__name__} declares is_linear_game = False but its scenario "
-                          f"({type(sc).__name__}) does not offer the Scenario protocol; it cannot be mapped to its LQ game")
-    obs_map = _identity if getattr(base, "coordinates", "absolute") == "deviation" else sc.to_deviation
-    return GameView(game, agents, lay, n, state_to_game=sc.to_deviation, obs_state_to_game=obs_map,
-                    inputs_to_env=sc.to_absolute_inputs, inputs_to_game=sc.to_input_deviation,
-                    coordinates="deviation")
+        raise ConfigError(
+            f"env: {type(base).__name__} declares is_linear_game = False but its scenario "
+            f"({type(sc).__name__}) does not offer the Scenario protocol; it cannot be mapped to its LQ game"
+        )
+    obs_map = (
+        _identity if getattr(base, "coordinates", "absolute") == "deviation" else sc.to_deviation
+    )
+    return GameView(
+        game,
+        agents,
+        lay,
+        n,
+        state_to_game=sc.to_deviation,
+        obs_state_to_game=obs_map,
+        inputs_to_env=sc.to_absolute_inputs,
+        inputs_to_game=sc.to_input_deviation,
+        coordinates="deviation",
+    )
 
 
 def equilibrium_strategy(game: LQGame) -> AffineStrategy:
@@ -160,8 +187,10 @@ def equilibrium_strategy(game: LQGame) -> AffineStrategy:
         try:
             from ..core.gne import solve_gne
         except ImportError:
-            raise ConfigError("game: has shared constraints but ilqg_envs.core.gne.solve_gne is not available; "
-                              "pass the opponents' policies explicitly") from None
+            raise ConfigError(
+                "game: has shared constraints but ilqg_envs.core.gne.solve_gne is not available; "
+                "pass the opponents' policies explicitly"
+            ) from None
         return solve_gne(game).strategy
     from ..core.nash import solve_nash
 
@@ -186,7 +215,9 @@ class StrategyPolicy:
             view = game_view(view)
         strategy = equilibrium_strategy(view.game) if strategy is None else strategy
         if not isinstance(strategy, AffineStrategy):
-            raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+            raise GameDimensionError(
+                f"strategy: expected an AffineStrategy, found {type(strategy).__name__}"
+            )
         strategy.check_compatible(view.game)
         self.view = view
         self.strategy = strategy

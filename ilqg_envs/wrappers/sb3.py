@@ -34,8 +34,9 @@ unchanged (then SB3's ``check_env`` rejects infinite bounds).  The applied env a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -92,8 +93,14 @@ def _auto_scale(view: GameView, agent_index: int, strategy: AffineStrategy | Non
     return 2.0 * np.maximum(scale, 1e-6)
 
 
-def make_action_map(space: spaces.Box, action_scale="auto", view: GameView | None = None, agent_index: int = 0,
-                    strategy: AffineStrategy | None = None, name: str = "action_scale") -> ActionMap:
+def make_action_map(
+    space: spaces.Box,
+    action_scale="auto",
+    view: GameView | None = None,
+    agent_index: int = 0,
+    strategy: AffineStrategy | None = None,
+    name: str = "action_scale",
+) -> ActionMap:
     """The :class:`ActionMap` of one agent (see the module docstring)."""
     if not isinstance(space, spaces.Box):
         raise ConfigError(f"action space: expected a gymnasium Box, found {type(space).__name__}")
@@ -108,20 +115,28 @@ def make_action_map(space: spaces.Box, action_scale="auto", view: GameView | Non
     if not bounded.all():
         if isinstance(action_scale, str):
             if action_scale != "auto":
-                raise ConfigError(f"{name}: expected 'auto', a positive number, an array of {m} or None, "
-                                  f"found {action_scale!r}")
+                raise ConfigError(
+                    f"{name}: expected 'auto', a positive number, an array of {m} or None, "
+                    f"found {action_scale!r}"
+                )
             if view is None:
-                raise ConfigError(f"{name}: 'auto' needs an env over an LQ game for its unbounded actions; "
-                                  "pass a positive number")
+                raise ConfigError(
+                    f"{name}: 'auto' needs an env over an LQ game for its unbounded actions; "
+                    "pass a positive number"
+                )
             scale = _auto_scale(view, agent_index, strategy)
         else:
             try:
                 scale = np.broadcast_to(np.asarray(action_scale, dtype=np.float64), (m,))
             except (TypeError, ValueError):
-                raise ConfigError(f"{name}: expected 'auto', a positive number, an array of {m} or None, "
-                                  f"found {action_scale!r}") from None
+                raise ConfigError(
+                    f"{name}: expected 'auto', a positive number, an array of {m} or None, "
+                    f"found {action_scale!r}"
+                ) from None
             if not (np.isfinite(scale).all() and (scale > 0).all()):
-                raise ConfigError(f"{name}: expected positive finite values, found {action_scale!r}")
+                raise ConfigError(
+                    f"{name}: expected positive finite values, found {action_scale!r}"
+                )
         half = np.where(bounded, half, scale)
     return ActionMap(center, half)
 
@@ -145,8 +160,10 @@ def resolve_others(env, learners: Sequence[str], others, view: GameView | None) 
 
     def strategy_policy(strategy):
         if view is None:
-            raise ConfigError(f"others: the env ({type(env.unwrapped).__name__}) has no LQ game view; pass "
-                              "callables policy(agent, obs, t) -> action for the other agents")
+            raise ConfigError(
+                f"others: the env ({type(env.unwrapped).__name__}) has no LQ game view; pass "
+                "callables policy(agent, obs, t) -> action for the other agents"
+            )
         return StrategyPolicy(view, strategy)
 
     if others is None or isinstance(others, AffineStrategy):
@@ -155,21 +172,27 @@ def resolve_others(env, learners: Sequence[str], others, view: GameView | None) 
     if isinstance(others, Mapping):
         missing = [a for a in rest if a not in others]
         if missing:
-            raise ConfigError(f"others: expected a policy for every other agent {rest}, missing {missing}")
+            raise ConfigError(
+                f"others: expected a policy for every other agent {rest}, missing {missing}"
+            )
         out = {}
         for a in rest:
             p = others[a]
             if isinstance(p, AffineStrategy):
                 p = strategy_policy(p)
             if not callable(p):
-                raise ConfigError(f"others[{a!r}]: expected a callable(agent, obs, t) or an AffineStrategy, "
-                                  f"found {type(p).__name__}")
+                raise ConfigError(
+                    f"others[{a!r}]: expected a callable(agent, obs, t) or an AffineStrategy, "
+                    f"found {type(p).__name__}"
+                )
             out[a] = p
         return out
     if callable(others):
         return dict.fromkeys(rest, others)
-    raise ConfigError(f"others: expected None, an AffineStrategy, a callable(agent, obs, t) or a dict of them, "
-                      f"found {type(others).__name__}")
+    raise ConfigError(
+        f"others: expected None, an AffineStrategy, a callable(agent, obs, t) or a dict of them, "
+        f"found {type(others).__name__}"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -197,12 +220,18 @@ class SingleAgentEnv(gymnasium.Env):
     """
 
     def __init__(self, parallel_env, agent, others=None, *, action_scale="auto"):
-        if not hasattr(parallel_env, "possible_agents") or not callable(getattr(parallel_env, "step", None)):
-            raise ConfigError(f"parallel_env: expected a PettingZoo ParallelEnv, found {type(parallel_env).__name__}")
+        if not hasattr(parallel_env, "possible_agents") or not callable(
+            getattr(parallel_env, "step", None)
+        ):
+            raise ConfigError(
+                f"parallel_env: expected a PettingZoo ParallelEnv, found {type(parallel_env).__name__}"
+            )
         agents = list(parallel_env.possible_agents)
         if isinstance(agent, (int, np.integer)) and not isinstance(agent, bool):
             if not 0 <= agent < len(agents):
-                raise ConfigError(f"agent: expected an index in 0..{len(agents) - 1} or an id in {agents}, found {agent}")
+                raise ConfigError(
+                    f"agent: expected an index in 0..{len(agents) - 1} or an id in {agents}, found {agent}"
+                )
             agent = agents[int(agent)]
         if agent not in agents:
             raise ConfigError(f"agent: expected one of {agents}, found {agent!r}")
@@ -212,8 +241,12 @@ class SingleAgentEnv(gymnasium.Env):
         self.view = _try_view(parallel_env)
         ref = others if isinstance(others, AffineStrategy) else None
         if others is None and self.view is not None and len(agents) > 1:
-            ref = equilibrium_strategy(self.view.game)  # solved once: the opponents and the action scale
-        self.others = resolve_others(parallel_env, [agent], ref if others is None else others, self.view)
+            ref = equilibrium_strategy(
+                self.view.game
+            )  # solved once: the opponents and the action scale
+        self.others = resolve_others(
+            parallel_env, [agent], ref if others is None else others, self.view
+        )
         self.observation_space = parallel_env.observation_space(agent)
         env_space = parallel_env.action_space(agent)
         self.action_map = make_action_map(env_space, action_scale, self.view, self.agent_index, ref)
@@ -224,8 +257,10 @@ class SingleAgentEnv(gymnasium.Env):
             self.action_space = env_space
         self._env_dtype = env_space.dtype
         self.render_mode = getattr(parallel_env, "render_mode", None)
-        self.metadata = {"render_modes": list(getattr(parallel_env, "metadata", {}).get("render_modes", [])),
-                         "render_fps": getattr(parallel_env, "metadata", {}).get("render_fps", 5)}
+        self.metadata = {
+            "render_modes": list(getattr(parallel_env, "metadata", {}).get("render_modes", [])),
+            "render_fps": getattr(parallel_env, "metadata", {}).get("render_fps", 5),
+        }
         self._obs: dict = {}
         self._t = 0
         self._live = False
@@ -240,7 +275,9 @@ class SingleAgentEnv(gymnasium.Env):
 
     def step(self, action):
         if not self._live:
-            raise ConfigError("step: the episode is over (or reset() was never called); call reset() first")
+            raise ConfigError(
+                "step: the episode is over (or reset() was never called); call reset() first"
+            )
         u = self.action_map.to_env(action).astype(self._env_dtype)
         actions = {self.agent: u}
         for a in self.env.agents:
@@ -304,17 +341,34 @@ class MultiAgentVecEnv(VecEnv):
     happens for them).
     """
 
-    def __init__(self, env_fn: Callable[[], Any], n_copies: int, seed: int = 0, *, agents=None, others=None,
-                 agent_index: bool | None = None, action_scale="auto"):
+    def __init__(
+        self,
+        env_fn: Callable[[], Any],
+        n_copies: int,
+        seed: int = 0,
+        *,
+        agents=None,
+        others=None,
+        agent_index: bool | None = None,
+        action_scale="auto",
+    ):
         if not callable(env_fn):
-            raise ConfigError(f"env_fn: expected a callable returning a ParallelEnv, found {type(env_fn).__name__}")
-        if not isinstance(n_copies, (int, np.integer)) or isinstance(n_copies, bool) or n_copies < 1:
+            raise ConfigError(
+                f"env_fn: expected a callable returning a ParallelEnv, found {type(env_fn).__name__}"
+            )
+        if (
+            not isinstance(n_copies, (int, np.integer))
+            or isinstance(n_copies, bool)
+            or n_copies < 1
+        ):
             raise ConfigError(f"n_copies: expected an integer >= 1, found {n_copies!r}")
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise ConfigError(f"seed: expected an int, found {seed!r}")
         self.envs = [env_fn() for _ in range(int(n_copies))]
         if len({id(e) for e in self.envs}) != len(self.envs):
-            raise ConfigError("env_fn: returned the same env object twice; it must build a new env at every call")
+            raise ConfigError(
+                "env_fn: returned the same env object twice; it must build a new env at every call"
+            )
         e0 = self.envs[0]
         possible = list(e0.possible_agents)
         learners = possible if agents is None else list(agents)
@@ -328,24 +382,39 @@ class MultiAgentVecEnv(VecEnv):
         obs0, act0 = e0.observation_space(learners[0]), e0.action_space(learners[0])
         for a in learners[1:]:
             o, s = e0.observation_space(a), e0.action_space(a)
-            if o.shape != obs0.shape or o.dtype != obs0.dtype or not (np.array_equal(o.low, obs0.low)
-                                                                      and np.array_equal(o.high, obs0.high)):
-                raise ConfigError(f"agents: parameter sharing needs equal observation spaces, {a!r} has {o} "
-                                  f"and {learners[0]!r} has {obs0}")
+            if (
+                o.shape != obs0.shape
+                or o.dtype != obs0.dtype
+                or not (np.array_equal(o.low, obs0.low) and np.array_equal(o.high, obs0.high))
+            ):
+                raise ConfigError(
+                    f"agents: parameter sharing needs equal observation spaces, {a!r} has {o} "
+                    f"and {learners[0]!r} has {obs0}"
+                )
             if s.shape != act0.shape:
-                raise ConfigError(f"agents: parameter sharing needs equal action shapes, {a!r} has {s.shape} "
-                                  f"and {learners[0]!r} has {act0.shape}")
+                raise ConfigError(
+                    f"agents: parameter sharing needs equal action shapes, {a!r} has {s.shape} "
+                    f"and {learners[0]!r} has {act0.shape}"
+                )
         self._views = [_try_view(e) for e in self.envs]
-        self._others = [resolve_others(e, learners, others, v) for e, v in zip(self.envs, self._views)]
+        self._others = [
+            resolve_others(e, learners, others, v) for e, v in zip(self.envs, self._views)
+        ]
         ref = others if isinstance(others, AffineStrategy) else None
-        self.action_maps = [make_action_map(e0.action_space(a), action_scale, self._views[0], possible.index(a), ref)
-                      for a in learners]
+        self.action_maps = [
+            make_action_map(
+                e0.action_space(a), action_scale, self._views[0], possible.index(a), ref
+            )
+            for a in learners
+        ]
         self._act_dtypes = [e0.action_space(a).dtype for a in learners]
         self._obs_dtype = obs0.dtype
         if self.agent_index:
             L = self.n_learners
             low = np.concatenate([np.asarray(obs0.low).reshape(-1), np.zeros(L)]).astype(obs0.dtype)
-            high = np.concatenate([np.asarray(obs0.high).reshape(-1), np.ones(L)]).astype(obs0.dtype)
+            high = np.concatenate([np.asarray(obs0.high).reshape(-1), np.ones(L)]).astype(
+                obs0.dtype
+            )
             obs_space = spaces.Box(low, high, dtype=obs0.dtype)
             self._onehot = np.eye(L, dtype=obs0.dtype)
         else:
@@ -398,7 +467,7 @@ class MultiAgentVecEnv(VecEnv):
     def seed(self, seed: int | None = None) -> list:
         """Copy c is reset with ``seed + c`` at the next reset; returns the seed of every slot."""
         if seed is None:
-            seed = int(np.random.SeedSequence().entropy % (2 ** 31))
+            seed = int(np.random.SeedSequence().entropy % (2**31))
         if not isinstance(seed, (int, np.integer)):
             raise ConfigError(f"seed: expected an int or None, found {seed!r}")
         self._copy_seeds = [int(seed) + c for c in range(self.n_copies)]
@@ -421,7 +490,11 @@ class MultiAgentVecEnv(VecEnv):
             actions = {}
             for k, a in enumerate(self.learners):
                 if a in live:
-                    actions[a] = self.action_maps[k].to_env(acts[self._slot(c, k)]).astype(self._act_dtypes[k])
+                    actions[a] = (
+                        self.action_maps[k]
+                        .to_env(acts[self._slot(c, k)])
+                        .astype(self._act_dtypes[k])
+                    )
             for a in live:
                 if a not in actions:
                     actions[a] = self._others[c][a](a, raw[a], int(self._t[c]))
@@ -449,8 +522,11 @@ class MultiAgentVecEnv(VecEnv):
                     dones[s] = True
                     self._active[s] = False
                     info["terminal_observation"] = self._buf_obs[s].copy()
-                    info["episode"] = {"r": float(self._ep_ret[s]), "l": int(self._ep_len[s]),
-                                       "t": round(float(time.perf_counter() - self._ep_start[s]), 6)}
+                    info["episode"] = {
+                        "r": float(self._ep_ret[s]),
+                        "l": int(self._ep_len[s]),
+                        "t": round(float(time.perf_counter() - self._ep_start[s]), 6),
+                    }
                 infos[s] = info
             self._raw_obs[c] = obs
             if not env.agents:
@@ -476,7 +552,9 @@ class MultiAgentVecEnv(VecEnv):
         return out
 
     def get_attr(self, attr_name: str, indices=None) -> list:
-        return [getattr(self.envs[s // self.n_learners], attr_name) for s in self._get_indices(indices)]
+        return [
+            getattr(self.envs[s // self.n_learners], attr_name) for s in self._get_indices(indices)
+        ]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         for c in self._copies(indices):
@@ -484,7 +562,10 @@ class MultiAgentVecEnv(VecEnv):
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
         """Calls the method once per distinct copy; the result is repeated for each slot of the copy."""
-        res = {c: getattr(self.envs[c], method_name)(*method_args, **method_kwargs) for c in self._copies(indices)}
+        res = {
+            c: getattr(self.envs[c], method_name)(*method_args, **method_kwargs)
+            for c in self._copies(indices)
+        }
         return [res[s // self.n_learners] for s in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:

@@ -46,5 +46,13 @@ from .options import CONSTRAINT_SETS, DUAL_METHODS, IdentifyOptions
 from .reproduction import reproduction_errors
 from .stage_matrix import stage_matrix
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "stage_matrix", "reproduction_errors",
-           "CONSTRAINT_SETS", "DUAL_METHODS", "REPRODUCE_TOL"]
+__all__ = [
+    "IdentifyOptions",
+    "Identification",
+    "identify",
+    "stage_matrix",
+    "reproduction_errors",
+    "CONSTRAINT_SETS",
+    "DUAL_METHODS",
+    "REPRODUCE_TOL",
+]

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -46,7 +46,7 @@ def default_threads(n_players: int) -> int:
     return max(1, min(n_players, cores))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _template(n: int, m: int):
     """The data of one player's problem that does not depend on M: T with theta = T x (without the
     trailing 1), P, the cone rows, the cones' b.
@@ -65,7 +65,15 @@ def _template(n: int, m: int):
     cone_coords = np.r_[0:sq, sq + n : nx]  # svec Q and svec R: s = -(-x) on those coordinates
     A_cones = -sp.identity(nx, format="csr")[cone_coords].tocsc()
     svec_eye = np.array([1.0 if i == j else 0.0 for i, j in pm])
-    return dict(T=T, P=sp.identity(nx, format="csc"), A_cones=A_cones, svec_eye=svec_eye, sq=sq, sr=sr, nx=nx)
+    return dict(
+        T=T,
+        P=sp.identity(nx, format="csc"),
+        A_cones=A_cones,
+        svec_eye=svec_eye,
+        sq=sq,
+        sr=sr,
+        nx=nx,
+    )
 
 
 def _unpack(x, n: int, m: int, tpl):
@@ -83,7 +91,11 @@ def _problem_data(M: np.ndarray, n: int, m: int, tau: float, tpl):
 
     A = sp.vstack([sp.csc_matrix(M[:, :-1] @ tpl["T"]), tpl["A_cones"]], format="csc")
     b = np.concatenate([-M[:, -1], np.zeros(tpl["sq"]), -tau * tpl["svec_eye"]])
-    cones = [clarabel.ZeroConeT(M.shape[0]), clarabel.PSDTriangleConeT(n), clarabel.PSDTriangleConeT(m)]
+    cones = [
+        clarabel.ZeroConeT(M.shape[0]),
+        clarabel.PSDTriangleConeT(n),
+        clarabel.PSDTriangleConeT(m),
+    ]
     return A, b, cones
 
 
@@ -114,14 +126,24 @@ def _solve_one(M: np.ndarray, n: int, m: int, tau: float):
     nx = tpl["nx"]
     x, raw = _clarabel(tpl["P"], np.zeros(nx), A, b, cones)
     if raw != "Solved":  # the epigraph form: variables [x, t], (t, x) in the second-order cone
-        A_soc = sp.vstack([sp.hstack([A, sp.csc_matrix((A.shape[0], 1))]),
-                           sp.hstack([sp.csc_matrix((1, nx)), -sp.identity(1)]),
-                           sp.hstack([-sp.identity(nx), sp.csc_matrix((nx, 1))])], format="csc")
+        A_soc = sp.vstack(
+            [
+                sp.hstack([A, sp.csc_matrix((A.shape[0], 1))]),
+                sp.hstack([sp.csc_matrix((1, nx)), -sp.identity(1)]),
+                sp.hstack([-sp.identity(nx), sp.csc_matrix((nx, 1))]),
+            ],
+            format="csc",
+        )
         b_soc = np.concatenate([b, np.zeros(1 + nx)])
         q = np.zeros(nx + 1)
         q[-1] = 1.0
-        xt, raw = _clarabel(sp.csc_matrix((nx + 1, nx + 1)), q, A_soc, b_soc,
-                            cones + [clarabel.SecondOrderConeT(nx + 1)])
+        xt, raw = _clarabel(
+            sp.csc_matrix((nx + 1, nx + 1)),
+            q,
+            A_soc,
+            b_soc,
+            cones + [clarabel.SecondOrderConeT(nx + 1)],
+        )
         x = xt[:nx]
     status = CLARABEL_STATUS.get(raw)
     if status is None:

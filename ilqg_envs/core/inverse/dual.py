@@ -28,9 +28,13 @@ def nnls_dual(A: np.ndarray, b: np.ndarray, solver: str) -> tuple[np.ndarray, st
 
     def kkt_ok(x):
         grad = A.T @ (A @ x - b)
-        tol = 1e-9 * max(1.0, np.linalg.norm(A) * (np.linalg.norm(b) + np.linalg.norm(A) * np.linalg.norm(x)))
+        tol = 1e-9 * max(
+            1.0, np.linalg.norm(A) * (np.linalg.norm(b) + np.linalg.norm(A) * np.linalg.norm(x))
+        )
         pos = x > 0
-        return bool(np.all(x >= 0) and np.all(np.abs(grad[pos]) <= tol) and np.all(grad[~pos] >= -tol))
+        return bool(
+            np.all(x >= 0) and np.all(np.abs(grad[pos]) <= tol) and np.all(grad[~pos] >= -tol)
+        )
 
     sol = lsq_linear(A, b, bounds=(0.0, np.inf), method="bvls")
     x = np.clip(sol.x, 0.0, None)
@@ -95,7 +99,13 @@ def dual_step(dyn, st, constraints, opts: IdentifyOptions, S: dict, explained: b
     messages = []
     if constraints is None or constraints.n_constraints == 0:
         lam = np.zeros(0)
-        dual_method, dual_status, active, gobs, lcp_res = "none", "trivial", np.zeros(0, bool), np.zeros(0), 0.0
+        dual_method, dual_status, active, gobs, lcp_res = (
+            "none",
+            "trivial",
+            np.zeros(0, bool),
+            np.zeros(0),
+            0.0,
+        )
         l = lbar
     else:
         mean = propagate(dyn, st).mean_states
@@ -103,8 +113,10 @@ def dual_step(dyn, st, constraints, opts: IdentifyOptions, S: dict, explained: b
         active = active_mask(constraints, mean, gobs, opts.active_tol)
         violated = np.flatnonzero(gobs > opts.active_tol * row_scale(constraints, mean))
         if violated.size:
-            messages.append(f"the observed mean trajectory violates constraint rows {violated.tolist()} "
-                            f"(max g = {gobs.max():.3g}); no constrained game has it as an equilibrium")
+            messages.append(
+                f"the observed mean trajectory violates constraint rows {violated.tolist()} "
+                f"(max g = {gobs.max():.3g}); no constrained game has it as an equilibrium"
+            )
         dual_method = opts.dual
         O = constraints.n_constraints
         lam = np.zeros(O)
@@ -113,7 +125,9 @@ def dual_step(dyn, st, constraints, opts: IdentifyOptions, S: dict, explained: b
             if idx.size == 0:
                 dual_status = "trivial"
             else:
-                A = np.concatenate([np.moveaxis(constraints.C[idx], 0, -1).reshape(T * n, idx.size)] * N)
+                A = np.concatenate(
+                    [np.moveaxis(constraints.C[idx], 0, -1).reshape(T * n, idx.size)] * N
+                )
                 b = np.concatenate([lb.reshape(-1) for lb in lbar])
                 x, dual_status = nnls_dual(A, b, opts.solver)
                 lam[idx] = x

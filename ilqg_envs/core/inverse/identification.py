@@ -15,7 +15,7 @@ import numpy as np
 
 from ...errors import ConfigError, GameDimensionError, SolverError
 from ..evaluate import propagate
-from ..game import AffineStrategy, LQGame, LinearGaussianDynamics, QuadraticCosts, SharedConstraints
+from ..game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from ..threads import single_blas_thread
 from .dual import dual_step
 from .joint import solve_joint
@@ -88,40 +88,67 @@ class Identification:
         """The identified :class:`LQGame` (the identified costs, the given dynamics and constraints)."""
         return LQGame(self.dynamics, self.costs, self.constraints)
 
-    def with_dual(self, method: str) -> "Identification":
+    def with_dual(self, method: str) -> Identification:
         """The same QP solution with the dual step redone by ``method`` (``"nnls"`` or ``"paper"``)."""
         if method not in DUAL_METHODS:
             raise ConfigError(f"method: expected one of {DUAL_METHODS}, found {method!r}")
         opts = replace(self.options, dual=method)
-        return finish_identification(self.dynamics, self.strategy, self.constraints, opts, self._stage_results)
+        return finish_identification(
+            self.dynamics, self.strategy, self.constraints, opts, self._stage_results
+        )
 
     @property
     def _stage_results(self):
         """The QP part, so that with_dual does not redo it."""
-        return dict(Q=tuple(self.costs.Q), lbar=self.lbar, R=tuple(self.costs.R), P=self.P, zeta=self.zeta,
-                    res=self.qp_residuals, rel=self.qp_relative_residuals, status=self.qp_status,
-                    kind=self.constraint_set, method=self.stage_method)
+        return dict(
+            Q=tuple(self.costs.Q),
+            lbar=self.lbar,
+            R=tuple(self.costs.R),
+            P=self.P,
+            zeta=self.zeta,
+            res=self.qp_residuals,
+            rel=self.qp_relative_residuals,
+            status=self.qp_status,
+            kind=self.constraint_set,
+            method=self.stage_method,
+        )
 
 
 def _check_inputs(dynamics, strategy, constraints):
     if not isinstance(dynamics, LinearGaussianDynamics):
-        raise GameDimensionError(f"dynamics: expected LinearGaussianDynamics, found {type(dynamics).__name__}")
+        raise GameDimensionError(
+            f"dynamics: expected LinearGaussianDynamics, found {type(dynamics).__name__}"
+        )
     if dynamics.T is None:
-        raise GameDimensionError("dynamics: expected a fixed horizon T; pass horizon= to LinearGaussianDynamics")
+        raise GameDimensionError(
+            "dynamics: expected a fixed horizon T; pass horizon= to LinearGaussianDynamics"
+        )
     if not isinstance(strategy, AffineStrategy):
-        raise GameDimensionError(f"strategy: expected an AffineStrategy, found {type(strategy).__name__}")
+        raise GameDimensionError(
+            f"strategy: expected an AffineStrategy, found {type(strategy).__name__}"
+        )
     strategy.check_compatible(dynamics)
     if constraints is not None:
         if not isinstance(constraints, SharedConstraints):
-            raise GameDimensionError(f"constraints: expected SharedConstraints or None, found {type(constraints).__name__}")
+            raise GameDimensionError(
+                f"constraints: expected SharedConstraints or None, found {type(constraints).__name__}"
+            )
         if constraints.T != dynamics.T:
-            raise GameDimensionError(f"constraints.C: expected horizon T = {dynamics.T}, found {constraints.T}")
+            raise GameDimensionError(
+                f"constraints.C: expected horizon T = {dynamics.T}, found {constraints.T}"
+            )
         if constraints.n_states != dynamics.n_states:
-            raise GameDimensionError(f"constraints.C: expected n = {dynamics.n_states} states, found {constraints.n_states}")
+            raise GameDimensionError(
+                f"constraints.C: expected n = {dynamics.n_states} states, found {constraints.n_states}"
+            )
 
 
-def identify(dynamics: LinearGaussianDynamics, strategy: AffineStrategy, constraints: SharedConstraints | None = None,
-             **options) -> Identification:
+def identify(
+    dynamics: LinearGaussianDynamics,
+    strategy: AffineStrategy,
+    constraints: SharedConstraints | None = None,
+    **options,
+) -> Identification:
     """Identify costs (and the shared dual) that make ``strategy`` the (generalized) Nash equilibrium.
 
     The paper's Algorithm 1 with our M_t^i and dual step (:mod:`ilqg_envs.core.inverse`; derivations in
@@ -158,7 +185,9 @@ def _identify(dynamics, strategy, constraints, options: dict) -> Identification:
     stages = None
     for j, kind in enumerate(kinds):
         last = j == len(kinds) - 1
-        stages = solve_stages(dynamics, strategy, opts, kind, fail_fast=not last or opts.joint_fallback)
+        stages = solve_stages(
+            dynamics, strategy, opts, kind, fail_fast=not last or opts.joint_fallback
+        )
         if stages is not None:
             break
     if stages is None:
@@ -172,14 +201,18 @@ def _identify(dynamics, strategy, constraints, options: dict) -> Identification:
     dev = _policy_deviation(dynamics, stages, strategy)
     if dev > REPRODUCE_TOL and opts.joint_fallback and stages["method"] != "joint":
         try:
-            joint = solve_joint(dynamics, strategy, opts, stages["kind"] if stages["kind"] in kinds else kinds[-1])
+            joint = solve_joint(
+                dynamics, strategy, opts, stages["kind"] if stages["kind"] in kinds else kinds[-1]
+            )
         except SolverError:
             joint = None
         if joint is not None and _policy_deviation(dynamics, joint, strategy) <= REPRODUCE_TOL:
             return finish_identification(dynamics, strategy, constraints, opts, joint)
     if dev > REPRODUCE_TOL:
-        msg = (f"the identified costs do not reproduce the observed equilibrium: relative deviation {dev:.3g} > "
-               f"{REPRODUCE_TOL:g} after re-solving (ill-conditioned stages amplify the stage residuals)")
+        msg = (
+            f"the identified costs do not reproduce the observed equilibrium: relative deviation {dev:.3g} > "
+            f"{REPRODUCE_TOL:g} after re-solving (ill-conditioned stages amplify the stage residuals)"
+        )
         result = replace(result, success=False, message=msg)
     return result
 
@@ -197,7 +230,9 @@ def _policy_deviation(dyn, stages: dict, strategy: AffineStrategy) -> float:
     from ..nash import solve_nash
 
     try:
-        hat = solve_nash(LQGame(dyn, QuadraticCosts(stages["Q"], stages["lbar"], stages["R"]))).strategy
+        hat = solve_nash(
+            LQGame(dyn, QuadraticCosts(stages["Q"], stages["lbar"], stages["R"]))
+        ).strategy
         pa, pb = propagate(dyn, strategy), propagate(dyn, hat)
     except (SolverError, ValueError):
         return float("inf")
@@ -205,10 +240,14 @@ def _policy_deviation(dyn, stages: dict, strategy: AffineStrategy) -> float:
     def rel(b, a):
         return float(np.linalg.norm(b - a) / max(np.linalg.norm(a), 1e-300))
 
-    return max(rel(np.concatenate([hat.K_all.ravel(), hat.alpha_all.ravel()]),
-                   np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()])),
-               rel(pb.mean_states, pa.mean_states),
-               rel(np.concatenate(pb.mean_inputs, axis=1), np.concatenate(pa.mean_inputs, axis=1)))
+    return max(
+        rel(
+            np.concatenate([hat.K_all.ravel(), hat.alpha_all.ravel()]),
+            np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()]),
+        ),
+        rel(pb.mean_states, pa.mean_states),
+        rel(np.concatenate(pb.mean_inputs, axis=1), np.concatenate(pa.mean_inputs, axis=1)),
+    )
 
 
 def finish_identification(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identification:
@@ -221,16 +260,34 @@ def finish_identification(dyn, st, constraints, opts: IdentifyOptions, S: dict) 
         messages.append(
             f"{len(bad)} stage QP(s) not explained: largest relative residual {S['rel'][k, i]:.3g} > residual_tol "
             f"{opts.residual_tol:g} at t = {k + 1}, player {i} (no cost with Q >= 0, R > 0 in the "
-            f"'{S['kind']}' set explains the observed policy there; {S['method']} pass)")
+            f"'{S['kind']}' set explains the observed policy there; {S['method']} pass)"
+        )
     dual = dual_step(dyn, st, constraints, opts, S, explained=not bad.size)
     messages += dual.messages
     lam, l, dual_method, dual_status = dual.lam, dual.l, dual.method, dual.status
     active, gobs, lcp_res = dual.active, dual.observed_constraint_values, dual.lcp_residual
     costs = QuadraticCosts(S["Q"], l, S["R"])
     return Identification(
-        costs=costs, lbar=tuple(lbar), lam=lam, dynamics=dyn, constraints=constraints, strategy=st,
-        P=S["P"], zeta=S["zeta"], qp_residuals=S["res"], qp_relative_residuals=S["rel"], qp_status=S["status"],
-        constraint_set=S["kind"], stage_method=S["method"], dual_method=dual_method, dual_status=dual_status,
-        active=active, active_tol=opts.active_tol, observed_constraint_values=gobs, lcp_residual=lcp_res,
-        success=not messages, message="; ".join(messages), options=opts,
+        costs=costs,
+        lbar=tuple(lbar),
+        lam=lam,
+        dynamics=dyn,
+        constraints=constraints,
+        strategy=st,
+        P=S["P"],
+        zeta=S["zeta"],
+        qp_residuals=S["res"],
+        qp_relative_residuals=S["rel"],
+        qp_status=S["status"],
+        constraint_set=S["kind"],
+        stage_method=S["method"],
+        dual_method=dual_method,
+        dual_status=dual_status,
+        active=active,
+        active_tol=opts.active_tol,
+        observed_constraint_values=gobs,
+        lcp_residual=lcp_res,
+        success=not messages,
+        message="; ".join(messages),
+        options=opts,
     )

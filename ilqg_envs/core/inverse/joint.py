@@ -23,7 +23,9 @@ from .stage_matrix import relative_residual, stage_matrices, theta_vector
 __all__ = ["solve_joint"]
 
 
-def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str) -> dict:
+def solve_joint(
+    dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str
+) -> dict:
     """All stages of each player at once: the fallback when the backward pass gets stuck.
 
     The backward pass fixes stage t+1 before it looks at stage t, and a choice that is fine at
@@ -40,7 +42,9 @@ def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyO
     F, beta = closed_loop(dyn, st)
     T, n, N, dims = dyn.T, dyn.n_states, dyn.n_players, dyn.input_dims
     tau = float(opts.tau)
-    tau_bar = float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
+    tau_bar = (
+        float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
+    )
     Qs, ls, Rs, statuses = [], [], [], []
     for i, m in enumerate(dims):
         Q = [cp.Variable((n, n), symmetric=True) for _ in range(T)]
@@ -57,11 +61,22 @@ def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyO
                 P_t = Q[k] + F[t].T @ P_next @ F[t] + Kt.T @ R[t] @ Kt
                 Z_t = lb[k] + F[t].T @ (Z_next - 2.0 * P_next @ beta[t]) + 2.0 * Kt.T @ R[t] @ at
             B, K, a = dyn.B[i][k], st.K[i][k], st.alpha[i][k]
-            scale = 1.0 / max(1.0, np.linalg.norm(B) * max(1.0, np.linalg.norm(F[k]), np.linalg.norm(beta[k])))
-            e = cp.hstack([cp.vec(B.T @ P_t @ F[k] - R[k] @ K, order="F"),
-                           R[k] @ a - B.T @ (0.5 * Z_t - P_t @ beta[k])]) * scale
+            scale = 1.0 / max(
+                1.0, np.linalg.norm(B) * max(1.0, np.linalg.norm(F[k]), np.linalg.norm(beta[k]))
+            )
+            e = (
+                cp.hstack(
+                    [
+                        cp.vec(B.T @ P_t @ F[k] - R[k] @ K, order="F"),
+                        R[k] @ a - B.T @ (0.5 * Z_t - P_t @ beta[k]),
+                    ]
+                )
+                * scale
+            )
             resid.append(cp.norm(e, 2))
-            norms.append(cp.norm(cp.hstack([cp.vec(Q[k], order="F"), lb[k], cp.vec(R[k], order="F")]), 2))
+            norms.append(
+                cp.norm(cp.hstack([cp.vec(Q[k], order="F"), lb[k], cp.vec(R[k], order="F")]), 2)
+            )
             cons_e = e == 0
             cons.append(cons_e)
             P_next, Z_next = P_t, Z_t
@@ -76,8 +91,10 @@ def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyO
             else:
                 sets += [Q[k] >> 0, R[k] - tau * np.eye(m) >> 0]
         status = None
-        for prob in (cp.Problem(cp.Minimize(sum(norms)), cons + sets),
-                     cp.Problem(cp.Minimize(sum(resid) + opts.regularization * sum(norms)), sets)):
+        for prob in (
+            cp.Problem(cp.Minimize(sum(norms)), cons + sets),
+            cp.Problem(cp.Minimize(sum(resid) + opts.regularization * sum(norms)), sets),
+        ):
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", UserWarning)
@@ -88,8 +105,10 @@ def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyO
                 status = prob.status
                 break
         if status is None:
-            raise SolverError(f"identify: the joint problem of player {i} ({kind} constraints) has no solution "
-                              f"(solver {opts.solver})")
+            raise SolverError(
+                f"identify: the joint problem of player {i} ({kind} constraints) has no solution "
+                f"(solver {opts.solver})"
+            )
         Qs.append([q.value for q in Q])
         ls.append([v.value for v in lb])
         Rs.append([r.value for r in R])
@@ -118,5 +137,15 @@ def solve_joint(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyO
         K0, a0 = st.K[i][0], st.alpha[i][0]
         P[i, 0] = F[0].T @ P[i, 1] @ F[0] + K0.T @ Ro[i][0] @ K0
         zeta[i, 0] = F[0].T @ (zeta[i, 1] - 2.0 * P[i, 1] @ beta[0]) + 2.0 * K0.T @ Ro[i][0] @ a0
-    return dict(Q=tuple(Qo), lbar=tuple(lo), R=tuple(Ro), P=P, zeta=zeta, res=res, rel=rel, status=status,
-                kind=kind, method="joint")
+    return dict(
+        Q=tuple(Qo),
+        lbar=tuple(lo),
+        R=tuple(Ro),
+        P=P,
+        zeta=zeta,
+        res=res,
+        rel=rel,
+        status=status,
+        kind=kind,
+        method="joint",
+    )

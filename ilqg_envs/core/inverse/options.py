@@ -78,17 +78,31 @@ class IdentifyOptions:
 
     def __post_init__(self):
         if self.constraint_set not in CONSTRAINT_SETS:
-            raise ConfigError(f"constraint_set: expected one of {CONSTRAINT_SETS}, found {self.constraint_set!r}")
+            raise ConfigError(
+                f"constraint_set: expected one of {CONSTRAINT_SETS}, found {self.constraint_set!r}"
+            )
         if self.dual not in DUAL_METHODS:
             raise ConfigError(f"dual: expected one of {DUAL_METHODS}, found {self.dual!r}")
         for name in ("tau", "active_tol", "residual_tol", "regularization"):
             v = getattr(self, name)
             floor_ok = name == "regularization"
-            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0 or (v == 0 and not floor_ok):
-                raise ConfigError(f"{name}: expected a finite number {'>= 0' if floor_ok else '> 0'}, found {v!r}")
-        if self.tau_bar is not None and (not isinstance(self.tau_bar, (int, float)) or not np.isfinite(self.tau_bar)
-                                         or self.tau_bar <= 0):
-            raise ConfigError(f"tau_bar: expected None or a finite number > 0, found {self.tau_bar!r}")
+            if (
+                not isinstance(v, (int, float))
+                or not np.isfinite(v)
+                or v < 0
+                or (v == 0 and not floor_ok)
+            ):
+                raise ConfigError(
+                    f"{name}: expected a finite number {'>= 0' if floor_ok else '> 0'}, found {v!r}"
+                )
+        if self.tau_bar is not None and (
+            not isinstance(self.tau_bar, (int, float))
+            or not np.isfinite(self.tau_bar)
+            or self.tau_bar <= 0
+        ):
+            raise ConfigError(
+                f"tau_bar: expected None or a finite number > 0, found {self.tau_bar!r}"
+            )
         for name in ("polish", "verify", "joint_fallback"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: expected True or False, found {getattr(self, name)!r}")
@@ -97,18 +111,25 @@ class IdentifyOptions:
         import cvxpy as cp
 
         if self.solver.upper() not in cp.installed_solvers():
-            raise ConfigError(f"solver: expected one of the installed cvxpy solvers {cp.installed_solvers()}, "
-                              f"found {self.solver!r}")
+            raise ConfigError(
+                f"solver: expected one of the installed cvxpy solvers {cp.installed_solvers()}, "
+                f"found {self.solver!r}"
+            )
         if self.solver_options is not None and not isinstance(self.solver_options, dict):
-            raise ConfigError(f"solver_options: expected a dict or None, found {type(self.solver_options).__name__}")
-        if self.threads is not None and (isinstance(self.threads, bool) or not isinstance(self.threads, int)
-                                         or self.threads < 1):
+            raise ConfigError(
+                f"solver_options: expected a dict or None, found {type(self.solver_options).__name__}"
+            )
+        if self.threads is not None and (
+            isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1
+        ):
             raise ConfigError(f"threads: expected None or an int >= 1, found {self.threads!r}")
 
     @classmethod
-    def from_kwargs(cls, options: dict) -> "IdentifyOptions":
+    def from_kwargs(cls, options: dict) -> IdentifyOptions:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(options) - known)
         if unknown:
-            raise ConfigError(f"identify: unknown option(s) {unknown}; expected a subset of {sorted(known)}")
+            raise ConfigError(
+                f"identify: unknown option(s) {unknown}; expected a subset of {sorted(known)}"
+            )
         return cls(**options)

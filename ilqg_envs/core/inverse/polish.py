@@ -18,7 +18,9 @@ __all__ = ["clean_stage", "polish_stage"]
 def is_admissible(Q, R) -> bool:
     eq = np.linalg.eigvalsh(Q)
     er = np.linalg.eigvalsh(R)
-    return eq.min() >= -1e-12 * max(1.0, abs(eq).max()) and er.min() > 1e-9 * max(1.0, abs(er).max())
+    return eq.min() >= -1e-12 * max(1.0, abs(eq).max()) and er.min() > 1e-9 * max(
+        1.0, abs(er).max()
+    )
 
 
 def polish_stage(M, Q, lb, R, kind, tau, tau_bar):
@@ -37,7 +39,9 @@ def polish_stage(M, Q, lb, R, kind, tau, tau_bar):
         for off, pairs in ((0, pn), (sq + n, pm)):
             for c, (i, j) in enumerate(pairs):
                 v = s[off + c]
-                free[off + c] = not ((i == j and v - tau <= eps) or (i != j and tau_bar - abs(v) <= eps))
+                free[off + c] = not (
+                    (i == j and v - tau <= eps) or (i != j and tau_bar - abs(v) <= eps)
+                )
     if not free.any():
         return Q, lb, R
     delta = np.zeros_like(s)

@@ -16,7 +16,9 @@ from .identification import Identification
 __all__ = ["reproduction_errors"]
 
 
-def reproduction_errors(identification: Identification, reference: AffineStrategy | None = None) -> dict:
+def reproduction_errors(
+    identification: Identification, reference: AffineStrategy | None = None
+) -> dict:
     """Re-solve the identified game and compare with ``reference`` (default: the observed policy).
 
     The identified game is solved with :func:`~ilqg_envs.core.gne.solve_gne` (the Nash solve
@@ -43,7 +45,9 @@ def reproduction_errors(identification: Identification, reference: AffineStrateg
     pol_ref = np.concatenate([ref.K_all.reshape(-1), ref.alpha_all.reshape(-1)])
     pol_hat = np.concatenate([hat.K_all.reshape(-1), hat.alpha_all.reshape(-1)])
     return dict(
-        policy=rel(pol_hat, pol_ref), K=rel(hat.K_all, ref.K_all), alpha=rel(hat.alpha_all, ref.alpha_all),
+        policy=rel(pol_hat, pol_ref),
+        K=rel(hat.K_all, ref.K_all),
+        alpha=rel(hat.alpha_all, ref.alpha_all),
         mean_states=rel(ph.mean_states, pr.mean_states),
         inputs=rel(np.concatenate(ph.mean_inputs, axis=1), np.concatenate(pr.mean_inputs, axis=1)),
         solution=sol,

@@ -27,7 +27,7 @@ variables.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -43,13 +43,26 @@ def stage_matrix(F, beta, K, alpha, B, Delta, Omega) -> np.ndarray:
     """
     n, m = B.shape
     S = np.kron(F.T, B.T)
-    top = np.hstack([S, np.zeros((m * n, n)), -np.kron(K.T, np.eye(m)), (S @ Delta.reshape(-1, order="F"))[:, None]])
-    bot = np.hstack([-np.kron(beta[None, :], B.T), 0.5 * B.T, -np.kron(alpha[None, :], np.eye(m)),
-                     (B.T @ (0.5 * Omega - Delta @ beta))[:, None]])
+    top = np.hstack(
+        [
+            S,
+            np.zeros((m * n, n)),
+            -np.kron(K.T, np.eye(m)),
+            (S @ Delta.reshape(-1, order="F"))[:, None],
+        ]
+    )
+    bot = np.hstack(
+        [
+            -np.kron(beta[None, :], B.T),
+            0.5 * B.T,
+            -np.kron(alpha[None, :], np.eye(m)),
+            (B.T @ (0.5 * Omega - Delta @ beta))[:, None],
+        ]
+    )
     return np.vstack([top, bot])
 
 
-@lru_cache(maxsize=None)
+@cache
 def sym_basis(k: int):
     """Duplication matrix D (k^2, k(k+1)/2) with vec(X) = D s for the upper-triangle coordinates s."""
     pairs = [(i, j) for j in range(k) for i in range(j + 1)]
@@ -61,7 +74,7 @@ def sym_basis(k: int):
     return D, tuple(pairs)
 
 
-@lru_cache(maxsize=None)
+@cache
 def theta_basis(n: int, m: int):
     """D with [vec Q, lbar, vec R] = D [upper Q, lbar, upper R], and the two index pair lists."""
     Dn, pn = sym_basis(n)
@@ -95,4 +108,8 @@ def stage_matrices(dyn, st, F, beta, R, P, zeta, i, t):
         Delta = F[t].T @ P[t + 1] @ F[t] + Kt.T @ Rt @ Kt
         Omega = F[t].T @ (zeta[t + 1] - 2.0 * P[t + 1] @ beta[t]) + 2.0 * Kt.T @ Rt @ at
     k = t - 1
-    return stage_matrix(F[k], beta[k], st.K[i][k], st.alpha[i][k], dyn.B[i][k], Delta, Omega), Delta, Omega
+    return (
+        stage_matrix(F[k], beta[k], st.K[i][k], st.alpha[i][k], dyn.B[i][k], Delta, Omega),
+        Delta,
+        Omega,
+    )

@@ -78,7 +78,9 @@ class StageProblem:
         self.exact = cp.Problem(cp.Minimize(norms), cons + equalities)
         self.penalty = cp.Problem(cp.Minimize(residuals + self.reg * norms), cons)
         self.problem = self.penalty
-        assert self.exact.is_dcp(dpp=True) and self.penalty.is_dcp(dpp=True), "stage problems must be DPP"
+        assert self.exact.is_dcp(dpp=True) and self.penalty.is_dcp(dpp=True), (
+            "stage problems must be DPP"
+        )
 
     def solve(self, Ms, tau, tau_bar, reg, solver, solver_options, exact: bool):
         import cvxpy as cp
@@ -89,7 +91,9 @@ class StageProblem:
             Mh.value, mc.value = M[:, :-1], M[:, -1]
         problem = self.exact if exact else self.penalty
         try:
-            with warnings.catch_warnings():  # "solution may be inaccurate": the status says it, we report it
+            with (
+                warnings.catch_warnings()
+            ):  # "solution may be inaccurate": the status says it, we report it
                 warnings.simplefilter("ignore", UserWarning)
                 problem.solve(solver=solver, **solve_options(solver_options))
         except cp.SolverError as exc:
@@ -124,8 +128,13 @@ def stage_problem(n, dims, kind) -> StageProblem:
     return _PROBLEMS[key]
 
 
-def solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: IdentifyOptions, kind: str,
-                  fail_fast: bool = False) -> dict | None:
+def solve_stages(
+    dyn: LinearGaussianDynamics,
+    st: AffineStrategy,
+    opts: IdentifyOptions,
+    kind: str,
+    fail_fast: bool = False,
+) -> dict | None:
     """Backward over t: the N stage QPs with one constraint set, polishing, the fold into Delta, Omega.
 
     With ``fail_fast`` return None at the first stage some player's QP does not explain.
@@ -133,7 +142,9 @@ def solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identify
     F, beta = closed_loop(dyn, st)
     T, n, N, dims = dyn.T, dyn.n_states, dyn.n_players, dyn.input_dims
     tau = float(opts.tau)
-    tau_bar = float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
+    tau_bar = (
+        float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
+    )
     problem = stage_problem(n, dims, kind)
     direct = uses_direct_psd(opts, kind)
     threads = default_threads(N) if opts.threads is None else opts.threads
@@ -158,15 +169,18 @@ def solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identify
             if exact and direct:
                 sol, stat = solve_exact_psd(Ms, n, dims, tau, threads)
             else:
-                sol, stat = problem.solve(Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options,
-                                          exact)
+                sol, stat = problem.solve(
+                    Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options, exact
+                )
             if sol is None:
                 if exact:
                     continue
                 if fail_fast:
                     return None
-                raise SolverError(f"identify: the stage QP at t = {t} ({kind} constraints) ended with status "
-                                  f"{stat!r} (solver {opts.solver})")
+                raise SolverError(
+                    f"identify: the stage QP at t = {t} ({kind} constraints) ended with status "
+                    f"{stat!r} (solver {opts.solver})"
+                )
             for i in range(N):
                 Qi, li, Ri = sol[i]
                 Qi, Ri = clean_stage(Qi, Ri)
@@ -190,5 +204,15 @@ def solve_stages(dyn: LinearGaussianDynamics, st: AffineStrategy, opts: Identify
         K0, a0 = st.K[i][0], st.alpha[i][0]
         P[i, 0] = F[0].T @ P[i, 1] @ F[0] + K0.T @ R[i][0] @ K0
         zeta[i, 0] = F[0].T @ (zeta[i, 1] - 2.0 * P[i, 1] @ beta[0]) + 2.0 * K0.T @ R[i][0] @ a0
-    return dict(Q=tuple(Q), lbar=tuple(lbar), R=tuple(R), P=P, zeta=zeta, res=res, rel=rel, status=status,
-                kind=kind, method="backward")
+    return dict(
+        Q=tuple(Q),
+        lbar=tuple(lbar),
+        R=tuple(R),
+        P=P,
+        zeta=zeta,
+        res=res,
+        rel=rel,
+        status=status,
+        kind=kind,
+        method="backward",
+    )

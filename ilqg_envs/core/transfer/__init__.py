@@ -19,12 +19,29 @@ Array conventions are those of :mod:`ilqg_envs.core.game` (index k of Q and l we
 index k of R weights u_k; so theta^i_{k+1} is (``Q[i][k]``, ``l[i][k]``, ``R[i][k]``)).
 """
 
-from .bound import NormBound, TransferBound, transfer_bound, transfer_bound_log10, uniform_norm_bound
-from .cost_value import (CostValuePerturbation, MonteCarloPerturbation, cost_value_perturbation,
-                         cost_value_perturbation_mc)
+from .bound import (
+    NormBound,
+    TransferBound,
+    transfer_bound,
+    transfer_bound_log10,
+    uniform_norm_bound,
+)
+from .cost_value import (
+    CostValuePerturbation,
+    MonteCarloPerturbation,
+    cost_value_perturbation,
+    cost_value_perturbation_mc,
+)
 from .measures import costs_epsilon, dynamics_epsilon
-from .perturbations import (COST_KINDS, DEFAULT_R_MIN, DYNAMICS_KINDS, DYNAMICS_PARTS, CostPerturbation,
-                            perturb_costs, perturb_dynamics)
+from .perturbations import (
+    COST_KINDS,
+    DEFAULT_R_MIN,
+    DYNAMICS_KINDS,
+    DYNAMICS_PARTS,
+    CostPerturbation,
+    perturb_costs,
+    perturb_dynamics,
+)
 
 __all__ = [
     "perturb_dynamics",

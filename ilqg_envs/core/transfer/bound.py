@@ -19,7 +19,13 @@ from ..nash import solve_nash
 from ..validation import check_game_strategy
 from .checks import check_real_above, check_unconstrained, spectral_norms
 
-__all__ = ["NormBound", "uniform_norm_bound", "TransferBound", "transfer_bound_log10", "transfer_bound"]
+__all__ = [
+    "NormBound",
+    "uniform_norm_bound",
+    "TransferBound",
+    "transfer_bound_log10",
+    "transfer_bound",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,7 +124,9 @@ def _as_eps_array(epsilon):
     try:
         e = np.asarray(epsilon, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"epsilon: expected a real number >= 0 or an array of them, found {epsilon!r}") from None
+        raise ConfigError(
+            f"epsilon: expected a real number >= 0 or an array of them, found {epsilon!r}"
+        ) from None
     if not np.all(np.isfinite(e)) or np.any(e < 0):
         raise ConfigError(f"epsilon: expected finite real numbers >= 0, found {epsilon!r}")
     return e
@@ -167,12 +175,16 @@ def transfer_bound_log10(epsilon, T: int, N: int, xi: float) -> TransferBound:
     log_dalpha = le + 0.5 * s * lN + 2 * s * lx
     log_Fbar = np.log10(2.0) + 0.5 * lN + 2 * lx
     log_trace = le + 3 * lT + T * l4 + (T * T + 5 * T + 4.5) * lN + (2 * T * T + 12 * T + 13) * lx
-    log_lead = 6 * lT + lN + 2 * T * log_Fbar + 7 * lx + _log10_add(0.5 * lN + lx + log_dK, log_dalpha)
+    log_lead = (
+        6 * lT + lN + 2 * T * log_Fbar + 7 * lx + _log10_add(0.5 * lN + lx + log_dK, log_dalpha)
+    )
     log_nu = _log10_add(log_lead, log_trace)
     log_printed = le + 6 * lT + (T * T + 5 * T + 5.5) * lN + (2 * T * T + 12 * T + 16) * lx
     return TransferBound(
         epsilon=out(e),
-        T=T, N=N, xi=xi_f,
+        T=T,
+        N=N,
+        xi=xi_f,
         log10_nu=out(log_nu),
         log10_nu_printed=out(log_printed),
         log10_total=out(log_nu + lN),

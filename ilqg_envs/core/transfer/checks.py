@@ -15,9 +15,14 @@ import numpy as np
 from ...errors import ConfigError, GameDimensionError
 from ..validation import require_unconstrained
 
+
 def check_unconstrained(game, name: str) -> None:
-    require_unconstrained(game, name, "the transferability analysis (Section III) is for unconstrained games, "
-                                "drop them with game.replace(constraints=None)")
+    require_unconstrained(
+        game,
+        name,
+        "the transferability analysis (Section III) is for unconstrained games, "
+        "drop them with game.replace(constraints=None)",
+    )
 
 
 def check_epsilon(epsilon, name="epsilon") -> float:
@@ -33,7 +38,9 @@ def check_epsilon(epsilon, name="epsilon") -> float:
 def as_generator(seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer, np.random.SeedSequence)):
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(
+        seed, (int, np.integer, np.random.SeedSequence)
+    ):
         raise ConfigError(f"seed: expected an int >= 0 or a numpy Generator, found {seed!r}")
     if isinstance(seed, (int, np.integer)) and seed < 0:
         raise ConfigError(f"seed: expected an int >= 0 or a numpy Generator, found {seed!r}")
@@ -59,12 +66,16 @@ def check_costs_like(costs, N, n, input_dims, T, name):
     if costs.n_states != n:
         raise GameDimensionError(f"{name}: expected n = {n} states, found {costs.n_states}")
     if costs.input_dims != input_dims:
-        raise GameDimensionError(f"{name}: expected input sizes {input_dims}, found {costs.input_dims}")
+        raise GameDimensionError(
+            f"{name}: expected input sizes {input_dims}, found {costs.input_dims}"
+        )
     if T is not None and costs.T is not None and costs.T != T:
         raise GameDimensionError(f"{name}: expected horizon T = {T}, found {costs.T}")
 
 
-def check_real_above(value, name: str, floor: float, note: str = "", show_converted: bool = False) -> float:
+def check_real_above(
+    value, name: str, floor: float, note: str = "", show_converted: bool = False
+) -> float:
     """``value`` as a float, finite and > ``floor``, else a ConfigError naming ``name``.
 
     ``note`` ends the expectation (e.g. the equation that defines the quantity); the message shows
@@ -75,6 +86,8 @@ def check_real_above(value, name: str, floor: float, note: str = "", show_conver
     except (TypeError, ValueError):
         v = float("nan")
     if not np.isfinite(v) or v <= floor:
-        raise ConfigError(f"{name}: expected a finite real number > {floor:g}{note}, "
-                          f"found {v if show_converted else value!r}")
+        raise ConfigError(
+            f"{name}: expected a finite real number > {floor:g}{note}, "
+            f"found {v if show_converted else value!r}"
+        )
     return v

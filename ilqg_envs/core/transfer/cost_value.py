@@ -15,11 +15,16 @@ import numpy as np
 
 from ...errors import GameDimensionError, InsufficientDataError, InvalidGameError
 from ..evaluate import expected_costs
-from ..game import AffineStrategy, LQGame, LinearGaussianDynamics, QuadraticCosts
+from ..game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts
 from ..nash import solve_nash
 from .checks import check_costs_like, check_unconstrained, spectral_norms
 
-__all__ = ["CostValuePerturbation", "cost_value_perturbation", "MonteCarloPerturbation", "cost_value_perturbation_mc"]
+__all__ = [
+    "CostValuePerturbation",
+    "cost_value_perturbation",
+    "MonteCarloPerturbation",
+    "cost_value_perturbation_mc",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,8 +73,11 @@ class CostValuePerturbation:
         return float(np.abs(self.per_player).sum())
 
 
-def cost_value_perturbation(expert_game: LQGame, identified_costs: QuadraticCosts,
-                            perturbed_dynamics: LinearGaussianDynamics | None = None) -> CostValuePerturbation:
+def cost_value_perturbation(
+    expert_game: LQGame,
+    identified_costs: QuadraticCosts,
+    perturbed_dynamics: LinearGaussianDynamics | None = None,
+) -> CostValuePerturbation:
     """Definition 2 / eq. (16), exact from the expected-cost formulas.
 
     On the perturbed dynamics (A', B') (with its W, mu0, Sigma0), solve the feedback Nash
@@ -95,15 +103,27 @@ def cost_value_perturbation(expert_game: LQGame, identified_costs: QuadraticCost
     """
     check_unconstrained(expert_game, "expert_game")
     if not isinstance(identified_costs, QuadraticCosts):
-        raise GameDimensionError(f"identified_costs: expected QuadraticCosts, found {type(identified_costs).__name__}")
+        raise GameDimensionError(
+            f"identified_costs: expected QuadraticCosts, found {type(identified_costs).__name__}"
+        )
     dyn = expert_game.dynamics if perturbed_dynamics is None else perturbed_dynamics
     if not isinstance(dyn, LinearGaussianDynamics):
         raise GameDimensionError(
             f"perturbed_dynamics: expected LinearGaussianDynamics or None, found {type(dyn).__name__}"
         )
-    N, n, dims, T = expert_game.n_players, expert_game.n_states, expert_game.input_dims, expert_game.T
+    N, n, dims, T = (
+        expert_game.n_players,
+        expert_game.n_states,
+        expert_game.input_dims,
+        expert_game.T,
+    )
     check_costs_like(identified_costs, N, n, dims, T, "identified_costs")
-    if dyn.n_players != N or dyn.n_states != n or dyn.input_dims != dims or (dyn.T is not None and dyn.T != T):
+    if (
+        dyn.n_players != N
+        or dyn.n_states != n
+        or dyn.input_dims != dims
+        or (dyn.T is not None and dyn.T != T)
+    ):
         raise GameDimensionError(
             f"perturbed_dynamics: expected T = {T}, n = {n}, input sizes {dims} (as expert_game), found "
             f"T = {dyn.T}, n = {dyn.n_states}, input sizes {dyn.input_dims}"
@@ -123,7 +143,9 @@ def cost_value_perturbation(expert_game: LQGame, identified_costs: QuadraticCost
         expert_strategy=s_expert,
         identified_strategy=s_ident,
         policy_gap_K=float(spectral_norms(s_expert.K_all - s_ident.K_all).max()),
-        policy_gap_alpha=float(np.linalg.norm(s_expert.alpha_all - s_ident.alpha_all, axis=-1).max()),
+        policy_gap_alpha=float(
+            np.linalg.norm(s_expert.alpha_all - s_ident.alpha_all, axis=-1).max()
+        ),
     )
 
 
@@ -151,9 +173,13 @@ def _cost_samples(x, name) -> np.ndarray:
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:
-        raise GameDimensionError(f"{name}: expected per-sample costs of shape (R, N) or (R,), found {arr.shape}")
+        raise GameDimensionError(
+            f"{name}: expected per-sample costs of shape (R, N) or (R,), found {arr.shape}"
+        )
     if arr.shape[0] < 2:
-        raise InsufficientDataError(f"{name}: expected at least 2 samples for a standard error, found {arr.shape[0]}")
+        raise InsufficientDataError(
+            f"{name}: expected at least 2 samples for a standard error, found {arr.shape[0]}"
+        )
     if not np.all(np.isfinite(arr)):
         raise InvalidGameError(f"{name}: expected finite costs, found a non-finite entry")
     return arr
@@ -163,7 +189,9 @@ def _mean_se(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x.mean(axis=0), x.std(axis=0, ddof=1) / np.sqrt(x.shape[0])
 
 
-def cost_value_perturbation_mc(expert_samples, identified_samples, paired: bool = False) -> MonteCarloPerturbation:
+def cost_value_perturbation_mc(
+    expert_samples, identified_samples, paired: bool = False
+) -> MonteCarloPerturbation:
     """Monte-Carlo estimate of Definition 2 from sampled realised costs (any world, envs included).
 
     Args:

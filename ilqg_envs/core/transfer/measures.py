@@ -20,18 +20,26 @@ __all__ = ["dynamics_epsilon", "costs_epsilon"]
 def _same_dynamics_shape(a, b):
     for name, d in (("dynamics_a", a), ("dynamics_b", b)):
         if not isinstance(d, LinearGaussianDynamics):
-            raise GameDimensionError(f"{name}: expected LinearGaussianDynamics, found {type(d).__name__}")
+            raise GameDimensionError(
+                f"{name}: expected LinearGaussianDynamics, found {type(d).__name__}"
+            )
     if a.n_states != b.n_states:
-        raise GameDimensionError(f"dynamics_b: expected n = {a.n_states} states (as dynamics_a), found {b.n_states}")
+        raise GameDimensionError(
+            f"dynamics_b: expected n = {a.n_states} states (as dynamics_a), found {b.n_states}"
+        )
     if a.input_dims != b.input_dims:
         raise GameDimensionError(
             f"dynamics_b: expected input sizes {a.input_dims} (as dynamics_a), found {b.input_dims}"
         )
     if a.T is not None and b.T is not None and a.T != b.T:
-        raise GameDimensionError(f"dynamics_b: expected horizon T = {a.T} (as dynamics_a), found {b.T}")
+        raise GameDimensionError(
+            f"dynamics_b: expected horizon T = {a.T} (as dynamics_a), found {b.T}"
+        )
 
 
-def dynamics_epsilon(dynamics_a: LinearGaussianDynamics, dynamics_b: LinearGaussianDynamics) -> float:
+def dynamics_epsilon(
+    dynamics_a: LinearGaussianDynamics, dynamics_b: LinearGaussianDynamics
+) -> float:
     """eq. (15): max over t and i of ||A^a_t - A^b_t||_2 and ||B^{a,i}_t - B^{b,i}_t||_2.
 
     Spectral norms (largest singular value).  A time-invariant object with an open horizon is
@@ -53,10 +61,17 @@ def costs_epsilon(costs_a: QuadraticCosts, costs_b: QuadraticCosts) -> float:
     for name, c in (("costs_a", costs_a), ("costs_b", costs_b)):
         if not isinstance(c, QuadraticCosts):
             raise GameDimensionError(f"{name}: expected QuadraticCosts, found {type(c).__name__}")
-    check_costs_like(costs_b, costs_a.n_players, costs_a.n_states, costs_a.input_dims, costs_a.T, "costs_b")
+    check_costs_like(
+        costs_b, costs_a.n_players, costs_a.n_states, costs_a.input_dims, costs_a.T, "costs_b"
+    )
     out = 0.0
-    for qa, la, ra, qb, lb, rb in zip(costs_a.Q, costs_a.l, costs_a.R, costs_b.Q, costs_b.l, costs_b.R):
-        sq = (np.sum((qa - qb) ** 2, axis=(-2, -1)) + np.sum((la - lb) ** 2, axis=-1)
-              + np.sum((ra - rb) ** 2, axis=(-2, -1)))
+    for qa, la, ra, qb, lb, rb in zip(
+        costs_a.Q, costs_a.l, costs_a.R, costs_b.Q, costs_b.l, costs_b.R
+    ):
+        sq = (
+            np.sum((qa - qb) ** 2, axis=(-2, -1))
+            + np.sum((la - lb) ** 2, axis=-1)
+            + np.sum((ra - rb) ** 2, axis=(-2, -1))
+        )
         out = max(out, float(np.sqrt(sq.max())))
     return out

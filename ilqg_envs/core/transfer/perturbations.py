@@ -21,8 +21,15 @@ from ..game import LinearGaussianDynamics, QuadraticCosts
 from .checks import as_generator, check_epsilon, check_kind, check_real_above, spectral_norms
 from .measures import costs_epsilon
 
-__all__ = ["perturb_dynamics", "perturb_costs", "CostPerturbation", "DYNAMICS_KINDS", "COST_KINDS", "DYNAMICS_PARTS",
-           "DEFAULT_R_MIN"]
+__all__ = [
+    "perturb_dynamics",
+    "perturb_costs",
+    "CostPerturbation",
+    "DYNAMICS_KINDS",
+    "COST_KINDS",
+    "DYNAMICS_PARTS",
+    "DEFAULT_R_MIN",
+]
 
 
 DYNAMICS_KINDS = ("uniform", "gaussian", "direction")
@@ -62,7 +69,9 @@ def _direction_parts(direction, dynamics: LinearGaussianDynamics, parts: str):
     out_A = out_B = None
     if "A" in parts:
         if dA is None:
-            raise ConfigError(f"direction: parts={parts!r} perturbs A, so dA must be given, found None")
+            raise ConfigError(
+                f"direction: parts={parts!r} perturbs A, so dA must be given, found None"
+            )
         arr = np.asarray(dA, dtype=float)
         if arr.shape not in ((n, n), (T_eff, n, n)):
             raise GameDimensionError(
@@ -71,10 +80,14 @@ def _direction_parts(direction, dynamics: LinearGaussianDynamics, parts: str):
         out_A = np.broadcast_to(arr, (T_eff, n, n))
     if "B" in parts:
         if dB is None:
-            raise ConfigError(f"direction: parts={parts!r} perturbs B, so dB must be given, found None")
+            raise ConfigError(
+                f"direction: parts={parts!r} perturbs B, so dB must be given, found None"
+            )
         dB = list(dB)
         if len(dB) != dynamics.n_players:
-            raise GameDimensionError(f"direction[1] (dB): expected {dynamics.n_players} players, found {len(dB)}")
+            raise GameDimensionError(
+                f"direction[1] (dB): expected {dynamics.n_players} players, found {len(dB)}"
+            )
         out_B = []
         for i, (b, m) in enumerate(zip(dB, dynamics.input_dims)):
             arr = np.asarray(b, dtype=float)
@@ -85,12 +98,21 @@ def _direction_parts(direction, dynamics: LinearGaussianDynamics, parts: str):
             out_B.append(np.broadcast_to(arr, (T_eff, n, m)))
     for name, arr in [("dA", out_A)] + [(f"dB[{i}]", b) for i, b in enumerate(out_B or [])]:
         if arr is not None and not np.all(np.isfinite(arr)):
-            raise InvalidGameError(f"direction: expected finite values in {name}, found a non-finite entry")
+            raise InvalidGameError(
+                f"direction: expected finite values in {name}, found a non-finite entry"
+            )
     return out_A, out_B
 
 
-def perturb_dynamics(dynamics: LinearGaussianDynamics, epsilon: float, kind: str = "uniform", seed=0,
-                     parts: str = "AB", direction=None, per_step: bool = True) -> LinearGaussianDynamics:
+def perturb_dynamics(
+    dynamics: LinearGaussianDynamics,
+    epsilon: float,
+    kind: str = "uniform",
+    seed=0,
+    parts: str = "AB",
+    direction=None,
+    per_step: bool = True,
+) -> LinearGaussianDynamics:
     """Perturbed dynamics (A', B') around ``dynamics`` (W, mu0 and Sigma0 are kept).
 
     Args:
@@ -123,7 +145,9 @@ def perturb_dynamics(dynamics: LinearGaussianDynamics, epsilon: float, kind: str
             non-finite direction with ``epsilon > 0``.
     """
     if not isinstance(dynamics, LinearGaussianDynamics):
-        raise GameDimensionError(f"dynamics: expected LinearGaussianDynamics, found {type(dynamics).__name__}")
+        raise GameDimensionError(
+            f"dynamics: expected LinearGaussianDynamics, found {type(dynamics).__name__}"
+        )
     eps = check_epsilon(epsilon)
     check_kind(kind, DYNAMICS_KINDS)
     if parts not in DYNAMICS_PARTS:
@@ -134,10 +158,14 @@ def perturb_dynamics(dynamics: LinearGaussianDynamics, epsilon: float, kind: str
         if direction is None:
             raise ConfigError("direction: kind='direction' needs direction=(dA, dB), found None")
         dA, dB = _direction_parts(direction, dynamics, parts)
-        norms = ([spectral_norms(dA).max()] if dA is not None else []) + [spectral_norms(b).max() for b in dB or []]
+        norms = ([spectral_norms(dA).max()] if dA is not None else []) + [
+            spectral_norms(b).max() for b in dB or []
+        ]
         size = max(norms)
         if eps > 0 and size == 0:
-            raise InvalidGameError(f"direction: expected a nonzero direction on parts {parts!r}, found all zeros")
+            raise InvalidGameError(
+                f"direction: expected a nonzero direction on parts {parts!r}, found all zeros"
+            )
         scale = eps / size if eps > 0 else 0.0
         dA = None if dA is None else scale * dA
         dB = None if dB is None else [scale * b for b in dB]
@@ -153,7 +181,9 @@ def perturb_dynamics(dynamics: LinearGaussianDynamics, epsilon: float, kind: str
     A = dynamics.A if dA is None else dynamics.A + dA
     B = list(dynamics.B) if dB is None else [b + d for b, d in zip(dynamics.B, dB)]
     if dynamics.T is None:  # keep it time-invariant with an open horizon
-        return LinearGaussianDynamics(A[0], [b[0] for b in B], dynamics.W[0], dynamics.mu0, dynamics.Sigma0)
+        return LinearGaussianDynamics(
+            A[0], [b[0] for b in B], dynamics.W[0], dynamics.mu0, dynamics.Sigma0
+        )
     return dynamics.replace(A=A, B=B)
 
 
@@ -222,8 +252,15 @@ def _project_eigs(M: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
     return out, corr
 
 
-def perturb_costs(costs: QuadraticCosts, epsilon: float, seed=0, kind: str = "uniform", parts: str = "QlR",
-                  r_min: float = DEFAULT_R_MIN, per_step: bool = True) -> CostPerturbation:
+def perturb_costs(
+    costs: QuadraticCosts,
+    epsilon: float,
+    seed=0,
+    kind: str = "uniform",
+    parts: str = "QlR",
+    r_min: float = DEFAULT_R_MIN,
+    per_step: bool = True,
+) -> CostPerturbation:
     """Perturb cost parameters theta = (Q, l, R) and restore their validity.
 
     Every perturbed entry gets an independent U[-epsilon, epsilon] draw (``kind="uniform"``, the
@@ -261,8 +298,15 @@ def perturb_costs(costs: QuadraticCosts, epsilon: float, seed=0, kind: str = "un
         raise GameDimensionError(f"costs: expected QuadraticCosts, found {type(costs).__name__}")
     eps = check_epsilon(epsilon)
     check_kind(kind, COST_KINDS)
-    if not isinstance(parts, str) or not parts or set(parts) - set("QlR") or len(set(parts)) != len(parts):
-        raise ConfigError(f"parts: expected a non-empty combination of the letters 'Q', 'l', 'R', found {parts!r}")
+    if (
+        not isinstance(parts, str)
+        or not parts
+        or set(parts) - set("QlR")
+        or len(set(parts)) != len(parts)
+    ):
+        raise ConfigError(
+            f"parts: expected a non-empty combination of the letters 'Q', 'l', 'R', found {parts!r}"
+        )
     r_min = check_real_above(r_min, "r_min", 0.0, show_converted=True)
     rng = as_generator(seed)
     N, T_eff, n = costs.n_players, costs.Q[0].shape[0], costs.n_states
@@ -278,7 +322,9 @@ def perturb_costs(costs: QuadraticCosts, epsilon: float, seed=0, kind: str = "un
     corr_Q = np.zeros((N, T_eff))
     corr_R = np.zeros((N, T_eff))
     if eps == 0:
-        return CostPerturbation(costs, eps, kind, tuple(costs.Q), tuple(costs.R), corr_Q, corr_R, 0.0)
+        return CostPerturbation(
+            costs, eps, kind, tuple(costs.Q), tuple(costs.R), corr_Q, corr_R, 0.0
+        )
     Qv, Rv = [], []
     for i in range(N):
         q, corr_Q[i] = _project_eigs(Qs[i], 0.0) if "Q" in parts else (Qs[i], 0.0)
@@ -289,4 +335,6 @@ def perturb_costs(costs: QuadraticCosts, epsilon: float, seed=0, kind: str = "un
         new = QuadraticCosts([q[0] for q in Qv], [v[0] for v in ls], [r[0] for r in Rv])
     else:
         new = QuadraticCosts(Qv, ls, Rv, horizon=costs.T)
-    return CostPerturbation(new, eps, kind, tuple(Qs), tuple(Rs), corr_Q, corr_R, costs_epsilon(new, costs))
+    return CostPerturbation(
+        new, eps, kind, tuple(Qs), tuple(Rs), corr_Q, corr_R, costs_epsilon(new, costs)
+    )

@@ -25,8 +25,10 @@ NOISE_FLOOR = 1e-3
 
 def require_dataset(dataset) -> Dataset:
     if not isinstance(dataset, Dataset):
-        raise DatasetError(f"dataset: expected an ilqg_envs.irl Dataset (make_dataset / load_dataset), found "
-                           f"{type(dataset).__name__}")
+        raise DatasetError(
+            f"dataset: expected an ilqg_envs.irl Dataset (make_dataset / load_dataset), found "
+            f"{type(dataset).__name__}"
+        )
     return dataset.validate()
 
 
@@ -37,8 +39,10 @@ def extend_strategy(K: np.ndarray, alpha: np.ndarray, T: int, dims) -> AffineStr
         K = np.concatenate([K, np.repeat(K[-1:], T - T_obs, axis=0)])
         alpha = np.concatenate([alpha, np.repeat(alpha[-1:], T - T_obs, axis=0)])
     offs = np.concatenate([[0], np.cumsum(dims)]).astype(int)
-    return AffineStrategy([K[:, offs[i]:offs[i + 1]] for i in range(len(dims))],
-                          [alpha[:, offs[i]:offs[i + 1]] for i in range(len(dims))])
+    return AffineStrategy(
+        [K[:, offs[i] : offs[i + 1]] for i in range(len(dims))],
+        [alpha[:, offs[i] : offs[i + 1]] for i in range(len(dims))],
+    )
 
 
 def affine_fit(X: np.ndarray, U: np.ndarray, ridge: float = 1e-8):
@@ -60,7 +64,7 @@ def affine_fit(X: np.ndarray, U: np.ndarray, ridge: float = 1e-8):
 
 
 def _floor(std, values, axes):
-    rms = np.sqrt(np.mean(values ** 2, axis=axes))
+    rms = np.sqrt(np.mean(values**2, axis=axes))
     return np.maximum(std, NOISE_FLOOR * np.maximum(rms, 1e-12))
 
 
@@ -83,7 +87,7 @@ def reconstruct(dataset: Dataset):
     D = nx + T_obs * M
     xi = lambda t: slice(t * n, (t + 1) * n)  # noqa: E731
     ui = lambda t: slice(nx + t * M, nx + (t + 1) * M)  # noqa: E731
-    blocks, rhs_fixed, rhs_obs = [], [], []  # rows of J with rhs = fixed part + data part
+    blocks, rhs_fixed, _rhs_obs = [], [], []  # rows of J with rhs = fixed part + data part
     S0 = dyn.Sigma0 + 1e-12 * np.eye(n) * max(np.trace(dyn.Sigma0), 1.0)
     L0 = np.linalg.cholesky(np.linalg.inv(S0)).T  # L0'L0 = S0^-1
     J0 = np.zeros((n, D))

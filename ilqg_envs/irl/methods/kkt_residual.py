@@ -116,7 +116,9 @@ def fit_theta(dataset, basis: str = "auto") -> tuple[np.ndarray, CostBasis]:
         prob = cp.Problem(cp.Minimize(cp.sum_squares(L @ th)), cons)
         prob.solve(solver="CLARABEL")
         if prob.status not in ("optimal", "optimal_inaccurate") or th.value is None:
-            raise SolverError(f"kkt_residual: the QP of player {i} ended with status {prob.status!r}")
+            raise SolverError(
+                f"kkt_residual: the QP of player {i} ended with status {prob.status!r}"
+            )
         out.append(_polish(Gram, np.maximum(np.asarray(th.value, float), lo), lo, rf))
     return np.concatenate(out), B
 

@@ -72,8 +72,12 @@ def riccati(dyn, basis: CostBasis, theta: np.ndarray):
             Ki, ai, Ri = X[:, s, :n], X[:, s, n], R[:, t, s, s]
             FP = np.swapaxes(F, 1, 2) @ P[:, i]
             Pn[:, i] = Q[:, i, t - 1] + FP @ F + np.swapaxes(Ki, 1, 2) @ Ri @ Ki
-            zn[:, i] = (l[:, i, t - 1] + np.einsum("dkn,dk->dn", F, z[:, i]) - 2.0 * np.einsum("dnk,dk->dn", FP, beta)
-                        + 2.0 * np.einsum("dmn,dmk,dk->dn", Ki, Ri, ai))
+            zn[:, i] = (
+                l[:, i, t - 1]
+                + np.einsum("dkn,dk->dn", F, z[:, i])
+                - 2.0 * np.einsum("dnk,dk->dn", FP, beta)
+                + 2.0 * np.einsum("dmn,dmk,dk->dn", Ki, Ri, ai)
+            )
         P = 0.5 * (Pn + np.swapaxes(Pn, 2, 3))
         z = zn
     return K, alpha
@@ -85,7 +89,7 @@ def negative_log_likelihood(dataset, basis: CostBasis, theta: np.ndarray) -> np.
     dyn = ds.dynamics
     K, alpha = riccati(dyn, basis, theta)
     D = theta.shape[0]
-    n, M, T_obs = ds.n_states, sum(ds.input_dims), ds.T_obs
+    n, _M, T_obs = ds.n_states, sum(ds.input_dims), ds.T_obs
     C = ds.observation_matrix
     sy, su = noise_levels(ds)
     Y, Z = ds.observations, ds.inputs
@@ -99,12 +103,12 @@ def negative_log_likelihood(dataset, basis: CostBasis, theta: np.ndarray) -> np.
             H = np.concatenate([np.broadcast_to(C, (D,) + C.shape), -K[:, t]], axis=1)  # (D, p, n)
             h = np.concatenate([np.zeros((D, C.shape[0])), -alpha[:, t]], axis=1)
             obs = np.concatenate([Y[:, t], Z[:, t]], axis=1)  # (E, p)
-            Rn = np.concatenate([sy ** 2, su ** 2])
+            Rn = np.concatenate([sy**2, su**2])
         else:
             H = np.broadcast_to(C, (D,) + C.shape)
             h = np.zeros((D, C.shape[0]))
             obs = Y[:, t]
-            Rn = sy ** 2
+            Rn = sy**2
         p = H.shape[1]
         e = obs[None] - np.einsum("dpn,den->dep", H, m) - h[:, None, :]
         HP = H @ P
@@ -126,7 +130,9 @@ def negative_log_likelihood(dataset, basis: CostBasis, theta: np.ndarray) -> np.
     return total / (E * (T_obs + 1))
 
 
-def value_and_gradient(dataset, basis: CostBasis, theta: np.ndarray, free: np.ndarray | None = None):
+def value_and_gradient(
+    dataset, basis: CostBasis, theta: np.ndarray, free: np.ndarray | None = None
+):
     """(f(theta), df/dtheta on the ``free`` coordinates) by complex-step forward mode (module docstring)."""
     theta = np.asarray(theta, float)
     idx = np.arange(theta.size) if free is None else np.flatnonzero(free)
@@ -141,7 +147,7 @@ def _normalise(basis: CostBasis, theta: np.ndarray) -> np.ndarray:
     th = np.array(theta, float)
     o = basis.offsets
     for i in range(basis.n_players):
-        seg = th[o[i]:o[i + 1]]
+        seg = th[o[i] : o[i + 1]]
         r0 = basis.r_features(i)[0]
         seg /= max(seg[r0], R_MIN)
         np.maximum(seg, basis.lower[i], out=seg)
@@ -159,7 +165,9 @@ def initial_theta(ds, basis: CostBasis, init: str) -> np.ndarray:
     return basis.from_costs(fit_alg1(ds))
 
 
-def fit_theta(dataset, init: str = "kkt_residual", maxiter: int = 200, basis: str = "auto", theta0=None):
+def fit_theta(
+    dataset, init: str = "kkt_residual", maxiter: int = 200, basis: str = "auto", theta0=None
+):
     """(theta, the :class:`~ilqg_envs.irl.basis.CostBasis`, scipy OptimizeResult) of the maximum-likelihood fit."""
     ds = require_dataset(dataset)
     if init not in INITS:
@@ -184,9 +192,13 @@ def fit_theta(dataset, init: str = "kkt_residual", maxiter: int = 200, basis: st
     x0 = th0[free]
     f0 = fun(x0)[0]
     if not np.isfinite(f0):
-        raise SolverError("max_likelihood: the initial costs have no equilibrium / likelihood (singular system)")
+        raise SolverError(
+            "max_likelihood: the initial costs have no equilibrium / likelihood (singular system)"
+        )
     with np.errstate(over="ignore", invalid="ignore"):
-        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": int(maxiter)})
+        res = minimize(
+            fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": int(maxiter)}
+        )
     th = th0.copy()
     th[free] = res.x if np.isfinite(res.fun) and res.fun <= f0 else x0
     return th, B, res
