@@ -52,7 +52,7 @@ lock: $(STAMP)
 	$(PIP_COMPILE) --allow-unsafe -o $(LOCKS)/bootstrap.txt $(LOCKS)/bootstrap.in
 	$(APP_LOCK) -o $(LOCKS)/core.txt pyproject.toml
 	$(APP_LOCK) --all-extras -o $(LOCKS)/dev.txt pyproject.toml $(LOCKS)/torch-cpu.in
-	$(APP_LOCK) -o $(LOCKS)/pettingzoo-floor.txt pyproject.toml $(LOCKS)/pettingzoo-floor.in
+	$(APP_LOCK) -o $(LOCKS)/floor.txt pyproject.toml $(LOCKS)/floor.in
 	$(APP_LOCK) -o $(LOCKS)/agilerl.txt pyproject.toml $(LOCKS)/agilerl.in
 
 clean:

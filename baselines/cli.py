@@ -741,6 +741,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from ilqg_envs.errors import IlqgError
+    from ilqg_envs.extras import EXTRA_OF, missing_extra_message
 
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     parser = build_parser()
@@ -752,6 +753,12 @@ def main(argv=None) -> int:
         return args.func(args)
     except IlqgError as exc:
         print(f"ilqg {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:  # an optional package of an extra that is not installed
+        if (exc.name or "").split(".")[0] not in EXTRA_OF:
+            raise
+        message = missing_extra_message(exc.name, f"ilqg {args.command}")
+        print(f"ilqg {args.command}: error: {message}", file=sys.stderr)
         return 2
     except OSError as exc:
         where = f": {exc.filename}" if getattr(exc, "filename", None) else ""

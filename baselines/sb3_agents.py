@@ -34,7 +34,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from ilqg_envs.errors import ConfigError, FileFormatError
-from ilqg_envs.wrappers.sb3 import ActionMap, MultiAgentVecEnv, SingleAgentEnv
+from ilqg_envs.wrappers.sb3 import MultiAgentVecEnv
+from ilqg_envs.wrappers.single_agent import ActionMap, SingleAgentEnv
 
 __all__ = [
     "ALGORITHMS",
@@ -301,7 +302,7 @@ class TrainedModel:
     Attributes:
         model: the SB3 algorithm object.  algo: ``"PPO"`` or ``"SAC"``.
         agents: the learning agents, in slot order (one for a per-agent model).
-        action_maps: one :class:`~ilqg_envs.wrappers.sb3.ActionMap` per learning agent.
+        action_maps: one :class:`~ilqg_envs.wrappers.single_agent.ActionMap` per learning agent.
         agent_index: whether the model's observations carry the agent's one-hot index.
         log_dir, model_path: where its logs and its saved files are (or None).
         obs_norm: observation normalisation the model was trained with (``VecNormalize``'s

@@ -49,6 +49,18 @@ class FileFormatError(IlqgError, ValueError):
     """A saved game or strategy file is truncated, malformed or of the wrong kind."""
 
 
+class MissingExtraError(IlqgError, ModuleNotFoundError):
+    """A feature needs an optional dependency that is not installed.
+
+    The message names the extra that provides it (``pip install 'ilqg-envs[EXTRA]'``);
+    attributes ``extra`` and ``name`` (the missing module, as ``ModuleNotFoundError.name``).
+    """
+
+    def __init__(self, message: str, *, extra: str, name: str):
+        super().__init__(message, name=name)
+        self.extra = extra
+
+
 class SolverError(IlqgError, RuntimeError):
     """A numerical solver failed (singular system, solver status not optimal, ...)."""
 

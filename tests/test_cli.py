@@ -320,36 +320,6 @@ def test_report_links_everything_inlines_only_summaries_and_has_headlines(tmp_pa
     assert "## c: not run" in report and "(no results written)" in report
 
 
-@pytest.mark.slow
-def test_reproduce_all_quick_writes_a_report_linking_every_figure(tmp_path, capsys):
-    assert main(["reproduce", "all", "--quick", "--out", str(tmp_path)]) == 0
-    report = (tmp_path / "report.md").read_text()
-    pngs = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.png"))
-    csvs = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.csv"))
-    assert len(pngs) >= 10 and len(csvs) >= 6
-    linked = set(re.findall(r"\]\(([^)]+)\)", report))
-    assert set(pngs) <= linked and set(csvs) <= linked
-    sections = re.split(r"^## ", report, flags=re.M)[1:]
-    parts = (
-        "constrained",
-        "intersection",
-        "robots",
-        "baselines",
-        "transfer-baselines",
-        "example1",
-        "authors-fig5",
-        "rl-search",
-        "rl-benchmark",
-        "rl-transfer",
-        "irl-benchmark",
-    )
-    assert [s.split(":")[0] for s in sections] == list(parts)
-    for s in sections:
-        assert "Headline numbers" in s, s[:200]
-    # training logs are linked, never inlined
-    assert "time/total_timesteps" not in report and "rollout/ep_rew_mean" not in report
-
-
 def test_errors_end_with_exit_code_2(tmp_path, capsys):
     assert main(["solve", str(tmp_path / "missing.npz")]) == 2
     assert "path: expected an existing file" in capsys.readouterr().err

@@ -4,26 +4,25 @@
   the horizon with automatic reset;
 * SuperSuit's SB3 vector env + stable-baselines3 PPO learning for a few hundred steps;
 * Tianshou: ``PettingZooEnv(parallel_to_aec(env))`` + ``Collector``;
-* AgileRL's ``AsyncPettingZooVecEnv`` and the PettingZoo version floor, each in a venv of its own
-  under /tmp (marked ``clients``), see docs/clients.md;
+* AgileRL's ``AsyncPettingZooVecEnv``, and the library on the floor of every core dependency,
+  each in a venv of its own built from its lock (``tests/side_venvs.py``, marked ``clients``);
 * the examples of docs/clients.md, extracted and run with tiny budgets.
 
 The clients come with ``pip install -e '.[clients]'`` (``make`` installs the extra); a test is
 skipped, with the reason, only when its client cannot be imported.
 """
 
-import fcntl
-import hashlib
 import os
 import re
 import subprocess
 import sys
-import sysconfig
 import textwrap
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from side_venvs import LOCKS, run_in, side_venv
 
 from ilqg_envs.envs.registry import ENV_SPECS, make
 
@@ -166,184 +165,61 @@ def test_doc_example_runs(title, module, tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
 
 
-# --- separate venvs: the PettingZoo floor and AgileRL ----------------------------------------------------------
+# --- separate venvs: the core dependencies' floors and AgileRL, each from its lock ----------------------
 
 
-def _side_venv(name: str, packages: list[str]) -> Path:
-    """A venv under /tmp that sees this interpreter's site-packages *after* its own (a .pth file),
-    with ``packages`` installed into it without dependencies (so nothing here is replaced)."""
-    root = Path("/tmp") / name
-    py = root / "bin" / "python"
-    stamp = root / (".installed-" + hashlib.sha1(" ".join(packages).encode()).hexdigest()[:16])
-    with open(f"/tmp/{name}.lock", "w") as lock:  # pytest-xdist workers build it once
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        _build_side_venv(root, py, stamp, packages)
-    return py
+def test_the_floor_lock_pins_every_core_dependency_at_its_lower_bound():
+    """The floor venv tests what pyproject promises: every core dependency at its ``>=`` bound."""
+    from packaging.requirements import Requirement
+    from packaging.version import Version
+    from test_locks import parse_lock
 
-
-def _build_side_venv(root: Path, py: Path, stamp: Path, packages: list[str]) -> None:
-    if not stamp.exists():
-        base = getattr(sys, "_base_executable", None) or sys.executable
-        subprocess.run(
-            [base, "-m", "venv", "--clear", str(root)], check=True, capture_output=True, timeout=300
-        )
-        purelib = subprocess.run(
-            [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-        Path(purelib, "ilqg_parent_env.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-        res = subprocess.run(
-            [str(py), "-m", "pip", "install", "-q", "--no-deps", *packages],
-            capture_output=True,
-            text=True,
-            timeout=900,
-        )
-        if res.returncode != 0:
-            pytest.skip(f"cannot install {packages} into a side venv: {res.stderr.strip()[-500:]}")
-        stamp.touch()
-
-
-def _run_in(py: Path, code: str, timeout: int = 600):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run(
-        [str(py), "-c", textwrap.dedent(code)],
-        cwd=str(ROOT),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
-PETTINGZOO_FLOOR = "1.24.3"
+    pins = parse_lock(LOCKS / "floor.txt")
+    for text in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]:
+        req = Requirement(text)
+        (floor,) = [s.version for s in req.specifier if s.operator == ">="]
+        assert pins[req.name][0] == Version(floor), (req.name, pins[req.name][0], floor)
 
 
 @pytest.mark.clients
-def test_registry_and_envs_work_on_the_pettingzoo_floor():
-    py = _side_venv("ilqg_pettingzoo_floor", [f"pettingzoo=={PETTINGZOO_FLOOR}"])
-    res = _run_in(
-        py,
-        f"""
-        import numpy as np, pettingzoo, ilqg_envs
+def test_the_library_works_on_the_floor_of_every_core_dependency():
+    py = side_venv("floor")
+    code = textwrap.dedent("""
+        import numpy as np, pettingzoo, ilqg_envs as il
         from ilqg_envs.envs.registry import ENV_SPECS, HAS_PETTINGZOO_REGISTRY
-        assert pettingzoo.__version__ == "{PETTINGZOO_FLOOR}", pettingzoo.__version__
+        from ilqg_envs.scenarios import paper_linear_game
+        assert pettingzoo.__version__ == "1.24.3" and np.__version__ == "1.26.0"
         assert not HAS_PETTINGZOO_REGISTRY
         for env_id in ENV_SPECS:
-            env = ilqg_envs.make(env_id, max_cycles=3)
+            if "Highway" in env_id:
+                continue  # the highway extra is not in the core
+            env = il.make(env_id, max_cycles=3)
             obs, info = env.reset(seed=0)
             while env.agents:
-                obs, rew, term, trunc, info = env.step({{a: env.action_space(a).sample() for a in env.agents}})
+                acts = {a: env.action_space(a).sample() for a in env.agents}
+                obs, rew, term, trunc, info = env.step(acts)
             assert all(trunc.values())
             env.close()
-        print("ok", pettingzoo.__version__)
-    """,
-    )
+        game = paper_linear_game(seed=0, constrained=True)
+        gne = il.solve_gne(game)
+        ident = il.identify(game.dynamics, gne.strategy, game.constraints)
+        assert ident.success and il.reproduction_errors(ident, gne.strategy)["policy"] < 1e-9
+        print("ok")
+    """)
+    res = run_in(py, code)
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr[-3000:]
 
 
-#: AgileRL 2.58 pins pettingzoo<1.27 and tensordict 0.13 and imports peft (hence transformers)
-#: unconditionally: it gets a venv of its own, on top of this one's packages (docs/clients.md).
-#: The list: AgileRL's resolved dependencies (``pip install --dry-run agilerl==2.58.0
-#: torch==2.13.0`` in an empty venv) that this venv lacks, the two clashing pins, and peft's.
-AGILERL_PACKAGES = [
-    "accelerate==1.16.0",
-    "agilerl==2.58.0",
-    "agilerl-arena==1.29.0",
-    "aiofiles==25.1.0",
-    "annotated-doc==0.0.7",
-    "annotated-types==0.8.0",
-    "antlr4-python3-runtime==4.9.3",
-    "anyio==4.16.0",
-    "cfgv==3.5.0",
-    "cryptography==51.0.1",
-    "cwevals==0.0.1b1",
-    "deprecation==2.1.0",
-    "dill==0.4.1",
-    "distro==1.9.0",
-    "fastrand==3.1.0",
-    "flatten-dict==0.5.0",
-    "google-api-core==2.46.1",
-    "google-auth==2.63.5",
-    "google-cloud-core==2.9.1",
-    "google-cloud-storage==3.18.1",
-    "google-crc32c==1.9.1",
-    "google-resumable-media==2.11.0",
-    "googleapis-common-protos==1.76.0",
-    "h11==0.16.0",
-    "hf-xet==1.8.2",
-    "httpcore==1.0.9",
-    "httpcore2==2.18.1",
-    "httpx==0.29.0",
-    "httpx2==2.18.1",
-    "huggingface_hub==2.7.0",
-    "hydra-core==1.3.8",
-    "identify==2.6.20",
-    "importlib_metadata==10.2.0",
-    "jax==0.10.2",
-    "jaxlib==0.10.2",
-    "jwcrypto==1.6.3",
-    "lazy-importer==0.1.0",
-    "lazy-loader==0.6",
-    "markdown-it-py==4.3.0",
-    "mdurl==0.1.2",
-    "minari==0.5.4",
-    "ml_dtypes==0.7.0",
-    "mpe2==1.2.0",
-    "nodeenv==1.12.0",
-    "omegaconf==2.3.1",
-    "opentelemetry-api==1.45.2",
-    "opentelemetry-exporter-http-transport==0.66b2",
-    "opentelemetry-exporter-otlp-common==0.66b2",
-    "opentelemetry-exporter-otlp-proto-common==1.45.2",
-    "opentelemetry-exporter-otlp-proto-http==1.45.2",
-    "opentelemetry-proto==1.45.2",
-    "opentelemetry-sdk==1.45.2",
-    "opentelemetry-semantic-conventions==0.66b2",
-    "opt_einsum==3.4.0",
-    "orjson==3.13.0",
-    "pettingzoo==1.26.1",
-    "pre_commit==4.7.0",
-    "proto-plus==1.29.0",
-    "psutil==7.2.2",
-    "pyarrow==26.0.1",
-    "pyasn1==0.6.5",
-    "pyasn1_modules==0.4.2",
-    "pydantic==2.14.4",
-    "pydantic_core==2.50.5",
-    "pymunk==7.3.1",
-    "python-discovery==1.9.12",
-    "python-keycloak==7.1.1",
-    "redis==8.1.0",
-    "requests-toolbelt==1.0.0",
-    "rich==15.0.0",
-    "safetensors==0.8.0",
-    "shellingham==1.5.4",
-    "sniffio==1.3.1",
-    "tabulate==0.10.0",
-    "tensordict==0.13.0",
-    "termcolor==3.4.0",
-    "truststore==0.10.5",
-    "typer==0.29.3",
-    "typing-inspection==0.4.5",
-    "wandb==0.31.0",
-    "xxhash==4.1.0",
-    "zipp==4.1.2",
-    "peft==0.21.2",
-    "transformers",
-    "tokenizers",
-    "regex",
-]
+#: AgileRL 2.58 pins pettingzoo<1.27 and tensordict 0.13 (torchrl 0.15 needs 0.15) and imports
+#: peft, hence transformers, unconditionally: it runs in a venv of its own, from
+#: requirements/agilerl.txt (the core, the CPU torch, AgileRL and peft, resolved together).
 
 
 @pytest.mark.clients
 @pytest.mark.parametrize("env_id", ["ilqg/LinearGaussian-v0", "ilqg/IntersectionNonlinear-v0"])
 def test_agilerl_async_vector_env(env_id):
-    py = _side_venv("ilqg_agilerl_venv", AGILERL_PACKAGES)
-    res = _run_in(
-        py,
-        f"""
+    py = side_venv("agilerl", overlay="dev")
+    code = textwrap.dedent(f"""
         import numpy as np, ilqg_envs
         from agilerl.vector.pz_async_vec_env import AsyncPettingZooVecEnv
         env_id = {env_id!r}
@@ -352,25 +228,23 @@ def test_agilerl_async_vector_env(env_id):
         obs, info = vec.reset(seed=0)
         ends = 0
         for t in range(T + 2):
-            actions = {{a: np.stack([vec.single_action_space(a).sample() for _ in range(2)]) for a in vec.agents}}
+            actions = {{a: np.stack([vec.single_action_space(a).sample() for _ in range(2)])
+                       for a in vec.agents}}
             obs, rew, term, trunc, info = vec.step(actions)
             ends += int(np.asarray(term["agent_0"]).all())
             assert not np.asarray(trunc["agent_0"]).any()
         vec.close()
         assert ends == 1, ends
         print("ok")
-    """,
-        timeout=900,
-    )
-    if res.returncode != 0 and "ModuleNotFoundError" in res.stderr:
-        pytest.skip(f"AgileRL's side venv lacks a module: {res.stderr.strip().splitlines()[-1]}")
+    """)
+    res = run_in(py, code, timeout=900)
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr[-3000:]
 
 
 @pytest.mark.clients
 def test_doc_example_agilerl_runs():
-    py = _side_venv("ilqg_agilerl_venv", AGILERL_PACKAGES)
-    res = _run_in(py, _tiny(_doc_examples()["AgileRL IPPO"]), timeout=900)
+    py = side_venv("agilerl", overlay="dev")
+    res = run_in(py, _tiny(_doc_examples()["AgileRL IPPO"]), timeout=900)
     assert res.returncode == 0, res.stderr[-3000:]
 
 

@@ -19,6 +19,10 @@ from pathlib import Path
 
 import pytest
 
+# One worker runs every test of this module, so the site is built once per run (make test:
+# --dist loadgroup), not once per worker.
+pytestmark = pytest.mark.xdist_group("docs_site")
+
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_ARGS = [

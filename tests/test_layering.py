@@ -13,8 +13,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = ROOT / "ilqg_envs"
 
@@ -47,16 +45,16 @@ RL_LIBRARIES = (
 )
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+def _module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def _imports(path: Path):
+def _imports(path: Path, root: Path = ROOT):
     """(line, imported module) for every import in ``path``, relative imports made absolute."""
-    name = _module_name(path)
+    name = _module_name(path, root)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -86,20 +84,26 @@ def _library_files():
     return sorted(LIBRARY.rglob("*.py"))
 
 
-def test_every_library_import_goes_down_the_layers():
+#: Modules of the package root that every layer may import: typed errors and the extras' lookup.
+EVERYWHERE = ("ilqg_envs.errors", "ilqg_envs.extras")
+
+
+def layering_violations(files, root: Path = ROOT) -> list[str]:
+    """Every import of ``files`` (library modules under ``root``) against the picture above."""
     bad = []
-    for path in _library_files():
-        layer = _layer(_module_name(path))
-        for line, mod in _imports(path):
+    for path in files:
+        layer = _layer(_module_name(path, root))
+        for line, mod in _imports(path, root):
             top = mod.split(".")[0]
-            where = f"{path.relative_to(ROOT)}:{line} imports {mod}"
+            where = f"{path.relative_to(root)}:{line} imports {mod}"
             if top in ("baselines", "scripts"):
                 bad.append(where + " (the library never imports the experiment layer)")
             elif top == "ilqg_envs" and layer is not None:
                 target = _layer(mod)
-                if mod in ("ilqg_envs", "ilqg_envs.errors") or mod.startswith("ilqg_envs.errors."):
-                    if mod == "ilqg_envs":
-                        bad.append(where + " (a layer imports the package root)")
+                if mod == "ilqg_envs":
+                    bad.append(where + " (a layer imports the package root)")
+                    continue
+                if any(mod == m or mod.startswith(m + ".") for m in EVERYWHERE):
                     continue
                 if target is None or target not in ALLOWED[layer]:
                     bad.append(where + f" (layer {layer} may import only {sorted(ALLOWED[layer])})")
@@ -108,6 +112,11 @@ def test_every_library_import_goes_down_the_layers():
                 and top in RL_LIBRARIES
             ):
                 bad.append(where + " (the math layers import no RL library)")
+    return bad
+
+
+def test_every_library_import_goes_down_the_layers():
+    bad = layering_violations(_library_files())
     assert not bad, "\n".join(bad)
 
 
@@ -121,17 +130,19 @@ def test_the_library_never_edits_sys_path_or_loads_files_by_path():
     assert not bad, "\n".join(bad)
 
 
-def test_the_checker_sees_a_violation():
-    """The checker itself can fail: a fake module that reaches up is reported."""
-    fake = LIBRARY / "core" / "_layering_probe.py"
+def test_the_checker_sees_a_violation(tmp_path):
+    """The checker itself can fail: a fake module that reaches up is reported (written under
+    ``tmp_path``, never into the source tree)."""
+    fake = tmp_path / "ilqg_envs" / "core" / "_layering_probe.py"
+    fake.parent.mkdir(parents=True)
     fake.write_text("from ..envs import lq_env\nfrom baselines import cli\nimport gymnasium\n")
-    try:
-        with pytest.raises(AssertionError) as info:
-            test_every_library_import_goes_down_the_layers()
-    finally:
-        fake.unlink()
-    msg = str(info.value)
+    msg = "\n".join(layering_violations([fake], root=tmp_path))
     assert "ilqg_envs.envs.lq_env" in msg and "baselines" in msg and "gymnasium" in msg
+    fine = tmp_path / "ilqg_envs" / "core" / "_fine_probe.py"
+    fine.write_text(
+        "from ..errors import ConfigError\nfrom ..extras import require\nimport numpy\n"
+    )
+    assert layering_violations([fine], root=tmp_path) == []
 
 
 def test_scripts_are_shims():

@@ -16,34 +16,34 @@ SCANNED = ("ilqg_envs", "baselines", "scripts", "tests")
 PROJECT = ("ilqg_envs", "baselines", "scripts", "tests")
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+def _module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def _resolve(path: Path, node: ast.ImportFrom) -> str:
+def _resolve(path: Path, node: ast.ImportFrom, root: Path = ROOT) -> str:
     if not node.level:
         return node.module or ""
-    name = _module_name(path)
+    name = _module_name(path, root)
     base = (name if path.name == "__init__.py" else name.rpartition(".")[0]).split(".")
     base = base[: len(base) - (node.level - 1)]
     return ".".join(base + ([node.module] if node.module else []))
 
 
-def private_imports(paths):
+def private_imports(paths, root: Path = ROOT):
     """(file:line, module, name) for every import of a private name from a project module."""
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if not isinstance(node, ast.ImportFrom):
                 continue
-            mod = _resolve(path, node)
+            mod = _resolve(path, node, root)
             if mod.split(".")[0] not in PROJECT:
                 continue  # third-party privates (e.g. scipy's LAPACK wrappers) are not ours to rename
             for alias in node.names:
                 if alias.name.startswith("_") and not alias.name.startswith("__"):
-                    yield f"{path.relative_to(ROOT)}:{node.lineno}", mod, alias.name
+                    yield f"{path.relative_to(root)}:{node.lineno}", mod, alias.name
 
 
 def _files():
@@ -56,14 +56,12 @@ def test_no_module_imports_a_private_name_of_another():
 
 
 def test_the_checker_sees_a_private_import(tmp_path):
-    probe = ROOT / "ilqg_envs" / "core" / "_private_import_probe.py"
+    probe = tmp_path / "ilqg_envs" / "core" / "_private_import_probe.py"  # never in the source tree
+    probe.parent.mkdir(parents=True)
     probe.write_text(
         "from .nash import solve_nash\n\n\ndef f():\n    from .evaluate import _propagate\n"
     )
-    try:
-        found = list(private_imports([probe]))
-    finally:
-        probe.unlink()
+    found = list(private_imports([probe], root=tmp_path))
     assert [(m, n) for _, m, n in found] == [("ilqg_envs.core.evaluate", "_propagate")]
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
+from ..extras import require
 from ..scenarios.intersection import IntersectionScenario
 from .intersection_env import IntersectionWorldEnv
 from .rendering import color
@@ -59,6 +60,7 @@ def _core_class():
     global _CORE
     if _CORE is not None:
         return _CORE
+    require("highway_env", feature="ilqg/IntersectionHighway-v0")
     from gymnasium import spaces
     from highway_env.envs.common.abstract import AbstractEnv
     from highway_env.envs.common.action import action_factory

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
+from ..extras import require
 from ..scenarios.intersection import pair_distances
 from ..scenarios.lane_change import (
     LANE_CENTRES,
@@ -210,8 +211,7 @@ def nash_episode_frames(env: LaneChangeEnv, seed: int = 0, at=(16, 31, 49)) -> l
 
 def save_picture(path="docs/images/lanechange_v0.png", seed: int = 0) -> str:
     """The README picture: three frames of a Nash episode (headless, matplotlib's Agg backend)."""
-    import matplotlib
-
+    matplotlib = require("matplotlib", feature="save_picture")
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 

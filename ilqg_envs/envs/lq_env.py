@@ -18,6 +18,7 @@ from ..core.evaluate import propagate
 from ..core.game import LQGame
 from ..core.linalg import psd_sqrt
 from ..errors import ConfigError, GameDimensionError, IlqgError, InvalidActionError
+from ..extras import require
 from .rendering import time_series_frame
 
 __all__ = [
@@ -782,7 +783,7 @@ class LQGameParallelEnv(ParallelEnv):
         return frame
 
     def _show(self, frame: np.ndarray) -> None:
-        import matplotlib.pyplot as plt
+        plt = require("matplotlib.pyplot", feature="render_mode='human'")
 
         if self._human_fig is None:
             plt.ion()
