@@ -264,23 +264,15 @@ def parse_policy(text: str) -> list[Path] | str:
 
 
 def cmd_demo(args) -> int:
-    import ilqg_envs as il
-    from baselines.plotting import plot_mean_trajectories
-    from ilqg_envs.scenarios import paper_linear_game
+    from baselines.demo import run_demo
 
     out_dir = check_out_folder(args.out)
-    game = paper_linear_game(seed=args.seed, constrained=False)
-    sol = il.solve_nash(game)
-    print(
-        f"Paper's linear-Gaussian game (Section IV.A, unconstrained), N=3, n=3, T={game.T}, seed={args.seed}"
-    )
-    print(_cost_table(game, sol.strategy))
-    out = plot_mean_trajectories(
-        il.propagate(game, sol.strategy),
-        out_dir / "demo_core_mean_trajectories.png",
-        title="Paper's example: Nash mean states with one-sigma bands",
-    )
-    print(f"figure: {out}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    summary = run_demo(out_dir, seed=args.seed, table=_table, quick=args.quick)
+    print()
+    print(_table(summary, ["step", "wall time"]))
+    print(f"demo finished in {time.perf_counter() - t0:.0f} s; tables above, figures in {out_dir}")
     return 0
 
 
@@ -616,8 +608,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     seed = _int_at_least(0)
 
-    p = sub.add_parser("demo", help="solve the paper's example and write a figure")
-    p.add_argument("--seed", type=seed, default=0, help="cost draw of the paper's example")
+    p = sub.add_parser(
+        "demo", help="the main job at demo size: equilibrium, env, RL, reward recovery, transfer"
+    )
+    p.add_argument("--seed", type=seed, default=0, help="seed of every step")
+    p.add_argument("--quick", action="store_true", help="smoke-test sizes (not a result)")
     p.add_argument("--out", default="results", help="output folder")
     p.set_defaults(func=cmd_demo)
 

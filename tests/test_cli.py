@@ -55,9 +55,18 @@ def test_envs_solve_identify(tmp_path, capsys):
     np.testing.assert_allclose(again.alpha_all, s.alpha_all, rtol=1e-6, atol=1e-9)
 
 
-def test_demo_writes_its_figure(tmp_path):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "demo_core_mean_trajectories.png").stat().st_size > 1000
+def test_demo_says_what_it_runs_then_runs_every_step_and_writes_its_figures(tmp_path, capsys):
+    from baselines.demo import STEPS
+
+    assert main(["demo", "--quick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    plan, _, rest = out.partition("\n== 1.")
+    assert all(s.title in plan for s in STEPS)  # the plan comes before any work
+    for k, s in enumerate(STEPS, 1):
+        assert f"== {k}. {s.title}" in out
+    for name in ("equilibrium_mean_states", "intersection_episode", "transfer_curve"):
+        assert (tmp_path / f"demo_{name}.png").stat().st_size > 1000
+    assert "regret vs Nash" in rest and "transfer regret" in rest
 
 
 def _subparsers(parser):

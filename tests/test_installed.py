@@ -141,8 +141,8 @@ def test_every_experiment_module_imports_from_the_wheel(installed):
 def test_ilqg_subcommands_run_outside_a_checkout(installed):
     ilqg, work, env, py = installed["ilqg"], installed["work"], installed["env"], installed["py"]
     assert "ilqg/LinearGaussian-v0" in _run([ilqg, "envs"], work, env)
-    assert "Nash gap" in _run([ilqg, "demo", "--out", "demo"], work, env)
-    assert (work / "demo" / "demo_core_mean_trajectories.png").stat().st_size > 1000
+    assert "regret vs Nash" in _run([ilqg, "demo", "--quick", "--out", "demo"], work, env)
+    assert (work / "demo" / "demo_equilibrium_mean_states.png").stat().st_size > 1000
     _run(
         [
             py,
