@@ -4,7 +4,6 @@ import hashlib
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from baselines.experiments import irl_benchmark as ib
@@ -134,12 +133,6 @@ def test_tiny_benchmark_runs_resumes_and_writes(tmp_path):
     again = ib.run(cfg)
     assert len((tmp_path / "cells.jsonl").read_text().splitlines()) == n_lines
     assert [r["seconds"] for r in again.rows] == [r["seconds"] for r in res.rows]
-
-
-def test_bootstrap_median_ci():
-    med, lo, hi = ib.bootstrap_median([1.0, 2.0, 3.0, 4.0, 100.0], 500)
-    assert med == 3.0 and 1.0 <= lo <= med <= hi <= 100.0
-    assert ib.bootstrap_median([None, None], 10)[0] == np.inf
 
 
 def test_main_runs_a_one_cell_grid_and_returns_the_result(tmp_path, capsys):

@@ -206,25 +206,7 @@ def test_options_of_the_command_line():
         rb.main(["--quick", "--full"])
 
 
-def test_iqm_and_stratified_bootstrap_against_known_values():
-    x = np.arange(1.0, 9.0)  # middle 50%: 3, 4, 5, 6
-    assert rb.iqm(x) == 4.5
-    assert (
-        rb.iqm([0, 0, 1, 1, 1, 1, 100, -100]) == 0.75
-    )  # middle four: 0, 1, 1, 1; the tails do not move it
-    const = np.full((6, 3), 0.7)
-    assert rb.stratified_bootstrap_ci(const, reps=50) == pytest.approx((0.7, 0.7))
-    rng = np.random.default_rng(0)
-    big = rng.normal(0.0, 1.0, (400, 1))
-    lo, hi = rb.stratified_bootstrap_ci(big, reps=400)
-    # the IQM of N(0, 1) is 0 and its SE for n = 400 is about 0.055 (width ~ 0.21)
-    assert lo < 0 < hi and 0.1 < hi - lo < 0.35
-    assert rb._prob_improvement(np.ones((4, 1)), np.zeros((4, 1))) == 1.0
-    assert rb._prob_improvement(np.zeros((4, 1)), np.zeros((4, 1))) == 0.5
-
-
-def test_own_estimators_agree_with_rliable():
-    pytest.importorskip("rliable")
+def test_aggregate_reports_iqm_intervals_and_the_probability_of_improvement():
     rng = np.random.default_rng(1)
     rows = [
         dict(
@@ -241,20 +223,18 @@ def test_own_estimators_agree_with_rliable():
         for a, m in (("PPO", 0.8), ("SAC", 0.5))
         for s in range(6)
     ]
-    own, lib = (
-        rb.aggregate(rows, reps=300, use_rliable=False),
-        rb.aggregate(rows, reps=300, use_rliable=True),
-    )
-    assert lib["backend"] == "rliable" and own["backend"].startswith("own")
-    for a, b in zip(own["per_env"], lib["per_env"]):
-        assert a["iqm"] == pytest.approx(b["iqm"], abs=1e-12)  # the same point estimate
-        assert a["ci95"][0] == pytest.approx(b["ci95"][0], abs=0.15) and a["ci95"][
-            1
-        ] == pytest.approx(b["ci95"][1], abs=0.15)
-    assert own["probability_of_improvement"]["x"] == "PPO-shared"
-    assert own["probability_of_improvement"]["p"] == pytest.approx(
-        lib["probability_of_improvement"]["p"], abs=1e-12
-    )
+    agg = rb.aggregate(rows, reps=300)
+    assert agg["backend"] == "baselines.stats"
+    for r in agg["per_env"]:
+        x = [
+            row["score"][r["metric"]]
+            for row in rows
+            if row["env"] == r["env"] and f"{row['algo']}-{row['sharing']}" == r["method"]
+        ]
+        assert r["iqm"] == pytest.approx(np.mean(np.sort(x)[1:5]))  # the middle half of 6
+        assert r["ci95"][0] <= r["iqm"] <= r["ci95"][1]
+    poi = agg["probability_of_improvement"]
+    assert poi["x"] == "PPO-shared" and 0.5 < poi["p"] <= 1.0
 
 
 def test_bad_config():

@@ -36,6 +36,7 @@ import numpy as np
 
 from baselines.config import ExperimentConfig, param
 from baselines.results import run_metadata, write_csv, write_json
+from baselines.stats import bootstrap_ci, median
 from baselines.sweep import EXECUTORS, run_sweep
 from ilqg_envs.irl import METHODS, REGIMES, SCENARIOS
 
@@ -207,18 +208,6 @@ def irl_cell(cell: dict) -> dict:
     }
 
 
-def bootstrap_median(values, n_boot: int, seed: int = 0) -> tuple[float, float, float]:
-    """(median, 2.5% and 97.5% percentiles of the bootstrap medians); inf/None values count as inf."""
-    v = np.array([np.inf if x is None else x for x in values], float)
-    if v.size == 0:
-        return float("nan"), float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    meds = np.sort(np.median(v[rng.integers(v.size, size=(n_boot, v.size))], axis=1))
-    # percentiles by order statistics (np.percentile interpolates, and inf - inf is NaN)
-    lo, hi = meds[int(np.floor(0.025 * (n_boot - 1)))], meds[int(np.ceil(0.975 * (n_boot - 1)))]
-    return float(np.median(v)), float(lo), float(hi)
-
-
 def leaderboard(cells: list, rows: list, cfg: Config) -> list[dict]:
     groups: dict = {}
     for c, r in zip(cells, rows):
@@ -241,7 +230,7 @@ def leaderboard(cells: list, rows: list, cfg: Config) -> list[dict]:
                 continue
             if k in ("nominal_regret",):
                 vals = [None if v is None else abs(v) for v in vals]
-            med, lo, hi = bootstrap_median(vals, cfg.bootstrap)
+            med, lo, hi = bootstrap_ci(vals, median, reps=cfg.bootstrap)
             row[k], row[f"{k}_lo"], row[f"{k}_hi"] = med, lo, hi
         row["fit_seconds"] = float(np.median([r.get("fit_seconds") or 0.0 for r in rs]))
         out.append(row)
@@ -438,7 +427,7 @@ def plot(res: IRLBenchmarkResult, out: Path) -> list[Path]:
                         and r["cell"]["n_episodes"] == n
                     ]
                     if vals:
-                        a, b, c = bootstrap_median(vals, cfg.bootstrap)
+                        a, b, c = bootstrap_ci(vals, median, reps=cfg.bootstrap)
                         if np.isfinite(a):
                             xs.append(n), med.append(a), lo.append(b), hi.append(c)
                 if xs:

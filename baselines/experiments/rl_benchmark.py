@@ -41,9 +41,7 @@ Reference rows (:func:`reference_cell`, no training), per env, scored by the sam
 
 Aggregates over training seeds (:func:`aggregate`): interquartile mean (IQM) with 95%
 stratified-bootstrap confidence intervals, performance profiles and the probability of
-improvement between the two best methods, with ``rliable`` when it is installed
-(``pip install 'ilqg-envs[benchmark]'``) and otherwise the same estimators implemented here
-(:func:`iqm`, :func:`stratified_bootstrap_ci`); the result says which.  The reference rows are one
+improvement between the two best methods, from :mod:`baselines.stats`.  The reference rows are one
 evaluation each: their interval is +- 1.96 standard errors over the evaluation episodes.
 
 Outputs in ``--out`` (default ``results/rl_benchmark``): written by :func:`run` (the resumable
@@ -67,6 +65,7 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.config import ExperimentConfig, param
+from baselines.stats import bootstrap_ci, iqm, probability_of_improvement
 from baselines.sweep import EXECUTORS
 from ilqg_envs.errors import ConfigError
 
@@ -93,8 +92,6 @@ __all__ = [
     "env_factory",
     "REGRET_TARGET",
     "reference_summary",
-    "iqm",
-    "stratified_bootstrap_ci",
     "run",
     "make_figures",
     "write_files",
@@ -594,60 +591,20 @@ def measure_throughput(
 # statistics
 
 
-def iqm(x) -> float:
-    """Interquartile mean: the mean of the middle 50% (scipy's trim_mean with 25% cut each side)."""
-    from scipy.stats import trim_mean
-
-    return float(trim_mean(np.asarray(x, dtype=np.float64).ravel(), 0.25))
-
-
-def stratified_bootstrap_ci(scores, stat=iqm, reps: int = 2000, level: float = 0.95, seed: int = 0):
-    """Percentile CI of ``stat`` over (runs, tasks) scores, resampling runs within each task."""
-    x = np.asarray(scores, dtype=np.float64)
-    if x.ndim == 1:
-        x = x[:, None]
-    rng = np.random.default_rng(seed)
-    n = x.shape[0]
-    vals = np.empty(reps)
-    for r in range(reps):
-        idx = rng.integers(0, n, size=x.shape)
-        vals[r] = stat(np.take_along_axis(x, idx, axis=0))
-    lo, hi = np.quantile(vals, [(1 - level) / 2, (1 + level) / 2])
-    return float(lo), float(hi)
+def _ci(scores, reps: int) -> tuple[float, float]:
+    """The 95% stratified-bootstrap interval of the IQM (:func:`baselines.stats.bootstrap_ci`)."""
+    _, lo, hi = bootstrap_ci(scores, iqm, reps=reps)
+    return lo, hi
 
 
-def _prob_improvement(x, y) -> float:
-    """P(X > Y) + P(X = Y)/2 averaged over tasks (x, y: (runs, tasks))."""
-    x, y = np.atleast_2d(x.T).T, np.atleast_2d(y.T).T
-    out = []
-    for k in range(x.shape[1]):
-        a, b = x[:, k][:, None], y[:, k][None, :]
-        out.append(float(np.mean((a > b) + 0.5 * (a == b))))
-    return float(np.mean(out))
-
-
-def _rliable():
-    try:
-        from rliable import library as rly
-        from rliable import metrics as rmetrics
-    except ImportError:
-        return None
-    return rly, rmetrics
-
-
-def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> dict:
+def aggregate(rows: list, reps: int = 2000) -> dict:
     """Aggregates over training seeds of the final normalised total score and total regret.
 
     Per (env, method): IQM and 95% stratified-bootstrap CI; per method over the linear envs
     (tasks) likewise; performance profiles of the normalised score (fraction of runs above tau);
     the probability of improvement of the best method over the second best (by IQM on the linear
-    envs) with its CI.  ``backend`` says whether rliable or our implementation computed them.
+    envs) with its CI, all from :mod:`baselines.stats` (``backend`` names it).
     """
-    lib = _rliable() if use_rliable in (None, True) else None
-    if use_rliable and lib is None:
-        raise ConfigError(
-            "use_rliable: rliable is not installed (pip install 'ilqg-envs[benchmark]')"
-        )
     methods = sorted({f"{r['algo']}-{r['sharing']}" for r in rows})
     envs = [e for e in ENVS if any(r["env"] == e for r in rows)]
 
@@ -661,16 +618,11 @@ def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> 
         )
 
     def interval(x):
-        if lib is not None:
-            rly, rm = lib
-            pt, ci = rly.get_interval_estimates(
-                {"m": x}, lambda s: np.array([rm.aggregate_iqm(s)]), reps=reps
-            )
-            return float(pt["m"][0]), [float(ci["m"][0, 0]), float(ci["m"][1, 0])]
-        return iqm(x), list(stratified_bootstrap_ci(x, reps=reps))
+        pt, lo, hi = bootstrap_ci(x, iqm, reps=reps)
+        return pt, [lo, hi]
 
     out = {
-        "backend": "rliable" if lib is not None else "own (rliable not installed)",
+        "backend": "baselines.stats",
         "per_env": [],
         "linear": {},
         "profiles": {},
@@ -721,25 +673,8 @@ def aggregate(rows: list, reps: int = 2000, use_rliable: bool | None = None) -> 
     if len(complete) >= 2:
         best = sorted(complete, key=lambda m: -out["linear"][m]["iqm_normalised"])[:2]
         x, y = complete[best[0]], complete[best[1]]
-        if lib is not None:
-            rly, rm = lib
-            pt, ci = rly.get_interval_estimates(
-                {"p": (x, y)}, rm.probability_of_improvement, reps=reps
-            )
-            p, c = (
-                float(np.asarray(pt["p"]).ravel()[0]),
-                [float(v) for v in np.asarray(ci["p"]).ravel()[:2]],
-            )
-        else:
-            p = _prob_improvement(x, y)
-            rng = np.random.default_rng(1)
-            boots = []
-            for _ in range(reps):
-                ix, iy = rng.integers(0, len(x), x.shape), rng.integers(0, len(y), y.shape)
-                boots.append(
-                    _prob_improvement(np.take_along_axis(x, ix, 0), np.take_along_axis(y, iy, 0))
-                )
-            c = [float(v) for v in np.quantile(boots, [0.025, 0.975])]
+        p, lo, hi = probability_of_improvement(x, y, reps=reps, seed=1)
+        c = [lo, hi]
         out["probability_of_improvement"] = {"x": best[0], "y": best[1], "p": p, "ci95": c}
     return out
 
@@ -795,7 +730,7 @@ def plot_curves(rows, path, reps: int = 500, target: float = REGRET_TARGET):
                 if not ok:
                     continue
                 mid = [iqm(val[:, i]) for i in ok]
-                band = np.array([stratified_bootstrap_ci(val[:, i], reps=reps) for i in ok])
+                band = np.array([_ci(val[:, i], reps) for i in ok])
                 ax = axes[row, j]
                 ax.plot(steps[ok], mid, marker="o", label=m)
                 ax.fill_between(steps[ok], band[:, 0], band[:, 1], alpha=0.2)
@@ -1075,11 +1010,11 @@ def _certificates(runs: list, reps: int) -> dict:
     out: dict = {}
     gaps = [g for g in (summed_nash_gap(r["score"]) for r in runs) if g is not None]
     if runs and len(gaps) == len(runs):
-        lo, hi = stratified_bootstrap_ci(np.array(gaps), reps=reps)
+        lo, hi = _ci(np.array(gaps), reps)
         out.update(nash_gap=iqm(gaps), nash_gap_lo=lo, nash_gap_hi=hi)
     if runs:
         worst = [float(np.max(r["score"]["regret"])) for r in runs]
-        lo, hi = stratified_bootstrap_ci(np.array(worst), reps=reps)
+        lo, hi = _ci(np.array(worst), reps)
         out.update(
             worst_agent_regret=iqm(worst), worst_agent_regret_lo=lo, worst_agent_regret_hi=hi
         )

@@ -25,6 +25,7 @@ import numpy as np
 
 from baselines.config import ExperimentConfig, param
 from baselines.experiments.rl_benchmark import TUNED, summed_nash_gap
+from baselines.stats import iqm
 from baselines.sweep import EXECUTORS
 
 __all__ = [
@@ -197,7 +198,6 @@ def summarise(rows: list, candidates: dict | None = None, criterion: str = "regr
     normalised score, per-seed values], "winners": {algo: {"candidate": name, "hyperparameters":
     overrides}}}; ``candidates`` is the stage's {algo: {name: overrides}} (default
     :data:`CANDIDATES`), ``criterion`` a key of :data:`CRITERIA`."""
-    from baselines.experiments.rl_benchmark import iqm
     from ilqg_envs.errors import ConfigError
 
     if criterion not in CRITERIA:

@@ -46,6 +46,7 @@ from typing import ClassVar
 import numpy as np
 
 from baselines.config import ExperimentConfig, param
+from baselines.stats import bootstrap_ci, iqm
 from baselines.sweep import EXECUTORS
 from ilqg_envs.errors import ConfigError
 
@@ -266,8 +267,6 @@ def world_cell(cell: dict) -> dict:
 def aggregate(rows: list, reps: int = 2000) -> list[dict]:
     """Per (env, world kind, epsilon or surface, method): IQM of the normalised score and of the
     regret over the (draw x seed) samples, with 95% stratified-bootstrap intervals (one stratum)."""
-    from baselines.experiments.rl_benchmark import iqm, stratified_bootstrap_ci
-
     groups: dict = {}
     for r in rows:
         if r["normalised"] is None:
@@ -283,8 +282,8 @@ def aggregate(rows: list, reps: int = 2000) -> list[dict]:
     for (env, kind, where, method), rs in groups.items():
         n = np.array([r["normalised"] for r in rs])
         g = np.array([r["regret"] for r in rs])
-        lo, hi = stratified_bootstrap_ci(n, reps=reps)
-        glo, ghi = stratified_bootstrap_ci(g, reps=reps)
+        _, lo, hi = bootstrap_ci(n, iqm, reps=reps)
+        _, glo, ghi = bootstrap_ci(g, iqm, reps=reps)
         out.append(
             {
                 "env": env,
