@@ -8,10 +8,22 @@ helpers.
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 from ..errors import ConfigError, ConstrainedGameError, GameDimensionError
 from .game import AffineStrategy, LQGame, as_float
 
-__all__ = ["as_float", "check_game_strategy", "require_unconstrained", "require_constrained"]
+__all__ = [
+    "as_float",
+    "check_bool",
+    "check_int",
+    "check_number",
+    "check_game_strategy",
+    "require_unconstrained",
+    "require_constrained",
+]
 
 # ``as_float(value, name)`` (a float64 array of finite values, or an InvalidGameError naming ``name``) is
 # defined with the game's constructors in :mod:`ilqg_envs.core.game`, which cannot import this module;
@@ -54,3 +66,38 @@ def require_constrained(game, name: str = "game") -> None:
         raise GameDimensionError(f"{name}: expected an LQGame, found {type(game).__name__}")
     if not game.is_constrained:
         raise ConfigError(f"{name}: has no shared constraints; use solve_nash or solve_gne")
+
+
+def check_bool(value, name: str) -> bool:
+    """``value`` as a Python bool; only ``True``/``False`` (or numpy bools) are accepted.
+
+    A string such as ``"no"`` is truthy, so ``bool(value)`` would read it as True: it is refused
+    (a ConfigError naming ``name``) instead of guessed.
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise ConfigError(f"{name}: expected True or False, found {value!r}")
+    return bool(value)
+
+
+def check_int(value, name: str, *, min: int | None = None) -> int:
+    """``value`` as an int (numpy integers accepted, bools refused), at least ``min`` if given."""
+    if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)):
+        raise ConfigError(f"{name}: expected an integer{_at_least(min)}, found {value!r}")
+    if min is not None and value < min:
+        raise ConfigError(f"{name}: expected an integer{_at_least(min)}, found {value!r}")
+    return int(value)
+
+
+def check_number(value, name: str, *, min: float | None = None) -> float:
+    """``value`` as a finite float (ints and numpy numbers accepted, bools refused), at least
+    ``min`` if given."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+    if not ok or not math.isfinite(value) or (min is not None and value < min):
+        raise ConfigError(f"{name}: expected a finite number{_at_least(min)}, found {value!r}")
+    return float(value)
+
+
+def _at_least(low) -> str:
+    return "" if low is None else f" >= {low}"

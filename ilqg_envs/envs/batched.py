@@ -8,6 +8,7 @@ import numpy as np
 
 from ..core.game import LQGame
 from ..core.linalg import psd_sqrt
+from ..core.validation import check_bool
 from ..errors import ConfigError, GameDimensionError, InvalidActionError
 from .lq_env import (
     DEFAULT_BOUNDS,
@@ -108,7 +109,7 @@ class BatchedLQGameEnv:
         self.possible_agents = [f"agent_{i}" for i in range(N)]
         self.observation_layout = observation
         self.dtype = np.dtype(dtype)
-        self.clip_actions = bool(clip_actions)
+        self.clip_actions = check_bool(clip_actions, "clip_actions")
         n, dims = game.n_states, game.input_dims
         self._n, self._dims = n, dims
         dyn, costs = game.dynamics, game.costs

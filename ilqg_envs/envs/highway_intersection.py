@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.validation import check_bool
 from ..errors import ConfigError
 from ..extras import require
 from ..scenarios.intersection import IntersectionScenario
@@ -284,7 +285,7 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
                 f"found {simulation_frequency!r}"
             )
         self.scale = float(scale)
-        self.process_noise = bool(process_noise)
+        self.process_noise = check_bool(process_noise, "process_noise")
         core_cls = _core_class()
         from highway_env.vehicle.kinematics import Vehicle
 

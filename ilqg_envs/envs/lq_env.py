@@ -17,6 +17,7 @@ from pettingzoo import ParallelEnv
 from ..core.evaluate import propagate
 from ..core.game import LQGame
 from ..core.linalg import psd_sqrt
+from ..core.validation import check_bool, check_int
 from ..errors import ConfigError, GameDimensionError, IlqgError, InvalidActionError
 from ..extras import require
 from .rendering import time_series_frame
@@ -365,7 +366,7 @@ class LQGameParallelEnv(ParallelEnv):
         self.observation_layout = observation
         self.render_mode = render_mode
         self.renderer = renderer
-        self.clip_actions = bool(clip_actions)
+        self.clip_actions = check_bool(clip_actions, "clip_actions")
         self.dtype = np.dtype(dtype)
         self.metadata = dict(self.metadata, name=name)
         n, N, dims = game.n_states, game.n_players, game.input_dims
@@ -818,6 +819,8 @@ def make_paper_linear_env(
     """
     from ..scenarios.linear_gaussian import paper_linear_game
 
+    constrained = check_bool(constrained, "constrained")
+    game_seed = check_int(game_seed, "game_seed", min=0)
     game = paper_linear_game(seed=game_seed, constrained=constrained, horizon=horizon, noise=noise)
     env_kwargs.setdefault("name", "linear_gaussian_v0")
     return LQGameParallelEnv(game, **env_kwargs)
@@ -840,6 +843,8 @@ def make_random_game_env(
     """
     from ..scenarios.linear_gaussian import random_game
 
+    constrained = check_bool(constrained, "constrained")
+    game_seed = check_int(game_seed, "game_seed", min=0)
     game = random_game(
         n_players,
         n_states,

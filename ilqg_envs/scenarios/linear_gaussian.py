@@ -19,6 +19,7 @@ import numpy as np
 from ..core.evaluate import propagate
 from ..core.game import LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from ..core.nash import solve_nash
+from ..core.validation import check_bool, check_int, check_number
 from ..errors import GameDimensionError
 from .checks import check_bounded_below
 
@@ -49,7 +50,14 @@ def paper_linear_game(
         seed: draws the diagonal cost entries (uniform in ``PAPER_COST_RANGE``).
         constrained: add the paper's shared ordering constraints (``paper_constraints``).
         horizon: T (20 in the paper).  noise: W_t = noise * I_3.
+
+    Raises:
+        ConfigError: an argument of the wrong kind (``constrained="no"``, ``noise=nan``, ...).
     """
+    seed = check_int(seed, "seed", min=0)
+    constrained = check_bool(constrained, "constrained")
+    horizon = check_int(horizon, "horizon", min=1)
+    noise = check_number(noise, "noise", min=0)
     rng = np.random.default_rng(seed)
     lo, hi = PAPER_COST_RANGE
     dyn = LinearGaussianDynamics(
@@ -91,6 +99,8 @@ def random_game(
     for name, v in (("n_players", n_players), ("n_states", n_states), ("horizon", horizon)):
         if not isinstance(v, (int, np.integer)) or v < 1:
             raise GameDimensionError(f"{name}: expected an integer >= 1, found {v!r}")
+    seed = check_int(seed, "seed", min=0)
+    constrained = check_bool(constrained, "constrained")
     m = [int(n_inputs)] * n_players if np.isscalar(n_inputs) else [int(v) for v in n_inputs]
     if len(m) != n_players or min(m) < 1:
         raise GameDimensionError(
