@@ -181,8 +181,9 @@ def test_constant_violated_row_is_named():
     assert info.value.rows == [1]
 
 
-def test_best_response_infeasible_for_a_player_that_cannot_reach_the_constrained_state():
-    # player 0 moves x1 only, player 1 moves x2 only; a constraint on x2 that player 1's policy violates
+def _unreachable_constraint_game():
+    """Player 0 moves x1 only, player 1 moves x2 only; a constraint on x2 that player 1's policy
+    violates (player 0 cannot repair it)."""
     dyn = LinearGaussianDynamics(
         np.eye(2),
         [np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]])],
@@ -193,11 +194,27 @@ def test_best_response_infeasible_for_a_player_that_cannot_reach_the_constrained
     C = np.zeros((1, 3, 2))
     C[0, 2, 1] = 1.0  # E[x2_3] <= -5
     game = LQGame(dyn, costs, SharedConstraints(C, np.array([5.0])))
-    strat = solve_nash(game.replace(constraints=None)).strategy
+    return game, solve_nash(game.replace(constraints=None)).strategy
+
+
+def test_best_response_infeasible_for_a_player_that_cannot_reach_the_constrained_state():
+    game, strat = _unreachable_constraint_game()
     with pytest.raises(
         InfeasibleConstraintsError, match=r"player 0 cannot meet the shared constraints.*rows \[0\]"
     ):
         constrained_best_response_costs(game, strat)
+
+
+def test_infeasible_without_a_certificate_says_so_instead_of_listing_no_rows(monkeypatch):
+    import ilqg_envs.core.best_response as br
+
+    game, strat = _unreachable_constraint_game()
+    monkeypatch.setattr(br, "infeasible_rows", lambda *a, **k: [])  # no Farkas certificate
+    with pytest.raises(InfeasibleConstraintsError) as info:
+        constrained_best_response_costs(game, strat)
+    text = str(info.value)
+    assert "rows []" not in text and info.value.rows == []
+    assert "Lemke's method ended on a ray" in text and "no rows can be named" in text
 
 
 def test_input_validation():

@@ -175,15 +175,33 @@ def constrained_best_response_costs(
                         f"constrained_best_response_costs: player {i}: the QP returned {value:.6g}, "
                         f"worse than the feasible current inputs ({stay:.6g})"
                     )
-        except InfeasibleConstraintsError:
+        except InfeasibleConstraintsError as exc:
             rows = infeasible_rows(Acon, bcon, nonneg=False)
             raise InfeasibleConstraintsError(
                 f"constrained_best_response_costs: player {i} cannot meet the shared constraints with "
-                f"the other players' strategies fixed; rows {rows} cannot hold together",
+                f"the other players' strategies fixed; {_infeasible_rows_note(rows, str(exc))}",
                 rows,
             ) from None
         out[i] = value + c0 + cov
     return out
+
+
+#: What the QP routes below report when they find the constraints infeasible, in words.
+_INFEASIBLE_BY = {
+    "ray": "Lemke's method ended on a ray of the dual LCP",
+    "infeasible": "the QP solver reported the problem infeasible",
+}
+
+
+def _infeasible_rows_note(rows: list[int], by: str) -> str:
+    """The rows that cannot hold together or, when the Farkas test names none, what was found."""
+    if rows:
+        return f"rows {rows} cannot hold together"
+    return (
+        f"{_INFEASIBLE_BY.get(by, by)}, but the Farkas test finds no certificate beyond round-off, "
+        "so no rows can be named: the constraints are at most marginally infeasible (e.g. a "
+        "feasible set that shrinks to a point) or the verdict is numerical"
+    )
 
 
 def _convex_qp_value(H, f, A, b, feas_tol: float = 1e-9):
