@@ -7,6 +7,10 @@ help text, bounds, command-line flag).  Construction validates every field in ``
 an ``argparse`` parser whose help shows each default, with ``--quick`` (the class's ``QUICK``
 sizes) and ``--full`` (the defaults) mutually exclusive.  A value the user gives is used as
 given: 0 stays 0 (it is then accepted or refused by the checks, never silently replaced).
+``Config.from_argv`` (what an experiment's ``main`` runs) also checks that the outputs can be
+written (``check_outputs``: ``--out`` for an experiment, ``--json`` for a benchmark) before any
+work starts; :func:`check_out_folder` and :func:`check_out_file` are those checks, shared with
+the ``ilqg`` command.
 
     cfg = Config.from_argv(["--quick", "--out", "tmp"])    # what main(argv) does
     cfg = Config.from_kwargs(n_games=5, out="tmp")        # from Python
@@ -16,13 +20,24 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import tempfile
 import typing
 from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
 from typing import Any, ClassVar
 
 from ilqg_envs.errors import ConfigError
 
-__all__ = ["ConfigBase", "ExperimentConfig", "BenchConfig", "param", "build_parser"]
+__all__ = [
+    "ConfigBase",
+    "ExperimentConfig",
+    "BenchConfig",
+    "param",
+    "build_parser",
+    "check_out_folder",
+    "check_out_file",
+]
 
 
 def param(
@@ -137,6 +152,9 @@ class ConfigBase:
     def check(self) -> None:
         """Relations between fields (subclasses); raise ConfigError naming the field."""
 
+    def check_outputs(self) -> None:
+        """Raise a ConfigError unless every output of the run can be written (subclasses)."""
+
     @classmethod
     def from_kwargs(cls, **kwargs):
         """Build from keyword values, rejecting unknown keys with a ConfigError."""
@@ -157,7 +175,9 @@ class ConfigBase:
         kw = dict(cls.QUICK) if args.quick else {}
         kw.update(given)
         kw["quick"] = bool(args.quick)
-        return cls.from_kwargs(**kw)
+        cfg = cls.from_kwargs(**kw)
+        cfg.check_outputs()
+        return cfg
 
 
 @dataclass(frozen=True)
@@ -167,6 +187,9 @@ class ExperimentConfig(ConfigBase):
     out: str = param("results", "output folder")
     seed: int = param(0, "base seed of every random draw", min=0)
     progress: bool = param(True, "progress bars", flag="--no-progress")
+
+    def check_outputs(self) -> None:
+        check_out_folder(self.out)
 
 
 @dataclass(frozen=True)
@@ -181,6 +204,68 @@ class BenchConfig(ConfigBase):
     blas_threads: int = param(
         1, "BLAS threads during the measurements (0: the library default)", min=0
     )
+
+    def check_outputs(self) -> None:
+        if self.json is not None:
+            check_out_file(self.json, "--json", suffixes=(".json",))
+
+
+# ------------------------------------------------------------------------------------------------
+# outputs: checked before any work, by writing (and removing) a probe file.  Permission bits are
+# not enough: root may write anywhere they allow, and still not into /proc or a read-only mount.
+
+
+def _probe(folder: Path, option: str, target: Path) -> None:
+    """Raise a ConfigError unless a file can be created in the existing folder ``folder``."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".ilqg-write-check-", dir=folder)
+    except OSError as exc:
+        where = "" if folder == target else f" (in {str(folder)!r})"
+        raise ConfigError(
+            f"{option}: cannot write {str(target)!r}{where}: {exc.strerror or exc}"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _check_creatable(path: Path, option: str) -> None:
+    """Raise unless the missing ``path`` can be made: its nearest existing ancestor must be a
+    folder that accepts new entries."""
+    anc = path
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ConfigError(
+            f"{option}: cannot create {str(path)!r}: {str(anc)!r} is a file, not a folder"
+        )
+    _probe(anc, option, path)
+
+
+def check_out_folder(path, option: str = "--out") -> Path:
+    """``path`` as an output folder: an existing writable folder, or one that can be created."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise ConfigError(f"{option}: expected a folder, found an existing file {str(p)!r}")
+        _probe(p, option, p)
+        return p
+    _check_creatable(p, option)
+    return p
+
+
+def check_out_file(path, option: str = "--out", suffixes=(".npz", ".json")) -> Path:
+    """``path`` as an output file with one of ``suffixes`` whose folder exists or can be created."""
+    p = Path(path)
+    expected = f"expected a file name ending in {' or '.join(suffixes)}"
+    if p.is_dir():
+        raise ConfigError(f"{option}: {expected}, found a folder {str(p)!r}")
+    if p.suffix not in suffixes:
+        raise ConfigError(f"{option}: {expected}, found {p.name!r}")
+    if p.parent.is_dir():
+        _probe(p.parent, option, p)
+    else:
+        _check_creatable(p.parent, option)
+    return p
 
 
 def _split(t: type):
