@@ -963,7 +963,7 @@ def _make_scenario(config, xs, us, info):
 def intersection_scenario(
     reference: tuple | None = None, config: IntersectionConfig | None = None, **overrides
 ) -> IntersectionScenario:
-    """The intersection scenario: the LQ game, its reference trajectory and configuration.
+    """Three cars at an unsignalised intersection (Sec. IV.B), linearised along their reference.
 
     Args:
         reference: optional (states (T+1, N, 4), inputs (T, N, 2)) to linearise around instead of

@@ -147,7 +147,7 @@ def lane_change_scenario(
     initial_std: float | None = None,
     linearisation: str = "rk4",
 ) -> LaneChangeScenario:
-    """The lane-change scenario (cached per argument set).
+    """Three cars changing lanes along the authors' reference (cached per argument set).
 
     Raises:
         ConfigError: a bad noise value or an unknown ``linearisation``.
