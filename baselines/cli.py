@@ -1,6 +1,7 @@
 """The ``ilqg`` command line: one entry point, one subcommand per job.
 
     ilqg demo                                  the core demo (paper's example, unconstrained)
+    ilqg make-game SCENARIO [--out FILE]       write a built-in scenario's game (--list: the names)
     ilqg solve GAME [--out FILE]               solve a saved game (Nash, or GNE when constrained)
     ilqg identify GAME [--strategy FILE]       Algorithm 1 on a game's equilibrium (or a given strategy)
     ilqg reproduce constrained|intersection|robots|baselines|transfer-baselines|all [--quick|--full]
@@ -16,21 +17,28 @@ The experiment subcommands (``reproduce``, ``bench``) run the modules of ``basel
 Every subcommand ends with a summary table.  A user's mistake (a bad option, an ``--out`` that
 cannot be written, a file that is not what it should be) and every error of ilqg-envs end the
 command with exit code 2 and a one-line message, without a traceback; options that can be
-checked before any work starts are checked first.  ``ilqg train`` writes into a temporary folder
-beside ``--out`` and moves its files into place only when training has finished, so a failure
-half-way leaves nothing behind.
+checked before any work starts are checked first (an ``--out`` by writing a probe file into it).
+Ctrl-C ends any subcommand with one line and exit code 130.  ``ilqg train`` writes into a
+temporary folder beside ``--out`` and moves its files into place only when training has
+finished, so a failure or an interrupt half-way leaves nothing behind; messages name ``--out``,
+never the temporary folder.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
+import math
 import os
+import re
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from baselines.cli_options import BOOL_WORDS, env_bool_options, read_options, split_option
+from baselines.config import check_out_file, check_out_folder
 
 REPRODUCTIONS = {
     "constrained": (
@@ -92,6 +100,13 @@ BENCHES = (
 #: a standard error needs two episodes
 MIN_EPISODES = 2
 POLICY_CHOICES = "nash, expert, or comma-separated MODEL.zip files saved by `ilqg train`"
+#: The largest ``--seed``: ``ilqg train`` derives seeds ``seed + 1000 k`` (agent k) and
+#: ``seed + c`` (env copy c), which numpy's legacy seeding (used by stable-baselines3) needs below
+#: 2**32; one range for every subcommand.
+SEED_MAX = 2**31 - 1
+SEED_RANGE = "an integer from 0 to 2**31 - 1"
+#: Exit code of a command ended by Ctrl-C (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
 
 
 def _table(rows, header) -> str:
@@ -131,53 +146,6 @@ def _usage(message: str):
     return ConfigError(message)
 
 
-def _writable_ancestor(path: Path, option: str) -> None:
-    """Raise unless ``path`` (not existing yet) can be created: its nearest existing ancestor must
-    be a writable folder."""
-    anc = path
-    while not anc.exists() and anc != anc.parent:
-        anc = anc.parent
-    if not anc.is_dir():
-        raise _usage(f"{option}: cannot create {str(path)!r}: {str(anc)!r} is a file, not a folder")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise _usage(
-            f"{option}: cannot create {str(path)!r}: the folder {str(anc)!r} is not writable"
-        )
-
-
-def check_out_folder(path, option: str = "--out") -> Path:
-    """``path`` as an output folder: an existing writable folder, or one that can be created."""
-    p = Path(path)
-    if p.exists():
-        if not p.is_dir():
-            raise _usage(f"{option}: expected a folder, found an existing file {str(p)!r}")
-        if not os.access(p, os.W_OK | os.X_OK):
-            raise _usage(f"{option}: the folder {str(p)!r} is not writable")
-        return p
-    _writable_ancestor(p, option)
-    return p
-
-
-def check_out_file(path, option: str = "--out", suffixes=(".npz", ".json")) -> Path:
-    """``path`` as an output file with one of ``suffixes`` whose folder exists or can be created."""
-    p = Path(path)
-    if p.is_dir():
-        raise _usage(
-            f"{option}: expected a file name ending in {' or '.join(suffixes)}, found a folder {str(p)!r}"
-        )
-    if p.suffix not in suffixes:
-        raise _usage(
-            f"{option}: expected a file name ending in {' or '.join(suffixes)}, found {p.name!r}"
-        )
-    folder = p.parent
-    if folder.is_dir():
-        if not os.access(folder, os.W_OK | os.X_OK):
-            raise _usage(f"{option}: the folder {str(folder)!r} is not writable")
-    else:
-        _writable_ancestor(folder, option)
-    return p
-
-
 def _int_at_least(low: int):
     def parse(text: str) -> int:
         try:
@@ -195,32 +163,93 @@ def _int_at_least(low: int):
     return parse
 
 
-def _env_kwarg(text: str) -> tuple[str, object]:
-    """``KEY=VALUE`` with VALUE read as JSON (true, 3, 0.5, "s", [1, 2]) or else as a string."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key.strip().isidentifier():
-        raise argparse.ArgumentTypeError(
-            f"expected KEY=VALUE (e.g. constrained=false), found {text!r}"
-        )
-    low = raw.strip().lower()
-    if low in ("true", "false", "none", "null"):
-        return key.strip(), {"true": True, "false": False}.get(low)
+def _seed(text: str) -> int:
+    """A ``--seed``: an integer in [0, SEED_MAX] (argparse type)."""
     try:
-        value = json.loads(raw)
+        value = int(text)
     except ValueError:
-        value = raw
-    return key.strip(), value
+        value = None
+    if value is None or not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"expected {SEED_RANGE}, found {text!r}")
+    return value
 
 
-def _make_env(env_id: str, env_kwargs):
-    """The env ``env_id`` made with the ``--env-kwarg`` options; unknown options are a user error."""
+def _check_env_id(env_id: str) -> None:
+    from ilqg_envs.envs.registry import ENV_SPECS
+
+    if env_id not in ENV_SPECS:
+        raise _usage(f"--env: env_id: expected one of {sorted(ENV_SPECS)}, found {env_id!r}")
+
+
+def _env_kwargs(env_id: str, pairs) -> dict:
+    """The ``--env-kwarg`` pairs of ``env_id`` as typed values (bool options: :data:`BOOL_WORDS`)."""
+    _check_env_id(env_id)
+    return read_options(pairs, env_bool_options(env_id), "--env-kwarg")
+
+
+#: How Python names a keyword a callable does not take.
+_UNEXPECTED_KEYWORD = re.compile(r"unexpected keyword argument '(\w+)'")
+
+
+def _make_env(env_id: str, kw: dict):
+    """The env ``env_id`` made with the typed options ``kw``: an option the env does not take and
+    a value it refuses are user errors, told apart."""
     import ilqg_envs as il
+    from ilqg_envs.errors import IlqgError
 
-    kw = dict(env_kwargs or [])
     try:
         return il.make(env_id, **kw)
     except TypeError as exc:
-        raise _usage(f"--env-kwarg: {env_id} does not accept {sorted(kw)}: {exc}") from None
+        unknown = _UNEXPECTED_KEYWORD.search(str(exc))
+        if unknown:
+            raise _usage(
+                f"--env-kwarg: {env_id} does not accept [{unknown.group(1)!r}] (an unknown option)"
+            ) from None
+        raise _usage(f"--env-kwarg: {env_id} refused the options {kw}: {exc}") from None
+    except IlqgError as exc:
+        if not kw:
+            raise
+        raise _usage(f"--env-kwarg: {env_id}: {exc}") from None
+
+
+def _benchmark_env_kwargs(env_id: str) -> dict:
+    """The options the RL benchmark makes ``env_id`` with ({} for an env it does not use)."""
+    from baselines.experiments.rl_benchmark import ENV_KWARGS, ENVS
+
+    names = [name for name, eid in ENVS.items() if eid == env_id]
+    return dict(ENV_KWARGS.get(names[0], {})) if names else {}
+
+
+def _rl_env_kwargs(env_id: str, pairs) -> tuple[dict, str]:
+    """The options ``train`` and ``evaluate`` make ``env_id`` with (the RL benchmark's, then the
+    ``--env-kwarg`` pairs) and a line saying where each came from."""
+    given = _env_kwargs(env_id, pairs)
+    defaults = {k: v for k, v in _benchmark_env_kwargs(env_id).items() if k not in given}
+    show = lambda kw: ", ".join(f"{k}={v!r}" for k, v in kw.items())  # noqa: E731
+    parts = []
+    if defaults:
+        parts.append(f"{show(defaults)} (the RL benchmark's defaults; override with --env-kwarg)")
+    if given:
+        parts.append(f"{show(given)} (--env-kwarg)")
+    return {**defaults, **given}, "env options: " + ("; ".join(parts) or "the env's defaults")
+
+
+@contextlib.contextmanager
+def _errors_name(path: Path, inside: Path | None = None):
+    """OSErrors of the block name ``path`` (the user's ``--out``) instead of a temporary name: every
+    one, or with ``inside`` only those about files under that folder (as ``path`` / their
+    relative name)."""
+    try:
+        yield
+    except OSError as exc:
+        name = exc.filename
+        if inside is None:
+            name = path
+        elif name is not None and Path(name).is_relative_to(inside):
+            name = path / Path(name).relative_to(inside)
+        else:
+            raise
+        raise OSError(exc.errno, exc.strerror, str(name)) from None
 
 
 def _env_options(env_id: str) -> list[str]:
@@ -276,6 +305,74 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _scenario_list() -> str:
+    """The built-in scenarios, what each is and the options it takes (``make-game --list``)."""
+    import inspect
+    import textwrap
+
+    from baselines.cli_options import scenario_options
+    from ilqg_envs.scenarios import SCENARIOS
+
+    lines = ["scenarios (ilqg make-game SCENARIO [--seed S] [--option KEY=VALUE ...]):"]
+    for name, builder in SCENARIOS.items():
+        doc = (inspect.getdoc(builder) or "").split("\n\n")[0]
+        lines.append(f"  {name}: {' '.join(doc.replace('``', '').split())}")
+        options = "options: " + (", ".join(scenario_options(name)) or "none")
+        lines += textwrap.wrap(options, 96, initial_indent=" " * 4, subsequent_indent=" " * 6)
+    return "\n".join(lines)
+
+
+def _scenario_kwargs(name: str, args) -> dict:
+    """The builder keywords of ``make-game``: the ``--option`` pairs (typed) and ``--seed``."""
+    from baselines.cli_options import scenario_options
+
+    options = scenario_options(name)
+    bools = {k for k, (_, is_bool) in options.items() if is_bool}
+    kw = read_options(args.option, bools, "--option")
+    unknown = sorted(set(kw) - set(options))
+    if unknown:
+        raise _usage(
+            f"--option: the scenario {name!r} has no option {unknown}; its options: "
+            f"{', '.join(options) or 'none'}"
+        )
+    if args.seed is not None:
+        if "seed" not in options:
+            raise _usage(f"--seed: the scenario {name!r} draws nothing at random (it has no seed)")
+        if "seed" in kw:
+            raise _usage("--seed: given twice (also as --option seed=...); give one")
+        kw["seed"] = args.seed
+    return kw
+
+
+def cmd_make_game(args) -> int:
+    import ilqg_envs as il
+    from ilqg_envs.errors import IlqgError
+    from ilqg_envs.scenarios import SCENARIOS
+
+    if args.list or args.scenario is None:
+        print(_scenario_list())
+        return 0
+    out = check_out_file(args.out)
+    kw = _scenario_kwargs(args.scenario, args)
+    try:
+        game = SCENARIOS[args.scenario](**kw).game
+    except (TypeError, IlqgError) as exc:
+        raise _usage(f"--option: the scenario {args.scenario!r} refused {kw}: {exc}") from None
+    with _errors_name(out):
+        il.save_game(out, game)
+    shared = game.constraints.n_constraints if game.is_constrained else 0
+    rows = [
+        ["scenario", args.scenario],
+        ["options", ", ".join(f"{k}={v!r}" for k, v in kw.items()) or "the defaults"],
+        ["players N, states n, horizon T", f"{game.n_players}, {game.n_states}, {game.T}"],
+        ["shared constraint rows", shared],
+        ["game file", str(out)],
+    ]
+    print(_table(rows, ["game", "value"]))
+    print(f"next: ilqg solve {out}  |  ilqg identify {out}")
+    return 0
+
+
 def _equilibrium(game):
     import ilqg_envs as il
 
@@ -298,7 +395,8 @@ def cmd_solve(args) -> int:
             f"complementarity residual {sol.complementarity_residual:.3g}"
         )
     if args.out:
-        il.save_strategy(args.out, sol.strategy)
+        with _errors_name(Path(args.out)):
+            il.save_strategy(args.out, sol.strategy)
         print(f"strategy: {args.out}")
     return 0
 
@@ -336,7 +434,8 @@ def cmd_identify(args) -> int:
     if ident.message:
         print(ident.message)
     if args.out:
-        il.save_game(args.out, ident.game())
+        with _errors_name(Path(args.out)):
+            il.save_game(args.out, ident.game())
         print(f"identified game: {args.out}")
     return 0 if ident.success else 1
 
@@ -373,24 +472,68 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def _progress_callback(total: int, desc: str):
-    """A tqdm progress bar as an SB3 callback (SB3's own bar needs ``rich``, not a dependency)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
+def _learners(vec_env) -> list[str]:
+    """The agents an SB3 model learns for, read from its VecEnv (shared or single-agent)."""
+    if hasattr(vec_env, "learners"):
+        return list(vec_env.learners)
+    first = getattr(vec_env, "envs", [None])[0]
+    agent = getattr(getattr(first, "unwrapped", None), "agent", None)
+    return [] if agent is None else [agent]
 
-    class TqdmProgress(BaseCallback):
-        def _on_training_start(self) -> None:
-            steps = self.locals.get("total_timesteps", total) - self.model.num_timesteps
-            self.bar = tqdm(total=steps, desc=desc, unit="step", dynamic_ncols=True)
 
-        def _on_step(self) -> bool:
-            self.bar.update(self.training_env.num_envs)
-            return True
+def _rollout_steps(model) -> int:
+    """The env steps an SB3 model collects between two checks of its budget: ``learn`` trains a
+    whole number of these, so it rounds ``total_timesteps`` up to a multiple."""
+    n_envs = int(model.n_envs)
+    n_steps = getattr(model, "n_steps", None)  # on-policy (PPO): whole rollouts
+    if n_steps:
+        return int(n_steps) * n_envs
+    freq = getattr(model, "train_freq", None)  # off-policy (SAC): train_freq steps per round
+    if freq is not None and freq.unit.value == "step":
+        return int(freq.frequency) * n_envs
+    return n_envs
 
-        def _on_training_end(self) -> None:
+
+class _Progress:
+    """One tqdm bar per trained model (SB3's own bar needs ``rich``, not a dependency): its total
+    is the steps the model will train (the budget rounded up to whole rollouts), its label the
+    algorithm and the agents it learns for; :meth:`close` ends a bar left open by an error."""
+
+    def __init__(self, algo: str):
+        self.algo = algo
+        self.bar = None
+
+    def callback(self):
+        from stable_baselines3.common.callbacks import BaseCallback
+        from tqdm import tqdm
+
+        progress = self
+
+        class TqdmProgress(BaseCallback):
+            def _on_training_start(self) -> None:
+                per = _rollout_steps(self.model)
+                asked = self.locals.get("total_timesteps", 0) - self.model.num_timesteps
+                agents = ", ".join(_learners(self.training_env)) or "all agents"
+                progress.bar = tqdm(
+                    total=math.ceil(asked / per) * per,
+                    desc=f"{progress.algo} {agents}",
+                    unit="steps",
+                    dynamic_ncols=True,
+                )
+
+            def _on_step(self) -> bool:
+                progress.bar.update(self.training_env.num_envs)
+                return True
+
+            def _on_training_end(self) -> None:
+                progress.close()
+
+        return TqdmProgress()
+
+    def close(self) -> None:
+        if self.bar is not None:
             self.bar.close()
-
-    return TqdmProgress()
+            self.bar = None
 
 
 def _move_into(src: Path, dst: Path) -> list[Path]:
@@ -408,50 +551,81 @@ def _move_into(src: Path, dst: Path) -> list[Path]:
     return moved
 
 
+@contextlib.contextmanager
+def _staged(out: Path):
+    """A temporary folder beside ``out`` whose entries move into ``out`` when the block ends; on an
+    error or Ctrl-C it goes, with the folders made for ``out``.  Errors name ``out``."""
+    created = [p for p in reversed(out.parents) if not p.exists()]  # outermost first
+    done = False
+    try:
+        with _errors_name(out):
+            out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+        try:
+            with _errors_name(out, inside=tmp):
+                yield tmp
+            with _errors_name(out):
+                _move_into(tmp, out)
+            done = True
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    finally:
+        if not done and created:
+            shutil.rmtree(created[0], ignore_errors=True)
+
+
+def _train_models(args, env_fn, tmp: Path) -> list:
+    """Train the models of ``ilqg train`` into ``tmp``; returns the TrainedModels."""
+    from baselines.sb3_agents import train_per_agent, train_shared
+
+    kw = dict(algo=args.algo, total_timesteps=args.timesteps, seed=args.seed, progress_bar=False)
+    progress = _Progress(args.algo)
+    if not args.no_progress:
+        kw["callback"] = progress.callback()
+    try:
+        if args.mode == "shared":
+            save = tmp / f"{args.algo.lower()}_shared"
+            return [train_shared(env_fn, log_dir=tmp / "logs", save_path=save, **kw)]
+        return list(train_per_agent(env_fn, log_dir=tmp / "logs", save_dir=tmp, **kw).values())
+    finally:
+        progress.close()
+
+
+def _steps_note(models, asked: int) -> str:
+    """The steps each model trained, and why that differs from ``--timesteps`` when it does."""
+    trained = sorted({int(m.model.num_timesteps) for m in models})
+    per = sorted({_rollout_steps(m.model) for m in models})
+    text = f"{' / '.join(map(str, trained))} steps per model"
+    if trained != [asked]:
+        text += (
+            f" ({asked} asked, rounded up to whole rollouts of {' / '.join(map(str, per))} steps, "
+            "as stable-baselines3 trains)"
+        )
+    return text
+
+
 def cmd_train(args) -> int:
     import torch
 
-    from baselines.sb3_agents import train_per_agent, train_shared
-
     out = check_out_folder(args.out)
-    _make_env(
-        args.env, args.env_kwarg
-    ).close()  # a bad env id or option fails here, before training
-    env_kwargs = dict(args.env_kwarg or [])
+    env_kwargs, options_note = _rl_env_kwargs(args.env, args.env_kwarg)
+    _make_env(args.env, env_kwargs).close()  # a bad option fails here, before training
+    print(f"training {args.algo} ({args.mode}) on {args.env}; {options_note}", flush=True)
     torch.set_num_threads(1)
-    env_fn = lambda: _make_env(args.env, env_kwargs.items())  # noqa: E731
-    created = [
-        p for p in reversed(out.parents) if not p.exists()
-    ]  # folders this run makes, outermost first
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
-    done = False
-    kw = dict(algo=args.algo, total_timesteps=args.timesteps, seed=args.seed, progress_bar=False)
+    env_fn = lambda: _make_env(args.env, env_kwargs)  # noqa: E731
     t0 = time.perf_counter()
-    try:
-        if args.mode == "shared":
-            if not args.no_progress:
-                kw["callback"] = _progress_callback(args.timesteps, f"{args.algo} shared")
-            model = train_shared(
-                env_fn, log_dir=tmp / "logs", save_path=tmp / f"{args.algo.lower()}_shared", **kw
-            )
-            paths = [model.model_path]
-        else:
-            if not args.no_progress:
-                kw["callback"] = _progress_callback(args.timesteps, f"{args.algo} per agent")
-            models = train_per_agent(env_fn, log_dir=tmp / "logs", save_dir=tmp, **kw)
-            paths = [m.model_path for m in models.values()]
-        finals = [out / Path(p).relative_to(tmp) for p in paths]
-        _move_into(tmp, out)
-        done = True
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if not done and created:  # the folders made for --out go too
-            shutil.rmtree(created[0], ignore_errors=True)
-    print(_table([[str(p)] for p in finals], ["saved model"]))
+    with _staged(out) as tmp:
+        models = _train_models(args, env_fn, tmp)
+        rows = [
+            [str(out / Path(m.model_path).relative_to(tmp)), ", ".join(m.agents)] for m in models
+        ]
+    rows = [r + [int(m.model.num_timesteps)] for r, m in zip(rows, models)]
+    print(_table(rows, ["saved model", "agents", "steps trained"]))
     print(
-        f"trained {args.algo} ({args.mode}) on {args.env} for {args.timesteps} steps in {time.perf_counter() - t0:.1f} s"
+        f"trained {args.algo} ({args.mode}) on {args.env}: {_steps_note(models, args.timesteps)}, "
+        f"in {time.perf_counter() - t0:.1f} s"
     )
+    print(options_note)
     return 0
 
 
@@ -489,26 +663,86 @@ def _nash_gap_reason(rep, view, linear: bool) -> str | None:
     return rep.extra.get("nash_gap_error", "not computed")
 
 
+def _model_fits(env, model, path: Path) -> None:
+    """Raise unless ``model`` acts in ``env``: its agents exist and its observation and action
+    sizes are theirs."""
+    import numpy as np
+
+    unknown = [a for a in model.agents if a not in env.possible_agents]
+    if unknown:
+        raise _usage(
+            f"--policy: {str(path)!r} controls {unknown}, which the env does not have "
+            f"(its agents: {list(env.possible_agents)}; a model of another env?)"
+        )
+    extra = len(model.agents) if model.agent_index else 0  # the one-hot agent index
+    for a, amap in zip(model.agents, model.action_maps):
+        obs = int(np.prod(env.observation_space(a).shape)) + extra
+        want = int(np.prod(model.model.observation_space.shape))
+        act = int(np.prod(env.action_space(a).shape))
+        if obs != want or act != np.size(amap.center):
+            raise _usage(
+                f"--policy: {str(path)!r} was trained for {a} with {want} observations and "
+                f"{np.size(amap.center)} actions, the env's {a} has {obs} and {act} "
+                "(a model of another env?)"
+            )
+
+
+def _models_by_agent(env, paths) -> dict:
+    """{agent: (path, TrainedModel)} of the ``--policy`` models: each fits the env and no agent
+    is controlled twice."""
+    from baselines.sb3_agents import TrainedModel
+
+    by_agent = {}
+    for path in paths:
+        model = TrainedModel.load(path)
+        _model_fits(env, model, path)
+        for a in model.agents:
+            if a in by_agent:
+                raise _usage(
+                    f"--policy: {a} is controlled by both {str(by_agent[a][0])!r} and "
+                    f"{str(path)!r}; give at most one model per agent"
+                )
+            by_agent[a] = (path, model)
+    return by_agent
+
+
+def _evaluated_policy(args, env, view) -> tuple[object, dict]:
+    """The joint policy of ``--policy`` and {agent: what it plays} (for the output)."""
+    from baselines.expert import InverseLQGExpert
+    from baselines.sb3_agents import joint_policy
+    from ilqg_envs.wrappers.policies import StrategyPolicy
+
+    spec = parse_policy(args.policy)
+    if spec == "nash":
+        return StrategyPolicy(view), dict.fromkeys(env.possible_agents, "Nash strategy")
+    if spec == "expert":
+        played = dict.fromkeys(env.possible_agents, "inverse-LQG expert")
+        return InverseLQGExpert.from_strategy(env), played
+    by_agent = _models_by_agent(env, spec)
+    policy = joint_policy(
+        {a: m for a, (_, m) in by_agent.items()},
+        fallback=StrategyPolicy(view),
+        agents=env.possible_agents,
+    )
+    played = {
+        a: Path(by_agent[a][0]).name if a in by_agent else "Nash strategy (no model)"
+        for a in env.possible_agents
+    }
+    return policy, played
+
+
 def cmd_evaluate(args) -> int:
     import torch
 
-    from baselines.expert import InverseLQGExpert
     from baselines.metrics import evaluate_policy, is_linear_env
-    from baselines.sb3_agents import TrainedModel, joint_policy
-    from ilqg_envs.wrappers.policies import StrategyPolicy, game_view
+    from ilqg_envs.wrappers.policies import game_view
 
-    policy_spec = parse_policy(args.policy)
-    env = _make_env(args.env, args.env_kwarg)
+    parse_policy(args.policy)  # a bad --policy fails before the env is made
+    env_kwargs, options_note = _rl_env_kwargs(args.env, args.env_kwarg)
+    env = _make_env(args.env, env_kwargs)
     torch.set_num_threads(1)
     view = game_view(env)
-    if policy_spec == "nash":
-        policy = StrategyPolicy(view)
-    elif policy_spec == "expert":
-        policy = InverseLQGExpert.from_strategy(env)
-    else:
-        models = [TrainedModel.load(p) for p in policy_spec]
-        by_agent = {a: m for m in models for a in m.agents}
-        policy = joint_policy(by_agent, fallback=StrategyPolicy(view), agents=env.possible_agents)
+    policy, played = _evaluated_policy(args, env, view)
     rep = evaluate_policy(env, policy, name=args.policy, n_episodes=args.episodes, seed=args.seed)
     linear = is_linear_env(env)
     reason = _nash_gap_reason(rep, view, linear)
@@ -520,19 +754,21 @@ def cmd_evaluate(args) -> int:
             r["nash_return"],
             r["gap_to_nash"],
             "n/a (see below)" if r["nash_gap"] is None else r["nash_gap"],
+            played[r["agent"]],
         ]
         for r in rep.rows()
     ]
-    print(
-        _table(
-            rows, ["agent", "return", "s.e.", "Nash return", "gap to Nash", "Nash gap (affine fit)"]
-        )
-    )
+    header = ["agent", "return", "s.e.", "Nash return", "gap to Nash", "Nash gap (affine fit)"]
+    print(_table(rows, header + ["played by"]))
+    fallback = [a for a, what in played.items() if what == "Nash strategy (no model)"]
+    if fallback:
+        print(f"no model given for {', '.join(fallback)}: played the Nash strategy of the game")
     print(_reference_note(args.env, view, linear))
     if reason:
         print(f"Nash gap (affine fit) n/a: {reason}")
     print(
-        f"{args.episodes} episodes, seed {args.seed} (independent episode seeds: SeedSequence({args.seed}).spawn)"
+        f"{args.episodes} episodes, seed {args.seed} (independent episode seeds: "
+        f"SeedSequence({args.seed}).spawn); {options_note}"
     )
     return 0
 
@@ -606,15 +842,50 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ilqg", description="Inverse LQG games: solvers, identification, transfer, envs."
     )
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    seed = _int_at_least(0)
+    seed = _seed
+    env_kwarg_help = (
+        "an option of the env (repeatable), e.g. constrained=false; a bool option takes "
+        f"{BOOL_WORDS}"
+    )
 
     p = sub.add_parser(
         "demo", help="the main job at demo size: equilibrium, env, RL, reward recovery, transfer"
     )
-    p.add_argument("--seed", type=seed, default=0, help="seed of every step")
+    p.add_argument("--seed", type=seed, default=0, help=f"seed of every step ({SEED_RANGE})")
     p.add_argument("--quick", action="store_true", help="smoke-test sizes (not a result)")
     p.add_argument("--out", default="results", help="output folder")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "make-game",
+        help="write the game of a built-in scenario to a file (for solve and identify)",
+        description="Write the LQ game of a scenario of ilqg_envs.scenarios to a .npz or .json "
+        "file.\n\n" + "(`ilqg make-game --list` lists the scenarios and their options)",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        choices=_scenario_names(),
+        metavar="SCENARIO",
+        help=f"a built-in scenario: {', '.join(_scenario_names())} (none: the list)",
+    )
+    p.add_argument("--list", action="store_true", help="list the scenarios and their options")
+    p.add_argument(
+        "--seed",
+        type=seed,
+        default=None,
+        help=f"the scenario's random draw, for those that have one ({SEED_RANGE}; none: the "
+        "scenario's default)",
+    )
+    p.add_argument(
+        "--option",
+        type=split_option,
+        action="append",
+        metavar="KEY=VALUE",
+        help=f"an option of the scenario (repeatable), e.g. horizon=10; a bool takes {BOOL_WORDS}",
+    )
+    p.add_argument("--out", default="game.npz", help="the game file to write (.npz or .json)")
+    p.set_defaults(func=cmd_make_game)
 
     p = sub.add_parser("solve", help="solve a saved game file (.npz or .json)")
     p.add_argument("game", help="game file written by ilqg_envs.save_game")
@@ -662,14 +933,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", help="output root")
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("train", help="train stable-baselines3 agents on a registered env")
+    p = sub.add_parser(
+        "train",
+        help="train stable-baselines3 agents on a registered env",
+        description="Train stable-baselines3 agents on a registered env, made with the options "
+        "the RL benchmark uses for it (ilqg/LinearGaussian-v0: constrained=False, the game its "
+        "reward describes) unless --env-kwarg says otherwise.",
+    )
     p.add_argument("--env", required=True, help="env id (see `ilqg envs`)")
     p.add_argument(
         "--env-kwarg",
-        type=_env_kwarg,
+        type=split_option,
         action="append",
         metavar="KEY=VALUE",
-        help="an option of the env (repeatable), e.g. constrained=false",
+        help=env_kwarg_help,
     )
     p.add_argument(
         "--algo", default="PPO", choices=["PPO", "SAC"], help="stable-baselines3 algorithm"
@@ -683,7 +960,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--timesteps", type=_int_at_least(1), default=20_000, help="environment steps per model"
     )
-    p.add_argument("--seed", type=seed, default=0, help="training seed")
+    p.add_argument("--seed", type=seed, default=0, help=f"training seed ({SEED_RANGE})")
     p.add_argument(
         "--out",
         default="runs/train",
@@ -693,15 +970,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser(
-        "evaluate", help="evaluate the Nash strategy, the inverse-LQG expert or saved SB3 models"
+        "evaluate",
+        help="evaluate the Nash strategy, the inverse-LQG expert or saved SB3 models",
+        description="Evaluate a policy on a registered env, made with the options the RL "
+        "benchmark uses for it (as `ilqg train`) unless --env-kwarg says otherwise.  Models "
+        "must fit the env, at most one per agent; agents without a model play the Nash strategy.",
     )
     p.add_argument("--env", required=True, help="env id (see `ilqg envs`)")
     p.add_argument(
         "--env-kwarg",
-        type=_env_kwarg,
+        type=split_option,
         action="append",
         metavar="KEY=VALUE",
-        help="an option of the env (repeatable), e.g. constrained=false",
+        help=env_kwarg_help,
     )
     p.add_argument("--policy", default="nash", help=POLICY_CHOICES)
     p.add_argument(
@@ -711,7 +992,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed",
         type=seed,
         default=0,
-        help="root of the episode seeds (episode e: child e of numpy's SeedSequence(seed))",
+        help="root of the episode seeds (episode e: child e of numpy's SeedSequence(seed); "
+        f"{SEED_RANGE})",
     )
     p.set_defaults(func=cmd_evaluate)
 
@@ -734,6 +1016,12 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _scenario_names() -> list[str]:
+    from ilqg_envs.scenarios import SCENARIOS
+
+    return list(SCENARIOS)
+
+
 def main(argv=None) -> int:
     from ilqg_envs.errors import IlqgError
     from ilqg_envs.extras import EXTRA_OF, missing_extra_message
@@ -746,6 +1034,9 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except KeyboardInterrupt:  # the commands' own cleanup has run; a traceback says nothing more
+        print(f"ilqg {args.command}: interrupted (Ctrl-C)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except IlqgError as exc:
         print(f"ilqg {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -298,17 +298,88 @@ def test_cli_solve_rejects_bad_files_cleanly(tmp_path, content, match):
 CLI_CASES = {
     "demo negative seed": (
         ["demo", "--seed", "-1", "--out", "{tmp}/o"],
-        "argument --seed: expected an integer >= 0, found -1",
+        "argument --seed: expected an integer from 0 to 2**31 - 1, found '-1'",
         "o",
     ),
     "train negative seed": (
         ["train", "--env", "ilqg/LinearGaussian-v0", "--seed", "-2", "--out", "{tmp}/o"],
-        "argument --seed: expected an integer >= 0, found -2",
+        "argument --seed: expected an integer from 0 to 2**31 - 1, found '-2'",
         "o",
     ),
     "evaluate negative seed": (
         ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--seed", "-3"],
-        "argument --seed: expected an integer >= 0, found -3",
+        "argument --seed: expected an integer from 0 to 2**31 - 1, found '-3'",
+        None,
+    ),
+    "train seed too large for numpy": (
+        ["train", "--env", "ilqg/LinearGaussian-v0", "--seed", "99999999999999999999999"],
+        "argument --seed: expected an integer from 0 to 2**31 - 1, found '99999999999999999999999'",
+        None,
+    ),
+    "evaluate seed too large": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--seed", str(2**31)],
+        f"argument --seed: expected an integer from 0 to 2**31 - 1, found '{2**31}'",
+        None,
+    ),
+    "demo seed too large": (
+        ["demo", "--seed", str(2**32), "--out", "{tmp}/o"],
+        "argument --seed: expected an integer from 0 to 2**31 - 1",
+        "o",
+    ),
+    "make-game seed too large": (
+        ["make-game", "paper_linear", "--seed", str(2**31), "--out", "{tmp}/g2.npz"],
+        "argument --seed: expected an integer from 0 to 2**31 - 1",
+        "g2.npz",
+    ),
+    "make-game unknown scenario": (
+        ["make-game", "nope", "--out", "{tmp}/g2.npz"],
+        "argument SCENARIO: invalid choice: 'nope'",
+        "g2.npz",
+    ),
+    "make-game unknown option": (
+        ["make-game", "paper_linear", "--option", "colour=red", "--out", "{tmp}/g2.npz"],
+        "--option: the scenario 'paper_linear' has no option ['colour']; its options: seed, "
+        "constrained, horizon, noise",
+        "g2.npz",
+    ),
+    "make-game bool option misspelt": (
+        ["make-game", "random", "--option", "constrained=maybe", "--out", "{tmp}/g2.npz"],
+        "--option constrained: expected true/false, yes/no, on/off or 1/0 (any case), "
+        "found 'maybe'",
+        "g2.npz",
+    ),
+    "make-game seed of a scenario without one": (
+        ["make-game", "lane_change", "--seed", "3", "--out", "{tmp}/g2.npz"],
+        "--seed: the scenario 'lane_change' draws nothing at random (it has no seed)",
+        "g2.npz",
+    ),
+    "make-game out is a folder": (
+        ["make-game", "paper_linear", "--out", "{tmp}/folder"],
+        "--out: expected a file name ending in .npz or .json, found a folder",
+        None,
+    ),
+    "train bool option misspelt": (
+        [
+            "train",
+            "--env",
+            "ilqg/LinearGaussian-v0",
+            "--env-kwarg",
+            "constrained=maybe",
+            "--out",
+            "{tmp}/o",
+        ],
+        "--env-kwarg constrained: expected true/false, yes/no, on/off or 1/0 (any case), "
+        "found 'maybe'",
+        "o",
+    ),
+    "evaluate nan noise names the option": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "noise=nan"],
+        "--env-kwarg: ilqg/LinearGaussian-v0: noise: expected a finite number >= 0, found nan",
+        None,
+    ),
+    "evaluate text noise names the option": (
+        ["evaluate", "--env", "ilqg/LinearGaussian-v0", "--env-kwarg", "noise=loud"],
+        "noise: expected a finite number >= 0, found 'loud'",
         None,
     ),
     "demo out is a file": (

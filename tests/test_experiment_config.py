@@ -91,3 +91,21 @@ def test_bench_clients_writes_a_bench_results_file_the_tables_render(tmp_path):
     assert f"| {env_id} TorchRL |" in tables.RENDER["bench_clients"](data)
     with pytest.raises(ConfigError, match="env: expected one of"):
         bench_clients.main(["--env", "ilqg/NoSuchEnv-v0"])
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_every_experiment_checks_its_outputs_when_parsing(name, tmp_path):
+    Config = importlib.import_module(f"baselines.experiments.{name}").Config
+    (tmp_path / "afile").write_text("a file")
+    if issubclass(Config, ExperimentConfig):
+        argv, match = ["--out", str(tmp_path / "afile" / "out")], "--out: cannot create"
+    else:
+        argv, match = ["--json", str(tmp_path / "folder.json")], "--json: expected a file name"
+        (tmp_path / "folder.json").mkdir()
+    with pytest.raises(ConfigError, match=match):
+        Config.from_argv(["--quick"] + argv)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"] + (
+        [] if issubclass(Config, ExperimentConfig) else ["folder.json"]
+    )
+    if issubclass(Config, ExperimentConfig):  # from Python the run writes later: not checked yet
+        Config.from_kwargs(out=str(tmp_path / "afile" / "out"))
