@@ -139,26 +139,22 @@ def test_every_experiment_module_imports_from_the_wheel(installed):
 
 
 def test_ilqg_subcommands_run_outside_a_checkout(installed):
-    ilqg, work, env, py = installed["ilqg"], installed["work"], installed["env"], installed["py"]
+    ilqg, work, env = installed["ilqg"], installed["work"], installed["env"]
     assert "ilqg/LinearGaussian-v0" in _run([ilqg, "envs"], work, env)
     assert "regret vs Nash" in _run([ilqg, "demo", "--quick", "--out", "demo"], work, env)
     assert (work / "demo" / "demo_equilibrium_mean_states.png").stat().st_size > 1000
-    _run(
-        [
-            py,
-            "-c",
-            "import ilqg_envs as il; from ilqg_envs.scenarios import paper_linear_game; "
-            "il.save_game('game.npz', paper_linear_game(seed=1))",
-        ],
-        work,
-        env,
+    assert "next: ilqg solve game.npz" in _run(
+        [ilqg, "make-game", "paper_linear", "--seed", "1", "--out", "game.npz"], work, env
     )
     assert "generalized Nash equilibrium" in _run(
         [ilqg, "solve", "game.npz", "--out", "s.npz"], work, env
     )
     assert "success" in _run([ilqg, "identify", "game.npz", "--strategy", "s.npz"], work, env)
-    out = _run([ilqg, "evaluate", "--env", "ilqg/LinearGaussian-v0", "--episodes", "6"], work, env)
+    evaluate = [ilqg, "evaluate", "--env", "ilqg/LinearGaussian-v0", "--episodes", "6"]
+    out = _run(evaluate + ["--env-kwarg", "constrained=yes"], work, env)
     assert "reference: the generalized Nash equilibrium" in out
+    out = _run(evaluate, work, env)  # the RL benchmark's options: the unconstrained game
+    assert "reference: the feedback Nash equilibrium" in out
     _run(
         [
             ilqg,
