@@ -38,7 +38,6 @@ import time
 from pathlib import Path
 
 from baselines.cli_options import BOOL_WORDS, env_bool_options, read_options, split_option
-from baselines.config import check_out_file, check_out_folder
 
 REPRODUCTIONS = {
     "constrained": (
@@ -138,6 +137,20 @@ def _cost_table(game, strategy) -> str:
 
 # ------------------------------------------------------------------------------------------------
 # checks made before any work starts
+
+
+def check_out_folder(path, option: str = "--out") -> Path:
+    """:func:`baselines.config.check_out_folder`, imported when used (``ilqg --help`` stays fast)."""
+    from baselines.config import check_out_folder as check
+
+    return check(path, option)
+
+
+def check_out_file(path, option: str = "--out") -> Path:
+    """:func:`baselines.config.check_out_file` for a game or strategy file (.npz or .json)."""
+    from baselines.config import check_out_file as check
+
+    return check(path, option)
 
 
 def _usage(message: str):

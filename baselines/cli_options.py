@@ -22,8 +22,6 @@ import inspect
 import json
 import typing
 
-from ilqg_envs.errors import ConfigError
-
 __all__ = [
     "BOOL_SPELLINGS",
     "BOOL_WORDS",
@@ -59,6 +57,8 @@ def split_option(text: str) -> tuple[str, str]:
 
 def read_value(option: str, raw: str, is_bool: bool):
     """The value of one option: a bool spelling for a bool option, else JSON, a float or the text."""
+    from ilqg_envs.errors import ConfigError  # here: importing the library is slow for `--help`
+
     low = raw.strip().lower()
     if is_bool:
         if low not in BOOL_SPELLINGS:
