@@ -225,14 +225,12 @@ def _make_env(env_id: str, env_kwargs):
 
 def _env_options(env_id: str) -> list[str]:
     """The keyword options of an env's entry point (for messages)."""
-    import importlib
     import inspect
 
     from ilqg_envs.envs.registry import ENV_SPECS
 
-    module, attr = ENV_SPECS[env_id][0].split(":")
     try:
-        params = inspect.signature(getattr(importlib.import_module(module), attr)).parameters
+        params = inspect.signature(ENV_SPECS[env_id].load()).parameters
     except (TypeError, ValueError):
         return []
     return [p for p, v in params.items() if v.kind in (v.POSITIONAL_OR_KEYWORD, v.KEYWORD_ONLY)]

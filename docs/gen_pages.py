@@ -14,7 +14,6 @@ Environment variable ``ILQG_DOCS_NO_GIFS=1`` skips the GIFs (fast local previews
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import io
 import os
@@ -26,17 +25,13 @@ import numpy as np
 import ilqg_envs
 from ilqg_envs.envs.registry import ENV_SPECS, make
 
+ENV_MODULES = {spec.module for spec in ENV_SPECS.values()}
 GIF_FRAMES_MAX = 60
 GIF_WIDTH = 320
 
 
 def page_name(env_id: str) -> str:
-    return env_id.split("/")[-1].replace("-", "_").lower()
-
-
-def _entry(entry: str):
-    module, attr = entry.split(":")
-    return getattr(importlib.import_module(module), attr)
+    return ENV_SPECS[env_id].name
 
 
 def _defaults(fn) -> list[tuple[str, str]]:
@@ -102,8 +97,8 @@ def _gif(frames) -> bytes:
 
 
 def env_page(env_id: str) -> str:
-    entry, kwargs, description = ENV_SPECS[env_id]
-    fn = _entry(entry)
+    spec = ENV_SPECS[env_id]
+    fn, kwargs, description = spec.load(), dict(spec.kwargs), spec.description
     env = make(env_id)
     obs, infos0 = env.reset(seed=0)
     agents = list(env.possible_agents)
@@ -136,7 +131,9 @@ def env_page(env_id: str) -> str:
         "| | |",
         "| --- | --- |",
         f"| id | `{env_id}` |",
-        f"| entry point | `{entry.replace(':', '.')}` |",
+        f"| entry point | `{spec.entry_point.replace(':', '.')}` |",
+        f"| PettingZoo name and module | `{spec.name}`, `{spec.module}` "
+        "(`env()`, `parallel_env()`, `raw_env`) |",
         f"| agents | {', '.join(f'`{a}`' for a in agents)} |",
     ]
     if game is not None:
@@ -184,13 +181,16 @@ def public_modules() -> list[str]:
     for m in pkgutil.walk_packages(ilqg_envs.__path__, "ilqg_envs."):
         if any(part.startswith("_") for part in m.name.split(".")[1:]):
             continue
+        if m.name in ENV_MODULES:  # three-line modules of PettingZoo's layout: on the env pages
+            continue
         mods.append(m.name)
     return sorted(mods)
 
 
 def main() -> None:
     rows = []
-    for env_id, (_, _, description) in ENV_SPECS.items():
+    for env_id, spec in ENV_SPECS.items():
+        description = spec.description
         name = page_name(env_id)
         with mkdocs_gen_files.open(f"envs/{name}.md", "w") as fh:
             fh.write(env_page(env_id))

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from ilqg_envs.envs.registry import ENV_SPECS
+
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -92,8 +94,6 @@ def browser():
 
 
 def _env_ids():
-    from ilqg_envs.envs.registry import ENV_SPECS
-
     return list(ENV_SPECS)
 
 
@@ -102,7 +102,7 @@ def test_every_env_page_shows_its_gif(site, server, browser):
 
     page = browser.new_page()
     for env_id in _env_ids():
-        name = env_id.split("/")[-1].replace("-", "_").lower()
+        name = ENV_SPECS[env_id].name
         page.goto(f"{server}/envs/{name}.html")
         assert env_id in page.title() or env_id in page.inner_text("h1"), env_id
         img = page.locator(f'img[src$="{name}.gif"]')

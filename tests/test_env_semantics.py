@@ -210,6 +210,6 @@ def test_make_falls_back_to_the_entry_points_without_a_pettingzoo_registry(monke
     monkeypatch.setattr(registry, "HAS_PETTINGZOO_REGISTRY", False)
     env = registry.make("ilqg/LinearGaussian-v0", max_cycles=4, game_seed=2)
     assert type(env).__name__ == "LQGameParallelEnv" and env.episode_length == 4
-    ref = registry._load_entry_point(ENV_SPECS["ilqg/LinearGaussian-v0"][0])(game_seed=2)
+    ref = ENV_SPECS["ilqg/LinearGaussian-v0"].load()(game_seed=2)
     np.testing.assert_array_equal(env.game.costs.Q[0], ref.game.costs.Q[0])
     registry.register_all()  # a no-op

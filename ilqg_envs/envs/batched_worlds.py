@@ -1,8 +1,9 @@
 """Batched versions of the suite's envs: ``make_batched(env_id, num_envs, seed=0)``.
 
 * The linear games (``ilqg/LinearGaussian-v0``, ``ilqg/RandomLQGame-v0``,
-  ``ilqg/IntersectionLinear-v0``): :class:`~ilqg_envs.envs.batched.BatchedLQGameEnv` on the
-  env's game.
+  ``ilqg/IntersectionLinear-v0``, ``ilqg/IntersectionConstrained-v0``):
+  :class:`~ilqg_envs.envs.batched.BatchedLQGameEnv` on the env's game (shared constraints
+  included: their values are in ``info`` as in the single env).
 * The nonlinear worlds (``ilqg/IntersectionNonlinear-v0``, ``ilqg/LaneChange-v0``,
   ``ilqg/UnicycleRobots-v0``): :class:`BatchedWorldEnv`, the same API on B copies of the world
   stepped together: the cars with a vectorised RK4 step (:func:`unicycle_rk4_batched`), the robots
@@ -25,18 +26,13 @@ import numpy as np
 
 from ..errors import ConfigError
 from .batched import BatchedLQGameEnv
+from .registry import ENV_SPECS, env_spec, make
 
 __all__ = ["BatchedWorldEnv", "make_batched", "unicycle_rk4_batched", "BATCHED_KINDS"]
 
-#: How each env id is batched ("linear", "cars", "robots"); absent ids are not batchable.
-BATCHED_KINDS = {
-    "ilqg/LinearGaussian-v0": "linear",
-    "ilqg/RandomLQGame-v0": "linear",
-    "ilqg/IntersectionLinear-v0": "linear",
-    "ilqg/IntersectionNonlinear-v0": "cars",
-    "ilqg/LaneChange-v0": "cars",
-    "ilqg/UnicycleRobots-v0": "robots",
-}
+#: How each env id is batched ("linear", "cars", "robots": ``EnvSpec.batched``); absent ids are
+#: not batchable.
+BATCHED_KINDS = {i: s.batched for i, s in ENV_SPECS.items() if s.batched is not None}
 _BATCHED_KEYS = ("action_low", "action_high", "clip_actions", "observation")
 
 
@@ -138,10 +134,7 @@ def make_batched(env_id: str, num_envs: int, seed=0, **kwargs):
     Raises:
         ConfigError: unknown id, the highway env, or bad options.
     """
-    from .registry import ENV_SPECS, make
-
-    if env_id not in ENV_SPECS:
-        raise ConfigError(f"env_id: expected one of {sorted(ENV_SPECS)}, found {env_id!r}")
+    env_spec(env_id)  # a registered id
     if env_id not in BATCHED_KINDS:
         raise ConfigError(
             f"env_id: {env_id!r} has no batched version (highway-env steps one simulator per env); "

@@ -28,6 +28,7 @@ from ..scenarios.intersection import (
 )
 from .batched_worlds import unicycle_rk4_batched
 from .lq_env import LQGameParallelEnv
+from .registry import metadata_name
 from .rendering import Canvas, Viewport, color, lighten
 
 __all__ = [
@@ -269,7 +270,11 @@ def make_intersection_linear_env(
     env = LQGameParallelEnv(
         sc.game,
         renderer=IntersectionRenderer(sc, "deviation", render_size),
-        name="intersection_linear_v0",
+        name=metadata_name(
+            "ilqg/IntersectionConstrained-v0"
+            if sc.game.is_constrained
+            else "ilqg/IntersectionLinear-v0"
+        ),
         **env_kw,
     )
     env.scenario = sc
@@ -488,7 +493,7 @@ class IntersectionNonlinearEnv(IntersectionWorldEnv):
             scenario,
             reward=reward,
             render_size=render_size,
-            name="intersection_nonlinear_v0",
+            name=metadata_name("ilqg/IntersectionNonlinear-v0"),
             **kwargs,
         )
         dt = self._cfg.dt

@@ -18,6 +18,7 @@ from ..scenarios.lane_change import (
 )
 from .intersection_env import ACCELERATION_LIMIT, HEADING_RATE_LIMIT, IntersectionRenderer
 from .lq_env import LQGameParallelEnv
+from .registry import metadata_name
 from .rendering import Canvas
 
 __all__ = ["LaneChangeEnv", "LaneChangeRenderer", "nash_episode_frames", "save_picture"]
@@ -147,7 +148,7 @@ class LaneChangeEnv(LQGameParallelEnv):
         super().__init__(
             scenario.game,
             renderer=LaneChangeRenderer(scenario, "absolute", render_size),
-            name="lane_change_v0",
+            name=metadata_name("ilqg/LaneChange-v0"),
             **kwargs,
         )
 

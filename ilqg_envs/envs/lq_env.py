@@ -18,6 +18,7 @@ from ..core.evaluate import propagate
 from ..core.game import LQGame
 from ..core.linalg import psd_sqrt
 from ..errors import ConfigError, GameDimensionError, IlqgError, InvalidActionError
+from .registry import metadata_name
 from .rendering import time_series_frame
 
 __all__ = [
@@ -818,7 +819,7 @@ def make_paper_linear_env(
     from ..scenarios.linear_gaussian import paper_linear_game
 
     game = paper_linear_game(seed=game_seed, constrained=constrained, horizon=horizon, noise=noise)
-    env_kwargs.setdefault("name", "linear_gaussian_v0")
+    env_kwargs.setdefault("name", metadata_name("ilqg/LinearGaussian-v0"))
     return LQGameParallelEnv(game, **env_kwargs)
 
 
@@ -848,5 +849,5 @@ def make_random_game_env(
         constrained=constrained,
         n_constraints=n_constraints,
     )
-    env_kwargs.setdefault("name", "random_lq_game_v0")
+    env_kwargs.setdefault("name", metadata_name("ilqg/RandomLQGame-v0"))
     return LQGameParallelEnv(game, **env_kwargs)

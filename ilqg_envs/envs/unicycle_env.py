@@ -7,6 +7,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..scenarios.unicycle import WHEEL_COMMAND_LIMIT, UnicycleScenario, unicycle_scenario
 from .lq_env import LQGameParallelEnv
+from .registry import metadata_name
 from .rendering import Canvas, Viewport, color, lighten
 
 __all__ = ["UnicycleRobotsEnv", "FLOOR_COLORS"]
@@ -81,12 +82,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {
-        "render_modes": ["rgb_array", "human"],
-        "name": "unicycle_robots_v0",
-        "is_parallelizable": True,
-        "render_fps": 5,
-    }
+    metadata = dict(LQGameParallelEnv.metadata, name=metadata_name("ilqg/UnicycleRobots-v0"))
     is_linear_game = False  # the nonlinear robots; ``scenario`` maps to the game's coordinates
 
     def __init__(
@@ -133,7 +129,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
             observation=observation,
             render_mode=render_mode,
             renderer=_robots_frame,
-            name="unicycle_robots_v0",
+            name=metadata_name("ilqg/UnicycleRobots-v0"),
             seed=seed,
             max_cycles=max_cycles,
             dtype=dtype,
