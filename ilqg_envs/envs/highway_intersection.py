@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..scenarios.intersection import IntersectionScenario
 from .intersection_env import IntersectionWorldEnv
-from .rendering import color
+from .registry import metadata_name
 
 __all__ = ["HighwayIntersectionEnv", "to_highway", "from_highway", "bicycle_steering"]
 
@@ -52,129 +52,6 @@ def bicycle_steering(heading_rate, speed, length: float) -> np.ndarray:
     sin_beta = np.clip(rate * length / (2.0 * np.where(moving, v, 1.0)), -1.0, 1.0)
     beta = np.arcsin(sin_beta)
     return np.where(moving, np.arctan(2.0 * np.tan(beta)), 0.0)
-
-
-def _core_class():
-    """Build (once) the highway-env IntersectionEnv subclass holding only our cars."""
-    global _CORE
-    if _CORE is not None:
-        return _CORE
-    from gymnasium import spaces
-    from highway_env.envs.common.abstract import AbstractEnv
-    from highway_env.envs.common.action import action_factory
-    from highway_env.envs.common.graphics import EnvViewer
-    from highway_env.envs.common.observation import ObservationType
-    from highway_env.envs.intersection_env import IntersectionEnv
-    from highway_env.road.road import Road
-
-    class _NoObservation(ObservationType):
-        """We read the vehicles' states ourselves: skip highway-env's (pandas-based) observations."""
-
-        def space(self):
-            return spaces.Box(0.0, 0.0, (0,), np.float32)
-
-        def observe(self):
-            return np.zeros(0, dtype=np.float32)
-
-    class ScenarioIntersectionEnv(IntersectionEnv):
-        """highway-env's intersection with exactly the given cars as controlled vehicles and no traffic."""
-
-        car_states: np.ndarray = np.zeros(
-            (0, 4)
-        )  # (N, 4) highway-env (X, Y, psi, speed), set before reset
-        car_class = None
-
-        @classmethod
-        def default_config(cls) -> dict:
-            cfg = super().default_config()
-            cfg.update(
-                {
-                    "action": {
-                        "type": "MultiAgentAction",
-                        "action_config": {
-                            "type": "ContinuousAction",
-                            "longitudinal": True,
-                            "lateral": True,
-                            "acceleration_range": ACCELERATION_RANGE,
-                            "steering_range": STEERING_RANGE,
-                            "dynamical": False,
-                            "clip": True,
-                        },
-                    },
-                    "observation": {"type": "none"},
-                    "controlled_vehicles": 3,
-                    "initial_vehicle_count": 0,
-                    "spawn_probability": 0.0,
-                    "simulation_frequency": 15,
-                    "policy_frequency": 5,
-                    "duration": 10.0,
-                    "screen_width": 600,
-                    "screen_height": 600,
-                    "centering_position": [0.5, 0.5],
-                    "scaling": 30.0,
-                    "show_trajectories": True,
-                    "offroad_terminal": False,
-                }
-            )
-            return cfg
-
-        def define_spaces(self) -> None:
-            self.observation_type = _NoObservation(self)
-            self.action_type = action_factory(self, self.config["action"])
-            self.observation_space = self.observation_type.space()
-            self.action_space = self.action_type.space()
-
-        def _make_road(self) -> None:
-            super()._make_road()
-            # a plain Road: the RegulatedRoad's priority rules only act on IDM-like vehicles and
-            # deep-copy every vehicle (with the road) twice a second
-            self.road = Road(
-                network=self.road.network,
-                np_random=self.np_random,
-                record_history=self.config["show_trajectories"],
-            )
-
-        def _make_vehicles(self, n_vehicles: int = 0) -> None:
-            self.controlled_vehicles = []
-            for k, (X, Y, psi, speed) in enumerate(self.car_states):
-                v = self.car_class(
-                    self.road, np.array([X, Y]), heading=float(psi), speed=float(speed)
-                )
-                v.color = color(
-                    k
-                )  # the suite's colour of car k (highway-env draws all egos yellow)
-                self.road.vehicles.append(v)
-                self.controlled_vehicles.append(v)
-
-        def step(self, action):
-            return AbstractEnv.step(self, action)  # no spawning or clearing of other traffic
-
-        def _reward(self, action) -> float:
-            return 0.0
-
-        def _rewards(self, action) -> dict:
-            return {}
-
-        def _is_terminated(self) -> bool:
-            return False
-
-        def _is_truncated(self) -> bool:
-            return False
-
-        def _info(self, obs, action=None) -> dict:
-            return {}
-
-        def render(self):
-            if self.viewer is None:
-                self.viewer = EnvViewer(self)
-                self.viewer.window_position = lambda: np.zeros(2)  # a fixed view on the junction
-            return super().render()
-
-    _CORE = ScenarioIntersectionEnv
-    return _CORE
-
-
-_CORE = None
 
 
 def _highway_frame(env: HighwayIntersectionEnv) -> np.ndarray:
@@ -267,7 +144,7 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
         super().__init__(
             scenario,
             reward=reward,
-            name="intersection_highway_v0",
+            name=metadata_name("ilqg/IntersectionHighway-v0"),
             renderer=_highway_frame,
             **kwargs,
         )
@@ -283,9 +160,8 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
             )
         self.scale = float(scale)
         self.process_noise = bool(process_noise)
-        core_cls = _core_class()
-        from highway_env.vehicle.kinematics import Vehicle
-
+        # imports highway-env: only now, when the env is made
+        from .highway_core import ScenarioIntersectionEnv
         from .intersection_env import IntersectionRenderer
 
         length, width = (
@@ -293,14 +169,6 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
             self.scale * IntersectionRenderer.CAR_WIDTH,
         )
         self.car_length = length
-        core_cls_local = type(
-            "ScenarioIntersection",
-            (core_cls,),
-            {
-                "car_class": type("ScenarioCar", (Vehicle,), {"LENGTH": length, "WIDTH": width}),
-                "car_states": to_highway(np.asarray(self._cfg.starts), self.scale),
-            },
-        )
         extent = (
             7.5 * self.scale
         )  # the drawn square, +-7.5 of our metres (the junction and its entries)
@@ -312,12 +180,14 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
             "screen_width": int(render_size),
             "screen_height": int(render_size),
             "scaling": render_size / (2.0 * extent),
+            "car_states": to_highway(np.asarray(self._cfg.starts), self.scale),
+            "car_size": (length, width),
         }
         if abs(round(1.0 / dt) * dt - 1.0) > 1e-9:
             raise ConfigError(
                 f"dt: highway-env needs 1/dt to be an integer (policy frequency), found dt = {dt}"
             )
-        self.core = core_cls_local(config=config, render_mode="rgb_array")
+        self.core = ScenarioIntersectionEnv(config=config, render_mode="rgb_array")
         self._applied = None
 
     # --- the world ------------------------------------------------------------------------------
@@ -339,7 +209,7 @@ class HighwayIntersectionEnv(IntersectionWorldEnv):
 
     def _initial_state(self, z0: np.ndarray) -> np.ndarray:
         x0 = super()._initial_state(z0)
-        self.core.car_states = to_highway(x0.reshape(self._N_cars, 4), self.scale)
+        self.core.config["car_states"] = to_highway(x0.reshape(self._N_cars, 4), self.scale)
         self.core.reset(seed=int(self.np_random.integers(2**31 - 1)))
         return self._read_state()
 
