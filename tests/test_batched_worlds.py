@@ -83,3 +83,61 @@ def test_the_batched_car_step_equals_the_general_rk4_of_the_scenario():
         rtol=1e-12,
         atol=1e-12,
     )
+
+
+@pytest.mark.parametrize("env_id", ["ilqg/IntersectionConstrained-v0", "ilqg/LinearGaussian-v0"])
+def test_constraint_values_of_each_copy_are_the_single_envs(env_id):
+    B, seed = 3, 2
+    benv = make_batched(env_id, B, seed=seed)
+    assert benv.game.is_constrained
+    singles = []
+    for b in range(B):
+        e = ig.make(env_id, dtype=np.float64)
+        e.np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed).spawn(B)[b]))
+        e.reset()
+        singles.append(e)
+    benv.reset()
+    rng = np.random.default_rng(3)
+    due_rows = 0
+    for _step in range(benv.T):
+        acts = [0.3 * rng.standard_normal((B, m)) for m in benv.game.input_dims]
+        *_, info = benv.step(acts)
+        due_rows += int(info["constraint_due"].sum())
+        for b, e in enumerate(singles):
+            *_, si = e.step({a: acts[i][b] for i, a in enumerate(e.possible_agents)})
+            s0 = si["agent_0"]
+            np.testing.assert_array_equal(info["constraint_due"], s0["constraint_due"])
+            np.testing.assert_array_equal(info["constraint_complete"], s0["constraint_complete"])
+            np.testing.assert_allclose(
+                info["constraint_values"][b], s0["constraint_values"], rtol=1e-10, atol=1e-10
+            )
+    assert due_rows == benv.game.constraints.n_constraints  # every row fell due once
+
+
+@pytest.mark.parametrize("env_id", ["ilqg/IntersectionNonlinear-v0", "ilqg/RandomLQGame-v0"])
+def test_reward_scale_scales_rewards_not_costs(env_id):
+    s = 1e-3
+    plain, scaled = ig.make(env_id), ig.make(env_id, reward_scale=s)
+    bplain, bscaled = (
+        make_batched(env_id, 2, seed=1),
+        make_batched(env_id, 2, seed=1, reward_scale=s),
+    )
+    plain.reset(seed=4), scaled.reset(seed=4), bplain.reset(), bscaled.reset()
+    rng = np.random.default_rng(0)
+    for _step in range(plain.T):
+        acts = {a: plain.action_space(a).sample() for a in plain.agents}
+        _, r, *_, i = plain.step(acts)
+        _, rs, *_, i_s = scaled.step(acts)
+        for a in plain.possible_agents:
+            assert rs[a] == pytest.approx(s * r[a], rel=1e-12)
+            assert i_s[a]["cost"] == i[a]["cost"] == -r[a]  # the cost stays the cost
+        bacts = [0.1 * rng.standard_normal((2, m)) for m in bplain.game.input_dims]
+        _, br, *_, bi = bplain.step(bacts)
+        _, brs, *_, bis = bscaled.step(bacts)
+        np.testing.assert_allclose(brs, s * br, rtol=1e-12)
+        np.testing.assert_array_equal(bis["state_cost"], bi["state_cost"])
+    for bad in (0, -1.0, float("nan"), "1", True):
+        with pytest.raises(ConfigError, match="reward_scale"):
+            ig.make(env_id, reward_scale=bad)
+        with pytest.raises(ConfigError, match="reward_scale"):
+            make_batched(env_id, 2, reward_scale=bad)

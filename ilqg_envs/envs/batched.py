@@ -13,6 +13,7 @@ from .lq_env import (
     DEFAULT_BOUNDS,
     OBSERVATION_LAYOUTS,
     check_agent_keys,
+    check_reward_scale,
     constraint_schedule,
     equilibrium_action_bounds,
     is_default_bounds,
@@ -49,6 +50,7 @@ class BatchedLQGameEnv:
             contain the equilibrium's inputs with an 8-sigma margin; ``None, None``: unbounded).
         observation: one of ``OBSERVATION_LAYOUTS``; every agent observes the same vector.
         dtype: observation dtype (float32 or float64; default float64, the state's own precision).
+        reward_scale: s > 0 multiplying every reward (default 1.0), as in :class:`LQGameParallelEnv`.
 
     Interface:
         ``reset(seed=None) -> (obs (B, d), info)``.
@@ -86,6 +88,7 @@ class BatchedLQGameEnv:
         clip_actions: bool = True,
         observation: str = "full_state_time",
         dtype=np.float64,
+        reward_scale: float = 1.0,
     ):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
@@ -101,6 +104,7 @@ class BatchedLQGameEnv:
             )
         if np.dtype(dtype) not in (np.dtype(np.float32), np.dtype(np.float64)):
             raise ConfigError(f"dtype: expected float32 or float64, found {np.dtype(dtype)}")
+        self.reward_scale = check_reward_scale(reward_scale)
         self.game = game
         self.num_envs = B = int(num_envs)
         self.T = game.T
@@ -330,6 +334,8 @@ class BatchedLQGameEnv:
         lc = dX1 @ self._Lt[t]
         ic = (dU * (dU @ self._Rbd[t])) @ self._Sel
         rewards = -(sc + lc + ic)
+        if self.reward_scale != 1.0:
+            rewards *= self.reward_scale
         self._ret += rewards
         self._X = X1
         self._t = t + 1

@@ -33,7 +33,7 @@ __all__ = ["BatchedWorldEnv", "make_batched", "unicycle_rk4_batched", "BATCHED_K
 #: How each env id is batched ("linear", "cars", "robots": ``EnvSpec.batched``); absent ids are
 #: not batchable.
 BATCHED_KINDS = {i: s.batched for i, s in ENV_SPECS.items() if s.batched is not None}
-_BATCHED_KEYS = ("action_low", "action_high", "clip_actions", "observation")
+_BATCHED_KEYS = ("action_low", "action_high", "clip_actions", "observation", "reward_scale")
 
 
 def unicycle_rk4_batched(X: np.ndarray, U: np.ndarray, dt: float, n_cars: int) -> np.ndarray:

@@ -140,6 +140,14 @@ def constraint_schedule(game: LQGame):
     )
 
 
+def check_reward_scale(value) -> float:
+    """``reward_scale`` as a float; :class:`~ilqg_envs.errors.ConfigError` unless finite and > 0."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not ok or not (np.isfinite(value) and value > 0):
+        raise ConfigError(f"reward_scale: expected a finite number > 0, found {value!r}")
+    return float(value)
+
+
 def is_default_bounds(value) -> bool:
     return isinstance(value, str) and value == DEFAULT_BOUNDS
 
@@ -234,6 +242,9 @@ class LQGameParallelEnv(ParallelEnv):
     ``-(x_{t+1}' Q^i_{t+1} x_{t+1} + l^i_{t+1}' x_{t+1} + u_t^i' R^i_t u_t^i)`` (array index t of
     ``game.costs.Q[i]``/``l[i]``, which weight x_{t+1}).  The episode return is minus the realised
     cost of eq. (2); its expectation under a strategy is minus ``expected_costs(game, strategy)``.
+    ``reward_scale=s`` (opt-in, default 1.0) multiplies every reward by s > 0 (``info["cost"]`` and
+    its parts stay unscaled): the costs of the car worlds reach 1e5-1e6 per random episode, far
+    beyond the value-clipping defaults of common PPO implementations (docs/clients.md).
 
     ## Episode end
 
@@ -333,6 +344,7 @@ class LQGameParallelEnv(ParallelEnv):
         seed: int | None = None,
         max_cycles: int | None = None,
         dtype=np.float32,
+        reward_scale: float = 1.0,
     ):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
@@ -358,6 +370,7 @@ class LQGameParallelEnv(ParallelEnv):
         ):
             raise ConfigError(f"max_cycles: expected an integer >= 1 or None, found {max_cycles!r}")
 
+        self.reward_scale = check_reward_scale(reward_scale)
         self.game = game
         self.T = T
         self.episode_length = T if max_cycles is None else min(T, int(max_cycles))
@@ -704,7 +717,12 @@ class LQGameParallelEnv(ParallelEnv):
         obs = self._observe(t1, x1)
         observations = {a: obs.copy() for a in agents}
         cl = cost.tolist()
-        rewards = {a: -c for a, c in zip(agents, cl)}
+        s = self.reward_scale
+        rewards = (
+            {a: -c for a, c in zip(agents, cl)}
+            if s == 1.0
+            else {a: -s * c for a, c in zip(agents, cl)}
+        )
         done = t1 >= self.episode_length
         terminations = dict.fromkeys(agents, t1 >= self.T)  # the game's own end
         truncations = dict.fromkeys(agents, done and t1 < self.T)  # an external limit (max_cycles)

@@ -98,6 +98,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
         seed: int | None = None,
         max_cycles: int | None = None,
         dtype=np.float32,
+        reward_scale: float = 1.0,
         frame_size: tuple[int, int] = (320, 320),
         **scenario_kwargs,
     ):
@@ -133,6 +134,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
             seed=seed,
             max_cycles=max_cycles,
             dtype=dtype,
+            reward_scale=reward_scale,
         )
         sc = self.scenario
         self._xbar = np.ascontiguousarray(sc.reference_states)
