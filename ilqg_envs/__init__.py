@@ -40,6 +40,7 @@ _LAZY = {
     "SingleAgentEnv": "ilqg_envs.wrappers",
     "MultiAgentVecEnv": "ilqg_envs.wrappers",
     "make_batched": "ilqg_envs.envs.batched_worlds",
+    "make_torchrl": "ilqg_envs.wrappers.torchrl_env",  # imports torch, tensordict and torchrl
 }
 
 
@@ -98,4 +99,4 @@ __all__ = [
     "errors",
     "__version__",
 ]
-__all__ += ["make_batched"]
+__all__ += ["make_batched", "make_torchrl"]

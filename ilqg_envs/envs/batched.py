@@ -17,6 +17,7 @@ from .lq_env import (
     constraint_schedule,
     equilibrium_action_bounds,
     is_default_bounds,
+    observation_bounds,
     parse_bounds,
     spawn_generator,
 )
@@ -196,6 +197,16 @@ class BatchedLQGameEnv:
         return self._n + (
             1 if lay == "full_state_time" else 0 if lay == "full_state" else self.T + 1
         )
+
+    @property
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low (d,), high (d,)) float64 of every copy's observation (the single env's space)."""
+        return observation_bounds(self.observation_layout, self._n, self.T)
+
+    @property
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low (M,), high (M,)) float64 of the joint input, agents in order (+-inf: unbounded)."""
+        return self._low.copy(), self._high.copy()
 
     def _observe(self) -> np.ndarray:
         B, n, t, lay = self.num_envs, self._n, self._t, self.observation_layout

@@ -87,6 +87,16 @@ def equilibrium_action_bounds(
     return [-h for h in high], high
 
 
+def observation_bounds(layout: str, n: int, T: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float64 of an observation layout over n states and horizon T: the state
+    components are unbounded (Gaussian noise bounds no state), the time components are not."""
+    if layout == "full_state":
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    if layout == "full_state_time":
+        return np.r_[np.full(n, -np.inf), 0.0], np.r_[np.full(n, np.inf), float(T)]
+    return np.r_[np.full(n, -np.inf), np.zeros(T + 1)], np.r_[np.full(n, np.inf), np.ones(T + 1)]
+
+
 def parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndarray]:
     """None | scalar | sequence of N (scalars or (m_i,) arrays) | {agent: ...} -> N float64 arrays."""
     if value is None:
@@ -422,16 +432,7 @@ class LQGameParallelEnv(ParallelEnv):
 
     # --- construction helpers -------------------------------------------------------------------
     def _make_observation_space(self) -> spaces.Box:
-        n, T = self._n, self.T
-        if self.observation_layout == "full_state":
-            low, high = np.full(n, -np.inf), np.full(n, np.inf)
-        elif self.observation_layout == "full_state_time":
-            low, high = np.r_[np.full(n, -np.inf), 0.0], np.r_[np.full(n, np.inf), float(T)]
-        else:
-            low, high = (
-                np.r_[np.full(n, -np.inf), np.zeros(T + 1)],
-                np.r_[np.full(n, np.inf), np.ones(T + 1)],
-            )
+        low, high = observation_bounds(self.observation_layout, self._n, self.T)
         return spaces.Box(low.astype(self.dtype), high.astype(self.dtype), dtype=self.dtype)
 
     def default_action_bounds(self):
