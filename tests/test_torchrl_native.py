@@ -219,3 +219,21 @@ def test_importing_the_library_does_not_import_torchrl():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_the_client_benchmark_measures_the_native_env_against_the_wrapper(capsys):
+    from baselines.experiments import bench_clients
+
+    env_id = "ilqg/LinearGaussian-v0"
+    res = bench_clients.main(
+        ["--repeats", "1", "--steps", "10", "--num-envs", "16", "--env", env_id]
+    )
+    native, wrapped = res[f"{env_id} TorchRL-native B=16"], res[f"{env_id} TorchRL"]
+    assert native > 0 and res[f"{env_id} TorchRL-native / TorchRL"] == pytest.approx(
+        native / wrapped
+    )
+    assert "native / TorchRL" in capsys.readouterr().out
+    res = bench_clients.main(
+        ["--repeats", "1", "--steps", "5", "--env", "ilqg/IntersectionHighway-v0"]
+    )
+    assert not any("native" in k for k in res)  # highway has no batched version: not measured

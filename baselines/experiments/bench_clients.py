@@ -1,16 +1,19 @@
-"""Env-steps/s of every registered env, bare and through TorchRL's PettingZooWrapper.
+"""Env-steps/s of every registered env, bare, through TorchRL's PettingZooWrapper, and TorchRL-native.
 
-    python -m baselines.experiments.bench_clients [--repeats 5] [--steps 200] [--env ID ...] [--quick]
-        [--json docs/results/bench/bench_clients.json]
+    python -m baselines.experiments.bench_clients [--repeats 5] [--steps 200] [--num-envs 1024]
+        [--env ID ...] [--quick] [--json docs/results/bench/bench_clients.json]
 
 For each env (default arguments): the bare ParallelEnv stepped with fixed mid-range actions
-(resetting at the episode end), and ``PettingZooWrapper(env=..., use_mask=False)`` stepped with
-``rollout(steps, break_when_any_done=False)`` (fixed zero-mean actions from the action spec,
-automatic resets included).  One env-step advances every agent once.  Each figure is the
-median over ``--repeats`` timed runs of ``--steps`` steps, after one warm-up run; the ratio is
-TorchRL's median over the bare env's.  An env that fails to construct or to wrap is skipped, with
-the reason; without TorchRL (``pip install 'ilqg-envs[clients]'``) nothing is measured and the
-results say so.
+(resetting at the episode end); ``PettingZooWrapper(env=..., use_mask=False)`` stepped with
+``rollout(steps, break_when_any_done=False)`` (fixed zero actions from the action spec, automatic
+resets included); and, for every env with a batched version, ``ilqg_envs.make_torchrl(env_id,
+num_envs)`` stepped the same way (``steps`` batched steps of ``num_envs`` copies).  One env-step
+advances every agent of one copy once.  Each figure is the median over ``--repeats`` timed runs
+of ``--steps`` steps, after one warm-up run, the wrapper's and the native env's runs interleaved;
+the ratios are medians over medians: TorchRL's over the bare env's, and the native env's over
+TorchRL's (the speed-up a TorchRL user gets from ``make_torchrl``).  An env that fails to
+construct or to wrap is skipped, with the reason; without TorchRL (``pip install
+'ilqg-envs[clients]'``) nothing is measured and the results say so.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 from baselines.bench import run_benchmark
 from baselines.config import BenchConfig, param
 from baselines.results import run_metadata, write_json
+from ilqg_envs.envs.batched_worlds import BATCHED_KINDS
 from ilqg_envs.envs.registry import ENV_SPECS, make
 
 _USAGE = __doc__
@@ -55,26 +59,44 @@ def _torchrl_run(wrapped, steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def measure_env(env_id: str, steps: int, repeats: int) -> tuple[float, float]:
-    """(bare env-steps/s, TorchRL env-steps/s) of ``env_id``, medians of ``repeats`` runs."""
+def make_torchrl(env_id: str, num_envs: int):
+    """``ilqg_envs.make_torchrl`` (imported here: it imports torchrl, which is optional)."""
+    from ilqg_envs.wrappers.torchrl_env import make_torchrl
+
+    return make_torchrl(env_id, num_envs, seed=0)
+
+
+def measure_env(
+    env_id: str, steps: int, repeats: int, num_envs: int = 0
+) -> tuple[float, float, float | None]:
+    """(bare, TorchRL's PettingZooWrapper, TorchRL-native with ``num_envs`` copies) env-steps/s of
+    ``env_id``, medians of ``repeats`` runs; the native figure is None without a batched version
+    (or with ``num_envs=0``)."""
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
     bare = make(env_id)
     wrapped = PettingZooWrapper(env=make(env_id), use_mask=False, seed=0)
+    native = make_torchrl(env_id, num_envs) if num_envs and env_id in BATCHED_KINDS else None
     try:
         _bare_run(bare, steps)
-        _torchrl_run(wrapped, steps)
         tb = [_bare_run(bare, steps) for _ in range(repeats)]
-        tw = [_torchrl_run(wrapped, steps) for _ in range(repeats)]
+        runs = [(wrapped, [])] + ([(native, [])] if native is not None else [])
+        for env, _ in runs:
+            _torchrl_run(env, steps)
+        for _ in range(repeats):
+            for env, times in runs:
+                times.append(_torchrl_run(env, steps))
     finally:
         bare.close()
         wrapped.close()
-    return steps / float(np.median(tb)), steps / float(np.median(tw))
+    tw = runs[0][1]
+    tn = steps * num_envs / float(np.median(runs[1][1])) if native is not None else None
+    return steps / float(np.median(tb)), steps / float(np.median(tw)), tn
 
 
-def measure(env_ids, steps: int, repeats: int) -> dict:
-    """{env id: (bare steps/s, TorchRL steps/s)}, medians of ``repeats`` runs."""
-    return {env_id: measure_env(env_id, steps, repeats) for env_id in env_ids}
+def measure(env_ids, steps: int, repeats: int, num_envs: int = 0) -> dict:
+    """{env id: (bare, TorchRL, TorchRL-native) env-steps/s}, medians of ``repeats`` runs."""
+    return {env_id: measure_env(env_id, steps, repeats, num_envs) for env_id in env_ids}
 
 
 @dataclass(frozen=True)
@@ -84,6 +106,9 @@ class Config(BenchConfig):
 
     repeats: int = param(5, "timed runs per figure (the median is reported)", min=1)
     steps: int = param(200, "env-steps per timed run", min=1)
+    num_envs: int = param(
+        1024, "copies of the TorchRL-native batched env (make_torchrl); 0: not measured", min=0
+    )
     env: tuple[str, ...] | None = param(
         None, "env ids (default: every registered env)", choices=tuple(ENV_SPECS)
     )
@@ -97,6 +122,7 @@ def main(argv=None) -> dict:
 def _measure(cfg: Config) -> dict:
     results: dict[str, float | str] = {}
     try:
+        import torch
         import torchrl
     except ImportError as exc:
         header = "env-steps/s through TorchRL: not measured (TorchRL is not installed)"
@@ -106,17 +132,22 @@ def _measure(cfg: Config) -> dict:
         print(f"{header}: {results['torchrl']}")
     else:
         ids = list(ENV_SPECS) if cfg.env is None else list(cfg.env)
+        B = cfg.num_envs
         header = (
-            f"env-steps/s, median of {cfg.repeats} runs of {cfg.steps} steps, bare env and TorchRL "
-            f"{torchrl.__version__} PettingZooWrapper ({platform.processor() or platform.machine()}, "
-            f"{os.cpu_count()} cores, numpy {np.__version__})"
+            f"env-steps/s, median of {cfg.repeats} runs of {cfg.steps} steps, bare env, TorchRL "
+            f"{torchrl.__version__} PettingZooWrapper and TorchRL-native make_torchrl with B = {B} "
+            f"copies ({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"numpy {np.__version__}, torch {torch.__version__})"
         )
         print(header)
         width = max(map(len, ids))
-        print(f"  {'env':<{width}}  {'bare':>10}  {'TorchRL':>10}  {'ratio':>6}")
+        print(
+            f"  {'env':<{width}}  {'bare':>10}  {'TorchRL':>10}  {'/ bare':>6}  "
+            f"{f'native B={B}':>12}  {'native / TorchRL':>16}"
+        )
         for env_id in ids:
             try:
-                b, w = measure_env(env_id, cfg.steps, cfg.repeats)
+                b, w, n = measure_env(env_id, cfg.steps, cfg.repeats, B)
             except Exception as exc:  # an env that lacks a dependency, or that TorchRL cannot wrap
                 results[env_id] = f"skipped: {type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
                 print(f"  {env_id:<{width}}  skipped ({results[env_id][9:]})")
@@ -124,12 +155,20 @@ def _measure(cfg: Config) -> dict:
             results[f"{env_id} bare"] = b
             results[f"{env_id} TorchRL"] = w
             results[f"{env_id} TorchRL / bare"] = w / b
-            print(f"  {env_id:<{width}}  {b:10.0f}  {w:10.0f}  {w / b:6.2f}")
+            native = ("", "")
+            if n is not None:
+                results[f"{env_id} TorchRL-native B={B}"] = n
+                results[f"{env_id} TorchRL-native / TorchRL"] = n / w
+                native = (f"{n:12.0f}", f"{n / w:16.1f}")
+            print(
+                f"  {env_id:<{width}}  {b:10.0f}  {w:10.0f}  {w / b:6.2f}  "
+                f"{native[0]:>12}  {native[1]:>16}"
+            )
     if cfg.json:
         write_json(
             cfg.json,
             {
-                "title": "env-steps/s through TorchRL's PettingZooWrapper",
+                "title": "env-steps/s through TorchRL's PettingZooWrapper and TorchRL-native",
                 "header": header,
                 "results": results,
             },
