@@ -75,9 +75,15 @@ def test_bench_clients_writes_a_bench_results_file_the_tables_render(tmp_path):
     path = tmp_path / "bench_clients.json"
     env_id = "ilqg/LinearGaussian-v0"
     res = bench_clients.main(
-        ["--env", env_id, "--repeats", "1", "--steps", "5", "--json", str(path)]
+        ["--env", env_id, "--repeats", "1", "--steps", "5", "--num-envs", "8", "--json", str(path)]
     )
-    assert set(res) == {f"{env_id} bare", f"{env_id} TorchRL", f"{env_id} TorchRL / bare"}
+    assert set(res) == {
+        f"{env_id} bare",
+        f"{env_id} TorchRL",
+        f"{env_id} TorchRL / bare",
+        f"{env_id} TorchRL-native B=8",
+        f"{env_id} TorchRL-native / TorchRL",
+    }
     assert res[f"{env_id} TorchRL / bare"] == pytest.approx(
         res[f"{env_id} TorchRL"] / res[f"{env_id} bare"]
     )
@@ -89,5 +95,6 @@ def test_bench_clients_writes_a_bench_results_file_the_tables_render(tmp_path):
         env_id
     ]
     assert f"| {env_id} TorchRL |" in tables.RENDER["bench_clients"](data)
+    assert f"| {env_id} TorchRL-native / TorchRL |" in tables.RENDER["bench_clients"](data)
     with pytest.raises(ConfigError, match="env: expected one of"):
         bench_clients.main(["--env", "ilqg/NoSuchEnv-v0"])

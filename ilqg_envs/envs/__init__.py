@@ -7,13 +7,16 @@ from .lq_env import (
     make_paper_linear_env,
     make_random_game_env,
 )
-from .registry import ENV_SPECS, list_envs, make, register_all
+from .registry import ENV_SPECS, EnvSpec, env_spec, list_envs, make, metadata_name, register_all
 from .unicycle_env import UnicycleRobotsEnv
 
 register_all()
 
 __all__ = [
     "ENV_SPECS",
+    "EnvSpec",
+    "env_spec",
+    "metadata_name",
     "list_envs",
     "make",
     "register_all",
