@@ -63,8 +63,6 @@ class TorchRLBatchedEnv(EnvBase):
         info: whether to output the ``("agents", "info", ...)`` keys (module docstring).
     """
 
-    batch_locked = True
-
     def __init__(
         self, batched: BatchedLQGameEnv, *, dtype=torch.float32, device="cpu", info: bool = False
     ):
