@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import inspect
 import json
 import typing
@@ -139,8 +138,7 @@ def env_bool_options(env_id: str) -> set[str]:
 
     if env_id not in ENV_SPECS:
         return set()
-    module, _, attr = ENV_SPECS[env_id][0].partition(":")
-    options, more = declared_options(getattr(importlib.import_module(module), attr))
+    options, more = declared_options(ENV_SPECS[env_id].load())
     if more:  # forwarded to the base env and to the scenario the env builds
         options.update(declared_options(LQGameParallelEnv)[0])
         for name in SCENARIOS:

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from ilqg_envs.envs.registry import ENV_SPECS
+
 # One worker runs every test of this module, so the site is built once per run (make test:
 # --dist loadgroup), not once per worker.
 pytestmark = pytest.mark.xdist_group("docs_site")
@@ -96,8 +98,6 @@ def browser():
 
 
 def _env_ids():
-    from ilqg_envs.envs.registry import ENV_SPECS
-
     return list(ENV_SPECS)
 
 
@@ -106,7 +106,7 @@ def test_every_env_page_shows_its_gif(site, server, browser):
 
     page = browser.new_page()
     for env_id in _env_ids():
-        name = env_id.split("/")[-1].replace("-", "_").lower()
+        name = ENV_SPECS[env_id].name
         page.goto(f"{server}/envs/{name}.html")
         assert env_id in page.title() or env_id in page.inner_text("h1"), env_id
         img = page.locator(f'img[src$="{name}.gif"]')

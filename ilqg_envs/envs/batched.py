@@ -14,9 +14,11 @@ from .lq_env import (
     DEFAULT_BOUNDS,
     OBSERVATION_LAYOUTS,
     check_agent_keys,
+    check_reward_scale,
     constraint_schedule,
     equilibrium_action_bounds,
     is_default_bounds,
+    observation_bounds,
     parse_bounds,
     spawn_generator,
 )
@@ -50,6 +52,7 @@ class BatchedLQGameEnv:
             contain the equilibrium's inputs with an 8-sigma margin; ``None, None``: unbounded).
         observation: one of ``OBSERVATION_LAYOUTS``; every agent observes the same vector.
         dtype: observation dtype (float32 or float64; default float64, the state's own precision).
+        reward_scale: s > 0 multiplying every reward (default 1.0), as in :class:`LQGameParallelEnv`.
 
     Interface:
         ``reset(seed=None) -> (obs (B, d), info)``.
@@ -87,6 +90,7 @@ class BatchedLQGameEnv:
         clip_actions: bool = True,
         observation: str = "full_state_time",
         dtype=np.float64,
+        reward_scale: float = 1.0,
     ):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
@@ -102,6 +106,7 @@ class BatchedLQGameEnv:
             )
         if np.dtype(dtype) not in (np.dtype(np.float32), np.dtype(np.float64)):
             raise ConfigError(f"dtype: expected float32 or float64, found {np.dtype(dtype)}")
+        self.reward_scale = check_reward_scale(reward_scale)
         self.game = game
         self.num_envs = B = int(num_envs)
         self.T = game.T
@@ -193,6 +198,16 @@ class BatchedLQGameEnv:
         return self._n + (
             1 if lay == "full_state_time" else 0 if lay == "full_state" else self.T + 1
         )
+
+    @property
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low (d,), high (d,)) float64 of every copy's observation (the single env's space)."""
+        return observation_bounds(self.observation_layout, self._n, self.T)
+
+    @property
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low (M,), high (M,)) float64 of the joint input, agents in order (+-inf: unbounded)."""
+        return self._low.copy(), self._high.copy()
 
     def _observe(self) -> np.ndarray:
         B, n, t, lay = self.num_envs, self._n, self._t, self.observation_layout
@@ -331,6 +346,8 @@ class BatchedLQGameEnv:
         lc = dX1 @ self._Lt[t]
         ic = (dU * (dU @ self._Rbd[t])) @ self._Sel
         rewards = -(sc + lc + ic)
+        if self.reward_scale != 1.0:
+            rewards *= self.reward_scale
         self._ret += rewards
         self._X = X1
         self._t = t + 1

@@ -20,6 +20,7 @@ from ..core.linalg import psd_sqrt
 from ..core.validation import check_bool, check_int
 from ..errors import ConfigError, GameDimensionError, IlqgError, InvalidActionError
 from ..extras import require
+from .registry import metadata_name
 from .rendering import time_series_frame
 
 __all__ = [
@@ -88,6 +89,16 @@ def equilibrium_action_bounds(
     return [-h for h in high], high
 
 
+def observation_bounds(layout: str, n: int, T: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float64 of an observation layout over n states and horizon T: the state
+    components are unbounded (Gaussian noise bounds no state), the time components are not."""
+    if layout == "full_state":
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    if layout == "full_state_time":
+        return np.r_[np.full(n, -np.inf), 0.0], np.r_[np.full(n, np.inf), float(T)]
+    return np.r_[np.full(n, -np.inf), np.zeros(T + 1)], np.r_[np.full(n, np.inf), np.ones(T + 1)]
+
+
 def parse_bounds(value, name: str, agents, dims, default: float) -> list[np.ndarray]:
     """None | scalar | sequence of N (scalars or (m_i,) arrays) | {agent: ...} -> N float64 arrays."""
     if value is None:
@@ -139,6 +150,14 @@ def constraint_schedule(game: LQGame):
         [np.ascontiguousarray(C[rows, t]) for t, rows in enumerate(active)],
         [np.flatnonzero(last == t) for t in range(T)],
     )
+
+
+def check_reward_scale(value) -> float:
+    """``reward_scale`` as a float; :class:`~ilqg_envs.errors.ConfigError` unless finite and > 0."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not ok or not (np.isfinite(value) and value > 0):
+        raise ConfigError(f"reward_scale: expected a finite number > 0, found {value!r}")
+    return float(value)
 
 
 def is_default_bounds(value) -> bool:
@@ -235,6 +254,9 @@ class LQGameParallelEnv(ParallelEnv):
     ``-(x_{t+1}' Q^i_{t+1} x_{t+1} + l^i_{t+1}' x_{t+1} + u_t^i' R^i_t u_t^i)`` (array index t of
     ``game.costs.Q[i]``/``l[i]``, which weight x_{t+1}).  The episode return is minus the realised
     cost of eq. (2); its expectation under a strategy is minus ``expected_costs(game, strategy)``.
+    ``reward_scale=s`` (opt-in, default 1.0) multiplies every reward by s > 0 (``info["cost"]`` and
+    its parts stay unscaled): the costs of the car worlds reach 1e5-1e6 per random episode, far
+    beyond the value-clipping defaults of common PPO implementations (docs/clients.md).
 
     ## Episode end
 
@@ -334,6 +356,7 @@ class LQGameParallelEnv(ParallelEnv):
         seed: int | None = None,
         max_cycles: int | None = None,
         dtype=np.float32,
+        reward_scale: float = 1.0,
     ):
         if not isinstance(game, LQGame):
             raise GameDimensionError(f"game: expected an LQGame, found {type(game).__name__}")
@@ -359,6 +382,7 @@ class LQGameParallelEnv(ParallelEnv):
         ):
             raise ConfigError(f"max_cycles: expected an integer >= 1 or None, found {max_cycles!r}")
 
+        self.reward_scale = check_reward_scale(reward_scale)
         self.game = game
         self.T = T
         self.episode_length = T if max_cycles is None else min(T, int(max_cycles))
@@ -410,16 +434,7 @@ class LQGameParallelEnv(ParallelEnv):
 
     # --- construction helpers -------------------------------------------------------------------
     def _make_observation_space(self) -> spaces.Box:
-        n, T = self._n, self.T
-        if self.observation_layout == "full_state":
-            low, high = np.full(n, -np.inf), np.full(n, np.inf)
-        elif self.observation_layout == "full_state_time":
-            low, high = np.r_[np.full(n, -np.inf), 0.0], np.r_[np.full(n, np.inf), float(T)]
-        else:
-            low, high = (
-                np.r_[np.full(n, -np.inf), np.zeros(T + 1)],
-                np.r_[np.full(n, np.inf), np.ones(T + 1)],
-            )
+        low, high = observation_bounds(self.observation_layout, self._n, self.T)
         return spaces.Box(low.astype(self.dtype), high.astype(self.dtype), dtype=self.dtype)
 
     def default_action_bounds(self):
@@ -705,7 +720,12 @@ class LQGameParallelEnv(ParallelEnv):
         obs = self._observe(t1, x1)
         observations = {a: obs.copy() for a in agents}
         cl = cost.tolist()
-        rewards = {a: -c for a, c in zip(agents, cl)}
+        s = self.reward_scale
+        rewards = (
+            {a: -c for a, c in zip(agents, cl)}
+            if s == 1.0
+            else {a: -s * c for a, c in zip(agents, cl)}
+        )
         done = t1 >= self.episode_length
         terminations = dict.fromkeys(agents, t1 >= self.T)  # the game's own end
         truncations = dict.fromkeys(agents, done and t1 < self.T)  # an external limit (max_cycles)
@@ -822,7 +842,7 @@ def make_paper_linear_env(
     constrained = check_bool(constrained, "constrained")
     game_seed = check_int(game_seed, "game_seed", min=0)
     game = paper_linear_game(seed=game_seed, constrained=constrained, horizon=horizon, noise=noise)
-    env_kwargs.setdefault("name", "linear_gaussian_v0")
+    env_kwargs.setdefault("name", metadata_name("ilqg/LinearGaussian-v0"))
     return LQGameParallelEnv(game, **env_kwargs)
 
 
@@ -854,5 +874,5 @@ def make_random_game_env(
         constrained=constrained,
         n_constraints=n_constraints,
     )
-    env_kwargs.setdefault("name", "random_lq_game_v0")
+    env_kwargs.setdefault("name", metadata_name("ilqg/RandomLQGame-v0"))
     return LQGameParallelEnv(game, **env_kwargs)

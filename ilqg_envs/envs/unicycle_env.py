@@ -7,6 +7,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..scenarios.unicycle import WHEEL_COMMAND_LIMIT, UnicycleScenario, unicycle_scenario
 from .lq_env import LQGameParallelEnv
+from .registry import metadata_name
 from .rendering import Canvas, Viewport, color, lighten
 
 __all__ = ["UnicycleRobotsEnv", "FLOOR_COLORS"]
@@ -81,12 +82,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {
-        "render_modes": ["rgb_array", "human"],
-        "name": "unicycle_robots_v0",
-        "is_parallelizable": True,
-        "render_fps": 5,
-    }
+    metadata = dict(LQGameParallelEnv.metadata, name=metadata_name("ilqg/UnicycleRobots-v0"))
     is_linear_game = False  # the nonlinear robots; ``scenario`` maps to the game's coordinates
 
     def __init__(
@@ -102,6 +98,7 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
         seed: int | None = None,
         max_cycles: int | None = None,
         dtype=np.float32,
+        reward_scale: float = 1.0,
         frame_size: tuple[int, int] = (320, 320),
         **scenario_kwargs,
     ):
@@ -133,10 +130,11 @@ class UnicycleRobotsEnv(LQGameParallelEnv):
             observation=observation,
             render_mode=render_mode,
             renderer=_robots_frame,
-            name="unicycle_robots_v0",
+            name=metadata_name("ilqg/UnicycleRobots-v0"),
             seed=seed,
             max_cycles=max_cycles,
             dtype=dtype,
+            reward_scale=reward_scale,
         )
         sc = self.scenario
         self._xbar = np.ascontiguousarray(sc.reference_states)

@@ -1,9 +1,12 @@
-"""Wrappers of the suite's envs: single-agent views, perturbations, identified rewards, LQ policies.
+"""Wrappers of the suite's envs: single-agent views, perturbations, identified rewards, LQ policies,
+the last step's info for vector envs.
 
 :class:`MultiAgentVecEnv` (the stable-baselines3 ``VecEnv`` bridge) loads on first use, so that the
-other wrappers work without the ``sb3`` extra.
+other wrappers work without the ``sb3`` extra; ``make_torchrl`` lives in ``torchrl_env`` (torchrl
+is imported when it is called).
 """
 
+from .final_info import FinalStepInfo
 from .perturbation import DynamicsPerturbation, IdentifiedReward, SurfaceSwitch
 from .policies import GameView, StrategyPolicy, equilibrium_strategy, game_view
 from .single_agent import SingleAgentEnv
@@ -20,6 +23,7 @@ def __getattr__(name):
 __all__ = [
     "SingleAgentEnv",
     "MultiAgentVecEnv",
+    "FinalStepInfo",
     "DynamicsPerturbation",
     "SurfaceSwitch",
     "IdentifiedReward",
