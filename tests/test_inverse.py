@@ -482,8 +482,8 @@ def test_identify_gives_the_same_costs_on_one_thread_and_on_several():
 
 
 def test_solver_options_send_the_psd_stage_problems_through_cvxpy(monkeypatch):
-    """Caller-given solver options must reach the solver, so the direct path (which takes none) is
-    not used; without options it is."""
+    """With the conic stage solver, caller-given solver options must reach the solver, so the
+    direct path (which takes none) is not used; without options it is."""
     import ilqg_envs.core.inverse.stage_problems as sp_module
 
     calls = []
@@ -493,9 +493,10 @@ def test_solver_options_send_the_psd_stage_problems_through_cvxpy(monkeypatch):
     )
     game = random_game(2, 3, [1, 1], 3, seed=2)
     st = solve_nash(game).strategy
-    with_opts = identify(game.dynamics, st, constraint_set="psd", solver_options={"max_iter": 300})
+    conic = dict(constraint_set="psd", stage_solver="conic")
+    with_opts = identify(game.dynamics, st, **conic, solver_options={"max_iter": 300})
     assert with_opts.success and not calls
-    plain = identify(game.dynamics, st, constraint_set="psd")
+    plain = identify(game.dynamics, st, **conic)
     assert plain.success and len(calls) == 3  # one call per stage
     assert_reproduces(with_opts) and assert_reproduces(plain)
 

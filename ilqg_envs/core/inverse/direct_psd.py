@@ -1,4 +1,5 @@
-"""The exact PSD stage problem of eq. (11), one player per Clarabel solve, players in threads.
+"""The exact PSD stage problem of eq. (11), one player per Clarabel solve, players in threads
+(the conic path: ``stage_solver="conic"``, and the players the Newton solver leaves unsolved).
 
 For player i at stage t the exact problem (docs/derivations.md, "Identification") is
 
@@ -7,9 +8,9 @@ For player i at stage t the exact problem (docs/derivations.md, "Identification"
 with theta = [vec Q_t, lbar_t, vec R_{t-1}] and M scaled to unit Frobenius norm.  The N players'
 problems are separable, so they are solved one by one, directly with Clarabel (no cvxpy), and in
 parallel: Clarabel releases the GIL while it iterates, so the players of one stage run on
-different cores (:func:`solve_exact_psd`).  This is the hot path of ``identify(...,
-constraint_set="psd")``; the cvxpy formulation in :mod:`.stage_problems` remains for the box set,
-the penalty problem, other solvers and caller-given solver options.
+different cores (:func:`solve_exact_psd`, one :class:`StagePool` for all stages of a pass).  The
+cvxpy formulation in :mod:`.stage_problems` remains for the box set, the penalty problem, other
+solvers and caller-given solver options.
 
 Coordinates: x = [svec Q (n(n+1)/2), lbar (n), svec R (m(m+1)/2)] with Clarabel's svec (upper
 triangle, column by column, off-diagonal entries times sqrt 2), so that ||x|| = ||theta|| (the
@@ -31,7 +32,7 @@ import numpy as np
 
 from .stage_matrix import theta_basis
 
-__all__ = ["solve_exact_psd", "default_threads", "CLARABEL_STATUS"]
+__all__ = ["solve_exact_psd", "default_threads", "StagePool", "CLARABEL_STATUS"]
 
 #: Clarabel's statuses, as cvxpy names them (the names ``identify`` reports in ``qp_status``).
 CLARABEL_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
@@ -151,13 +152,39 @@ def _solve_one(M: np.ndarray, n: int, m: int, tau: float):
     return _unpack(x, n, m, tpl), status
 
 
-def solve_exact_psd(Ms, n: int, dims, tau: float, threads: int):
+class StagePool:
+    """One thread pool for all the stages of a pass, started at its first parallel use (starting
+    a pool per stage cost more than the threads saved) and shut down on leaving the ``with``."""
+
+    def __init__(self, threads: int):
+        self.threads = threads
+        self._pool = None
+
+    def map(self, fn, jobs) -> list:
+        """[fn(job) for job in jobs], in the pool's threads when there are several jobs."""
+        if self.threads <= 1 or len(jobs) <= 1:
+            return [fn(job) for job in jobs]
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=self.threads)
+        return list(self._pool.map(fn, jobs))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
+def solve_exact_psd(Ms, n: int, dims, tau: float, threads: int = 1, pool: StagePool | None = None):
     """The N players' exact PSD problems of one stage.
 
     Args:
         Ms: N arrays (m_i (n + 1), n^2 + n + m_i^2 + 1), the stage matrices M_t^i.
         n: number of states.  dims: the input sizes m_i.  tau: R's eigenvalue floor.
-        threads: players solved at once (1: one after the other in this thread).
+        threads: players solved at once (1: one after the other in this thread), when no
+            ``pool`` is given.  pool: a :class:`StagePool` shared by the stages of a pass.
 
     Returns:
         (solutions, status): the list of N (Q (n, n), lbar (n,), R (m, m)) and the worst status
@@ -165,11 +192,11 @@ def solve_exact_psd(Ms, n: int, dims, tau: float, threads: int):
         has no solution (status: Clarabel's, e.g. ``"PrimalInfeasible"``).
     """
     jobs = [(M, n, m, tau) for M, m in zip(Ms, dims)]
-    if threads <= 1 or len(jobs) == 1:
-        out = [_solve_one(*job) for job in jobs]
+    if pool is None:
+        with StagePool(threads) as own:
+            out = own.map(lambda job: _solve_one(*job), jobs)
     else:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            out = list(pool.map(lambda job: _solve_one(*job), jobs))
+        out = pool.map(lambda job: _solve_one(*job), jobs)
     for sol, status in out:
         if sol is None:
             return None, status

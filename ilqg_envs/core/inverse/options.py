@@ -14,13 +14,16 @@ import numpy as np
 
 from ...errors import ConfigError
 
-__all__ = ["IdentifyOptions", "CONSTRAINT_SETS", "DUAL_METHODS"]
+__all__ = ["IdentifyOptions", "CONSTRAINT_SETS", "DUAL_METHODS", "STAGE_SOLVERS"]
 
 
 CONSTRAINT_SETS = ("auto", "box", "psd")
 
 
 DUAL_METHODS = ("nnls", "paper")
+
+
+STAGE_SOLVERS = ("newton", "conic")
 
 
 @dataclass(frozen=True)
@@ -53,13 +56,21 @@ class IdentifyOptions:
             lambda only if the LCP returns the observed equilibrium (the identified game can have
             several generalized equilibria); otherwise use lambda = 0 (l = lbar), which always
             reproduces it, and say so in ``dual_status`` (``"zero_fallback"``).  Default on.
-        solver: cvxpy solver name, default ``"CLARABEL"`` (``"SCS"`` also handles the SDP).
+        stage_solver: how the exact PSD stage problems are solved.  ``"newton"`` (default): a
+            semismooth Newton method on their dual, all players of a stage at once, exact to
+            round-off (:mod:`~ilqg_envs.core.inverse.newton_psd`); a player it leaves unsolved
+            (no exact explanation, or no convergence within its iteration limit) goes to the
+            conic solver below.  ``"conic"``: every stage problem by the conic solver.  The box
+            set always uses the conic solver.
+        solver: cvxpy solver name of the conic problems, default ``"CLARABEL"`` (``"SCS"`` also
+            handles the SDP).
         solver_options: extra keyword arguments of ``Problem.solve``.  With the PSD set, the default
-            solver and no solver options, the exact stage problems are solved directly with
-            Clarabel, each player's in its own thread (:mod:`~ilqg_envs.core.inverse.direct_psd`);
-            giving solver options (or another solver) sends them through cvxpy instead.
-        threads: players' exact PSD problems solved at once per stage; default None: one per
-            player, at most the cores available.  1 solves them one after the other.
+            solver and no solver options, the conic exact problems are solved directly with
+            Clarabel, the players of a stage in parallel threads
+            (:mod:`~ilqg_envs.core.inverse.direct_psd`); giving solver options (or another
+            solver) sends them through cvxpy instead.
+        threads: players' conic exact PSD problems solved at once per stage; default None: one
+            per player, at most the cores available.  1 solves them one after the other.
     """
 
     constraint_set: str = "auto"
@@ -72,6 +83,7 @@ class IdentifyOptions:
     regularization: float = 1e-6
     verify: bool = True
     joint_fallback: bool = True
+    stage_solver: str = "newton"
     solver: str = "CLARABEL"
     solver_options: dict | None = None
     threads: int | None = None
@@ -83,6 +95,10 @@ class IdentifyOptions:
             )
         if self.dual not in DUAL_METHODS:
             raise ConfigError(f"dual: expected one of {DUAL_METHODS}, found {self.dual!r}")
+        if self.stage_solver not in STAGE_SOLVERS:
+            raise ConfigError(
+                f"stage_solver: expected one of {STAGE_SOLVERS}, found {self.stage_solver!r}"
+            )
         for name in ("tau", "active_tol", "residual_tol", "regularization"):
             v = getattr(self, name)
             floor_ok = name == "regularization"

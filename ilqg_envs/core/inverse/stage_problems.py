@@ -1,13 +1,18 @@
 """The stage problems of eq. (11) and the backward pass of Algorithm 1 (docs/derivations.md,
 "Identification").
 
-At each stage t = T..1 the N players' problems are separable and solved as one cvxpy problem
-(:class:`StageProblem`, DPP with ``cp.Parameter`` data, compiled once per shape by
-:func:`stage_problem`; the exact PSD problems by default directly with Clarabel, the players in
-parallel, :mod:`.direct_psd`): first the smallest exact explanation, min ||theta|| s.t. M_t^i theta = 0
-and the constraint set; if there is none, the paper's QP with a tie-break,
-min ||M theta|| + eps ||theta|| on M scaled to unit norm.  :func:`solve_stages` runs the pass,
-polishes each stage (:mod:`.polish`) and folds it into the earlier stages' Delta, Omega.
+At each stage t = T..1 the N players' problems are separable: first the smallest exact
+explanation, min ||theta|| s.t. M_t^i theta = 0 and the constraint set; if there is none, the
+paper's QP with a tie-break, min ||M theta|| + eps ||theta|| on M scaled to unit norm.
+
+:func:`solve_stages` runs the pass.  For the PSD set it is, by default, the Newton pass of
+:mod:`.newton_pass` (the exact problems by the semismooth Newton method of :mod:`.newton_psd`,
+the conic solver only for the players it leaves unsolved).  Otherwise every stage goes to
+:func:`conic_stage`: the exact problem as one cvxpy problem (:class:`StageProblem`, DPP with
+``cp.Parameter`` data, compiled once per shape by :func:`stage_problem`; for the PSD set
+directly with Clarabel, the players in one thread pool for the pass, :mod:`.direct_psd`), then the
+paper's QP, each solution polished (:mod:`.polish`).  Every stage is folded into the earlier
+stages' Delta, Omega (:class:`StageResults`).
 """
 
 from __future__ import annotations
@@ -19,12 +24,21 @@ import numpy as np
 from ...errors import SolverError
 from ..evaluate import closed_loop
 from ..game import AffineStrategy, LinearGaussianDynamics
-from .direct_psd import default_threads, solve_exact_psd
+from .direct_psd import StagePool, default_threads, solve_exact_psd
 from .options import IdentifyOptions
 from .polish import clean_stage, polish_stage
 from .stage_matrix import relative_residual, stage_matrices, theta_vector
 
-__all__ = ["stage_problem", "solve_stages", "uses_direct_psd"]
+__all__ = [
+    "stage_problem",
+    "solve_stages",
+    "conic_stage",
+    "stage_failure",
+    "stage_bounds",
+    "StageResults",
+    "uses_direct_psd",
+    "uses_newton",
+]
 
 
 #: The compiled stage problems, one per (n, input sizes, constraint set).  Only the compilation
@@ -115,6 +129,12 @@ def solve_options(solver_options) -> dict:
     return {**(solver_options or {}), "warm_start": False}
 
 
+def uses_newton(opts: IdentifyOptions, kind: str) -> bool:
+    """Whether the pass runs the Newton solver (:mod:`.newton_psd`): the PSD set with
+    ``stage_solver="newton"`` (the default)."""
+    return kind == "psd" and opts.stage_solver == "newton"
+
+
 def uses_direct_psd(opts: IdentifyOptions, kind: str) -> bool:
     """Whether the exact PSD problems go to :mod:`.direct_psd` (Clarabel without cvxpy, players in
     parallel): for the PSD set with the default solver and no caller-given solver options."""
@@ -128,6 +148,66 @@ def stage_problem(n, dims, kind) -> StageProblem:
     return _PROBLEMS[key]
 
 
+def stage_bounds(opts: IdentifyOptions, n: int, dims) -> tuple[float, float]:
+    """(tau, tau_bar) of the constraint sets: tau_bar defaults to tau / max(n - 1, max m - 1, 1)."""
+    tau = float(opts.tau)
+    if opts.tau_bar is not None:
+        return tau, float(opts.tau_bar)
+    return tau, tau / max(n - 1, max(dims) - 1, 1)
+
+
+def conic_stage(Ms, n, dims, opts: IdentifyOptions, kind: str, t: int, pool=None):
+    """One stage's problems by the conic solver: per player (rel, res, Q, lbar, R, status).
+
+    First the smallest exact explanation (directly with Clarabel for the PSD set when
+    :func:`uses_direct_psd`, else through cvxpy); where it leaves a player unexplained, the paper's
+    QP with the tie-break; each solution cleaned, polished (``opts.polish``) and kept if its
+    relative residual is the smaller.  Returns (None, status) when the paper's QP fails.
+
+    Args:
+        Ms: the players' stage matrices M_t^i (unnormalised).  dims: their input sizes.
+        t: the stage (for messages).  pool: a :class:`~.direct_psd.StagePool` for the direct path.
+    """
+    tau, tau_bar = stage_bounds(opts, n, dims)
+    problem = stage_problem(n, dims, kind)
+    direct = uses_direct_psd(opts, kind)
+    best = [None] * len(Ms)  # per player: (rel, res, Q, lbar, R, status)
+    for exact in (True, False):
+        if exact and direct:
+            sol, stat = solve_exact_psd(Ms, n, dims, tau, pool=pool)
+        else:
+            sol, stat = problem.solve(
+                Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options, exact
+            )
+        if sol is None:
+            if exact:
+                continue
+            return None, stat
+        for i, M in enumerate(Ms):
+            Qi, li, Ri = sol[i]
+            Qi, Ri = clean_stage(Qi, Ri)
+            if opts.polish:
+                Qi, li, Ri = polish_stage(M, Qi, li, Ri, kind, tau, tau_bar)
+            th = theta_vector(Qi, li, Ri)
+            r_rel = relative_residual(M, th)
+            if best[i] is None or r_rel < best[i][0]:
+                best[i] = (r_rel, float(np.sum((M @ th) ** 2)), Qi, li, Ri, stat)
+        if max(b[0] for b in best) <= opts.residual_tol:
+            break
+    return best, None
+
+
+def stage_failure(
+    t: int, kind: str, status: str, opts: IdentifyOptions, players=None
+) -> SolverError:
+    """The error of a stage whose paper's QP ended without a solution: stage, set, status, solver."""
+    who = "" if players is None else f", players {list(players)}"
+    return SolverError(
+        f"identify: the stage QP at t = {t} ({kind} constraints{who}) ended with status "
+        f"{status!r} (solver {opts.solver})"
+    )
+
+
 def solve_stages(
     dyn: LinearGaussianDynamics,
     st: AffineStrategy,
@@ -135,84 +215,90 @@ def solve_stages(
     kind: str,
     fail_fast: bool = False,
 ) -> dict | None:
-    """Backward over t: the N stage QPs with one constraint set, polishing, the fold into Delta, Omega.
+    """Backward over t: the N stage problems with one constraint set, polishing, the fold into
+    Delta, Omega.
 
-    With ``fail_fast`` return None at the first stage some player's QP does not explain.
+    With ``fail_fast`` return None at the first stage some player's problem does not explain.
+    The PSD set with ``opts.stage_solver == "newton"`` (the default) runs the pass of
+    :mod:`.newton_pass`; otherwise every stage goes to :func:`conic_stage`.
     """
+    if uses_newton(opts, kind):
+        from .newton_pass import solve_stages_newton
+
+        return solve_stages_newton(dyn, st, opts, fail_fast)
+    N = dyn.n_players
+    threads = default_threads(N) if opts.threads is None else opts.threads
+    with StagePool(threads) as pool:
+        return _conic_pass(dyn, st, opts, kind, fail_fast, pool)
+
+
+def _conic_pass(dyn, st, opts, kind, fail_fast, pool):
     F, beta = closed_loop(dyn, st)
     T, n, N, dims = dyn.T, dyn.n_states, dyn.n_players, dyn.input_dims
-    tau = float(opts.tau)
-    tau_bar = (
-        float(opts.tau_bar) if opts.tau_bar is not None else tau / max(n - 1, max(dims) - 1, 1)
-    )
-    problem = stage_problem(n, dims, kind)
-    direct = uses_direct_psd(opts, kind)
-    threads = default_threads(N) if opts.threads is None else opts.threads
-    Q = [np.zeros((T, n, n)) for _ in range(N)]
-    lbar = [np.zeros((T, n)) for _ in range(N)]
-    R = [np.zeros((T, m, m)) for m in dims]
-    P = np.zeros((N, T + 1, n, n))
-    zeta = np.zeros((N, T + 1, n))
-    res = np.zeros((T, N))
-    rel = np.zeros((T, N))
-    status = np.empty((T, N), dtype=object)
+    out = StageResults(T, n, dims, kind, "backward")
     for t in range(T, 0, -1):
         k = t - 1
         Ms, parts = [], []
         for i in range(N):
-            M, Delta, Omega = stage_matrices(dyn, st, F, beta, R[i], P[i], zeta[i], i, t)
+            M, Delta, Omega = stage_matrices(
+                dyn, st, F, beta, out.R[i], out.P[i], out.zeta[i], i, t
+            )
             Ms.append(M)
             parts.append((Delta, Omega))
-        best = [None] * N  # per player: (rel, res, Q, lbar, R, status)
-        # first the smallest exact explanation; if there is none, the paper's QP with the tie-break
-        for exact in (True, False):
-            if exact and direct:
-                sol, stat = solve_exact_psd(Ms, n, dims, tau, threads)
-            else:
-                sol, stat = problem.solve(
-                    Ms, tau, tau_bar, opts.regularization, opts.solver, opts.solver_options, exact
-                )
-            if sol is None:
-                if exact:
-                    continue
-                if fail_fast:
-                    return None
-                raise SolverError(
-                    f"identify: the stage QP at t = {t} ({kind} constraints) ended with status "
-                    f"{stat!r} (solver {opts.solver})"
-                )
-            for i in range(N):
-                Qi, li, Ri = sol[i]
-                Qi, Ri = clean_stage(Qi, Ri)
-                if opts.polish:
-                    Qi, li, Ri = polish_stage(Ms[i], Qi, li, Ri, kind, tau, tau_bar)
-                th = theta_vector(Qi, li, Ri)
-                r_rel = relative_residual(Ms[i], th)
-                if best[i] is None or r_rel < best[i][0]:
-                    best[i] = (r_rel, float(np.sum((Ms[i] @ th) ** 2)), Qi, li, Ri, stat)
-            if max(b[0] for b in best) <= opts.residual_tol:
-                break
+        best, stat = conic_stage(Ms, n, dims, opts, kind, t, pool)
+        if best is None:
+            if fail_fast:
+                return None
+            raise stage_failure(t, kind, stat, opts)
         for i in range(N):
-            rel[k, i], res[k, i], Qi, li, Ri, status[k, i] = best[i]
-            Q[i][k], lbar[i][k], R[i][k] = Qi, li, Ri
-            Delta, Omega = parts[i]
-            P[i, t] = Qi + Delta
-            zeta[i, t] = li + Omega
-        if fail_fast and rel[k].max() > opts.residual_tol:
+            out.set(k, i, best[i], *parts[i])
+        if fail_fast and out.rel[k].max() > opts.residual_tol:
             return None
-    for i in range(N):
-        K0, a0 = st.K[i][0], st.alpha[i][0]
-        P[i, 0] = F[0].T @ P[i, 1] @ F[0] + K0.T @ R[i][0] @ K0
-        zeta[i, 0] = F[0].T @ (zeta[i, 1] - 2.0 * P[i, 1] @ beta[0]) + 2.0 * K0.T @ R[i][0] @ a0
-    return dict(
-        Q=tuple(Q),
-        lbar=tuple(lbar),
-        R=tuple(R),
-        P=P,
-        zeta=zeta,
-        res=res,
-        rel=rel,
-        status=status,
-        kind=kind,
-        method="backward",
-    )
+    return out.finish(F, beta, st)
+
+
+class StageResults:
+    """The arrays a backward pass fills (player i, array index k = t - 1), and the result dict of
+    :func:`solve_stages`: Q, lbar, R, P (N, T+1, n, n), zeta (N, T+1, n), res, rel, status (T, N)."""
+
+    def __init__(self, T, n, dims, kind, method):
+        N = len(dims)
+        self.Q = [np.zeros((T, n, n)) for _ in range(N)]
+        self.lbar = [np.zeros((T, n)) for _ in range(N)]
+        self.R = [np.zeros((T, m, m)) for m in dims]
+        self.P = np.zeros((N, T + 1, n, n))
+        self.zeta = np.zeros((N, T + 1, n))
+        self.res = np.zeros((T, N))
+        self.rel = np.zeros((T, N))
+        self.status = np.empty((T, N), dtype=object)
+        self.kind, self.method = kind, method
+
+    def set(self, k, i, best, Delta, Omega):
+        """Stage t = k + 1 of player i: best = (rel, res, Q, lbar, R, status), and the value parts."""
+        self.rel[k, i], self.res[k, i], Qi, li, Ri, self.status[k, i] = best
+        self.Q[i][k], self.lbar[i][k], self.R[i][k] = Qi, li, Ri
+        self.P[i, k + 1] = Qi + Delta
+        self.zeta[i, k + 1] = li + Omega
+
+    def finish(self, F, beta, st) -> dict:
+        """The values at t = 0 (no stage cost there) and the result dict."""
+        for i in range(len(self.Q)):
+            K0, a0, R0 = st.K[i][0], st.alpha[i][0], self.R[i][0]
+            P1 = self.P[i, 1]
+            self.P[i, 0] = F[0].T @ P1 @ F[0] + K0.T @ R0 @ K0
+            self.zeta[i, 0] = F[0].T @ (self.zeta[i, 1] - 2.0 * P1 @ beta[0]) + 2.0 * K0.T @ R0 @ a0
+        return self.as_dict()
+
+    def as_dict(self) -> dict:
+        return dict(
+            Q=tuple(self.Q),
+            lbar=tuple(self.lbar),
+            R=tuple(self.R),
+            P=self.P,
+            zeta=self.zeta,
+            res=self.res,
+            rel=self.rel,
+            status=self.status,
+            kind=self.kind,
+            method=self.method,
+        )
