@@ -111,7 +111,7 @@ def solve_stages_newton(dyn, st, opts: IdentifyOptions, fail_fast: bool = False)
                 C = _sw(g.B[k]) @ D @ Ft[k]
                 sol = solve_stage_newton(g.B[k], Ft[k], g.X[k], C, tau, Y0=g.Y)
                 Q, lbar, R = sol.Q, sol.lbar, sol.R
-                g.res[k] = np.sum(sol.E * sol.E, axis=(-1, -2))
+                g.res[k] = np.einsum("pij,pij->p", sol.E, sol.E)
                 g.rel[k] = sol.relative
                 g.Y = sol.Y
                 todo = np.flatnonzero(~sol.converged)

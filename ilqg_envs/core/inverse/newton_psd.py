@@ -61,6 +61,16 @@ def _sym(x):
     return 0.5 * (x + np.swapaxes(x, -1, -2))
 
 
+def _inner(a, b):
+    """sum over the last two axes of a * b (einsum: the reduction ufunc costs more at these sizes)."""
+    return np.einsum("...ij,...ij->...", a, b)
+
+
+def _inner1(a, b):
+    """sum over the last axis of a * b."""
+    return np.einsum("...i,...i->...", a, b)
+
+
 @dataclass(frozen=True, eq=False)
 class NewtonStage:
     """The solution of p players' exact PSD problems at one stage (stacked, player axis first).
@@ -84,27 +94,19 @@ def stage_scale(B, Fb, X, C) -> np.ndarray:
     """(p,) ||M_t^i||_F from the blocks, without building M: ||B||^2 (||Fb||^2 + 1/4) from the Q
     and lbar columns, m ||X||^2 from the R columns, ||C||^2 from the last."""
     m = B.shape[-1]
-    return np.sqrt(
-        np.sum(B * B, axis=(-1, -2)) * (np.sum(Fb * Fb, axis=(-1, -2)) + 0.25)
-        + m * np.sum(X * X, axis=(-1, -2))
-        + np.sum(C * C, axis=(-1, -2))
-    )
+    return np.sqrt(_inner(B, B) * (_inner(Fb, Fb) + 0.25) + m * _inner(X, X) + _inner(C, C))
 
 
 def relative_terms(B, Fb, X, C, Q, lbar, R) -> np.ndarray:
     """(p,) sum_j |theta_j| ||M[:, j]||, the size of the terms of M theta (Fb (n, n+1) shared; see
     :func:`~.stage_matrix.relative_residual`), from the column norms of M's blocks:
     ||B[a]|| ||Fb[b]|| for Q_ab, ||B[a]|| / 2 for lbar_a, ||X[s]|| for R_rs and ||C|| for the 1."""
-    bn = np.sqrt(np.sum(B * B, axis=-1))  # (p, n)
-    fn = np.sqrt(np.sum(Fb * Fb, axis=-1))  # (n,)
-    xn = np.sqrt(np.sum(X * X, axis=-1))  # (p, m)
+    bn = np.sqrt(_inner1(B, B))  # (p, n)
+    fn = np.sqrt(_inner1(Fb, Fb))  # (n,)
+    xn = np.sqrt(_inner1(X, X))  # (p, m)
     q = np.abs(Q) @ fn  # (p, n)
     r = (np.abs(R) @ xn[..., None])[..., 0]
-    return (
-        np.sum(bn * (q + 0.5 * np.abs(lbar)), axis=-1)
-        + np.sum(r, axis=-1)
-        + np.sqrt(np.sum(C * C, axis=(-1, -2)))
-    )
+    return _inner1(bn, q + 0.5 * np.abs(lbar)) + r.sum(axis=-1) + np.sqrt(_inner(C, C))
 
 
 class _Data:
@@ -117,58 +119,71 @@ class _Data:
     def __init__(self, B, Ft, X, C, tau):
         p, n, m = B.shape
         self.p, self.n, self.m = p, n, m
-        self.Ft, self.FtT = Ft, Ft.T
         self.Fb = Ft[:n]
+        self.FbT = self.Fb.T
         self.scale = stage_scale(B, self.Fb, X, C)[:, None, None]
         self.B = B / self.scale
-        self.BT = _sw(self.B)
         self.X = X / self.scale
         self.XT = _sw(self.X)
         self.C = C / self.scale
+        self.C0 = self.C - tau * self.X  # C - (tau I) X: R's floor moved into the constant
+        self.tau = tau
         self.tau_eye = tau * np.eye(m)
         self.lrows = np.arange(m) * (n + 1) + n  # the lbar rows of the flattened Y
-        self.BTB = 0.25 * (self.BT @ self.B)
+        self.BTB = 0.25 * (_sw(self.B) @ self.B)
 
     def take(self, idx):
         """The data of the players ``idx`` (an index array)."""
         sub = object.__new__(_Data)
         sub.__dict__.update(self.__dict__)
-        for name in ("B", "BT", "X", "XT", "C", "scale", "BTB"):
+        for name in ("B", "X", "XT", "C", "C0", "scale", "BTB"):
             setattr(sub, name, getattr(self, name)[idx])
         sub.p = len(idx)
         return sub
 
 
 class _Point:
-    """A multiplier Y and what it determines: the primal solution, the eigendecompositions of the
-    two projected blocks (wq, Vq of G_Q; wr, Vr of G_R - tau I), the residual E and its norm."""
+    """A multiplier Y and what it determines: the eigendecompositions of the two projected blocks
+    (wq, Vq of G_Q; wr, Vr of G_R - tau I), the factors of the adjoint directions in their
+    eigenbases (U = Vq'B, G = Vq'Fb, Gr = Vr'X), the residual E and its norm.  The primal
+    solution (:meth:`Q`, :meth:`lbar`, :meth:`R`) is built only when asked for: the iterations
+    need only E = U' diag(wq^+) G + [0 | B'B Y[:, n] / 4] - Vr diag(wr^+) Gr - tau X + C."""
 
     def __init__(self, d: _Data, Y):
-        n = d.n
-        Z = d.B @ (Y @ d.FtT)  # (p, n, n+1)
-        GQ = Z[..., :n]
-        wq, Vq = np.linalg.eigh(0.5 * (GQ + _sw(GQ)))
-        GR = Y @ d.XT
-        GR = -0.5 * (GR + _sw(GR))
-        wr, Vr = np.linalg.eigh(GR - d.tau_eye)
-        self.Y, self.GR, self.wq, self.Vq, self.wr, self.Vr = Y, GR, wq, Vq, wr, Vr
-        self.lbar = 0.5 * Z[..., n]
-        # symmetric to round-off; the result is made exactly symmetric once, at the end
-        self.Q = (Vq * np.maximum(wq, 0.0)[..., None, :]) @ _sw(Vq)
-        self.R = (Vr * np.maximum(wr, 0.0)[..., None, :]) @ _sw(Vr) + d.tau_eye
-        top = self.Q @ d.Fb
-        top[..., n] += 0.5 * self.lbar  # [Q | lbar/2] Ft
-        self.E = d.BT @ top - self.R @ d.X + d.C
-        self.norm = np.sqrt(np.sum(self.E * self.E, axis=(-1, -2)))
+        Z = d.B @ (Y @ d.FbT)  # B Y Fb' (p, n, n)
+        wq, Vq = np.linalg.eigh(Z + _sw(Z))  # of 2 G_Q
+        S = Y @ d.XT
+        wr, Vr = np.linalg.eigh(-0.5 * (S + _sw(S)) - d.tau_eye)
+        wq *= 0.5
+        VqT = _sw(Vq)
+        self.Y, self.wq, self.Vq, self.wr, self.Vr = Y, wq, Vq, wr, Vr
+        self.U, self.G, self.Gr = VqT @ d.B, VqT @ d.Fb, _sw(Vr) @ d.X
+        E = _sw(self.U) @ (np.maximum(wq, 0.0)[..., None] * self.G)
+        E -= Vr @ (np.maximum(wr, 0.0)[..., None] * self.Gr)
+        E += d.C0
+        E[..., -1:] += d.BTB @ Y[..., -1:]
+        self.E = E
+        self.norm = np.sqrt(_inner(E, E))
+
+    def Q(self):
+        """(p, n, n) = Pi(G_Q), exactly symmetric."""
+        return _sym((self.Vq * np.maximum(self.wq, 0.0)[..., None, :]) @ _sw(self.Vq))
+
+    def R(self, d: _Data):
+        """(p, m, m) = tau I + Pi(G_R - tau I), exactly symmetric."""
+        return _sym((self.Vr * np.maximum(self.wr, 0.0)[..., None, :]) @ _sw(self.Vr)) + d.tau_eye
+
+    def lbar(self, d: _Data):
+        """(p, n) = B Y[:, n] / 2."""
+        return 0.5 * (d.B @ self.Y[..., -1:])[..., 0]
 
     def dual(self, d: _Data) -> np.ndarray:
-        """d(Y) of the module docstring, (p,)."""
+        """d(Y) of the module docstring, (p,); ||G_R||^2 from G_R - tau I's eigenvalues."""
+        wqp, wrn, lbar = np.maximum(self.wq, 0.0), np.minimum(self.wr, 0.0), self.lbar(d)
         return (
-            -np.sum(self.Y * d.C, axis=(-1, -2))
-            - 0.5 * np.sum(np.maximum(self.wq, 0.0) ** 2, axis=-1)
-            - 0.5 * np.sum(self.lbar * self.lbar, axis=-1)
-            + 0.5 * np.sum(np.minimum(self.wr, 0.0) ** 2, axis=-1)
-            - 0.5 * np.sum(self.GR * self.GR, axis=(-1, -2))
+            -_inner(self.Y, d.C)
+            - 0.5 * (_inner1(wqp, wqp) + _inner1(lbar, lbar) - _inner1(wrn, wrn))
+            - 0.5 * _inner1(self.wr + d.tau, self.wr + d.tau)
         )
 
     def take(self, idx):
@@ -223,11 +238,9 @@ def _newton_matrix(d: _Data, pt: _Point) -> np.ndarray:
     R's block is skipped where G_R - tau I has no positive eigenvalue (Omega = 0 there: R sits at
     tau I, the usual optimum).
     """
-    VqT = _sw(pt.Vq)
-    H = _jacobian_block(VqT @ d.B, VqT @ d.Fb, pt.wq)
+    H = _jacobian_block(pt.U, pt.G, pt.wq)
     if np.any(pt.wr > 0.0):
-        VrT = _sw(pt.Vr)
-        H += _jacobian_block(VrT, -(VrT @ d.X), pt.wr)
+        H += _jacobian_block(_sw(pt.Vr), -pt.Gr, pt.wr)
     H[:, d.lrows[:, None], d.lrows[None, :]] += d.BTB
     return H
 
@@ -250,28 +263,24 @@ def solve_stage_newton(
     p, m, n1 = C.shape
     Y = np.zeros((p, m, n1)) if Y0 is None else Y0 * d.scale
     pt = _Point(d, Y)
-    # the size of the terms changes little between iterations: a residual far below tol times the
-    # last computed size needs no new one, only the final test does
-    terms = relative_terms(d.B, d.Fb, d.X, d.C, pt.Q, pt.lbar, pt.R)
+
+    def terms():
+        return relative_terms(d.B, d.Fb, d.X, d.C, pt.Q(), pt.lbar(d), pt.R(d))
+
+    # the size of the terms changes little from one iterate to the next: it is computed again
+    # only when some residual comes near the tolerance
+    size = terms()
     frozen = np.zeros(p, bool)
     it = 0
     for it in range(max_iter + 1):
-        candidate = pt.norm <= 10.0 * tol * terms
-        if candidate.any():
-            terms = relative_terms(d.B, d.Fb, d.X, d.C, pt.Q, pt.lbar, pt.R)
-        frozen = pt.norm <= tol * terms
+        if np.any(pt.norm <= 10.0 * tol * size):
+            size = terms()
+        frozen = pt.norm <= tol * size
         if frozen.all() or it == max_iter or not _newton_step(d, pt, frozen):
             break
-    return NewtonStage(
-        _sym(pt.Q),
-        pt.lbar,
-        _sym(pt.R),
-        pt.Y / d.scale,
-        pt.E * d.scale,
-        pt.norm / terms,
-        frozen,
-        it,
-    )
+    Q, lbar, R = pt.Q(), pt.lbar(d), pt.R(d)
+    rel = pt.norm / relative_terms(d.B, d.Fb, d.X, d.C, Q, lbar, R)
+    return NewtonStage(Q, lbar, R, pt.Y / d.scale, pt.E * d.scale, rel, rel <= tol, it)
 
 
 def _newton_step(d: _Data, pt: _Point, frozen) -> bool:
@@ -290,7 +299,7 @@ def _newton_step(d: _Data, pt: _Point, frozen) -> bool:
     if ok.all():  # the full step (the usual case near the solution)
         pt.__dict__.update(trial.__dict__)
         return True
-    slope = -np.sum(pt.E * D, axis=(-1, -2))  # <grad d, D> > 0
+    slope = -_inner(pt.E, D)  # <grad d, D> > 0
     f0 = pt.dual(d)
     ok |= trial.dual(d) >= f0 + _ARMIJO * slope
     moved = bool(np.any(ok & ~frozen))

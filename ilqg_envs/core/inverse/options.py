@@ -9,6 +9,7 @@ eq. (12)).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cache
 
 import numpy as np
 
@@ -24,6 +25,15 @@ DUAL_METHODS = ("nnls", "paper")
 
 
 STAGE_SOLVERS = ("newton", "conic")
+
+
+@cache
+def installed_solvers() -> tuple:
+    """cvxpy's installed solvers, looked up once per process (the look-up probes every solver
+    interface each time, a few ms)."""
+    import cvxpy as cp
+
+    return tuple(cp.installed_solvers())
 
 
 @dataclass(frozen=True)
@@ -124,11 +134,9 @@ class IdentifyOptions:
                 raise ConfigError(f"{name}: expected True or False, found {getattr(self, name)!r}")
         if not isinstance(self.solver, str):
             raise ConfigError(f"solver: expected a cvxpy solver name, found {self.solver!r}")
-        import cvxpy as cp
-
-        if self.solver.upper() not in cp.installed_solvers():
+        if self.solver.upper() not in installed_solvers():
             raise ConfigError(
-                f"solver: expected one of the installed cvxpy solvers {cp.installed_solvers()}, "
+                f"solver: expected one of the installed cvxpy solvers {list(installed_solvers())}, "
                 f"found {self.solver!r}"
             )
         if self.solver_options is not None and not isinstance(self.solver_options, dict):
