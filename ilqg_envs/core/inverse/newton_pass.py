@@ -68,7 +68,7 @@ class _Group:
         self.res = np.zeros((T, p))
         self.rel = np.zeros((T, p))
         self.status = np.full((T, p), "optimal", dtype=object)
-        self.Y = None  # the multipliers of the last stage solved
+        self.Y = self.size = None  # the multipliers and term sizes of the last stage solved
 
     def later_part(self, t: int, F, Ft) -> np.ndarray:
         """[Delta_t | Omega_t / 2] (p, n, n+1) from stage t + 1's values (zero at t = T)."""
@@ -109,11 +109,11 @@ def solve_stages_newton(dyn, st, opts: IdentifyOptions, fail_fast: bool = False)
             for g in groups:
                 D = g.later_part(t, F, Ft)
                 C = _sw(g.B[k]) @ D @ Ft[k]
-                sol = solve_stage_newton(g.B[k], Ft[k], g.X[k], C, tau, Y0=g.Y)
+                sol = solve_stage_newton(g.B[k], Ft[k], g.X[k], C, tau, g.Y, g.size)
                 Q, lbar, R = sol.Q, sol.lbar, sol.R
                 g.res[k] = np.einsum("pij,pij->p", sol.E, sol.E)
                 g.rel[k] = sol.relative
-                g.Y = sol.Y
+                g.Y, g.size = sol.Y, sol.size
                 todo = np.flatnonzero(~sol.converged)
                 if todo.size and not _conic_fallback(
                     dyn, st, opts, g, t, todo, D, (F, beta), (Q, lbar, R), pool, fail_fast
@@ -148,6 +148,7 @@ def _conic_fallback(dyn, st, opts, g: _Group, t, todo, D, loop, sol, pool, fail_
     for j, b in zip(todo, best):
         g.rel[k, j], g.res[k, j], Q[j], lbar[j], R[j], g.status[k, j] = b
     g.Y[todo] = 0.0
+    g.size = None
     return True
 
 

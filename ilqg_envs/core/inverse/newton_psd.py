@@ -77,7 +77,8 @@ class NewtonStage:
 
     Attributes: Q (p, n, n), lbar (p, n), R (p, m, m), Y (p, m, n+1) the multipliers (in the data's
     own scale, a start for the next stage), E (p, m, n+1) the residual of the equations,
-    relative (p,) the relative residual, converged (p,) bool, iterations (the most of any player).
+    relative (p,) the relative residual, size (p,) the size of the terms it is relative to,
+    converged (p,) bool, iterations (the most of any player).
     """
 
     Q: np.ndarray
@@ -86,6 +87,7 @@ class NewtonStage:
     Y: np.ndarray
     E: np.ndarray
     relative: np.ndarray
+    size: np.ndarray
     converged: np.ndarray
     iterations: int
 
@@ -246,7 +248,15 @@ def _newton_matrix(d: _Data, pt: _Point) -> np.ndarray:
 
 
 def solve_stage_newton(
-    B, Ft, X, C, tau: float, Y0=None, max_iter: int = NEWTON_MAX_ITER, tol: float = NEWTON_TOL
+    B,
+    Ft,
+    X,
+    C,
+    tau: float,
+    Y0=None,
+    size0=None,
+    max_iter: int = NEWTON_MAX_ITER,
+    tol: float = NEWTON_TOL,
 ) -> NewtonStage:
     """The exact PSD problems of p players of one stage (module docstring), stacked.
 
@@ -254,6 +264,8 @@ def solve_stage_newton(
         B: (p, n, m) B^i_{t-1}.  Ft: (n+1, n+1) the augmented closed loop at t-1 (shared).
         X: (p, m, n+1) [K^i_{t-1} | alpha^i_{t-1}].  C: (p, m, n+1) the later stages' term.
         tau: R's eigenvalue floor.  Y0: (p, m, n+1) a start (default 0), e.g. the next stage's Y.
+        size0: (p,) an estimate of the size of the terms (e.g. the next stage's ``size``), which
+            only decides when to compute it exactly.
         max_iter: Newton iterations.  tol: the relative residual that counts as solved.
 
     Returns:
@@ -267,9 +279,9 @@ def solve_stage_newton(
     def terms():
         return relative_terms(d.B, d.Fb, d.X, d.C, pt.Q(), pt.lbar(d), pt.R(d))
 
-    # the size of the terms changes little from one iterate to the next: it is computed again
-    # only when some residual comes near the tolerance
-    size = terms()
+    # the size of the terms changes little from one iterate (or stage) to the next: it is computed
+    # again only when some residual comes near the tolerance
+    size = terms() if size0 is None else size0
     frozen = np.zeros(p, bool)
     it = 0
     for it in range(max_iter + 1):
@@ -280,7 +292,8 @@ def solve_stage_newton(
             break
     Q, lbar, R = pt.Q(), pt.lbar(d), pt.R(d)
     rel = pt.norm / relative_terms(d.B, d.Fb, d.X, d.C, Q, lbar, R)
-    return NewtonStage(Q, lbar, R, pt.Y / d.scale, pt.E * d.scale, rel, rel <= tol, it)
+    size = pt.norm / rel
+    return NewtonStage(Q, lbar, R, pt.Y / d.scale, pt.E * d.scale, rel, size, rel <= tol, it)
 
 
 def _newton_step(d: _Data, pt: _Point, frozen) -> bool:
