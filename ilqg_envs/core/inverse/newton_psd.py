@@ -54,11 +54,12 @@ _ARMIJO = 1e-4
 
 
 def _sw(x):
-    return np.swapaxes(x, -1, -2)
+    """The transposes of a stack (p, a, b) of matrices."""
+    return x.transpose(0, 2, 1)
 
 
 def _sym(x):
-    return 0.5 * (x + np.swapaxes(x, -1, -2))
+    return 0.5 * (x + x.transpose(0, 2, 1))
 
 
 def _inner(a, b):
