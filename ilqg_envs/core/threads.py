@@ -14,24 +14,29 @@ so other Python threads calling BLAS at the same time run single-threaded too.
 from __future__ import annotations
 
 import functools
+import sys
 
 __all__ = ["single_blas_thread", "with_single_blas_thread"]
 
 _CONTROLLER = None
+_MODULES_SCANNED = -1  # len(sys.modules) when the controller was built
 
 
 def single_blas_thread(refresh: bool = False):
     """Context manager: BLAS limited to one thread inside (threadpoolctl).
 
-    The controller scans the loaded libraries (~10 ms), so it is built once and reused; it only
+    The controller scans the loaded libraries (1-10 ms), so it is built once and reused; it only
     knows the libraries loaded when it was built, so callers that may have loaded new ones (the
-    conic solvers' BLAS, loaded with cvxpy) pass ``refresh=True`` to rebuild it.
+    conic solvers' BLAS, loaded with cvxpy) pass ``refresh=True`` to rebuild it, which happens
+    when modules were imported since the last scan (a BLAS library comes with an extension
+    module; one loaded otherwise would only keep its own thread setting).
     """
-    global _CONTROLLER
+    global _CONTROLLER, _MODULES_SCANNED
     from threadpoolctl import ThreadpoolController
 
-    if _CONTROLLER is None or refresh:
+    if _CONTROLLER is None or (refresh and len(sys.modules) != _MODULES_SCANNED):
         _CONTROLLER = ThreadpoolController()
+        _MODULES_SCANNED = len(sys.modules)
     return _CONTROLLER.limit(limits=1, user_api="blas")
 
 

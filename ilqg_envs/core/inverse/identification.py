@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ...errors import ConfigError, GameDimensionError, SolverError
-from ..evaluate import propagate
+from ..evaluate import closed_loop
 from ..game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from ..threads import single_blas_thread
 from .dual import dual_step
@@ -198,7 +198,7 @@ def _identify(dynamics, strategy, constraints, options: dict) -> Identification:
     # Small stage residuals can still be amplified by ill-conditioned stages (large gains): check that
     # the identified costs (with lbar, which carries the dual) reproduce the observed policy and the mean
     # trajectory it produces.
-    dev = _policy_deviation(dynamics, stages, strategy)
+    dev = _policy_deviation(dynamics, _lbar_costs(stages, result), strategy)
     if dev > REPRODUCE_TOL and opts.joint_fallback and stages["method"] != "joint":
         try:
             joint = solve_joint(
@@ -206,7 +206,10 @@ def _identify(dynamics, strategy, constraints, options: dict) -> Identification:
             )
         except SolverError:
             joint = None
-        if joint is not None and _policy_deviation(dynamics, joint, strategy) <= REPRODUCE_TOL:
+        if (
+            joint is not None
+            and _policy_deviation(dynamics, _lbar_costs(joint), strategy) <= REPRODUCE_TOL
+        ):
             return finish_identification(dynamics, strategy, constraints, opts, joint)
     if dev > REPRODUCE_TOL:
         msg = (
@@ -217,23 +220,35 @@ def _identify(dynamics, strategy, constraints, options: dict) -> Identification:
     return result
 
 
+def _lbar_costs(stages: dict, result: Identification | None = None):
+    """The stage results' costs with lbar as the linear terms (the augmented, unconstrained game):
+    the result's own costs when its dual is zero (then l = lbar), else built anew; None if the
+    stage results are not admissible costs."""
+    if result is not None and not np.any(result.lam):
+        return result.costs
+    try:
+        return QuadraticCosts(stages["Q"], stages["lbar"], stages["R"])
+    except ValueError:
+        return None
+
+
 #: Largest relative deviation, after re-solving, of the policy, the mean states or the mean inputs
 #: that ``identify`` accepts as reproduced.
 REPRODUCE_TOL = 1e-6
 
 
-def _policy_deviation(dyn, stages: dict, strategy: AffineStrategy) -> float:
-    """Largest relative deviation of the Nash equilibrium of (Q, lbar, R) from the observation (inf if
-    unsolvable): of the stacked policy [K, alpha], and of the mean states and mean inputs it produces
-    (the measures of :func:`~ilqg_envs.core.inverse.reproduction_errors`).
+def _policy_deviation(dyn, costs: QuadraticCosts | None, strategy: AffineStrategy) -> float:
+    """Largest relative deviation of the Nash equilibrium of ``costs`` (Q, lbar, R) from the
+    observation (inf if unsolvable): of the stacked policy [K, alpha], and of the mean states and
+    mean inputs it produces (the measures of :func:`~ilqg_envs.core.inverse.reproduction_errors`).
     """
     from ..nash import solve_nash
 
+    if costs is None:
+        return float("inf")
     try:
-        hat = solve_nash(
-            LQGame(dyn, QuadraticCosts(stages["Q"], stages["lbar"], stages["R"]))
-        ).strategy
-        pa, pb = propagate(dyn, strategy), propagate(dyn, hat)
+        hat = solve_nash(LQGame(dyn, costs)).strategy
+        (xa, ua), (xb, ub) = _mean_path(dyn, strategy), _mean_path(dyn, hat)
     except (SolverError, ValueError):
         return float("inf")
 
@@ -245,9 +260,23 @@ def _policy_deviation(dyn, stages: dict, strategy: AffineStrategy) -> float:
             np.concatenate([hat.K_all.ravel(), hat.alpha_all.ravel()]),
             np.concatenate([strategy.K_all.ravel(), strategy.alpha_all.ravel()]),
         ),
-        rel(pb.mean_states, pa.mean_states),
-        rel(np.concatenate(pb.mean_inputs, axis=1), np.concatenate(pa.mean_inputs, axis=1)),
+        rel(xb, xa),
+        rel(ub, ua),
     )
+
+
+def _mean_path(dyn, strategy: AffineStrategy):
+    """(mean states (T+1, n), mean inputs (T, M)) under ``strategy``: the means of
+    :func:`~ilqg_envs.core.evaluate.propagate` without its covariances."""
+    F, beta = closed_loop(dyn, strategy)
+    mu = np.empty((dyn.T + 1, dyn.n_states))
+    mu[0] = dyn.mu0
+    for t in range(dyn.T):
+        mu[t + 1] = F[t] @ mu[t] - beta[t]
+    if not np.all(np.isfinite(mu)):
+        raise SolverError("identify: the mean trajectory of the re-solved policy is not finite")
+    u = -np.einsum("tmn,tn->tm", strategy.K_all, mu[:-1]) - strategy.alpha_all
+    return mu, u
 
 
 def finish_identification(dyn, st, constraints, opts: IdentifyOptions, S: dict) -> Identification:
