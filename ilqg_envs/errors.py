@@ -53,6 +53,19 @@ class SolverError(IlqgError, RuntimeError):
     """A numerical solver failed (singular system, solver status not optimal, ...)."""
 
 
+class SolverTimeoutError(SolverError):
+    """A solver given a wall-clock limit (only ever on the caller's request) gave up at it.
+
+    Attributes ``limit`` (the limit in seconds) and ``reached`` (what the solver had got to, e.g.
+    ``{"nodes": ..., "feasible_point": False}``) say when it stopped and how far it came.
+    """
+
+    def __init__(self, message: str, limit: float, reached: dict):
+        super().__init__(message)
+        self.limit = limit
+        self.reached = reached
+
+
 class SingularSystemError(SolverError):
     """The stacked linear system of the coupled Riccati recursion is singular or badly conditioned.
 

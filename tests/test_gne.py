@@ -148,6 +148,15 @@ def test_milp_agrees_with_lemke():
     np.testing.assert_allclose(a.lam, b.lam, atol=1e-8)
 
 
+def test_milp_node_limit_gives_a_solver_error_naming_the_status():
+    """solve_gne's MILP is bounded by nodes: too few make it fail the same way on any machine."""
+    from ilqg_envs.errors import SolverError
+    from ilqg_envs.scenarios.linear_gaussian import paper_linear_game
+
+    with pytest.raises(SolverError, match="LCP milp status 'node_limit' after 20 nodes"):
+        solve_gne(paper_linear_game(seed=0), method="milp", milp_node_limit=20)
+
+
 def test_unconstrained_game_gives_nash_with_empty_dual():
     game = random_game(2, 3, 1, 5, seed=3)
     sol = solve_gne(game)

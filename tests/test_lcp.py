@@ -127,6 +127,38 @@ def test_iteration_limit_is_reported():
     assert r.status == "max_iterations" and not r.success
 
 
+def _paper_lcp():
+    """The paper example's LCP (O = 40): HiGHS needs 2698 branch-and-bound nodes for it."""
+    from ilqg_envs.core.gne import gne_linearization
+    from ilqg_envs.scenarios.linear_gaussian import paper_linear_game
+
+    lin = gne_linearization(paper_linear_game(seed=0))
+    return -lin.C_tilde, -lin.d_tilde
+
+
+def test_milp_stops_at_its_node_limit_the_same_way_every_time():
+    """A node limit (not a clock) bounds the MILP: below what the problem needs it reports
+    "node_limit", twice alike, and never a wrong solution."""
+    M, q = _paper_lcp()
+    a, b = lcp_milp(M, q, node_limit=20), lcp_milp(M, q, node_limit=20)
+    assert a.status == b.status == "node_limit" and not a.success
+    assert a.iterations == b.iterations and np.array_equal(a.z, b.z)
+
+
+def test_milp_time_limit_raises_saying_what_it_reached():
+    from ilqg_envs.errors import SolverError, SolverTimeoutError
+
+    M, q = _paper_lcp()
+    with pytest.raises(SolverTimeoutError, match="gave up at the time limit of 0.001 s") as info:
+        lcp_milp(M, q, time_limit=1e-3)  # thousands of nodes cannot fit in a millisecond
+    assert isinstance(info.value, SolverError) and info.value.limit == 1e-3
+    assert set(info.value.reached) == {"nodes", "feasible_point"}
+    with pytest.raises(ConfigError, match="node_limit: expected an int >= 1, found 0"):
+        lcp_milp(M, q, node_limit=0)
+    with pytest.raises(ConfigError, match="time_limit: expected None or a number > 0"):
+        lcp_milp(M, q, time_limit=-1.0)
+
+
 def test_input_validation():
     with pytest.raises(
         GameDimensionError, match=r"M: expected a square matrix \(n, n\), found shape \(2, 3\)"

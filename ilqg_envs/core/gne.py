@@ -50,7 +50,7 @@ from ..errors import ConfigError, GameDimensionError, InfeasibleConstraintsError
 from .best_response import constrained_best_response_costs  # noqa: F401
 from .evaluate import expected_costs, propagate
 from .game import AffineStrategy, LQGame, QuadraticCosts
-from .lcp import LCPResult, infeasible_rows, solve_lcp
+from .lcp import MILP_NODE_LIMIT, LCPResult, infeasible_rows, solve_lcp
 from .nash import NashSolution, solve_nash
 from .threads import with_single_blas_thread
 from .validation import require_constrained
@@ -228,7 +228,8 @@ def solve_gne(
     game: LQGame,
     method: str = "auto",
     active_tol: float = ACTIVE_TOL,
-    milp_time_limit: float = 10.0,
+    milp_node_limit: int = MILP_NODE_LIMIT,
+    milp_time_limit: float | None = None,
 ) -> GNESolution:
     """Generalized Nash equilibrium of a game with shared constraints (exact LCP on C~, d~).
 
@@ -243,7 +244,11 @@ def solve_gne(
         method: LCP method: ``"auto"`` (default: Lemke, then the MILP if Lemke ends on a ray),
             ``"lemke"`` or ``"milp"`` (see :mod:`ilqg_envs.core.lcp`).
         active_tol: relative tolerance of the ``active`` mask.
-        milp_time_limit: seconds given to the MILP (fallback or ``method="milp"``).
+        milp_node_limit: branch-and-bound nodes the MILP (fallback or ``method="milp"``) may
+            explore; past it the MILP reports ``"node_limit"`` (deterministic, whatever the
+            machine's load).
+        milp_time_limit: seconds, or None (default) for none; reaching it raises
+            :class:`~ilqg_envs.errors.SolverTimeoutError`.
 
     Returns:
         :class:`GNESolution`.
@@ -251,7 +256,9 @@ def solve_gne(
     Raises:
         InfeasibleConstraintsError: no lambda >= 0 meets the constraints; ``.rows`` lists the rows
             that cannot be met together.
-        SolverError: the constraints can be met but no complementary lambda was found.
+        SolverError: the constraints can be met but no complementary lambda was found (the LCP
+            method and status named, e.g. ``"node_limit"``).
+        SolverTimeoutError: a ``milp_time_limit`` was given and reached.
         SingularSystemError: from the Nash solve.
     """
     if not isinstance(game, LQGame):
@@ -277,7 +284,7 @@ def solve_gne(
         )
     lin = gne_linearization(game)
     Ct, dt = lin.C_tilde, lin.d_tilde
-    milp_opts = dict(time_limit=milp_time_limit)
+    milp_opts = dict(node_limit=milp_node_limit, time_limit=milp_time_limit)
     if method == "milp":
         lcp = solve_lcp(-Ct, -dt, method="milp", **milp_opts)
     else:
@@ -295,7 +302,9 @@ def solve_gne(
         if not lcp.success:
             raise SolverError(
                 f"solve_gne: the constraints are feasible but no complementary lambda was found "
-                f"(LCP {lcp.method} status {lcp.status!r}, complementarity {lcp.complementarity:.3g})"
+                f"(LCP {lcp.method} status {lcp.status!r} after {lcp.iterations} "
+                f"{'nodes' if lcp.method == 'milp' else 'pivots'}, complementarity "
+                f"{lcp.complementarity:.3g})"
             )
     lam = lcp.z
     lbar = augmented_linear_terms(game.costs, game.constraints, lam)

@@ -28,7 +28,11 @@ methods:
   (:func:`scipy.optimize.milp`): binary y_i selects z_i = 0 or w_i = 0 through big-M bounds
   0 <= z <= U y, 0 <= w <= W (1 - y).  Exact for every M as long as some solution has
   z <= U (``bound``, reported; a solution at the bound is flagged), but much slower (seconds
-  for a few dozen rows).  Its solution is refined on its support like Lemke's.
+  for a few dozen rows).  Its solution is refined on its support like Lemke's.  The search is
+  bounded by a number of branch-and-bound nodes (``node_limit``, default
+  :data:`MILP_NODE_LIMIT`), so whether it answers does not depend on the machine's speed or
+  load; a wall-clock limit is only set when the caller asks for one, and reaching it raises
+  :class:`~ilqg_envs.errors.SolverTimeoutError` rather than returning a result.
 
 Both return an :class:`LCPResult` with a status string and the residuals; neither silently
 returns garbage.
@@ -40,9 +44,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError, GameDimensionError, InvalidGameError
+from ..errors import ConfigError, GameDimensionError, InvalidGameError, SolverTimeoutError
 
-__all__ = ["LCPResult", "solve_lcp", "lcp_residuals", "lemke", "lcp_milp", "infeasible_rows"]
+__all__ = [
+    "LCPResult",
+    "solve_lcp",
+    "lcp_residuals",
+    "lemke",
+    "lcp_milp",
+    "infeasible_rows",
+    "MILP_NODE_LIMIT",
+]
 
 #: Statuses an :class:`LCPResult` can carry.
 STATUSES = (
@@ -51,8 +63,12 @@ STATUSES = (
     "max_iterations",
     "infeasible",
     "bound_reached",
+    "node_limit",
     "solver_failed",
 )
+
+#: Branch-and-bound nodes the MILP may explore (the paper's example, O = 40, takes 2698).
+MILP_NODE_LIMIT = 10_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,7 +80,8 @@ class LCPResult:
         w: (n,) ``M z + q``.
         status: one of ``"solved"``, ``"ray_termination"`` (Lemke stopped on a secondary ray),
             ``"max_iterations"``, ``"infeasible"`` (MILP proved no solution with z <= bound),
-            ``"bound_reached"`` (MILP solution touches the big-M bound), ``"solver_failed"``.
+            ``"bound_reached"`` (MILP solution touches the big-M bound), ``"node_limit"`` (the
+            MILP explored its node limit without a solution), ``"solver_failed"``.
         method: ``"lemke"``, ``"milp"`` or ``"trivial"`` (q >= 0, so z = 0).
         iterations: pivots (Lemke) or branch-and-bound nodes (MILP).
         complementarity: max_i |z_i w_i|.
@@ -252,22 +269,37 @@ def lemke(
     return _result(M, q, z, status, "lemke", it, tuple(int(b) for b in basis))
 
 
-def lcp_milp(M, q, bound: float | None = None, time_limit: float = 60.0) -> LCPResult:
+def lcp_milp(
+    M,
+    q,
+    bound: float | None = None,
+    node_limit: int = MILP_NODE_LIMIT,
+    time_limit: float | None = None,
+) -> LCPResult:
     """The LCP as a mixed-integer feasibility problem solved by HiGHS (see the module docstring).
 
     Args:
         M: (n, n).  q: (n,).
         bound: the big-M bound U on z (default 1e3 max(1, |q|_inf) / max|M|).
-        time_limit: seconds given to HiGHS.
+        node_limit: branch-and-bound nodes HiGHS may explore (deterministic).
+        time_limit: seconds, or None (default) for no wall-clock limit.
 
     Returns:
         :class:`LCPResult` with status ``"solved"``, ``"infeasible"`` (no solution with z <= U),
-        ``"bound_reached"`` or ``"solver_failed"``.
+        ``"bound_reached"``, ``"node_limit"`` or ``"solver_failed"``.
+
+    Raises:
+        SolverTimeoutError: ``time_limit`` was reached first (it says how many nodes were
+            explored and whether a feasible point had been found).
     """
     from scipy.optimize import Bounds, LinearConstraint, milp
 
     M, q = _check_lcp(M, q)
     n = q.size
+    if isinstance(node_limit, bool) or not isinstance(node_limit, int) or node_limit < 1:
+        raise ConfigError(f"node_limit: expected an int >= 1, found {node_limit!r}")
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
+        raise ConfigError(f"time_limit: expected None or a number > 0, found {time_limit!r}")
     if n == 0 or np.all(q >= 0):
         return _result(M, q, np.zeros(n), "solved", "trivial", 0)
     mmax = float(np.abs(M).max())
@@ -290,13 +322,24 @@ def lcp_milp(M, q, bound: float | None = None, time_limit: float = 60.0) -> LCPR
         constraints=LinearConstraint(A, lb, ub),
         integrality=np.concatenate([np.zeros(n), np.ones(n)]),
         bounds=Bounds(np.zeros(2 * n), np.concatenate([np.full(n, U), np.ones(n)])),
-        options={"time_limit": time_limit, "presolve": True},
+        options=_highs_options(node_limit, time_limit),
     )
     nodes = int(getattr(res, "mip_node_count", 0) or 0)
+    if "time limit reached" in str(res.message).lower():
+        raise SolverTimeoutError(
+            f"lcp_milp: gave up at the time limit of {time_limit:g} s after {nodes} "
+            f"branch-and-bound nodes, {'with' if res.x is not None else 'without'} a feasible point "
+            f"(HiGHS: {res.message})",
+            float(time_limit),
+            {"nodes": nodes, "feasible_point": res.x is not None},
+        )
     if res.status == 2:
         return _result(M, q, np.zeros(n), "infeasible", "milp", nodes)
     if res.x is None:
-        return _result(M, q, np.zeros(n), "solver_failed", "milp", nodes)
+        # HiGHS reports its node limit as "Solution limit reached" (scipy's status 4) or status 1
+        hit_limit = res.status == 1 or "limit reached" in str(res.message).lower()
+        status = "node_limit" if hit_limit else "solver_failed"
+        return _result(M, q, np.zeros(n), status, "milp", nodes or (node_limit if hit_limit else 0))
     z = np.clip(res.x[:n], 0.0, None)
     # refine on the support S = {z > 0}: solve (M z + q)_S = 0 with z outside S fixed at zero
     S = np.flatnonzero(z > 1e-9 * max(1.0, U))
@@ -311,6 +354,13 @@ def lcp_milp(M, q, bound: float | None = None, time_limit: float = 60.0) -> LCPR
                 z = z_ref
     status = "bound_reached" if np.any(z >= U * (1 - 1e-9)) else "solved"
     return _result(M, q, z, status, "milp", nodes)
+
+
+def _highs_options(node_limit: int, time_limit: float | None) -> dict:
+    options = {"node_limit": int(node_limit), "presolve": True}
+    if time_limit is not None:
+        options["time_limit"] = float(time_limit)
+    return options
 
 
 def solve_lcp(M, q, method: str = "lemke", **options) -> LCPResult:
