@@ -7,10 +7,17 @@ m_i=2, T=100), each beside a plain per-player Python loop over the same coupled 
 (:func:`solve_nash_loop`, checked to give the same policy), expected_costs on both, simulate with
 100,000 rollouts of the paper's example, and solve_nash_batch on 100 copies of the paper's example
 against a Python loop over solve_nash.
+
+On the authors' published intersection (N = 3, n = 12, m_i = 2, T = 49) it puts solve_nash beside
+the frozen reference copy of it (:mod:`baselines.experiments.reference_solvers`) and beside a
+compiled floor (:func:`riccati_floor`: a numba loop doing only the recursion's matrix
+operations, checked to give the same policy), as medians of rounds that run each once in rotated
+order; the goal is solve_nash within 3x of the floor.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -72,6 +79,122 @@ def solve_nash_loop(game) -> tuple[list, list]:
     return K_out, a_out
 
 
+def riccati_floor():
+    """The compiled floor of the coupled Riccati recursion, or None without numba.
+
+    Returns ``floor(A, B_all, Qt, R_all, starts, dims) -> X (T, M, n+1)``: the recursion of
+    :func:`ilqg_envs.core.nash.riccati_backward` in its augmented form (V = [[P, zeta/2],
+    [zeta'/2, c]], Qt the augmented stage costs (N, T, n+1, n+1)) and nothing else: per t the
+    stacked matrix Phi_t and right-hand side, one LAPACK solve for X_t = [K_t | alpha_t], the
+    closed loop and each player's value update, compiled by numba (no condition numbers, noise
+    constants or checks).
+    """
+    try:
+        import numba
+    except ImportError:
+        return None
+
+    @numba.njit(cache=False)
+    def floor(A, B, Qt, R, starts, dims):
+        T, n, M = B.shape
+        N, n1 = Qt.shape[0], n + 1
+        V = Qt[:, T - 1].copy()
+        X_all = np.empty((T, M, n1))
+        At, Bt = np.zeros((n1, n1)), np.zeros((n1, M))
+        At[n, n] = 1.0
+        for t in range(T - 1, -1, -1):
+            At[:n, :n] = A[t]
+            Bt[:n, :] = B[t]
+            Phi = R[t].copy()
+            rhs = np.empty((M, n1))
+            for i in range(N):
+                s0, m = starts[i], dims[i]
+                Bi = np.ascontiguousarray(B[t][:, s0 : s0 + m].T)
+                BV = Bi @ np.ascontiguousarray(V[i][:n, :])  # B_i'[P | zeta/2]
+                BP = np.ascontiguousarray(BV[:, :n])
+                Phi[s0 : s0 + m, :] += BP @ B[t]
+                rhs[s0 : s0 + m, :n] = BP @ A[t]
+                rhs[s0 : s0 + m, n] = BV[:, n]
+            X = np.linalg.solve(Phi, rhs)
+            X_all[t] = X
+            Ft = At - Bt @ X
+            for i in range(N):
+                s0, m = starts[i], dims[i]
+                Xi = np.ascontiguousarray(X[s0 : s0 + m, :])
+                Ri = np.ascontiguousarray(R[t][s0 : s0 + m, s0 : s0 + m])
+                Vi = Ft.T @ V[i] @ Ft + Xi.T @ Ri @ Xi
+                if t >= 1:
+                    Vi += Qt[i, t - 1]
+                V[i] = 0.5 * (Vi + Vi.T)
+        return X_all
+
+    return floor
+
+
+def floor_inputs(game) -> tuple:
+    """The arguments of :func:`riccati_floor`'s function for ``game`` (contiguous float arrays)."""
+    dyn, costs = game.dynamics, game.costs
+    n, T = dyn.n_states, dyn.T
+    Qt = np.zeros((game.n_players, T, n + 1, n + 1))
+    for i in range(game.n_players):
+        Qt[i, :, :n, :n] = costs.Q[i]
+        Qt[i, :, :n, n] = Qt[i, :, n, :n] = 0.5 * costs.l[i]
+    dims = np.array(dyn.input_dims, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(dims)[:-1]]).astype(np.int64)
+    arrays = (dyn.A, dyn.B_all, Qt, costs.R_all)
+    return tuple(np.ascontiguousarray(a, dtype=float) for a in arrays) + (starts, dims)
+
+
+def rotated_medians(fns: dict, rounds: int) -> dict:
+    """{name: median wall seconds} over ``rounds`` rounds that run every function once, the order
+    rotated by one each round (so that none always runs first, or after the same one)."""
+    names = list(fns)
+    times = {k: [] for k in names}
+    for r in range(rounds):
+        for k in names[r % len(names) :] + names[: r % len(names)]:
+            t0 = time.perf_counter()
+            fns[k]()
+            times[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def authors_nash_timings(rounds: int) -> dict:
+    """solve_nash on the authors' intersection: current, frozen reference and compiled floor (ms,
+    rotated medians), and the ratios."""
+    from baselines.experiments import reference_solvers
+    from ilqg_envs.scenarios.authors import authors_game
+
+    game = authors_game("intersection").game
+    sol = il.solve_nash(game)
+    fns = {
+        "solve_nash": lambda: il.solve_nash(game),
+        "frozen": lambda: reference_solvers.solve_nash(game),
+    }
+    floor = riccati_floor()
+    if floor is not None:
+        args = floor_inputs(game)
+        X = floor(*args)  # compiles
+        gap = max(
+            np.abs(X[..., :-1] - sol.strategy.K_all).max(),
+            np.abs(X[..., -1] - sol.strategy.alpha_all).max(),
+        )
+        if not gap <= 1e-8 * max(1.0, float(np.abs(sol.strategy.K_all).max())):
+            raise RuntimeError(f"the compiled floor disagrees with solve_nash by {gap:.2e}")
+        fns["floor"] = lambda: floor(*args)
+    med = rotated_medians(fns, rounds)
+    key = "authors' intersection (N=3, n=12, m=2, T=49)"
+    res = {
+        f"solve_nash {key} [ms]": 1e3 * med["solve_nash"],
+        "solve_nash frozen reference, same game [ms]": 1e3 * med["frozen"],
+    }
+    if floor is None:
+        res["compiled floor (numba loop), same game"] = "not measured: numba is not installed"
+    else:
+        res["compiled floor (numba loop), same game [ms]"] = 1e3 * med["floor"]
+        res["solve_nash / compiled floor [x]"] = med["solve_nash"] / med["floor"]
+    return res
+
+
 def loop_agrees(game, strategy) -> float:
     """Largest difference between :func:`solve_nash_loop`'s policy and ``strategy`` (K and alpha)."""
     K, a = solve_nash_loop(game)
@@ -120,6 +243,7 @@ def _measure(cfg: Config) -> dict:
     res["100 x solve_nash loop [ms]"] = 1e3 * loop
     res["solve_nash_batch of 100 [ms]"] = 1e3 * batch
     res["batch speed-up per game [x]"] = loop / batch
+    res.update(authors_nash_timings(max(3, r)))
     return report("core benchmark", res, cfg)
 
 

@@ -9,6 +9,15 @@ step and its verification), the same with ``dual="paper"``, and ``estimate_strat
 demonstrations.  The cvxpy problems are compiled once (first call, reported separately) and then
 re-solved, which is how ``identify`` is meant to be used.  Targets: solve_gne < 20 ms,
 identify < 150 ms.
+
+The identifier against the forward solvers (:func:`identifier_ratios`), as medians of rounds that
+run each call once in rotated order: ``identify`` (PSD set) on the authors' published
+intersection (N = 3, n = 12, m_i = 2, T = 49) against one ``solve_nash`` of the same game, and on
+the chance-constrained intersection against one ``solve_gne``; each against the frozen reference
+copies of the solvers (:mod:`baselines.experiments.reference_solvers`, the goals' fixed
+denominators: at most 20x) and against the current ones, with the conic stage solver
+(``stage_solver="conic"``) beside it, and the identification's exactness (the re-solved
+equilibrium against the observed policy, the costs against the conic path's).
 """
 
 from __future__ import annotations
@@ -16,6 +25,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from typing import ClassVar
+
+import numpy as np
 
 from baselines.bench import median_time, report, run_benchmark
 from baselines.config import BenchConfig
@@ -58,12 +69,79 @@ def _measure(cfg: Config) -> dict:
         * median_time(lambda: estimate_strategy(X, U), r),
     }
     key = f"solve_gne paper, method='milp' [ms] ({milp_repeats} runs)"
-    try:  # the MILP formulation is the comparison; a solver failure is reported, not fatal
+    try:  # the MILP (bounded by nodes, not seconds) is the comparison; a failure is reported
         res[key] = 1e3 * median_time(lambda: solve_gne(game, method="milp"), milp_repeats, 1)
     except SolverError as exc:
         res[key] = f"failed: {str(exc)[:160]}"
     res.update(constrained_intersection_timings(r))
+    res.update(identifier_ratios(max(3, min(9, r))))
     return report("constrained-solver and identifier benchmark", res, cfg)
+
+
+def identifier_ratios(rounds: int) -> dict:
+    """identify (PSD) on the authors' intersection and on the constrained intersection, against
+    the frozen and current forward solvers (module docstring): ms, ratios and exactness."""
+    from baselines.experiments import reference_solvers
+    from baselines.experiments.bench_core import rotated_medians
+    from ilqg_envs.core.inverse import reproduction_errors
+    from ilqg_envs.core.nash import solve_nash
+    from ilqg_envs.scenarios.authors import authors_game
+    from ilqg_envs.scenarios.intersection import intersection_game
+
+    authors = authors_game("intersection").game
+    cons = intersection_game(constrained=True)
+    cases = {
+        "authors' intersection": (
+            authors,
+            solve_nash(authors).strategy,
+            {"frozen": reference_solvers.solve_nash, "current": solve_nash},
+            "solve_nash",
+        ),
+        "constrained intersection": (
+            cons,
+            solve_gne(cons).strategy,
+            {"frozen": reference_solvers.solve_gne, "current": solve_gne},
+            "solve_gne",
+        ),
+    }
+    res = {}
+    for name, (game, st, solvers, solver) in cases.items():
+        dyn, c = game.dynamics, game.constraints
+        fns = {k: (lambda f=f: f(game)) for k, f in solvers.items()}
+        fns["identify"] = lambda: identify(dyn, st, c, constraint_set="psd")
+        fns["conic"] = lambda: identify(dyn, st, c, constraint_set="psd", stage_solver="conic")
+        for f in fns.values():
+            f()  # compiles the cvxpy problems of the conic path once
+        med = rotated_medians(fns, rounds)
+        ident = identify(dyn, st, c, constraint_set="psd")
+        conic = identify(dyn, st, c, constraint_set="psd", stage_solver="conic")
+        res.update(
+            {
+                f"{solver} frozen reference, {name} [ms]": 1e3 * med["frozen"],
+                f"{solver} current, {name} [ms]": 1e3 * med["current"],
+                f"identify psd, {name} [ms]": 1e3 * med["identify"],
+                f"identify psd, stage_solver='conic', {name} [ms]": 1e3 * med["conic"],
+                f"identify / {solver} frozen, {name} [x]": med["identify"] / med["frozen"],
+                f"identify / {solver} current, {name} [x]": med["identify"] / med["current"],
+                f"identify conic / {solver} frozen, {name} [x]": med["conic"] / med["frozen"],
+                f"identify, {name}: policy reproduction error": reproduction_errors(ident)[
+                    "policy"
+                ],
+                f"identify, {name}: costs against the conic path (relative)": _cost_gap(
+                    ident, conic
+                ),
+            }
+        )
+    return res
+
+
+def _cost_gap(a, b) -> float:
+    """Largest relative difference of two identifications' Q, lbar and R (each stacked)."""
+    gaps = []
+    for x, y in ((a.costs.Q, b.costs.Q), (a.lbar, b.lbar), (a.costs.R, b.costs.R)):
+        x, y = np.stack(x), np.stack(y)
+        gaps.append(float(np.abs(x - y).max() / max(np.abs(y).max(), 1e-300)))
+    return max(gaps)
 
 
 def constrained_intersection_timings(repeats: int) -> dict:
