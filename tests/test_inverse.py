@@ -17,7 +17,11 @@ from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.errors import ConfigError, GameDimensionError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
 
-TOL = 1e-6
+TOL = 1e-9  # the re-solved equilibrium against the observation (relative)
+# The joint fallback is one interior-point problem per player (cvxpy/Clarabel), exact to that
+# solver's tolerance only: on the ill-conditioned game of its test (gains ~150) the re-solved mean
+# states deviate by ~1.5e-8.
+JOINT_TOL = 1e-7
 
 
 def cases(n_cases, seed):
@@ -261,7 +265,7 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
     gne = solve_gne(game)
     ident = identify(game.dynamics, gne.strategy, game.constraints)
     assert ident.success and ident.qp_relative_residuals.max() <= 1e-8
-    assert_reproduces(ident)
+    assert_reproduces(ident, JOINT_TOL if ident.stage_method == "joint" else TOL)
     # Whether the backward pass gets stuck depends on the interior-point path (before every solve
     # started cold it differed between test orders); when it is stuck the default must have used the
     # joint problem,
@@ -279,7 +283,7 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
         solve_joint(game.dynamics, gne.strategy, opts, "psd"),
     )
     assert joint.success and joint.stage_method == "joint"
-    assert_reproduces(joint)
+    assert_reproduces(joint, JOINT_TOL)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -139,7 +139,7 @@ def _cost_gap(a, b) -> float:
     """Largest relative difference of two identifications' Q, lbar and R (each stacked)."""
     gaps = []
     for x, y in ((a.costs.Q, b.costs.Q), (a.lbar, b.lbar), (a.costs.R, b.costs.R)):
-        x, y = np.stack(x), np.stack(y)
+        x, y = (np.concatenate([np.ravel(v) for v in z]) for z in (x, y))
         gaps.append(float(np.abs(x - y).max() / max(np.abs(y).max(), 1e-300)))
     return max(gaps)
 
