@@ -57,9 +57,10 @@ def test_newton_matrix_is_the_derivative_of_the_stage_residual(seed):
     rng = np.random.default_rng(seed)
     p, n, m = 3, 4, 2
     B = rng.standard_normal((p, n, m))
-    Fb = rng.standard_normal((p, n, n + 1))
+    Ft = np.eye(n + 1)
+    Ft[:n] = rng.standard_normal((n, n + 1))
     X, C = rng.standard_normal((p, m, n + 1)), rng.standard_normal((p, m, n + 1))
-    d = newton._Data(B, Fb, X, C, 0.5)
+    d = newton._Data(B, Ft, X, C, 0.5)
     Y = rng.standard_normal((p, m, n + 1))
     H = newton._newton_matrix(d, newton._Point(d, Y))
     h, k = 1e-6, m * (n + 1)
@@ -149,16 +150,6 @@ def test_newton_identification_reproduces_and_agrees_with_the_conic_path(case):
     assert max(rep["policy"], rep["mean_states"], rep["inputs"]) <= TOL, rep
     assert _cost_gap(fast, conic) <= CONIC_TOL
     np.testing.assert_allclose(fast.lam, conic.lam, rtol=CONIC_TOL, atol=1e-9)
-
-
-def test_the_stage_window_does_not_change_the_answer(monkeypatch):
-    """Stages iterated one at a time or in a window: the same minimisers (to round-off)."""
-    g = random_game(3, 4, [1, 2, 1], 10, seed=11)
-    st = solve_nash(g).strategy
-    windowed = identify(g.dynamics, st, constraint_set="psd")
-    monkeypatch.setattr(newton_pass, "WINDOW", 1)
-    single = identify(g.dynamics, st, constraint_set="psd")
-    assert _cost_gap(windowed, single) <= 1e-9
 
 
 def test_an_unexplainable_policy_still_reports_its_residual_and_one_line_reason():

@@ -42,15 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = [
-    "NewtonStage",
-    "solve_stage_newton",
-    "newton_step",
-    "relative_residuals",
-    "stage_scale",
-    "NEWTON_TOL",
-    "NEWTON_MAX_ITER",
-]
+__all__ = ["NewtonStage", "solve_stage_newton", "stage_scale", "NEWTON_TOL", "NEWTON_MAX_ITER"]
 
 #: Relative residual ||E|| / sum_j |theta_j| ||M[:, j]|| at which a player's problem counts as solved.
 NEWTON_TOL = 1e-12
@@ -84,9 +76,10 @@ def _inner1(a, b):
 class NewtonStage:
     """The solution of p players' exact PSD problems at one stage (stacked, player axis first).
 
-    Attributes: Q (p, n, n), lbar (p, n), R (p, m, m), Y (p, m, n+1) the multipliers, E (p, m, n+1)
-    the residual of the equations, relative (p,) the relative residual, converged (p,) bool,
-    iterations (the most of any player).
+    Attributes: Q (p, n, n), lbar (p, n), R (p, m, m), Y (p, m, n+1) the multipliers (in the data's
+    own scale, a start for the next stage), E (p, m, n+1) the residual of the equations,
+    relative (p,) the relative residual, size (p,) the size of the terms it is relative to,
+    converged (p,) bool, iterations (the most of any player).
     """
 
     Q: np.ndarray
@@ -95,6 +88,7 @@ class NewtonStage:
     Y: np.ndarray
     E: np.ndarray
     relative: np.ndarray
+    size: np.ndarray
     converged: np.ndarray
     iterations: int
 
@@ -107,49 +101,47 @@ def stage_scale(B, Fb, X, C) -> np.ndarray:
 
 
 def relative_terms(B, Fb, X, C, Q, lbar, R) -> np.ndarray:
-    """(p,) sum_j |theta_j| ||M[:, j]||, the size of the terms of M theta (see
+    """(p,) sum_j |theta_j| ||M[:, j]||, the size of the terms of M theta (Fb (n, n+1) shared; see
     :func:`~.stage_matrix.relative_residual`), from the column norms of M's blocks:
-    ||B[a]|| ||Fb[b]|| for Q_ab, ||B[a]|| / 2 for lbar_a, ||X[s]|| for R_rs and ||C|| for the 1.
-    All arguments are stacks over the p problems (Fb (p, n, n+1))."""
+    ||B[a]|| ||Fb[b]|| for Q_ab, ||B[a]|| / 2 for lbar_a, ||X[s]|| for R_rs and ||C|| for the 1."""
     bn = np.sqrt(_inner1(B, B))  # (p, n)
-    fn = np.sqrt(_inner1(Fb, Fb))  # (p, n)
+    fn = np.sqrt(_inner1(Fb, Fb))  # (n,)
     xn = np.sqrt(_inner1(X, X))  # (p, m)
-    q = (np.abs(Q) @ fn[..., None])[..., 0]  # (p, n)
+    q = np.abs(Q) @ fn  # (p, n)
     r = (np.abs(R) @ xn[..., None])[..., 0]
     return _inner1(bn, q + 0.5 * np.abs(lbar)) + r.sum(axis=-1) + np.sqrt(_inner(C, C))
 
 
 class _Data:
-    """The data of p stage problems (players, or players at several stages), stacked: B (p, n, m),
-    Fb (p, n, n+1), X (p, m, n+1), C (p, m, n+1), and ``scale`` (p,) = ||M||_F, the size that
-    sets the regularisation (the primal solution does not depend on it).
+    """One stage's data of p players, scaled to ||M||_F = 1 (the primal solution does not change).
 
     The adjoint direction of the multiplier entry (r, c) is sym(u_r g_c') in each projected
     block: u_r = B[:, r], g_c = Fb[:, c] for Q and u_r = e_r, g_c = -X[:, c] for R.
     """
 
-    def __init__(self, B, Fb, X, C, tau):
+    def __init__(self, B, Ft, X, C, tau):
         p, n, m = B.shape
         self.p, self.n, self.m = p, n, m
-        self.B, self.Fb, self.X, self.tau = B, Fb, X, tau
-        self.FbT, self.XT = _sw(Fb), _sw(X)
+        self.Fb = Ft[:n]
+        self.FbT = self.Fb.T
+        self.scale = stage_scale(B, self.Fb, X, C)[:, None, None]
+        self.B = B / self.scale
+        self.X = X / self.scale
+        self.XT = _sw(self.X)
+        self.C = C / self.scale
+        self.C0 = self.C - tau * self.X  # C - (tau I) X: R's floor moved into the constant
+        self.tau = tau
         self.tau_eye = tau * np.eye(m)
         self.lrows = np.arange(m) * (n + 1) + n  # the lbar rows of the flattened Y
-        self.BTB = 0.25 * (_sw(B) @ B)
-        self.set_constant(C)
-
-    def set_constant(self, C):
-        """A new constant C (the later stages' part changed); the rest of the data stays."""
-        self.C = C
-        self.scale = stage_scale(self.B, self.Fb, self.X, C)
+        self.BTB = 0.25 * (_sw(self.B) @ self.B)
 
     def take(self, idx):
-        """The data of the problems ``idx`` (an index array, or a slice: views)."""
+        """The data of the players ``idx`` (an index array)."""
         sub = object.__new__(_Data)
         sub.__dict__.update(self.__dict__)
-        for name in ("B", "Fb", "FbT", "X", "XT", "C", "scale", "BTB"):
+        for name in ("B", "X", "XT", "C", "C0", "scale", "BTB"):
             setattr(sub, name, getattr(self, name)[idx])
-        sub.p = sub.B.shape[0]
+        sub.p = len(idx)
         return sub
 
 
@@ -158,8 +150,7 @@ class _Point:
     (wq, Vq of G_Q; wr, Vr of G_R - tau I), the factors of the adjoint directions in their
     eigenbases (U = Vq'B, G = Vq'Fb, Gr = Vr'X), the residual E and its norm.  The primal
     solution (:meth:`Q`, :meth:`lbar`, :meth:`R`) is built only when asked for: the iterations
-    need only E = U' diag(wq^+) G + [0 | B'B Y[:, n] / 4] - Vr diag(wr^+) Gr - tau X + C, whose
-    part without C (``base``) does not change when C does (:meth:`refresh`)."""
+    need only E = U' diag(wq^+) G + [0 | B'B Y[:, n] / 4] - Vr diag(wr^+) Gr - tau X + C."""
 
     def __init__(self, d: _Data, Y):
         Z = d.B @ (Y @ d.FbT)  # B Y Fb' (p, n, n)
@@ -170,19 +161,12 @@ class _Point:
         VqT = _sw(Vq)
         self.Y, self.wq, self.Vq, self.wr, self.Vr = Y, wq, Vq, wr, Vr
         self.U, self.G, self.Gr = VqT @ d.B, VqT @ d.Fb, _sw(Vr) @ d.X
-        base = _sw(self.U) @ (np.maximum(wq, 0.0)[..., None] * self.G)
-        base -= Vr @ (np.maximum(wr, 0.0)[..., None] * self.Gr)
-        base -= d.tau * d.X
-        base[..., -1:] += d.BTB @ Y[..., -1:]
-        self.base = base
-        self.E, self.norm = np.empty_like(base), np.empty(base.shape[0])
-        self.refresh(d)
-
-    def refresh(self, d: _Data):
-        """E and its norm for the data's (new) constant C, written into the point's arrays (which
-        may be views of a larger store)."""
-        np.add(self.base, d.C, out=self.E)
-        self.norm[...] = np.sqrt(_inner(self.E, self.E))
+        E = _sw(self.U) @ (np.maximum(wq, 0.0)[..., None] * self.G)
+        E -= Vr @ (np.maximum(wr, 0.0)[..., None] * self.Gr)
+        E += d.C0
+        E[..., -1:] += d.BTB @ Y[..., -1:]
+        self.E = E
+        self.norm = np.sqrt(_inner(E, E))
 
     def Q(self):
         """(p, n, n) = Pi(G_Q), exactly symmetric."""
@@ -206,14 +190,14 @@ class _Point:
         )
 
     def take(self, idx):
-        """The point of the problems ``idx``."""
+        """The point of the players ``idx``."""
         sub = object.__new__(_Point)
         for k, v in self.__dict__.items():
             setattr(sub, k, v[idx])
         return sub
 
     def put(self, idx, other):
-        """Overwrite the problems ``idx`` with ``other``'s (in place)."""
+        """Overwrite the players ``idx`` with ``other``'s."""
         for k, v in self.__dict__.items():
             v[idx] = getattr(other, k)
 
@@ -271,6 +255,7 @@ def solve_stage_newton(
     C,
     tau: float,
     Y0=None,
+    size0=None,
     max_iter: int = NEWTON_MAX_ITER,
     tol: float = NEWTON_TOL,
 ) -> NewtonStage:
@@ -279,37 +264,49 @@ def solve_stage_newton(
     Args:
         B: (p, n, m) B^i_{t-1}.  Ft: (n+1, n+1) the augmented closed loop at t-1 (shared).
         X: (p, m, n+1) [K^i_{t-1} | alpha^i_{t-1}].  C: (p, m, n+1) the later stages' term.
-        tau: R's eigenvalue floor.  Y0: (p, m, n+1) a start (default 0).
+        tau: R's eigenvalue floor.  Y0: (p, m, n+1) a start (default 0), e.g. the next stage's Y.
+        size0: (p,) an estimate of the size of the terms (e.g. the next stage's ``size``), which
+            only decides when to compute it exactly.
         max_iter: Newton iterations.  tol: the relative residual that counts as solved.
 
     Returns:
         :class:`NewtonStage`.
     """
+    d = _Data(B, Ft, X, C, tau)
     p, m, n1 = C.shape
-    d = _Data(B, np.broadcast_to(Ft[: n1 - 1], (p, n1 - 1, n1)), X, C, tau)
-    pt = _Point(d, np.zeros((p, m, n1)) if Y0 is None else np.array(Y0, dtype=float))
-    it, rel = 0, relative_residuals(d, pt)
-    for it in range(1, max_iter + 1):
-        frozen = rel <= tol
-        if frozen.all() or not newton_step(d, pt, frozen):
-            it -= 1
+    Y = np.zeros((p, m, n1)) if Y0 is None else Y0 * d.scale
+    pt = _Point(d, Y)
+
+    def solution():
+        Q, lbar, R = pt.Q(), pt.lbar(d), pt.R(d)
+        return Q, lbar, R, relative_terms(d.B, d.Fb, d.X, d.C, Q, lbar, R)
+
+    # The size of the terms changes little from one iterate (or stage) to the next: the
+    # iterations test against the last one known, and it is computed again, with the solution,
+    # only when every residual passes that test.
+    size = solution()[3] if size0 is None else size0
+    it = 0
+    while True:
+        frozen = pt.norm <= tol * size
+        if frozen.all():
+            Q, lbar, R, size = solution()
+            frozen = pt.norm <= tol * size
+            if frozen.all():
+                break
+        if it == max_iter or not _newton_step(d, pt, frozen):
+            Q, lbar, R, size = solution()
             break
-        rel = relative_residuals(d, pt)
-    return NewtonStage(pt.Q(), pt.lbar(d), pt.R(d), pt.Y, pt.E, rel, rel <= tol, it)
+        it += 1
+    rel = pt.norm / size
+    return NewtonStage(Q, lbar, R, pt.Y / d.scale, pt.E * d.scale, rel, size, rel <= tol, it)
 
 
-def relative_residuals(d: _Data, pt: _Point) -> np.ndarray:
-    """(p,) ||E|| / sum_j |theta_j| ||M[:, j]|| at the point."""
-    return pt.norm / relative_terms(d.B, d.Fb, d.X, d.C, pt.Q(), pt.lbar(d), pt.R(d))
-
-
-def newton_step(d: _Data, pt: _Point, frozen) -> bool:
-    """One regularised Newton step with line search for the problems not ``frozen``, in place on
-    ``pt``; False if no problem's step was accepted (the caller stops)."""
+def _newton_step(d: _Data, pt: _Point, frozen) -> bool:
+    """One regularised Newton step with line search for the players not ``frozen``, in place on
+    ``pt``; False if no player's step was accepted (the caller stops)."""
     p, k = d.p, d.m * (d.n + 1)
     H = _newton_matrix(d, pt)
-    # min(1e-8, 1e-3 ||E||) on the data scaled to ||M||_F = 1, in the data's own scale
-    H += (d.scale * np.minimum(1e-8 * d.scale, 1e-3 * pt.norm))[:, None, None] * np.eye(k)
+    H += np.minimum(1e-8, 1e-3 * pt.norm)[:, None, None] * np.eye(k)
     try:
         D = -np.linalg.solve(H, pt.E.reshape(p, k, 1)).reshape(pt.Y.shape)
     except np.linalg.LinAlgError:  # not even the regularised matrix is invertible: give up
@@ -318,7 +315,7 @@ def newton_step(d: _Data, pt: _Point, frozen) -> bool:
     trial = _Point(d, pt.Y + D)
     ok = frozen | (trial.norm <= 0.9 * pt.norm)
     if ok.all():  # the full step (the usual case near the solution)
-        pt.put(slice(None), trial)
+        pt.__dict__.update(trial.__dict__)
         return True
     slope = -_inner(pt.E, D)  # <grad d, D> > 0
     f0 = pt.dual(d)
