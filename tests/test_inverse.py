@@ -160,19 +160,38 @@ def test_psd_singular_q_is_reproduced_by_the_default_and_fails_with_the_box(seed
     assert "not explained" in box.message
 
 
-def test_a_random_policy_is_reported_as_unexplained():
+def unexplainable_policy():
+    """(game, a random policy of it): no quadratic cost explains it."""
     game = random_game(2, 3, 1, 6, seed=7)
     rng = np.random.default_rng(0)
     fake = AffineStrategy(
         [rng.standard_normal((6, 1, 3)) for _ in range(2)],
         [rng.standard_normal((6, 1)) for _ in range(2)],
     )
+    return game, fake
+
+
+def test_a_random_policy_is_reported_as_unexplained():
+    game, fake = unexplainable_policy()
     ident = identify(game.dynamics, fake)
     assert not ident.success
-    assert ident.qp_relative_residuals.max() > 1e-3
-    assert "stage QP(s) not explained" in ident.message
+    assert ident.qp_relative_residuals.max() > 1e-3 and np.all(np.isfinite(ident.qp_residuals))
+    assert "stage QP(s) not explained" in ident.message and "at t = " in ident.message
+    assert "\n" not in ident.message  # one line
     # the costs are still valid (Q >= 0, R > 0) and say honestly that they do not reproduce the policy
     assert reproduction_errors(ident)["policy"] > 1e-2
+
+
+def test_a_failed_stage_solve_names_the_stage_players_and_status(monkeypatch):
+    """A policy Newton cannot explain goes to the conic solver; when the paper's QP fails too,
+    the error says where (t, players) and what the solver said."""
+    import ilqg_envs.core.inverse.stage_problems as sp
+    from ilqg_envs.errors import SolverError
+
+    monkeypatch.setattr(sp.StageProblem, "solve", lambda self, *a, **k: (None, "injected_status"))
+    game, fake = unexplainable_policy()
+    with pytest.raises(SolverError, match=r"t = 6 \(psd constraints, players \[.*\]\).*injected"):
+        identify(game.dynamics, fake, constraint_set="psd", joint_fallback=False)
 
 
 def test_infeasible_observation_is_reported():

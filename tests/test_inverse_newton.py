@@ -11,12 +11,10 @@ import pytest
 
 import ilqg_envs.core.inverse.newton_pass as newton_pass
 from ilqg_envs.core.evaluate import closed_loop
-from ilqg_envs.core.game import AffineStrategy
 from ilqg_envs.core.gne import solve_gne
 from ilqg_envs.core.inverse import identify, reproduction_errors, stage_matrix
 from ilqg_envs.core.inverse import newton_psd as newton
 from ilqg_envs.core.nash import solve_nash
-from ilqg_envs.errors import SolverError
 from ilqg_envs.scenarios.linear_gaussian import random_game
 
 TOL = 1e-9
@@ -150,35 +148,6 @@ def test_newton_identification_reproduces_and_agrees_with_the_conic_path(case):
     assert max(rep["policy"], rep["mean_states"], rep["inputs"]) <= TOL, rep
     assert _cost_gap(fast, conic) <= CONIC_TOL
     np.testing.assert_allclose(fast.lam, conic.lam, rtol=CONIC_TOL, atol=1e-9)
-
-
-def test_an_unexplainable_policy_still_reports_its_residual_and_one_line_reason():
-    game = random_game(2, 3, 1, 6, seed=7)
-    rng = np.random.default_rng(0)
-    fake = AffineStrategy(
-        [rng.standard_normal((6, 1, 3)) for _ in range(2)],
-        [rng.standard_normal((6, 1)) for _ in range(2)],
-    )
-    ident = identify(game.dynamics, fake, constraint_set="psd")
-    assert not ident.success and "\n" not in ident.message
-    assert "not explained" in ident.message and "at t = " in ident.message
-    assert ident.qp_relative_residuals.max() > 1e-3 and np.all(np.isfinite(ident.qp_residuals))
-
-
-def test_a_failed_stage_solve_names_the_stage_players_and_status(monkeypatch):
-    """A policy Newton cannot explain goes to the conic solver; when the paper's QP fails too,
-    the error says where (t, players) and what the solver said."""
-    import ilqg_envs.core.inverse.stage_problems as sp
-
-    monkeypatch.setattr(sp.StageProblem, "solve", lambda self, *a, **k: (None, "injected_status"))
-    game = random_game(2, 3, 1, 6, seed=7)
-    rng = np.random.default_rng(0)
-    fake = AffineStrategy(
-        [rng.standard_normal((6, 1, 3)) for _ in range(2)],
-        [rng.standard_normal((6, 1)) for _ in range(2)],
-    )
-    with pytest.raises(SolverError, match=r"t = 6 \(psd constraints, players \[.*\]\).*injected"):
-        identify(game.dynamics, fake, constraint_set="psd", joint_fallback=False)
 
 
 def test_the_conic_path_starts_one_thread_pool_per_pass(monkeypatch):

@@ -17,6 +17,7 @@ order; the goal is solve_nash within 3x of the floor.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from typing import ClassVar
@@ -79,8 +80,10 @@ def solve_nash_loop(game) -> tuple[list, list]:
     return K_out, a_out
 
 
+@functools.cache
 def riccati_floor():
-    """The compiled floor of the coupled Riccati recursion, or None without numba.
+    """The compiled floor of the coupled Riccati recursion, or None without numba (compiled once
+    per process, at its first call).
 
     Returns ``floor(A, B_all, Qt, R_all, starts, dims) -> X (T, M, n+1)``: the recursion of
     :func:`ilqg_envs.core.nash.riccati_backward` in its augmented form (V = [[P, zeta/2],

@@ -11,6 +11,10 @@ One module per job:
   [vec Q_t, lbar_t, vec R_{t-1}, 1]; M_t^i is (m (n+1), n^2 + n + m^2 + 1).
 * :mod:`.stage_problems`: the stage problems of eq. (11) (the smallest exact explanation first,
   else the paper's QP with a tie-break) and the backward pass over t = T..1.
+* :mod:`.newton_psd`, :mod:`.newton_pass`: the exact PSD stage problems by a semismooth Newton
+  method on their dual, and the backward pass that uses it (the default with the PSD set,
+  ``stage_solver="newton"``); the conic solver (:mod:`.direct_psd`, cvxpy) only for the players
+  it leaves unsolved, or everywhere with ``stage_solver="conic"``.
 * :mod:`.polish`: the symmetric clean-up and the least-squares polish of a stage's solution.
 * :mod:`.joint`: the fallback that identifies all stages of a player at once.
 * :mod:`.dual`: lbar = l + C'lambda separated into lambda >= 0 and l (ours, or eq. (12)).
@@ -38,7 +42,8 @@ the dual: any lambda >= 0 on the active set, with l = lbar - C'lambda, is consis
 
 **Determinism.**  The compiled stage problems are cached per shape, but every solve starts from
 scratch (no warm start, no solver state kept between calls), so a result does not depend on what
-was identified before.
+was identified before.  The Newton pass starts each stage from the multipliers of the stages
+after it in the same call only; its answers are the stage problems' unique minimisers.
 """
 
 from .identification import REPRODUCE_TOL, Identification, identify

@@ -159,7 +159,8 @@ def identify(
         strategy: the observed equilibrium policy u_t^i = -K_t^i x_t - alpha_t^i.
         constraints: the known shared constraints, or None for an unconstrained game.
         **options: the fields of :class:`IdentifyOptions` (constraint_set, tau, tau_bar, dual,
-            active_tol, residual_tol, polish, solver, solver_options).
+            active_tol, residual_tol, polish, regularization, verify, joint_fallback,
+            stage_solver, solver, solver_options, threads).
 
     Returns:
         :class:`Identification`; check ``.success`` (and the residuals) before trusting ``.costs``.

@@ -2,8 +2,9 @@
 
 The same pass as :func:`~.stage_problems.solve_stages` with the conic solver (docs/derivations.md,
 "Identification"), on stacked arrays: at each stage t = T..1 the players of equal input size are
-solved at once by :func:`~.newton_psd.solve_stage_newton`, each started from its multiplier of
-stage t + 1 (the stages' data change little from one to the next), and folded into the earlier
+solved at once by :func:`~.newton_psd.solve_stage_newton`, each started from its multipliers of
+stage t + 1 moved on by half their change from stage t + 2 (the stages' data change smoothly from
+one to the next: :meth:`_Group.start`), and folded into the earlier
 stages' value parts in the augmented form of :mod:`ilqg_envs.core.nash`: with
 Ft_t = [[F_t, -beta_t], [0, 1]] and X_t = [K_t | alpha_t],
 

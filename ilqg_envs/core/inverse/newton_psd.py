@@ -22,11 +22,12 @@ clipped at 0).  The primal solution of a multiplier is in closed form, Q = Pi(G_
 R = tau I + Pi(G_R - tau I), and grad d(Y) = -E(Q, lbar, R): the dual optimum is the Y whose
 primal solves the equations.  Newton's method on grad d = 0 uses the generalized Jacobian of Pi
 (for X = V diag(w) V', dPi[H] = V (Omega o V'HV) V' with Omega_ij = (w_i^+ - w_j^+) / (w_i - w_j),
-1 or 0 when w_i = w_j is positive or not), i.e. the m (n+1)-square matrix E dPi E*, regularised by
-min(1e-8, 1e-3 ||E||) (on the data scaled to ||M||_F = 1), with an Armijo line search on d (a step that cuts ||E|| by 10% is taken
-as well: near the solution d's changes fall below its round-off).  This is the method of Qi &
-Sun (2006, "A quadratically convergent Newton method for computing the nearest correlation
-matrix", SIAM J. Matrix Anal. Appl. 28(2)) on our constraints.
+1 or 0 when w_i = w_j is positive or not), i.e. the m (n+1)-square matrix E dPi E*, regularised
+by min(1e-8, 1e-3 ||E||) (on the data scaled to ||M||_F = 1), with an Armijo line search on d (a
+step that cuts ||E|| by 10% is taken as well: near the solution d's changes fall below its
+round-off).  This is the method of Qi & Sun (2006, "A quadratically convergent Newton method for
+computing the nearest correlation matrix", SIAM J. Matrix Anal. Appl. 28(2)) on our
+constraints.
 
 Every player of a stage (the same m) is solved at once on stacked arrays, and each iteration
 costs two small eigendecompositions per player: far less than an interior-point solve of the same
