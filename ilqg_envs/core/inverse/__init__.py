@@ -10,7 +10,7 @@ One module per job:
 * :mod:`.stage_matrix`: the equations M_t^i theta = 0 of a stage, theta_t^i =
   [vec Q_t, lbar_t, vec R_{t-1}, 1]; M_t^i is (m (n+1), n^2 + n + m^2 + 1).
 * :mod:`.stage_problems`: the stage problems of eq. (11) (the smallest exact explanation first,
-  else the paper's QP with a tie-break) and the backward pass over t = T..1.
+  else the paper's QP with a tie-break); :mod:`.backward`: the backward pass over t = T..1.
 * :mod:`.newton_psd`, :mod:`.newton_pass`: the exact PSD stage problems by a semismooth Newton
   method on their dual, and the backward pass that uses it (the default with the PSD set,
   ``stage_solver="newton"``); the conic solver (:mod:`.direct_psd`, cvxpy) only for the players

@@ -17,10 +17,10 @@ from ...errors import ConfigError, GameDimensionError, SolverError
 from ..evaluate import closed_loop
 from ..game import AffineStrategy, LinearGaussianDynamics, LQGame, QuadraticCosts, SharedConstraints
 from ..threads import single_blas_thread
+from .backward import solve_stages
 from .dual import dual_step
 from .joint import solve_joint
 from .options import DUAL_METHODS, IdentifyOptions
-from .stage_problems import solve_stages
 
 __all__ = ["Identification", "identify", "REPRODUCE_TOL", "finish_identification"]
 

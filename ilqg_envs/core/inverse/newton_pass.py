@@ -1,6 +1,6 @@
 """The backward pass of Algorithm 1 with the PSD set and the Newton stage solver (the default).
 
-The same pass as :func:`~.stage_problems.solve_stages` with the conic solver (docs/derivations.md,
+The same pass as :func:`~.backward.solve_stages` with the conic solver (docs/derivations.md,
 "Identification"), on stacked arrays: at each stage t = T..1 the players of equal input size are
 solved at once by :func:`~.newton_psd.solve_stage_newton`, each started from its multipliers of
 stage t + 1 moved on by half their change from stage t + 2 (the stages' data change smoothly from
@@ -97,7 +97,7 @@ class _Group:
 
 def solve_stages_newton(dyn, st, opts: IdentifyOptions, fail_fast: bool = False) -> dict | None:
     """The backward pass with the Newton stage solver (module docstring); the result dict of
-    :func:`~.stage_problems.solve_stages`, or None with ``fail_fast`` at the first stage some
+    :func:`~.backward.solve_stages`, or None with ``fail_fast`` at the first stage some
     player's problem does not explain.
 
     Raises:
@@ -164,7 +164,7 @@ def _conic_fallback(dyn, st, opts, g: _Group, t, todo, D, loop, sol, pool, fail_
 
 
 def _results(dyn, groups, F, Ft) -> dict:
-    """The groups' arrays as the result dict of :func:`~.stage_problems.solve_stages`, with the
+    """The groups' arrays as the result dict of :func:`~.backward.solve_stages`, with the
     values at t = 0 (no stage cost there)."""
     T, n, dims = dyn.T, dyn.n_states, dyn.input_dims
     out = StageResults(T, n, dims, "psd", "backward")

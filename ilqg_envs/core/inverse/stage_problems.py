@@ -5,8 +5,8 @@ At each stage t = T..1 the N players' problems are separable: first the smallest
 explanation, min ||theta|| s.t. M_t^i theta = 0 and the constraint set; if there is none, the
 paper's QP with a tie-break, min ||M theta|| + eps ||theta|| on M scaled to unit norm.
 
-:func:`solve_stages` runs the pass.  For the PSD set it is, by default, the Newton pass of
-:mod:`.newton_pass` (the exact problems by the semismooth Newton method of :mod:`.newton_psd`,
+:func:`~.backward.solve_stages` runs the pass.  For the PSD set it is, by default, the Newton pass
+of :mod:`.newton_pass` (the exact problems by the semismooth Newton method of :mod:`.newton_psd`,
 the conic solver only for the players it leaves unsolved).  Otherwise every stage goes to
 :func:`conic_stage`: the exact problem as one cvxpy problem (:class:`StageProblem`, DPP with
 ``cp.Parameter`` data, compiled once per shape by :func:`stage_problem`; for the PSD set
@@ -22,16 +22,13 @@ import warnings
 import numpy as np
 
 from ...errors import SolverError
-from ..evaluate import closed_loop
-from ..game import AffineStrategy, LinearGaussianDynamics
-from .direct_psd import StagePool, default_threads, solve_exact_psd
+from .direct_psd import solve_exact_psd
 from .options import IdentifyOptions
 from .polish import clean_stage, polish_stage
-from .stage_matrix import relative_residual, stage_matrices, theta_vector
+from .stage_matrix import relative_residual, theta_vector
 
 __all__ = [
     "stage_problem",
-    "solve_stages",
     "conic_stage",
     "stage_failure",
     "stage_bounds",
@@ -206,55 +203,6 @@ def stage_failure(
         f"identify: the stage QP at t = {t} ({kind} constraints{who}) ended with status "
         f"{status!r} (solver {opts.solver})"
     )
-
-
-def solve_stages(
-    dyn: LinearGaussianDynamics,
-    st: AffineStrategy,
-    opts: IdentifyOptions,
-    kind: str,
-    fail_fast: bool = False,
-) -> dict | None:
-    """Backward over t: the N stage problems with one constraint set, polishing, the fold into
-    Delta, Omega.
-
-    With ``fail_fast`` return None at the first stage some player's problem does not explain.
-    The PSD set with ``opts.stage_solver == "newton"`` (the default) runs the pass of
-    :mod:`.newton_pass`; otherwise every stage goes to :func:`conic_stage`.
-    """
-    if uses_newton(opts, kind):
-        from .newton_pass import solve_stages_newton
-
-        return solve_stages_newton(dyn, st, opts, fail_fast)
-    N = dyn.n_players
-    threads = default_threads(N) if opts.threads is None else opts.threads
-    with StagePool(threads) as pool:
-        return _conic_pass(dyn, st, opts, kind, fail_fast, pool)
-
-
-def _conic_pass(dyn, st, opts, kind, fail_fast, pool):
-    F, beta = closed_loop(dyn, st)
-    T, n, N, dims = dyn.T, dyn.n_states, dyn.n_players, dyn.input_dims
-    out = StageResults(T, n, dims, kind, "backward")
-    for t in range(T, 0, -1):
-        k = t - 1
-        Ms, parts = [], []
-        for i in range(N):
-            M, Delta, Omega = stage_matrices(
-                dyn, st, F, beta, out.R[i], out.P[i], out.zeta[i], i, t
-            )
-            Ms.append(M)
-            parts.append((Delta, Omega))
-        best, stat = conic_stage(Ms, n, dims, opts, kind, t, pool)
-        if best is None:
-            if fail_fast:
-                return None
-            raise stage_failure(t, kind, stat, opts)
-        for i in range(N):
-            out.set(k, i, best[i], *parts[i])
-        if fail_fast and out.rel[k].max() > opts.residual_tol:
-            return None
-    return out.finish(F, beta, st)
 
 
 class StageResults:
