@@ -17,7 +17,11 @@ from ilqg_envs.core.nash import solve_nash
 from ilqg_envs.errors import ConfigError, GameDimensionError
 from ilqg_envs.scenarios.linear_gaussian import paper_linear_game, random_game
 
-TOL = 1e-6
+TOL = 1e-9  # the re-solved equilibrium against the observation (relative)
+# The joint fallback is one interior-point problem per player (cvxpy/Clarabel), exact to that
+# solver's tolerance only: on the ill-conditioned game of its test (gains ~150) the re-solved mean
+# states deviate by ~1.5e-8.
+JOINT_TOL = 1e-7
 
 
 def cases(n_cases, seed):
@@ -156,19 +160,38 @@ def test_psd_singular_q_is_reproduced_by_the_default_and_fails_with_the_box(seed
     assert "not explained" in box.message
 
 
-def test_a_random_policy_is_reported_as_unexplained():
+def unexplainable_policy():
+    """(game, a random policy of it): no quadratic cost explains it."""
     game = random_game(2, 3, 1, 6, seed=7)
     rng = np.random.default_rng(0)
     fake = AffineStrategy(
         [rng.standard_normal((6, 1, 3)) for _ in range(2)],
         [rng.standard_normal((6, 1)) for _ in range(2)],
     )
+    return game, fake
+
+
+def test_a_random_policy_is_reported_as_unexplained():
+    game, fake = unexplainable_policy()
     ident = identify(game.dynamics, fake)
     assert not ident.success
-    assert ident.qp_relative_residuals.max() > 1e-3
-    assert "stage QP(s) not explained" in ident.message
+    assert ident.qp_relative_residuals.max() > 1e-3 and np.all(np.isfinite(ident.qp_residuals))
+    assert "stage QP(s) not explained" in ident.message and "at t = " in ident.message
+    assert "\n" not in ident.message  # one line
     # the costs are still valid (Q >= 0, R > 0) and say honestly that they do not reproduce the policy
     assert reproduction_errors(ident)["policy"] > 1e-2
+
+
+def test_a_failed_stage_solve_names_the_stage_players_and_status(monkeypatch):
+    """A policy Newton cannot explain goes to the conic solver; when the paper's QP fails too,
+    the error says where (t, players) and what the solver said."""
+    import ilqg_envs.core.inverse.stage_problems as sp
+    from ilqg_envs.errors import SolverError
+
+    monkeypatch.setattr(sp.StageProblem, "solve", lambda self, *a, **k: (None, "injected_status"))
+    game, fake = unexplainable_policy()
+    with pytest.raises(SolverError, match=r"t = 6 \(psd constraints, players \[.*\]\).*injected"):
+        identify(game.dynamics, fake, constraint_set="psd", joint_fallback=False)
 
 
 def test_infeasible_observation_is_reported():
@@ -261,7 +284,7 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
     gne = solve_gne(game)
     ident = identify(game.dynamics, gne.strategy, game.constraints)
     assert ident.success and ident.qp_relative_residuals.max() <= 1e-8
-    assert_reproduces(ident)
+    assert_reproduces(ident, JOINT_TOL if ident.stage_method == "joint" else TOL)
     # Whether the backward pass gets stuck depends on the interior-point path (before every solve
     # started cold it differed between test orders); when it is stuck the default must have used the
     # joint problem,
@@ -279,7 +302,7 @@ def test_joint_fallback_when_the_backward_pass_gets_stuck():
         solve_joint(game.dynamics, gne.strategy, opts, "psd"),
     )
     assert joint.success and joint.stage_method == "joint"
-    assert_reproduces(joint)
+    assert_reproduces(joint, JOINT_TOL)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -482,8 +505,8 @@ def test_identify_gives_the_same_costs_on_one_thread_and_on_several():
 
 
 def test_solver_options_send_the_psd_stage_problems_through_cvxpy(monkeypatch):
-    """Caller-given solver options must reach the solver, so the direct path (which takes none) is
-    not used; without options it is."""
+    """With the conic stage solver, caller-given solver options must reach the solver, so the
+    direct path (which takes none) is not used; without options it is."""
     import ilqg_envs.core.inverse.stage_problems as sp_module
 
     calls = []
@@ -493,9 +516,10 @@ def test_solver_options_send_the_psd_stage_problems_through_cvxpy(monkeypatch):
     )
     game = random_game(2, 3, [1, 1], 3, seed=2)
     st = solve_nash(game).strategy
-    with_opts = identify(game.dynamics, st, constraint_set="psd", solver_options={"max_iter": 300})
+    conic = dict(constraint_set="psd", stage_solver="conic")
+    with_opts = identify(game.dynamics, st, **conic, solver_options={"max_iter": 300})
     assert with_opts.success and not calls
-    plain = identify(game.dynamics, st, constraint_set="psd")
+    plain = identify(game.dynamics, st, **conic)
     assert plain.success and len(calls) == 3  # one call per stage
     assert_reproduces(with_opts) and assert_reproduces(plain)
 
