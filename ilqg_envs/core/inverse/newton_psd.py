@@ -146,6 +146,17 @@ class _Data:
         return sub
 
 
+def _warm_start(Y0, scale, shape) -> np.ndarray:
+    """The scaled start; 0 for players whose start does not scale to finite numbers (a later
+    stage whose multipliers grew without bound must not poison this one)."""
+    if Y0 is None:
+        return np.zeros(shape)
+    with np.errstate(over="ignore", invalid="ignore"):
+        Y = Y0 * scale
+    Y[~np.isfinite(Y).all(axis=(-2, -1))] = 0.0
+    return Y
+
+
 class _Point:
     """A multiplier Y and what it determines: the eigendecompositions of the two projected blocks
     (wq, Vq of G_Q; wr, Vr of G_R - tau I), the factors of the adjoint directions in their
@@ -275,7 +286,7 @@ def solve_stage_newton(
     """
     d = _Data(B, Ft, X, C, tau)
     p, m, n1 = C.shape
-    Y = np.zeros((p, m, n1)) if Y0 is None else Y0 * d.scale
+    Y = _warm_start(Y0, d.scale, (p, m, n1))
     pt = _Point(d, Y)
 
     def solution():
